@@ -1,0 +1,279 @@
+//! Goal-conditioned environments: a MuJoCo scene plus a [`Task`] that randomises it, observes it
+//! and says what success is. The env knows nothing about learning.
+//!
+//! An episode: [`Env::reset`] from a seed gives a [`GoalObs`]; [`Env::step`] takes an action in
+//! [-1, 1]^A (non-finite values are an error, out-of-range values are clipped), runs the task's
+//! physics substeps and returns the next observation with the sparse reward
+//! `compute_reward(achieved_goal, desired_goal)`, `success` (reward 1), `terminated` (on success)
+//! and `truncated` (at the step limit, when not terminated).
+
+pub mod goal;
+pub mod tasks;
+
+pub use goal::GoalSpace;
+
+use crate::mujoco::{Data, MjError, Model, State};
+use crate::rng::Rng;
+use rand::SeedableRng;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+/// One observation of a goal-conditioned env.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalObs {
+    pub observation: Vec<f32>,
+    pub achieved_goal: Vec<f32>,
+    pub desired_goal: Vec<f32>,
+}
+
+/// The result of one [`Env::step`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub obs: GoalObs,
+    pub reward: f32,
+    pub success: bool,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+/// What `runner tasks` lists, and what a learner needs to size its networks.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TaskInfo {
+    pub name: &'static str,
+    pub summary: &'static str,
+    pub obs_dim: usize,
+    pub goal_dim: usize,
+    pub action_dim: usize,
+    /// Observation layout: (field, size) in order.
+    pub observation_layout: Vec<(&'static str, usize)>,
+    /// What phi(s) is, what g is, and the success rule.
+    pub success_rule: String,
+    pub eps: f64,
+    /// Physics substeps per action and the physics timestep.
+    pub substeps: usize,
+    pub timestep: f64,
+    /// Debug tasks are for tests and examples, not for studies.
+    pub debug: bool,
+    /// The scene file, relative to the MJCF directory.
+    pub scene: &'static str,
+}
+
+/// Env settings that belong to a run spec.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    pub task: String,
+    /// Episode step limit (truncation).
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+    /// Success threshold in goal space; `None` means the task's default.
+    #[serde(default)]
+    pub eps: Option<f64>,
+}
+
+fn default_max_steps() -> usize {
+    200
+}
+
+impl EnvConfig {
+    pub fn new(task: &str) -> Self {
+        EnvConfig {
+            task: task.to_string(),
+            max_steps: default_max_steps(),
+            eps: None,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("unknown task '{name}' (valid tasks: {valid})")]
+    UnknownTask { name: String, valid: String },
+    #[error("action has {got} values, task {task} expects {expected}")]
+    ActionLength {
+        task: String,
+        got: usize,
+        expected: usize,
+    },
+    #[error("action[{index}] is {value}: actions must be finite")]
+    NonFiniteAction { index: usize, value: f32 },
+    #[error("step called before reset")]
+    NotReset,
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    MuJoCo(#[from] MjError),
+}
+
+/// A task: owns its scene model and everything task-specific. Physics lives in `Data`.
+pub trait Task: Send {
+    fn info(&self) -> TaskInfo;
+    fn model(&self) -> &Model;
+    fn goal_space(&self) -> GoalSpace;
+    /// Puts `data` into a randomised initial state drawn from `rng` (the task's own generator,
+    /// seeded from the reset seed), including any pre-grasp. Leaves `data` forward-computed.
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError>;
+    /// Writes controls for a clipped action in [-1, 1]^A.
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError>;
+    /// Observation, achieved goal phi(s) and desired goal g of the current state.
+    fn observe(&self, data: &Data) -> GoalObs;
+}
+
+/// The MJCF directory: `$PANDA_RL_MJCF_DIR`, else the crate's `mjcf/`.
+pub fn mjcf_dir() -> PathBuf {
+    std::env::var_os("PANDA_RL_MJCF_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf")))
+}
+
+/// A goal-conditioned environment.
+pub struct Env {
+    task: Box<dyn Task>,
+    data: Data,
+    goal: GoalSpace,
+    info: TaskInfo,
+    max_steps: usize,
+    steps: usize,
+    seed: Option<u64>,
+    rng: Rng,
+    action: Vec<f64>,
+}
+
+impl Env {
+    pub fn new(cfg: &EnvConfig) -> Result<Env, EnvError> {
+        let task = tasks::make(&cfg.task, cfg)?;
+        Env::from_task(task, cfg)
+    }
+
+    pub fn from_task(task: Box<dyn Task>, cfg: &EnvConfig) -> Result<Env, EnvError> {
+        if cfg.max_steps == 0 {
+            return Err(EnvError::Invalid("max_steps must be at least 1".into()));
+        }
+        let data = Data::new(task.model());
+        let mut goal = task.goal_space();
+        if let Some(eps) = cfg.eps {
+            if !(eps.is_finite() && eps > 0.0) {
+                return Err(EnvError::Invalid(format!("eps must be > 0, got {eps}")));
+            }
+            goal.eps = eps;
+        }
+        let mut info = task.info();
+        info.eps = goal.eps;
+        Ok(Env {
+            action: vec![0.0; info.action_dim],
+            task,
+            data,
+            goal,
+            info,
+            max_steps: cfg.max_steps,
+            steps: 0,
+            seed: None,
+            rng: Rng::seed_from_u64(0),
+        })
+    }
+
+    pub fn info(&self) -> &TaskInfo {
+        &self.info
+    }
+    pub fn goal_space(&self) -> GoalSpace {
+        self.goal
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.info.obs_dim
+    }
+    pub fn goal_dim(&self) -> usize {
+        self.info.goal_dim
+    }
+    pub fn action_dim(&self) -> usize {
+        self.info.action_dim
+    }
+    pub fn max_steps(&self) -> usize {
+        self.max_steps
+    }
+    /// Steps taken in the current episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+    pub fn data(&self) -> &Data {
+        &self.data
+    }
+    pub fn model(&self) -> &Model {
+        self.task.model()
+    }
+
+    /// Exactly the function the env uses for its own reward.
+    pub fn compute_reward(&self, achieved_goal: &[f32], desired_goal: &[f32]) -> f32 {
+        self.goal.compute_reward(achieved_goal, desired_goal)
+    }
+
+    /// Starts an episode; the task's generator is seeded from `seed` alone.
+    pub fn reset(&mut self, seed: u64) -> Result<GoalObs, EnvError> {
+        self.rng = Rng::seed_from_u64(seed);
+        self.data.reset();
+        self.task.reset(&mut self.data, &mut self.rng)?;
+        self.steps = 0;
+        self.seed = Some(seed);
+        Ok(self.task.observe(&self.data))
+    }
+
+    /// The full simulator state (for saved episodes).
+    pub fn sim_state(&self) -> State {
+        self.data.state()
+    }
+
+    /// Overwrites the simulator state after a reset with the same seed (for replay).
+    pub fn restore_sim_state(&mut self, state: &State) -> Result<GoalObs, EnvError> {
+        if self.seed.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        self.data.set_state(state)?;
+        Ok(self.task.observe(&self.data))
+    }
+
+    /// Digest of the full simulator state.
+    pub fn state_digest(&self) -> u64 {
+        self.data.state_digest()
+    }
+
+    pub fn observe(&self) -> GoalObs {
+        self.task.observe(&self.data)
+    }
+
+    pub fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
+        if self.seed.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        if action.len() != self.info.action_dim {
+            return Err(EnvError::ActionLength {
+                task: self.info.name.to_string(),
+                got: action.len(),
+                expected: self.info.action_dim,
+            });
+        }
+        if let Some((index, &value)) = action.iter().enumerate().find(|(_, a)| !a.is_finite()) {
+            return Err(EnvError::NonFiniteAction { index, value });
+        }
+        for (dst, &a) in self.action.iter_mut().zip(action) {
+            *dst = f64::from(a.clamp(-1.0, 1.0));
+        }
+        self.task.apply_action(&mut self.data, &self.action)?;
+        for _ in 0..self.info.substeps {
+            self.data.step()?;
+        }
+        // mj_step leaves body and site poses one substep behind qpos: bring them up to date.
+        self.data.kinematics()?;
+        self.steps += 1;
+        let obs = self.task.observe(&self.data);
+        let reward = self
+            .goal
+            .compute_reward(&obs.achieved_goal, &obs.desired_goal);
+        let success = reward > 0.0;
+        Ok(Step {
+            obs,
+            reward,
+            success,
+            terminated: success,
+            truncated: !success && self.steps >= self.max_steps,
+        })
+    }
+}

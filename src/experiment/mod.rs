@@ -1,0 +1,3 @@
+//! Experiments: run specs, the training run, checkpoints, metrics, saved episodes, sweeps.
+
+pub mod checkpoint;

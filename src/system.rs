@@ -1,0 +1,88 @@
+//! Versions of everything a result depends on, and checks of the machine's libraries.
+
+use serde::{Deserialize, Serialize};
+
+/// Recorded with every run.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Versions {
+    pub panda_rl: String,
+    pub git_commit: String,
+    pub mujoco: String,
+    pub libtorch: String,
+    pub blas: String,
+}
+
+pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
+pub const GIT_COMMIT: &str = env!("PANDA_RL_GIT_COMMIT");
+
+/// Shared libraries mapped into this process whose file name starts with `prefix`.
+fn mapped_libraries(prefix: &str) -> Vec<String> {
+    let maps = std::fs::read_to_string("/proc/self/maps").unwrap_or_default();
+    let mut found: Vec<String> = maps
+        .lines()
+        .filter_map(|l| l.split_whitespace().nth(5))
+        .filter(|p| p.rsplit('/').next().is_some_and(|f| f.starts_with(prefix)))
+        .map(str::to_string)
+        .collect();
+    found.dedup();
+    found
+}
+
+/// The LibTorch library that is loaded, as "1.13.0" from its file name.
+pub fn libtorch_version() -> String {
+    // Makes sure libtorch is loaded and initialised.
+    let _ = tch::Tensor::zeros(&[1], (tch::Kind::Float, tch::Device::Cpu));
+    mapped_libraries("libtorch_cpu.so")
+        .first()
+        .and_then(|p| {
+            p.rsplit_once("libtorch_cpu.so.")
+                .map(|(_, v)| v.to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The BLAS library LibTorch resolved to (Debian's alternatives pick it).
+pub fn blas_library() -> String {
+    let _ = libtorch_version();
+    mapped_libraries("libblas.so")
+        .into_iter()
+        .chain(mapped_libraries("libopenblas"))
+        .next()
+        .unwrap_or_else(|| "none".into())
+}
+
+/// Whether the loaded BLAS is Debian's slow reference implementation.
+pub fn is_reference_blas(path: &str) -> bool {
+    path.contains("/blas/libblas.so")
+}
+
+/// A warning to print when the reference BLAS is loaded.
+pub fn blas_warning() -> Option<String> {
+    let blas = blas_library();
+    is_reference_blas(&blas).then(|| {
+        format!(
+            "LibTorch is using the reference BLAS ({blas}), about 30x slower than OpenBLAS: \
+             install libopenblas0-openmp (scripts/setup.sh does it)"
+        )
+    })
+}
+
+pub fn versions() -> Versions {
+    Versions {
+        panda_rl: CRATE_VERSION.to_string(),
+        git_commit: GIT_COMMIT.to_string(),
+        mujoco: crate::mujoco::version_string(),
+        libtorch: libtorch_version(),
+        blas: blas_library(),
+    }
+}
+
+/// One LibTorch thread per process unless `PANDA_RL_TORCH_THREADS` says otherwise.
+pub fn configure_torch_threads(threads: Option<usize>) {
+    let n = threads
+        .or_else(|| std::env::var("PANDA_RL_TORCH_THREADS").ok()?.parse().ok())
+        .unwrap_or(1)
+        .max(1);
+    tch::set_num_threads(n as i32);
+    tch::set_num_interop_threads(1);
+}
