@@ -1,5 +1,5 @@
 use clap::{Parser, Subcommand};
-use panda_rl::{mujoco, system};
+use panda_rl::{env, mujoco, system};
 use std::process::ExitCode;
 
 fn long_version() -> &'static str {
@@ -18,18 +18,21 @@ fn long_version() -> &'static str {
 )]
 struct Cli {
     #[command(subcommand)]
-    command: Option<Command>,
+    command: Command,
 }
 
 #[derive(Subcommand)]
 enum Command {
     /// Print the versions a result depends on.
     Versions,
+    /// List the tasks: observation and goal sizes, success rule and threshold.
+    Tasks,
 }
 
 fn main() -> ExitCode {
-    let version = long_version();
-    let cli = Cli::parse_from_with_version(version);
+    use clap::{CommandFactory, FromArgMatches};
+    let matches = Cli::command().version(long_version()).get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     if let Err(e) = mujoco::init() {
         eprintln!("error: {e}");
         return ExitCode::from(2);
@@ -37,23 +40,44 @@ fn main() -> ExitCode {
     if let Some(w) = system::blas_warning() {
         eprintln!("warning: {w}");
     }
-    match cli.command {
-        Some(Command::Versions) | None => {
-            println!("runner {version}");
-            ExitCode::SUCCESS
+    let result = match cli.command {
+        Command::Versions => {
+            println!("runner {}", long_version());
+            Ok(())
+        }
+        Command::Tasks => list_tasks(),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
         }
     }
 }
 
-trait ParseWithVersion: Sized {
-    fn parse_from_with_version(version: &'static str) -> Self;
-}
-
-impl ParseWithVersion for Cli {
-    fn parse_from_with_version(version: &'static str) -> Self {
-        use clap::{CommandFactory, FromArgMatches};
-        let cmd = Cli::command().version(version);
-        let matches = cmd.get_matches();
-        Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+fn list_tasks() -> anyhow::Result<()> {
+    for name in env::tasks::NAMES {
+        let i = env::tasks::info(name)?;
+        let layout: Vec<String> = i
+            .observation_layout
+            .iter()
+            .map(|(f, n)| format!("{f} {n}"))
+            .collect();
+        println!(
+            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
+            i.name,
+            if i.debug { " (debug task)" } else { "" },
+            i.summary,
+            i.obs_dim,
+            layout.join(", "),
+            i.goal_dim,
+            i.action_dim,
+            i.success_rule,
+            i.eps,
+            i.substeps,
+            i.timestep
+        );
     }
+    Ok(())
 }
