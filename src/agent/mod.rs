@@ -57,3 +57,110 @@ pub trait Agent: Send {
     fn save(&self, ck: &mut Checkpoint);
     fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError>;
 }
+
+pub mod random;
+
+/// A bad hyperparameter: the key (relative to the run spec) and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HyperError {
+    pub key: String,
+    pub message: String,
+}
+
+impl HyperError {
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        HyperError {
+            key: key.into(),
+            message: message.into(),
+        }
+    }
+    pub fn key(&self) -> &str {
+        &self.key
+    }
+    pub fn message(&self) -> String {
+        self.message.clone()
+    }
+}
+
+/// A learner's hyperparameter struct: serde defaults plus range checks.
+pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
+    /// Err((field, message)) for the first value out of range.
+    fn validate(&self) -> Result<(), (String, String)>;
+}
+
+/// Every algorithm name `runner` knows.
+pub const ALGORITHMS: &[&str] = &["random"];
+
+fn resolve_as<T: Hyperparameters>(
+    value: &serde_yaml::Value,
+) -> Result<serde_yaml::Value, HyperError> {
+    let cfg: T = parse_as(value)?;
+    Ok(serde_yaml::to_value(&cfg).expect("hyperparameters serialise"))
+}
+
+fn parse_as<T: Hyperparameters>(value: &serde_yaml::Value) -> Result<T, HyperError> {
+    let value = match value {
+        serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
+        v => v.clone(),
+    };
+    let cfg: T = serde_yaml::from_value(value)
+        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
+    cfg.validate()
+        .map_err(|(field, msg)| HyperError::new(format!("hyperparameters.{field}"), msg))?;
+    Ok(cfg)
+}
+
+fn unknown_algorithm(name: &str) -> HyperError {
+    HyperError::new(
+        "algorithm",
+        format!(
+            "unknown algorithm '{name}' (valid algorithms: {})",
+            ALGORITHMS.join(", ")
+        ),
+    )
+}
+
+/// Checks an algorithm's hyperparameters and returns them with every default written out.
+pub fn resolve_hyperparameters(
+    algorithm: &str,
+    value: &serde_yaml::Value,
+) -> Result<serde_yaml::Value, HyperError> {
+    match algorithm {
+        "random" => resolve_as::<random::RandomConfig>(value),
+        _ => Err(unknown_algorithm(algorithm)),
+    }
+}
+
+/// Dimensions a learner is built for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Dims {
+    pub obs: usize,
+    pub goal: usize,
+    pub action: usize,
+}
+
+/// What a learner is built for: sizes, the goal space (for HER), the run seed (learners derive
+/// their own streams from it) and the run's length (for schedules).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BuildContext {
+    pub dims: Dims,
+    pub goal_space: crate::env::GoalSpace,
+    pub seed: u64,
+    pub episodes: u64,
+    pub max_steps: usize,
+}
+
+/// Builds the learner of a resolved run spec.
+pub fn build(
+    algorithm: &str,
+    hyperparameters: &serde_yaml::Value,
+    ctx: &BuildContext,
+) -> Result<Box<dyn Agent>, HyperError> {
+    match algorithm {
+        "random" => {
+            let cfg: random::RandomConfig = parse_as(hyperparameters)?;
+            Ok(Box::new(random::RandomAgent::new(cfg, ctx.dims, ctx.seed)))
+        }
+        _ => Err(unknown_algorithm(algorithm)),
+    }
+}

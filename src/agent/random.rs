@@ -1,0 +1,71 @@
+//! `random`: uniform actions in [-1, 1]^A, the reference point every learner must beat.
+
+use super::{Agent, Dims, Hyperparameters, Transition, UpdateStats};
+use crate::codec::{Dec, Enc};
+use crate::env::GoalObs;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::{stream, Rng};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RandomConfig {}
+
+impl Hyperparameters for RandomConfig {
+    fn validate(&self) -> Result<(), (String, String)> {
+        Ok(())
+    }
+}
+
+pub struct RandomAgent {
+    dims: Dims,
+    rng: Rng,
+}
+
+impl RandomAgent {
+    pub fn new(_cfg: RandomConfig, dims: Dims, seed: u64) -> Self {
+        RandomAgent {
+            dims,
+            rng: stream(seed, "random-actions", 0),
+        }
+    }
+}
+
+impl Agent for RandomAgent {
+    fn act(&mut self, _obs: &GoalObs, _explore: bool) -> Vec<f32> {
+        (0..self.dims.action)
+            .map(|_| self.rng.gen_range(-1.0f32..=1.0))
+            .collect()
+    }
+
+    fn observe(&mut self, _t: &Transition) -> UpdateStats {
+        UpdateStats::default()
+    }
+
+    fn end_episode(&mut self, _episode: u64) -> UpdateStats {
+        UpdateStats::default()
+    }
+
+    fn exploration(&self) -> f64 {
+        1.0
+    }
+
+    fn save(&self, ck: &mut Checkpoint) {
+        let mut e = Enc::new();
+        e.bytes(&serde_json::to_vec(&self.rng).expect("rng serialises"));
+        ck.put("agent.random", e.finish());
+    }
+
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        let bytes = ck.get("agent.random")?;
+        let err = |reason: String| CheckpointError::Section {
+            section: "agent.random".into(),
+            reason,
+        };
+        let mut d = Dec::new(bytes, "agent.random");
+        self.rng =
+            serde_json::from_slice(d.bytes().map_err(err)?).map_err(|e| err(e.to_string()))?;
+        d.finish().map_err(err)
+    }
+}

@@ -1,0 +1,250 @@
+//! The run spec: everything one training run needs, complete and saved beside its results.
+
+use crate::env::EnvConfig;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Greedy evaluation schedule.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalSpec {
+    /// Evaluate after every `every` training episodes.
+    #[serde(default = "default_eval_every")]
+    pub every: u64,
+    /// Greedy episodes per evaluation.
+    #[serde(default = "default_eval_episodes")]
+    pub episodes: u64,
+}
+
+fn default_eval_every() -> u64 {
+    10
+}
+fn default_eval_episodes() -> u64 {
+    10
+}
+
+impl Default for EvalSpec {
+    fn default() -> Self {
+        EvalSpec {
+            every: default_eval_every(),
+            episodes: default_eval_episodes(),
+        }
+    }
+}
+
+/// Which episodes are saved for `runner replay`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SaveEpisodesSpec {
+    /// Save every Mth training episode (0: none).
+    #[serde(default = "default_train_every")]
+    pub train_every: u64,
+    /// Save every evaluation episode.
+    #[serde(default = "default_true")]
+    pub eval: bool,
+}
+
+fn default_train_every() -> u64 {
+    100
+}
+fn default_true() -> bool {
+    true
+}
+
+impl Default for SaveEpisodesSpec {
+    fn default() -> Self {
+        SaveEpisodesSpec {
+            train_every: default_train_every(),
+            eval: true,
+        }
+    }
+}
+
+fn default_max_steps() -> usize {
+    200
+}
+fn default_checkpoint_every() -> u64 {
+    50
+}
+fn default_hyperparameters() -> serde_yaml::Value {
+    serde_yaml::Value::Mapping(Default::default())
+}
+
+/// One run. `hyperparameters` belong to `algorithm` and are resolved (every default written
+/// out) by [`crate::agent::resolve_hyperparameters`] before the spec is saved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    pub task: String,
+    /// Name of the algorithm variant (for folders and reports); defaults to the algorithm.
+    #[serde(default)]
+    pub variant: String,
+    pub algorithm: String,
+    pub seed: u64,
+    /// Training episodes.
+    pub episodes: u64,
+    /// Episode step limit.
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+    /// Success threshold in goal space (`null`: the task's default).
+    #[serde(default)]
+    pub eps: Option<f64>,
+    #[serde(default)]
+    pub eval: EvalSpec,
+    /// Checkpoint after every C training episodes (and at the end, and on a stop signal).
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: u64,
+    #[serde(default)]
+    pub save_episodes: SaveEpisodesSpec,
+    #[serde(default = "default_hyperparameters")]
+    pub hyperparameters: serde_yaml::Value,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SpecError {
+    #[error("cannot read {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+impl RunSpec {
+    pub fn env_config(&self) -> EnvConfig {
+        EnvConfig {
+            task: self.task.clone(),
+            max_steps: self.max_steps,
+            eps: self.eps,
+        }
+    }
+
+    pub fn from_yaml(text: &str, path: &str) -> Result<RunSpec, SpecError> {
+        let spec: RunSpec = serde_yaml::from_str(text).map_err(|e| SpecError::Invalid {
+            path: path.to_string(),
+            message: e.to_string(),
+        })?;
+        spec.resolve(path)
+    }
+
+    pub fn load(path: &Path) -> Result<RunSpec, SpecError> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| SpecError::Io {
+            path: shown.clone(),
+            source,
+        })?;
+        RunSpec::from_yaml(&text, &shown)
+    }
+
+    pub fn to_yaml(&self) -> String {
+        serde_yaml::to_string(self).expect("run spec serialises")
+    }
+
+    /// Checks every value and writes out every default; `path` names the source in errors.
+    pub fn resolve(mut self, path: &str) -> Result<RunSpec, SpecError> {
+        let invalid = |key: &str, message: String| SpecError::Invalid {
+            path: path.to_string(),
+            message: format!("{key}: {message}"),
+        };
+        if !crate::env::tasks::NAMES.contains(&self.task.as_str()) {
+            return Err(invalid(
+                "task",
+                format!(
+                    "unknown task '{}' (valid tasks: {})",
+                    self.task,
+                    crate::env::tasks::NAMES.join(", ")
+                ),
+            ));
+        }
+        if self.variant.is_empty() {
+            self.variant = self.algorithm.clone();
+        }
+        if !is_safe_name(&self.variant) {
+            return Err(invalid(
+                "variant",
+                format!(
+                    "'{}' must be letters, digits, '_', '-' or '.' (it names a folder)",
+                    self.variant
+                ),
+            ));
+        }
+        if self.episodes == 0 {
+            return Err(invalid("episodes", "must be at least 1".into()));
+        }
+        if self.max_steps == 0 {
+            return Err(invalid("max_steps", "must be at least 1".into()));
+        }
+        if let Some(eps) = self.eps {
+            if !(eps.is_finite() && eps > 0.0) {
+                return Err(invalid(
+                    "eps",
+                    format!("must be a positive number, got {eps}"),
+                ));
+            }
+        }
+        if self.eval.every == 0 {
+            return Err(invalid("eval.every", "must be at least 1".into()));
+        }
+        if self.checkpoint_every == 0 {
+            return Err(invalid("checkpoint_every", "must be at least 1".into()));
+        }
+        self.hyperparameters =
+            crate::agent::resolve_hyperparameters(&self.algorithm, &self.hyperparameters)
+                .map_err(|m| invalid(m.key(), m.message()))?;
+        Ok(self)
+    }
+}
+
+/// Names that are safe as a single path component.
+pub fn is_safe_name(s: &str) -> bool {
+    !s.is_empty()
+        && s != "."
+        && s != ".."
+        && s.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.'))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_written_out_and_errors_name_the_key() {
+        let s = RunSpec::from_yaml(
+            "task: point_reach\nalgorithm: random\nseed: 3\nepisodes: 5\n",
+            "x.yaml",
+        )
+        .unwrap();
+        assert_eq!(s.variant, "random");
+        assert_eq!(s.max_steps, 200);
+        assert_eq!(s.eval, EvalSpec::default());
+        let again = RunSpec::from_yaml(&s.to_yaml(), "y.yaml").unwrap();
+        assert_eq!(again, s);
+
+        let e = RunSpec::from_yaml(
+            "task: nope\nalgorithm: random\nseed: 3\nepisodes: 5\n",
+            "x.yaml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.starts_with("x.yaml: task: unknown task 'nope' (valid tasks: "),
+            "{e}"
+        );
+        let e = RunSpec::from_yaml(
+            "task: point_reach\nalgorithm: random\nseed: 3\nepisodes: 5\nbogus: 1\n",
+            "x.yaml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("unknown field `bogus`"), "{e}");
+        let e = RunSpec::from_yaml(
+            "task: point_reach\nalgorithm: random\nseed: 3\nepisodes: 0\n",
+            "x.yaml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert_eq!(e, "x.yaml: episodes: must be at least 1");
+    }
+}

@@ -1,0 +1,566 @@
+//! One training run: `runner train <run folder>`.
+//!
+//! The run folder holds `run.yaml` (the resolved spec, the only input), `status.json`,
+//! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin` and `episodes.bin`. Results are
+//! appended and flushed as they happen; checkpoints are atomic and record how long each log was,
+//! so a resumed run cuts the logs back and continues exactly as if it had never stopped.
+
+use super::checkpoint::{write_atomic, Checkpoint};
+use super::config::RunSpec;
+use super::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
+use super::metrics::{fmt_num, truncate_file, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
+use crate::agent::{self, Agent, BuildContext, Dims, Transition, UpdateStats};
+use crate::env::{Env, GoalObs};
+use crate::rng::derive_seed;
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Successes over this many recent training episodes are shown in progress displays.
+const RECENT: usize = 20;
+
+/// File names inside a run folder.
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(root: &Path) -> Self {
+        RunDir {
+            root: root.to_path_buf(),
+        }
+    }
+    pub fn spec(&self) -> PathBuf {
+        self.root.join("run.yaml")
+    }
+    pub fn status(&self) -> PathBuf {
+        self.root.join("status.json")
+    }
+    pub fn train_csv(&self) -> PathBuf {
+        self.root.join("train.csv")
+    }
+    pub fn eval_csv(&self) -> PathBuf {
+        self.root.join("eval.csv")
+    }
+    pub fn versions(&self) -> PathBuf {
+        self.root.join("versions.json")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        self.root.join("checkpoint.bin")
+    }
+    pub fn episodes(&self) -> PathBuf {
+        self.root.join("episodes.bin")
+    }
+    pub fn log(&self) -> PathBuf {
+        self.root.join("train.log")
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    Running,
+    Stopped,
+    Done,
+    Failed,
+}
+
+/// `status.json`: what a sweep or a person polls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub state: RunState,
+    pub episode: u64,
+    pub episodes: u64,
+    pub env_steps: u64,
+    /// Training success rate over the last 20 episodes.
+    pub recent_success: f64,
+    pub steps_per_second: f64,
+    pub eta_seconds: f64,
+    pub wall_seconds: f64,
+    #[serde(default)]
+    pub reason: Option<String>,
+    pub pid: u32,
+}
+
+impl Status {
+    pub fn read(path: &Path) -> Option<Status> {
+        serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+    }
+}
+
+/// One session's versions, appended to `versions.json` whenever a run starts or resumes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    pub from_episode: u64,
+    pub versions: crate::system::Versions,
+    /// Hash of every MJCF file the scene uses (path relative to the MJCF folder -> hash).
+    pub mjcf: Vec<(String, String)>,
+}
+
+/// Counters that live in the checkpoint beside the learner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct LoopState {
+    episode: u64,
+    env_steps: u64,
+    gradient_steps: u64,
+    wall_seconds: f64,
+    recent: VecDeque<bool>,
+    train_csv_len: u64,
+    eval_csv_len: u64,
+    episodes_len: u64,
+    spec_yaml: String,
+}
+
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// Draw a progress bar on a terminal.
+    pub progress: bool,
+    /// Stop (with a checkpoint) after this training episode.
+    pub until: Option<u64>,
+    /// Set by a signal handler: checkpoint at the end of the current episode and stop.
+    pub stop: Option<Arc<AtomicBool>>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Done,
+    Stopped { episode: u64 },
+}
+
+/// Finds the run folder for `path` (a folder holding `run.yaml`, or a spec file whose folder
+/// is the run folder unless `out` names another), writes the resolved spec there as `run.yaml`
+/// and returns the folder. A different spec already in the folder is refused.
+pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
+    let (spec_file, dir) = if path.is_dir() {
+        (path.join("run.yaml"), path.to_path_buf())
+    } else {
+        let parent = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+        (
+            path.to_path_buf(),
+            out.map(Path::to_path_buf).unwrap_or(parent),
+        )
+    };
+    let spec = RunSpec::load(&spec_file)?;
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let target = RunDir::new(&dir).spec();
+    let same_file = target.canonicalize().ok() == spec_file.canonicalize().ok();
+    if target.exists() && !same_file && RunSpec::load(&target)? != spec {
+        bail!(
+            "{} already holds a different run spec than {}; refusing to overwrite it \
+             (use another folder, or delete the old run)",
+            target.display(),
+            spec_file.display()
+        );
+    }
+    let yaml = spec.to_yaml();
+    if std::fs::read_to_string(&target).ok().as_deref() != Some(yaml.as_str()) {
+        write_atomic(&target, yaml.as_bytes())?;
+    }
+    Ok(dir)
+}
+
+fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(status)?;
+    bytes.push(b'\n');
+    // Status is advisory and rewritten every episode: rename for atomicity, skip the fsync.
+    let tmp = rd.root.join("status.json.tmp");
+    std::fs::write(&tmp, &bytes)?;
+    std::fs::rename(&tmp, rd.status())?;
+    Ok(())
+}
+
+/// Hashes of the MJCF files a scene uses (the scene and everything it includes).
+pub fn mjcf_hashes(scene: &str) -> Vec<(String, String)> {
+    let dir = crate::env::mjcf_dir();
+    let mut out: Vec<(String, String)> = Vec::new();
+    let mut todo = vec![scene.to_string()];
+    while let Some(f) = todo.pop() {
+        if out.iter().any(|(n, _)| *n == f) {
+            continue;
+        }
+        let path = dir.join(&f);
+        let Ok(bytes) = std::fs::read(&path) else {
+            out.push((f, "missing".into()));
+            continue;
+        };
+        let text = String::from_utf8_lossy(&bytes);
+        for part in text.split("<include").skip(1) {
+            if let Some(rest) = part.split("file=\"").nth(1) {
+                if let Some(name) = rest.split('"').next() {
+                    let base = Path::new(&f).parent().unwrap_or(Path::new(""));
+                    todo.push(base.join(name).to_string_lossy().into_owned());
+                }
+            }
+        }
+        out.push((f, format!("{:016x}", crate::codec::hash_bytes(&bytes))));
+    }
+    out.sort();
+    out
+}
+
+struct Run {
+    spec: RunSpec,
+    rd: RunDir,
+    env: Env,
+    eval_env: Env,
+    agent: Box<dyn Agent>,
+    state: LoopState,
+    train_log: CsvLog,
+    eval_log: CsvLog,
+    episode_log: EpisodeLog,
+}
+
+/// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
+pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
+    let rd = RunDir::new(dir);
+    let spec = RunSpec::load(&rd.spec())?;
+    let mut run = open(spec, rd)?;
+    let result = run.train_loop(opts);
+    if let Err(e) = &result {
+        let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
+        let _ = write_status(&run.rd, &status);
+    }
+    result
+}
+
+fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
+    let env = Env::new(&spec.env_config()).with_context(|| format!("task {}", spec.task))?;
+    let eval_env = Env::new(&spec.env_config())?;
+    let ctx = BuildContext {
+        dims: Dims {
+            obs: env.obs_dim(),
+            goal: env.goal_dim(),
+            action: env.action_dim(),
+        },
+        goal_space: env.goal_space(),
+        seed: spec.seed,
+        episodes: spec.episodes,
+        max_steps: spec.max_steps,
+    };
+    let mut agent = agent::build(&spec.algorithm, &spec.hyperparameters, &ctx)
+        .map_err(|e| anyhow::anyhow!("{}: {}: {}", rd.spec().display(), e.key, e.message))?;
+    let spec_yaml = spec.to_yaml();
+
+    let state = if rd.checkpoint().exists() {
+        // Refuse a bad checkpoint before touching anything else in the folder.
+        let ck = Checkpoint::read(&rd.checkpoint())?;
+        let state: LoopState = ck.get_json("run")?;
+        if state.spec_yaml != spec_yaml {
+            bail!(
+                "{} was written for a different run spec than {}: refusing to resume",
+                rd.checkpoint().display(),
+                rd.spec().display()
+            );
+        }
+        agent.load(&ck).with_context(|| {
+            format!(
+                "cannot restore the learner from {}",
+                rd.checkpoint().display()
+            )
+        })?;
+        truncate_file(&rd.train_csv(), state.train_csv_len)?;
+        truncate_file(&rd.eval_csv(), state.eval_csv_len)?;
+        if rd.episodes().exists() {
+            truncate_file(&rd.episodes(), state.episodes_len)?;
+        }
+        state
+    } else {
+        for p in [rd.train_csv(), rd.eval_csv(), rd.episodes()] {
+            if p.exists() {
+                std::fs::remove_file(&p)?;
+            }
+        }
+        LoopState {
+            episode: 0,
+            env_steps: 0,
+            gradient_steps: 0,
+            wall_seconds: 0.0,
+            recent: VecDeque::new(),
+            train_csv_len: 0,
+            eval_csv_len: 0,
+            episodes_len: 0,
+            spec_yaml,
+        }
+    };
+    let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
+    let eval_log = CsvLog::open(&rd.eval_csv(), EVAL_COLUMNS)?;
+    let episode_log = EpisodeLog::open(&rd.episodes())?;
+
+    let mut sessions: Vec<Session> = std::fs::read(rd.versions())
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_default();
+    sessions.push(Session {
+        from_episode: state.episode,
+        versions: crate::system::versions(),
+        mjcf: mjcf_hashes(env.info().scene),
+    });
+    write_atomic(&rd.versions(), &serde_json::to_vec_pretty(&sessions)?)?;
+
+    Ok(Run {
+        spec,
+        rd,
+        env,
+        eval_env,
+        agent,
+        state,
+        train_log,
+        eval_log,
+        episode_log,
+    })
+}
+
+/// Runs one episode; returns (return, length, success, stats, saved episode if recording).
+struct EpisodeResult {
+    ret: f64,
+    length: usize,
+    success: bool,
+    stats: UpdateStats,
+    saved: Option<SavedEpisode>,
+}
+
+fn run_episode(
+    env: &mut Env,
+    agent: &mut dyn Agent,
+    seed: u64,
+    explore: bool,
+    record: Option<(EpisodeKind, u64, u64)>,
+) -> Result<EpisodeResult> {
+    let mut obs: GoalObs = env.reset(seed)?;
+    let mut saved = record.map(|(kind, episode, eval_index)| SavedEpisode {
+        kind,
+        episode,
+        eval_index,
+        task: env.info().name.to_string(),
+        seed,
+        initial_state: env.sim_state(),
+        action_dim: env.action_dim(),
+        actions: Vec::new(),
+        rewards: Vec::new(),
+        digests: Vec::new(),
+        success: false,
+    });
+    let mut stats = UpdateStats::default();
+    let mut ret = 0.0;
+    loop {
+        let action = agent.act(&obs, explore);
+        let step = env.step(&action)?;
+        ret += f64::from(step.reward);
+        if let Some(s) = saved.as_mut() {
+            s.actions.extend_from_slice(&action);
+            s.rewards.push(step.reward);
+            s.digests.push(env.state_digest());
+        }
+        if explore {
+            stats.add(agent.observe(&Transition {
+                obs: &obs,
+                action: &action,
+                reward: step.reward,
+                next_obs: &step.obs,
+                terminated: step.terminated,
+                truncated: step.truncated,
+            }));
+        }
+        let end = step.terminated || step.truncated;
+        obs = step.obs;
+        if end {
+            if let Some(s) = saved.as_mut() {
+                s.success = step.success;
+            }
+            return Ok(EpisodeResult {
+                ret,
+                length: env.steps(),
+                success: step.success,
+                stats,
+                saved,
+            });
+        }
+    }
+}
+
+impl Run {
+    fn status(&self, state: RunState, steps_per_second: f64, reason: Option<String>) -> Status {
+        let s = &self.state;
+        let recent = if s.recent.is_empty() {
+            0.0
+        } else {
+            s.recent.iter().filter(|&&x| x).count() as f64 / s.recent.len() as f64
+        };
+        let per_episode = if s.episode > 0 {
+            s.wall_seconds / s.episode as f64
+        } else {
+            0.0
+        };
+        Status {
+            state,
+            episode: s.episode,
+            episodes: self.spec.episodes,
+            env_steps: s.env_steps,
+            recent_success: recent,
+            steps_per_second,
+            eta_seconds: per_episode * self.spec.episodes.saturating_sub(s.episode) as f64,
+            wall_seconds: s.wall_seconds,
+            reason,
+            pid: std::process::id(),
+        }
+    }
+
+    fn checkpoint(&mut self) -> Result<()> {
+        self.train_log.sync()?;
+        self.eval_log.sync()?;
+        self.episode_log.sync()?;
+        self.state.train_csv_len = self.train_log.len()?;
+        self.state.eval_csv_len = self.eval_log.len()?;
+        self.state.episodes_len = self.episode_log.len()?;
+        let mut ck = Checkpoint::new();
+        ck.put_json("run", &self.state);
+        self.agent.save(&mut ck);
+        ck.write_atomic(&self.rd.checkpoint())
+            .with_context(|| format!("cannot write {}", self.rd.checkpoint().display()))
+    }
+
+    fn evaluate(&mut self) -> Result<()> {
+        let k = self.spec.eval.episodes;
+        let round = self.state.episode / self.spec.eval.every;
+        let (mut successes, mut ret, mut len) = (0u64, 0.0, 0u64);
+        for i in 0..k {
+            let seed = derive_seed(self.spec.seed, "eval-env", round * k + i);
+            let record =
+                self.spec
+                    .save_episodes
+                    .eval
+                    .then_some((EpisodeKind::Eval, self.state.episode, i));
+            let r = run_episode(&mut self.eval_env, self.agent.as_mut(), seed, false, record)?;
+            successes += r.success as u64;
+            ret += r.ret;
+            len += r.length as u64;
+            if let Some(s) = r.saved {
+                self.episode_log.append(&s)?;
+            }
+        }
+        let n = k.max(1) as f64;
+        self.eval_log.append(&[
+            self.state.episode.to_string(),
+            self.state.env_steps.to_string(),
+            fmt_num(successes as f64 / n),
+            fmt_num(ret / n),
+            fmt_num(len as f64 / n),
+            fmt_num(self.state.wall_seconds),
+        ])?;
+        Ok(())
+    }
+
+    fn train_loop(&mut self, opts: &TrainOptions) -> Result<Outcome> {
+        let total = self.spec.episodes;
+        let bar = if opts.progress {
+            ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr())
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{prefix} [{bar:30.cyan/blue}] {pos}/{len} episodes  {msg}  ETA {eta}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(format!(
+            "{} {} seed {}",
+            self.spec.task, self.spec.variant, self.spec.seed
+        ));
+        bar.set_position(self.state.episode);
+        write_status(&self.rd, &self.status(RunState::Running, 0.0, None))?;
+
+        let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        while self.state.episode < total {
+            if stop_requested() || opts.until.is_some_and(|u| self.state.episode >= u) {
+                self.checkpoint()?;
+                write_status(&self.rd, &self.status(RunState::Stopped, 0.0, None))?;
+                bar.abandon_with_message("stopped (checkpointed)");
+                return Ok(Outcome::Stopped {
+                    episode: self.state.episode,
+                });
+            }
+            let started = Instant::now();
+            let episode = self.state.episode + 1;
+            let seed = derive_seed(self.spec.seed, "train-env", episode);
+            let every = self.spec.save_episodes.train_every;
+            let record = (every > 0 && episode.is_multiple_of(every)).then_some((
+                EpisodeKind::Train,
+                episode,
+                0,
+            ));
+            let mut r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
+            r.stats.add(self.agent.end_episode(episode));
+            if r.stats.loss_count > 0 && !r.stats.mean_loss().is_finite() {
+                bail!(
+                    "training diverged: mean loss is {} in episode {episode}",
+                    r.stats.mean_loss()
+                );
+            }
+            let st = &mut self.state;
+            st.episode = episode;
+            st.env_steps += r.length as u64;
+            st.gradient_steps += r.stats.gradient_steps;
+            st.recent.push_back(r.success);
+            if st.recent.len() > RECENT {
+                st.recent.pop_front();
+            }
+            let seconds = started.elapsed().as_secs_f64();
+            st.wall_seconds += seconds;
+            self.train_log.append(&[
+                episode.to_string(),
+                st.env_steps.to_string(),
+                (r.success as u8).to_string(),
+                fmt_num(r.ret),
+                r.length.to_string(),
+                fmt_num(self.agent.exploration()),
+                fmt_num(r.stats.mean_loss()),
+                st.gradient_steps.to_string(),
+                fmt_num(st.wall_seconds),
+            ])?;
+            if let Some(s) = r.saved {
+                self.episode_log.append(&s)?;
+            }
+            if episode.is_multiple_of(self.spec.eval.every) {
+                let t = Instant::now();
+                self.evaluate()?;
+                self.state.wall_seconds += t.elapsed().as_secs_f64();
+            }
+            if episode.is_multiple_of(self.spec.checkpoint_every) || episode == total {
+                self.checkpoint()?;
+            }
+            let sps = r.length as f64 / seconds.max(1e-9);
+            let status = self.status(RunState::Running, sps, None);
+            bar.set_position(episode);
+            bar.set_message(format!(
+                "success {:.0}%  {:.0} steps/s",
+                100.0 * status.recent_success,
+                sps
+            ));
+            write_status(&self.rd, &status)?;
+        }
+        write_status(&self.rd, &self.status(RunState::Done, 0.0, None))?;
+        bar.finish_with_message("done");
+        Ok(Outcome::Done)
+    }
+}
+
+/// Installs SIGINT/SIGTERM/SIGUSR1 handlers that set the returned flag; a second SIGINT or
+/// SIGTERM while the flag is set exits at once.
+pub fn install_stop_handlers() -> Result<Arc<AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?;
+    }
+    for sig in [SIGINT, SIGTERM, SIGUSR1] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))?;
+    }
+    Ok(flag)
+}

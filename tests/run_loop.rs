@@ -1,0 +1,191 @@
+//! The training run: deterministic logs, exact resume after SIGKILL, refusal of bad checkpoints.
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::episodes::read_episodes;
+use panda_rl::experiment::run::{RunState, Status};
+use std::path::Path;
+use std::time::Duration;
+
+fn spec(episodes: u64, algorithm: &str, hyper: &str) -> String {
+    format!(
+        "task: point_reach\nalgorithm: {algorithm}\nseed: 11\nepisodes: {episodes}\nmax_steps: 40\n\
+         eval: {{every: 5, episodes: 3}}\ncheckpoint_every: 5\nsave_episodes: {{train_every: 7}}\n\
+         hyperparameters: {hyper}\n"
+    )
+}
+
+fn run_dir(name: &str, text: &str) -> std::path::PathBuf {
+    let d = scratch(name);
+    write(&d.join("run.yaml"), text);
+    d
+}
+
+fn same_logs(a: &Path, b: &Path) {
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&a.join(f)),
+            csv_without_wall_clock(&b.join(f)),
+            "{f} differs"
+        );
+    }
+    assert_eq!(
+        std::fs::read(a.join("episodes.bin")).unwrap(),
+        std::fs::read(b.join("episodes.bin")).unwrap(),
+        "saved episodes differ"
+    );
+}
+
+#[test]
+fn same_seed_same_logs_and_layout() {
+    let a = run_dir("same_seed_a", &spec(20, "random", "{}"));
+    let b = run_dir("same_seed_b", &spec(20, "random", "{}"));
+    train(&a);
+    train(&b);
+    same_logs(&a, &b);
+    let (h, rows) = panda_rl::experiment::metrics::read_csv(&a.join("train.csv")).unwrap();
+    assert_eq!(h[0], "episode");
+    assert_eq!(rows.len(), 20);
+    let (_, evals) = panda_rl::experiment::metrics::read_csv(&a.join("eval.csv")).unwrap();
+    assert_eq!(evals.len(), 4);
+    let eps = read_episodes(&a.join("episodes.bin")).unwrap();
+    // 2 saved training episodes (7, 14) and 4 x 3 evaluation episodes.
+    assert_eq!(eps.len(), 2 + 12);
+    let status = Status::read(&a.join("status.json")).unwrap();
+    assert_eq!(status.state, RunState::Done);
+    assert_eq!(status.episode, 20);
+}
+
+#[test]
+fn until_then_resume_equals_uninterrupted() {
+    let full = run_dir("until_full", &spec(20, "random", "{}"));
+    train(&full);
+    let part = run_dir("until_part", &spec(20, "random", "{}"));
+    let out = runner()
+        .args(["train", "--quiet", "--until", "8"])
+        .arg(&part)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        Status::read(&part.join("status.json")).unwrap().state,
+        RunState::Stopped
+    );
+    train(&part);
+    same_logs(&full, &part);
+}
+
+/// Starts a run, SIGKILLs it once a checkpoint at or after `min_episode` exists and the run
+/// has moved past it, resumes it, and compares with an uninterrupted run.
+pub fn kill_and_resume_matches(name: &str, text: &str, min_episode: u64) {
+    let full = run_dir(&format!("{name}_full"), text);
+    train(&full);
+    let killed = run_dir(&format!("{name}_killed"), text);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&killed)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    loop {
+        if let Some(s) = Status::read(&killed.join("status.json")) {
+            if s.episode > min_episode && killed.join("checkpoint.bin").exists() {
+                break;
+            }
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "run finished before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = std::fs::read_to_string(killed.join("train.csv")).unwrap();
+    assert!(partial.lines().count() > 1);
+    train(&killed);
+    same_logs(&full, &killed);
+}
+
+#[test]
+fn sigkill_then_resume_equals_uninterrupted_random() {
+    kill_and_resume_matches("kill_random", &spec(3000, "random", "{}"), 40);
+}
+
+#[test]
+fn corrupt_or_truncated_checkpoint_is_refused_and_files_untouched() {
+    let d = run_dir("corrupt_ckpt", &spec(10, "random", "{}"));
+    let out = runner()
+        .args(["train", "--quiet", "--until", "5"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let ck = d.join("checkpoint.bin");
+    let bytes = std::fs::read(&ck).unwrap();
+    let snapshot = |d: &Path| -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<_> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap())
+            .map(|e| {
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    for (label, broken) in [
+        ("truncated", bytes[..bytes.len() / 2].to_vec()),
+        ("flipped", {
+            let mut b = bytes.clone();
+            let i = b.len() / 2;
+            b[i] ^= 0x40;
+            b
+        }),
+        ("not a checkpoint", b"hello".to_vec()),
+    ] {
+        std::fs::write(&ck, &broken).unwrap();
+        let before = snapshot(&d);
+        let out = runner()
+            .args(["train", "--quiet"])
+            .arg(&d)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{label}: {err}");
+        assert!(
+            err.contains("checkpoint.bin is corrupt or truncated"),
+            "{label}: {err}"
+        );
+        assert_eq!(before, snapshot(&d), "{label}: files changed");
+    }
+}
+
+#[test]
+fn bad_run_spec_is_refused_before_work() {
+    let d = run_dir(
+        "bad_spec",
+        "task: point_reach\nalgorithm: random\nseed: 1\nepisodes: 5\nmax_steps: -3\n",
+    );
+    let out = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        err.contains("run.yaml") && err.contains("max_steps"),
+        "{err}"
+    );
+    assert!(!d.join("train.csv").exists());
+}
