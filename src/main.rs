@@ -1,5 +1,5 @@
-use clap::{Parser, Subcommand};
-use panda_rl::experiment::run;
+use clap::{Args, Parser, Subcommand};
+use panda_rl::experiment::{pool, report, run, sweep};
 use panda_rl::{env, mujoco, system};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -47,6 +47,44 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run a study: expand a sweep file into run folders <out>/<task>/<variant>/seed<k>/ and
+    /// train them; rerunning resumes (finished runs are skipped).
+    Sweep(SweepArgs),
+    /// Turn a sweep folder into curves with 95% intervals, tables and figures (in <folder>/report/).
+    Report {
+        /// The sweep's output folder (it holds sweep.yaml).
+        folder: PathBuf,
+    },
+}
+
+#[derive(Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct SweepArgs {
+    #[command(subcommand)]
+    action: Option<SweepAction>,
+    /// The sweep file (YAML), e.g. configs/quickstart.yaml.
+    file: Option<PathBuf>,
+    /// Runs at a time (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Print the grid, the folders and the number of runs; start nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Output folder (overrides the file's `out`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// No progress display.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Subcommand)]
+enum SweepAction {
+    /// Per-run state of a sweep folder.
+    Status {
+        /// The sweep's output folder.
+        folder: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -73,6 +111,11 @@ fn main() -> ExitCode {
             threads,
             quiet,
         } => train(&path, out.as_deref(), until, threads, quiet),
+        Command::Sweep(args) => run_sweep(args),
+        Command::Report { folder } => make_report(&folder).map(|dir| {
+            println!("report: {}", dir.join("summary.md").display());
+            ExitCode::SUCCESS
+        }),
     };
     match result {
         Ok(code) => code,
@@ -110,6 +153,78 @@ fn train(
             Ok(ExitCode::from(3))
         }
     }
+}
+
+fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
+    if let Some(SweepAction::Status { folder }) = args.action {
+        let sweep = sweep::Sweep::load(&folder.join("sweep.yaml"), Some(&folder))?;
+        print!("{}", sweep::status_table(&sweep));
+        return Ok(ExitCode::SUCCESS);
+    }
+    let Some(file) = args.file else {
+        anyhow::bail!("give a sweep file, e.g. `runner sweep configs/quickstart.yaml`");
+    };
+    let sw = sweep::Sweep::load(&file, args.out.as_deref())?;
+    sw.check_existing()?;
+    if args.dry_run {
+        print!("{}", sweep::dry_run_listing(&sw));
+        return Ok(ExitCode::SUCCESS);
+    }
+    sw.materialise()?;
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let stop = run::install_stop_handlers()?;
+    let opts = pool::PoolOptions {
+        jobs,
+        progress: !args.quiet,
+        stop,
+        runner: std::env::current_exe()?,
+    };
+    let reports = pool::run_local(&sw, &opts)?;
+    print!("{}", pool::summary_table(&reports));
+    match make_report(&sw.out) {
+        Ok(dir) => println!("report: {}", dir.join("summary.md").display()),
+        Err(e) => eprintln!("warning: no report: {e:#}"),
+    }
+    let failed = reports
+        .iter()
+        .filter(|r| matches!(r.outcome, pool::RunOutcome::Failed { .. }))
+        .count();
+    let unfinished = reports
+        .iter()
+        .filter(|r| {
+            matches!(
+                r.outcome,
+                pool::RunOutcome::Stopped | pool::RunOutcome::NotStarted
+            )
+        })
+        .count();
+    if failed > 0 {
+        eprintln!(
+            "{failed} run(s) failed; the others are unaffected. Rerun the same command to retry."
+        );
+        Ok(ExitCode::FAILURE)
+    } else if unfinished > 0 {
+        eprintln!("stopped: {unfinished} run(s) unfinished; rerun the same command to resume");
+        Ok(ExitCode::from(3))
+    } else {
+        eprintln!("all {} runs finished: {}", reports.len(), sw.out.display());
+        Ok(ExitCode::SUCCESS)
+    }
+}
+
+fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
+    let sweep_file = folder.join("sweep.yaml");
+    if !sweep_file.exists() {
+        anyhow::bail!(
+            "{} is not a sweep folder (no sweep.yaml; `runner sweep` writes one)",
+            folder.display()
+        );
+    }
+    let sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
+    let r = report::build(&sw)?;
+    report::write(&r, folder)
 }
 
 fn list_tasks() -> anyhow::Result<()> {

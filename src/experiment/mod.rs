@@ -3,5 +3,10 @@
 pub mod checkpoint;
 pub mod config;
 pub mod episodes;
+pub mod figure;
 pub mod metrics;
+pub mod pool;
+pub mod report;
 pub mod run;
+pub mod stats;
+pub mod sweep;

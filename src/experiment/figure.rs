@@ -1,0 +1,162 @@
+//! The report figure: one panel per task, one line per variant, shaded 95% intervals.
+
+use super::report::Report;
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+use std::sync::OnceLock;
+
+const FONT_FILES: &[&str] = &[
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+];
+
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];
+
+fn register_font() -> Result<()> {
+    static DONE: OnceLock<Result<(), String>> = OnceLock::new();
+    DONE.get_or_init(|| {
+        let path = FONT_FILES
+            .iter()
+            .find(|p| Path::new(p).exists())
+            .ok_or_else(|| {
+                "no DejaVu Sans font found for figures: install fonts-dejavu-core (scripts/setup.sh does it)"
+                    .to_string()
+            })?;
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read {path}: {e}"))?;
+        let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+        plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+            .map_err(|_| format!("{path} is not a usable font"))
+    })
+    .clone()
+    .map_err(|e| anyhow!(e))
+}
+
+fn draw_on<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, r: &Report) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing the figure failed: {x:?}");
+    root.fill(&WHITE).map_err(e)?;
+    let (title_area, body) = root.split_vertically(50);
+    let seeds = r.summaries.iter().map(|s| s.seeds).max().unwrap_or(0);
+    let (w, _) = title_area.dim_in_pixel();
+    let centre = |text: &str, y: i32, size: u32| {
+        Text::new(
+            text.to_string(),
+            (w as i32 / 2, y),
+            ("sans-serif", size).into_font().color(&BLACK).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Top,
+                ),
+            ),
+        )
+    };
+    title_area
+        .draw(&centre(&format!("{}: greedy success rate", r.name), 6, 18))
+        .map_err(e)?;
+    title_area
+        .draw(&centre(
+            &format!(
+                "mean of up to {seeds} seeds, shaded 95% Student-t interval, each seed smoothed over {} evaluations",
+                r.window
+            ),
+            30,
+            12,
+        ))
+        .map_err(e)?;
+    let cols = r.tasks.len().clamp(1, 3);
+    let rows = r.tasks.len().div_ceil(cols);
+    let panels = body.split_evenly((rows, cols));
+    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    for (panel, task) in panels.iter().zip(&r.tasks) {
+        let mut chart = ChartBuilder::on(panel)
+            .caption(task, ("sans-serif", 18))
+            .margin(8)
+            .x_label_area_size(35)
+            .y_label_area_size(45)
+            .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .light_line_style(WHITE)
+            .bold_line_style(BLACK.mix(0.12))
+            .x_desc("episodes")
+            .x_label_formatter(&|x| format!("{x:.0}"))
+            .y_desc("success rate")
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        for (i, variant) in r.variants.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let Some(curve) = r.curves.get(&(task.clone(), variant.clone())) else {
+                continue;
+            };
+            let band: Vec<(f64, f64)> = curve
+                .iter()
+                .filter(|p| !p.ci.lo.is_nan())
+                .map(|p| (p.episode as f64, p.ci.hi.min(1.0)))
+                .chain(
+                    curve
+                        .iter()
+                        .rev()
+                        .filter(|p| !p.ci.lo.is_nan())
+                        .map(|p| (p.episode as f64, p.ci.lo.max(0.0))),
+                )
+                .collect();
+            if band.len() >= 3 {
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))
+                    .map_err(e)?;
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    curve.iter().map(|p| (p.episode as f64, p.ci.mean)),
+                    color.stroke_width(2),
+                ))
+                .map_err(e)?
+                .label(variant.as_str())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK.mix(0.3))
+            .label_font(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// Draws the figure as PNG and SVG.
+pub fn draw(r: &Report, png: &Path, svg: &Path) -> Result<()> {
+    register_font()?;
+    let cols = r.tasks.len().clamp(1, 3) as u32;
+    let rows = r.tasks.len().div_ceil(cols as usize).max(1) as u32;
+    let size = ((420 * cols).max(640), 50 + 320 * rows);
+    let tmp_png = png.with_extension("png.tmp.png");
+    draw_on(BitMapBackend::new(&tmp_png, size).into_drawing_area(), r)
+        .with_context(|| format!("writing {}", png.display()))?;
+    std::fs::rename(&tmp_png, png)?;
+    let tmp_svg = svg.with_extension("svg.tmp.svg");
+    draw_on(SVGBackend::new(&tmp_svg, size).into_drawing_area(), r)
+        .with_context(|| format!("writing {}", svg.display()))?;
+    std::fs::rename(&tmp_svg, svg)?;
+    Ok(())
+}

@@ -1,0 +1,298 @@
+//! The local backend: runs of a sweep as child processes, `jobs` at a time.
+
+use super::run::{RunDir, Status};
+use super::sweep::{GridRun, Sweep};
+use anyhow::{Context, Result};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use std::fs::OpenOptions;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum RunOutcome {
+    /// Already finished before this sweep started.
+    Skipped,
+    Done,
+    /// Stopped with a checkpoint (Ctrl-C, a signal).
+    Stopped,
+    Failed {
+        reason: String,
+        log: PathBuf,
+    },
+    /// Never started because the sweep was stopped.
+    NotStarted,
+}
+
+#[derive(Debug, Clone)]
+pub struct RunReport {
+    pub index: usize,
+    pub dir: PathBuf,
+    pub task: String,
+    pub variant: String,
+    pub seed: u64,
+    pub outcome: RunOutcome,
+}
+
+pub struct PoolOptions {
+    pub jobs: usize,
+    pub progress: bool,
+    pub stop: Arc<AtomicBool>,
+    /// The `runner` binary to start children with.
+    pub runner: PathBuf,
+}
+
+struct Active {
+    run: GridRun,
+    child: Child,
+    bar: ProgressBar,
+    signalled: bool,
+}
+
+fn report(run: &GridRun, outcome: RunOutcome) -> RunReport {
+    RunReport {
+        index: run.index,
+        dir: run.dir.clone(),
+        task: run.spec.task.clone(),
+        variant: run.spec.variant.clone(),
+        seed: run.spec.seed,
+        outcome,
+    }
+}
+
+fn spawn(opts: &PoolOptions, run: &GridRun) -> Result<Child> {
+    let log_path = RunDir::new(&run.dir).log();
+    let log = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .with_context(|| format!("cannot open {}", log_path.display()))?;
+    Command::new(&opts.runner)
+        .arg("train")
+        .arg("--quiet")
+        .arg(&run.dir)
+        .env("PANDA_RL_TORCH_THREADS", "1")
+        .stdin(Stdio::null())
+        .stdout(log.try_clone()?)
+        .stderr(log)
+        .spawn()
+        .with_context(|| format!("cannot start {}", opts.runner.display()))
+}
+
+fn describe(s: &Option<Status>, total: u64) -> String {
+    match s {
+        None => format!("starting  0/{total}"),
+        Some(s) => format!(
+            "{}/{}  success {:>3.0}%  {:>6.0} steps/s  ETA {}",
+            s.episode,
+            total,
+            100.0 * s.recent_success,
+            s.steps_per_second,
+            fmt_duration(s.eta_seconds)
+        ),
+    }
+}
+
+pub fn fmt_duration(seconds: f64) -> String {
+    let s = seconds.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
+    } else if s >= 60 {
+        format!("{}m{:02}s", s / 60, s % 60)
+    } else {
+        format!("{s}s")
+    }
+}
+
+/// Sends a signal with kill(1); children stop at the end of their current episode and checkpoint.
+pub fn send_signal(pid: u32, sig: i32) {
+    let _ = Command::new("kill")
+        .arg(format!("-{sig}"))
+        .arg(pid.to_string())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status();
+}
+
+/// Runs every unfinished run of the sweep; returns one report per grid run, in grid order.
+pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
+    let draw = if opts.progress {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let multi = MultiProgress::with_draw_target(draw);
+    let attended = opts.progress && !multi.is_hidden();
+    let overall = multi.add(ProgressBar::new(sweep.runs.len() as u64));
+    overall.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30.green/white}] {pos}/{len} runs  {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    overall.set_prefix(sweep.spec.name.clone());
+    let line_style = ProgressStyle::with_template("  {prefix:<40} {msg}").expect("valid template");
+
+    let mut reports: Vec<Option<RunReport>> = vec![None; sweep.runs.len()];
+    let mut queue: std::collections::VecDeque<GridRun> = Default::default();
+    for r in &sweep.runs {
+        if Sweep::is_finished(r) {
+            reports[r.index] = Some(report(r, RunOutcome::Skipped));
+            overall.inc(1);
+        } else {
+            queue.push_back(r.clone());
+        }
+    }
+    let skipped = reports.iter().flatten().count();
+    if skipped > 0 {
+        overall.set_message(format!("{skipped} already finished"));
+    }
+    let say = |line: String| {
+        if attended {
+            multi.suspend(|| eprintln!("{line}"));
+        } else if opts.progress {
+            eprintln!("{line}");
+        }
+    };
+
+    let mut active: Vec<Active> = Vec::new();
+    let mut last_poll = Instant::now() - Duration::from_secs(10);
+    loop {
+        let stopping = opts.stop.load(Ordering::SeqCst);
+        while !stopping && active.len() < opts.jobs.max(1) {
+            let Some(run) = queue.pop_front() else { break };
+            let child = match spawn(opts, &run) {
+                Ok(c) => c,
+                Err(e) => {
+                    let log = RunDir::new(&run.dir).log();
+                    say(format!("failed to start {}: {e:#}", run.dir.display()));
+                    reports[run.index] = Some(report(
+                        &run,
+                        RunOutcome::Failed {
+                            reason: format!("{e:#}"),
+                            log,
+                        },
+                    ));
+                    overall.inc(1);
+                    continue;
+                }
+            };
+            let bar = multi.add(ProgressBar::new_spinner());
+            bar.set_style(line_style.clone());
+            bar.set_prefix(format!(
+                "{} {} seed{}",
+                run.spec.task, run.spec.variant, run.spec.seed
+            ));
+            bar.set_message(describe(&None, run.spec.episodes));
+            if !attended {
+                say(format!("started {}", run.dir.display()));
+            }
+            active.push(Active {
+                run,
+                child,
+                bar,
+                signalled: false,
+            });
+        }
+        if stopping {
+            for a in active.iter_mut().filter(|a| !a.signalled) {
+                send_signal(a.child.id(), 15);
+                a.signalled = true;
+            }
+        }
+        if active.is_empty() && (queue.is_empty() || stopping) {
+            break;
+        }
+        let mut i = 0;
+        while i < active.len() {
+            if let Some(exit) = active[i].child.try_wait()? {
+                let a = active.swap_remove(i);
+                let status = Status::read(&RunDir::new(&a.run.dir).status());
+                let outcome = match exit.code() {
+                    Some(0) => RunOutcome::Done,
+                    Some(3) => RunOutcome::Stopped,
+                    code => RunOutcome::Failed {
+                        reason: status.and_then(|s| s.reason).unwrap_or_else(|| match code {
+                            Some(c) => format!("exit code {c}"),
+                            None => "killed by a signal".into(),
+                        }),
+                        log: RunDir::new(&a.run.dir).log(),
+                    },
+                };
+                match &outcome {
+                    RunOutcome::Failed { reason, log } => say(format!(
+                        "FAILED {}: {reason} (log: {})",
+                        a.run.dir.display(),
+                        log.display()
+                    )),
+                    o if !attended => say(format!("{:?}: {}", o, a.run.dir.display())),
+                    _ => {}
+                }
+                a.bar.finish_and_clear();
+                multi.remove(&a.bar);
+                overall.inc(1);
+                reports[a.run.index] = Some(report(&a.run, outcome));
+            } else {
+                i += 1;
+            }
+        }
+        if last_poll.elapsed() >= Duration::from_millis(500) {
+            last_poll = Instant::now();
+            for a in &active {
+                let s = Status::read(&RunDir::new(&a.run.dir).status());
+                a.bar.set_message(describe(&s, a.run.spec.episodes));
+                a.bar.tick();
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    overall.finish();
+    Ok(sweep
+        .runs
+        .iter()
+        .map(|r| {
+            reports[r.index]
+                .clone()
+                .unwrap_or_else(|| report(r, RunOutcome::NotStarted))
+        })
+        .collect())
+}
+
+/// The table printed at the end of a sweep.
+pub fn summary_table(reports: &[RunReport]) -> String {
+    let mut out = format!(
+        "{:<18} {:<22} {:>5}  {:<9} {:>12}  {}\n",
+        "task", "variant", "seed", "state", "last eval", "folder"
+    );
+    for r in reports {
+        let last_eval = super::metrics::read_csv(&RunDir::new(&r.dir).eval_csv())
+            .ok()
+            .and_then(|(_, rows)| rows.last().map(|row| (row[0].clone(), row[2].clone())))
+            .map(|(ep, s)| format!("{s} @{ep}"))
+            .unwrap_or_else(|| "-".into());
+        let state = match &r.outcome {
+            RunOutcome::Skipped => "finished",
+            RunOutcome::Done => "done",
+            RunOutcome::Stopped => "stopped",
+            RunOutcome::Failed { .. } => "FAILED",
+            RunOutcome::NotStarted => "pending",
+        };
+        out.push_str(&format!(
+            "{:<18} {:<22} {:>5}  {:<9} {:>12}  {}\n",
+            r.task,
+            r.variant,
+            r.seed,
+            state,
+            last_eval,
+            r.dir.display()
+        ));
+        if let RunOutcome::Failed { reason, log } = &r.outcome {
+            out.push_str(&format!(
+                "    reason: {reason}\n    log: {}\n",
+                log.display()
+            ));
+        }
+    }
+    out
+}

@@ -1,0 +1,443 @@
+//! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
+//! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
+
+use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec};
+use super::run::{RunDir, RunState, Status};
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One algorithm variant: an algorithm with hyperparameter overrides.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VariantSpec {
+    pub algorithm: String,
+    #[serde(default)]
+    pub hyperparameters: Option<serde_yaml::Value>,
+}
+
+/// Per-task settings that override the sweep's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct TaskSettings {
+    #[serde(default)]
+    pub max_steps: Option<usize>,
+    #[serde(default)]
+    pub eps: Option<f64>,
+    #[serde(default)]
+    pub episodes: Option<u64>,
+}
+
+/// Seeds as a list, or a count meaning 0..count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Seeds {
+    Count(u64),
+    List(Vec<u64>),
+}
+
+fn default_max_steps() -> usize {
+    200
+}
+fn default_checkpoint_every() -> u64 {
+    50
+}
+
+/// The sweep file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Names the study in reports.
+    pub name: String,
+    /// Output folder (relative paths are relative to the current directory).
+    pub out: PathBuf,
+    pub tasks: Vec<String>,
+    /// Variant name -> algorithm and overrides; in the order given.
+    pub variants: serde_yaml::Mapping,
+    pub seeds: Seeds,
+    pub episodes: u64,
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+    #[serde(default)]
+    pub eps: Option<f64>,
+    #[serde(default)]
+    pub eval: EvalSpec,
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: u64,
+    #[serde(default)]
+    pub save_episodes: SaveEpisodesSpec,
+    /// Overrides per task name.
+    #[serde(default)]
+    pub task_settings: std::collections::BTreeMap<String, TaskSettings>,
+    /// Report settings.
+    #[serde(default)]
+    pub report: ReportSpec,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportSpec {
+    /// Success rate that counts as "solved" for episodes-to-threshold.
+    #[serde(default = "default_threshold")]
+    pub threshold: f64,
+    /// The variant others are compared with (default: the first).
+    #[serde(default)]
+    pub baseline: Option<String>,
+    /// Rolling window for smoothing each seed's evaluation curve.
+    #[serde(default = "default_window")]
+    pub window: usize,
+}
+
+fn default_threshold() -> f64 {
+    0.8
+}
+fn default_window() -> usize {
+    5
+}
+
+impl Default for ReportSpec {
+    fn default() -> Self {
+        ReportSpec {
+            threshold: default_threshold(),
+            baseline: None,
+            window: default_window(),
+        }
+    }
+}
+
+/// One cell of the grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridRun {
+    /// Position in the full grid (the Slurm array index).
+    pub index: usize,
+    pub spec: RunSpec,
+    pub dir: PathBuf,
+}
+
+/// A validated sweep and its expanded grid.
+#[derive(Debug, Clone)]
+pub struct Sweep {
+    pub spec: SweepSpec,
+    pub source: PathBuf,
+    pub out: PathBuf,
+    pub variants: Vec<String>,
+    pub runs: Vec<GridRun>,
+}
+
+fn err(path: &str, key: &str, message: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("{path}: {key}: {message}")
+}
+
+impl Sweep {
+    /// Reads, validates and expands a sweep file. Nothing is written.
+    pub fn load(path: &Path, out_override: Option<&Path>) -> Result<Sweep> {
+        let shown = path.display().to_string();
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read sweep file {shown}"))?;
+        Sweep::parse(&text, &shown, path, out_override)
+    }
+
+    pub fn parse(
+        text: &str,
+        shown: &str,
+        source: &Path,
+        out_override: Option<&Path>,
+    ) -> Result<Sweep> {
+        let spec: SweepSpec =
+            serde_yaml::from_str(text).map_err(|e| anyhow::anyhow!("{shown}: {e}"))?;
+        if spec.name.is_empty() {
+            return Err(err(shown, "name", "must not be empty"));
+        }
+        if spec.tasks.is_empty() {
+            return Err(err(shown, "tasks", "list at least one task"));
+        }
+        for (i, t) in spec.tasks.iter().enumerate() {
+            if !crate::env::tasks::NAMES.contains(&t.as_str()) {
+                return Err(err(
+                    shown,
+                    &format!("tasks[{i}]"),
+                    format!(
+                        "unknown task '{t}' (valid tasks: {})",
+                        crate::env::tasks::NAMES.join(", ")
+                    ),
+                ));
+            }
+            if spec.tasks[..i].contains(t) {
+                return Err(err(
+                    shown,
+                    &format!("tasks[{i}]"),
+                    format!("'{t}' is listed twice"),
+                ));
+            }
+        }
+        for name in spec.task_settings.keys() {
+            if !spec.tasks.contains(name) {
+                return Err(err(
+                    shown,
+                    &format!("task_settings.{name}"),
+                    "names a task that is not in `tasks`",
+                ));
+            }
+        }
+        let seeds: Vec<u64> = match &spec.seeds {
+            Seeds::Count(n) => (0..*n).collect(),
+            Seeds::List(v) => v.clone(),
+        };
+        if seeds.is_empty() {
+            return Err(err(shown, "seeds", "give at least one seed"));
+        }
+        for (i, s) in seeds.iter().enumerate() {
+            if seeds[..i].contains(s) {
+                return Err(err(shown, "seeds", format!("seed {s} is listed twice")));
+            }
+        }
+        if spec.variants.is_empty() {
+            return Err(err(shown, "variants", "define at least one variant"));
+        }
+        let mut variants: Vec<(String, VariantSpec)> = Vec::new();
+        for (k, v) in &spec.variants {
+            let name = k
+                .as_str()
+                .ok_or_else(|| err(shown, "variants", "variant names must be strings"))?
+                .to_string();
+            if !is_safe_name(&name) {
+                return Err(err(
+                    shown,
+                    &format!("variants.{name}"),
+                    "a variant name must be letters, digits, '_', '-' or '.' (it names a folder)",
+                ));
+            }
+            let vs: VariantSpec = serde_yaml::from_value(v.clone())
+                .map_err(|e| err(shown, &format!("variants.{name}"), e))?;
+            variants.push((name, vs));
+        }
+        let r = &spec.report;
+        if !(r.threshold > 0.0 && r.threshold <= 1.0) {
+            return Err(err(shown, "report.threshold", "must be in (0, 1]"));
+        }
+        if r.window == 0 {
+            return Err(err(shown, "report.window", "must be at least 1"));
+        }
+        if let Some(b) = &r.baseline {
+            if !variants.iter().any(|(n, _)| n == b) {
+                return Err(err(
+                    shown,
+                    "report.baseline",
+                    format!("'{b}' is not a variant"),
+                ));
+            }
+        }
+        let out = out_override
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| spec.out.clone());
+        if out.as_os_str().is_empty() {
+            return Err(err(shown, "out", "must name a folder"));
+        }
+
+        let mut runs = Vec::new();
+        for task in &spec.tasks {
+            let ts = spec.task_settings.get(task).cloned().unwrap_or_default();
+            for (vname, v) in &variants {
+                for &seed in &seeds {
+                    let rs = RunSpec {
+                        task: task.clone(),
+                        variant: vname.clone(),
+                        algorithm: v.algorithm.clone(),
+                        seed,
+                        episodes: ts.episodes.unwrap_or(spec.episodes),
+                        max_steps: ts.max_steps.unwrap_or(spec.max_steps),
+                        eps: ts.eps.or(spec.eps),
+                        eval: spec.eval.clone(),
+                        checkpoint_every: spec.checkpoint_every,
+                        save_episodes: spec.save_episodes.clone(),
+                        hyperparameters: v
+                            .hyperparameters
+                            .clone()
+                            .unwrap_or(serde_yaml::Value::Mapping(Default::default())),
+                    };
+                    let rs = rs.resolve(shown).map_err(|e| {
+                        // Point at the sweep key the value came from.
+                        let msg = e.to_string();
+                        let rest = msg.strip_prefix(&format!("{shown}: ")).unwrap_or(&msg);
+                        if rest.starts_with("hyperparameters") || rest.starts_with("algorithm") {
+                            anyhow::anyhow!("{shown}: variants.{vname}.{rest}")
+                        } else {
+                            anyhow::anyhow!("{shown}: {rest}")
+                        }
+                    })?;
+                    let dir = out.join(task).join(vname).join(format!("seed{seed}"));
+                    runs.push(GridRun {
+                        index: runs.len(),
+                        spec: rs,
+                        dir,
+                    });
+                }
+            }
+        }
+        Ok(Sweep {
+            spec,
+            source: source.to_path_buf(),
+            out,
+            variants: variants.into_iter().map(|(n, _)| n).collect(),
+            runs,
+        })
+    }
+
+    /// Refuses the sweep when a run folder holds a different spec than the grid says.
+    pub fn check_existing(&self) -> Result<()> {
+        for r in &self.runs {
+            let p = RunDir::new(&r.dir).spec();
+            if !p.exists() {
+                continue;
+            }
+            let existing = RunSpec::load(&p).with_context(|| {
+                format!(
+                    "run folder {} holds an unreadable run.yaml",
+                    r.dir.display()
+                )
+            })?;
+            if existing != r.spec {
+                bail!(
+                    "{} holds a run with a different spec than {} now asks for ({}); \
+                     refusing to touch it: restore the sweep file, use another `out`, or delete that folder",
+                    r.dir.display(),
+                    self.source.display(),
+                    spec_difference(&existing, &r.spec)
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the run folders' `run.yaml` files and the sweep's own copy and index.
+    pub fn materialise(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("cannot create {}", self.out.display()))?;
+        for r in &self.runs {
+            std::fs::create_dir_all(&r.dir)?;
+            let p = RunDir::new(&r.dir).spec();
+            if !p.exists() {
+                super::checkpoint::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
+            }
+        }
+        let text = std::fs::read(&self.source)?;
+        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), &text)?;
+        Ok(())
+    }
+
+    pub fn run_state(r: &GridRun) -> Option<Status> {
+        Status::read(&RunDir::new(&r.dir).status())
+    }
+
+    pub fn is_finished(r: &GridRun) -> bool {
+        Sweep::run_state(r)
+            .is_some_and(|s| s.state == RunState::Done && s.episode >= r.spec.episodes)
+    }
+}
+
+/// The first top-level key where two specs differ, for messages.
+fn spec_difference(a: &RunSpec, b: &RunSpec) -> String {
+    let va = serde_yaml::to_value(a).unwrap_or_default();
+    let vb = serde_yaml::to_value(b).unwrap_or_default();
+    if let (Some(ma), Some(mb)) = (va.as_mapping(), vb.as_mapping()) {
+        for (k, x) in ma {
+            if mb.get(k) != Some(x) {
+                let key = k.as_str().unwrap_or("?");
+                let show = |v: Option<&serde_yaml::Value>| {
+                    v.map(|v| {
+                        serde_yaml::to_string(v)
+                            .unwrap_or_default()
+                            .trim()
+                            .replace('\n', " ")
+                    })
+                    .unwrap_or_else(|| "missing".into())
+                };
+                return format!(
+                    "{key}: {} there, {} in the sweep",
+                    show(Some(x)),
+                    show(mb.get(k))
+                );
+            }
+        }
+    }
+    "specs differ".into()
+}
+
+/// What `--dry-run` prints.
+pub fn dry_run_listing(sweep: &Sweep) -> String {
+    let seeds: Vec<String> = sweep
+        .runs
+        .iter()
+        .map(|r| r.spec.seed)
+        .collect::<std::collections::BTreeSet<_>>()
+        .iter()
+        .map(u64::to_string)
+        .collect();
+    let mut out = format!(
+        "sweep {}: {} tasks x {} variants x {} seeds = {} runs in {}\n",
+        sweep.spec.name,
+        sweep.spec.tasks.len(),
+        sweep.variants.len(),
+        seeds.len(),
+        sweep.runs.len(),
+        sweep.out.display()
+    );
+    out.push_str(&format!("tasks: {}\n", sweep.spec.tasks.join(", ")));
+    out.push_str(&format!("variants: {}\n", sweep.variants.join(", ")));
+    out.push_str(&format!("seeds: {}\n", seeds.join(", ")));
+    for r in &sweep.runs {
+        let state = match Sweep::run_state(r) {
+            Some(s) if Sweep::is_finished(r) => format!("finished ({} episodes)", s.episode),
+            Some(s) => format!("{:?} at episode {}", s.state, s.episode).to_lowercase(),
+            None => "new".into(),
+        };
+        out.push_str(&format!(
+            "{:>4}  {}  {} {} episodes  [{state}]\n",
+            r.index,
+            r.dir.display(),
+            r.spec.algorithm,
+            r.spec.episodes
+        ));
+    }
+    out
+}
+
+/// What `runner sweep status` prints: per-run state from the run folders.
+pub fn status_table(sweep: &Sweep) -> String {
+    let mut out = format!(
+        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}\n",
+        "#", "task", "variant", "seed", "state", "episode", "success"
+    );
+    let mut counts = std::collections::BTreeMap::new();
+    for r in &sweep.runs {
+        let s = Sweep::run_state(r);
+        let state = s
+            .as_ref()
+            .map(|s| format!("{:?}", s.state).to_lowercase())
+            .unwrap_or_else(|| "new".into());
+        *counts.entry(state.clone()).or_insert(0usize) += 1;
+        out.push_str(&format!(
+            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}\n",
+            r.index,
+            r.spec.task,
+            r.spec.variant,
+            r.spec.seed,
+            state,
+            format!(
+                "{}/{}",
+                s.as_ref().map_or(0, |s| s.episode),
+                r.spec.episodes
+            ),
+            s.as_ref()
+                .map(|s| format!("{:.0}%", 100.0 * s.recent_success))
+                .unwrap_or_else(|| "-".into())
+        ));
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    out.push_str(&format!(
+        "{} runs: {}\n",
+        sweep.runs.len(),
+        summary.join(", ")
+    ));
+    out
+}
