@@ -1,5 +1,5 @@
 use clap::{Args, Parser, Subcommand};
-use panda_rl::experiment::{pool, report, run, sweep};
+use panda_rl::experiment::{pool, replay, report, run, sweep};
 use panda_rl::{env, mujoco, system};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -50,6 +50,33 @@ enum Command {
     /// Run a study: expand a sweep file into run folders <out>/<task>/<variant>/seed<k>/ and
     /// train them; rerunning resumes (finished runs are skipped).
     Sweep(SweepArgs),
+    /// Re-simulate a run's saved episodes and verify them bit for bit; optionally render one.
+    /// Exit code 0 when every replayed episode matched.
+    Replay {
+        /// The run folder.
+        run: PathBuf,
+        /// Replay only saved episode N (see --list).
+        #[arg(long, conflicts_with = "all")]
+        episode: Option<usize>,
+        /// Replay every saved episode (the default).
+        #[arg(long)]
+        all: bool,
+        /// List the saved episodes and exit.
+        #[arg(long)]
+        list: bool,
+        /// Render the episode (needs --episode) to this GIF, offscreen through EGL.
+        #[arg(long, requires = "episode")]
+        render: Option<PathBuf>,
+        /// Also write each rendered frame as PNG into this folder.
+        #[arg(long, requires = "render")]
+        frames: Option<PathBuf>,
+        /// Camera to render from (default: the scene's first camera).
+        #[arg(long, requires = "render")]
+        camera: Option<String>,
+        /// Replay even if the MJCF files changed since the run.
+        #[arg(long)]
+        force: bool,
+    },
     /// Turn a sweep folder into curves with 95% intervals, tables and figures (in <folder>/report/).
     Report {
         /// The sweep's output folder (it holds sweep.yaml).
@@ -112,6 +139,16 @@ fn main() -> ExitCode {
             quiet,
         } => train(&path, out.as_deref(), until, threads, quiet),
         Command::Sweep(args) => run_sweep(args),
+        Command::Replay {
+            run,
+            episode,
+            all: _,
+            list,
+            render,
+            frames,
+            camera,
+            force,
+        } => replay_cmd(&run, episode, list, render, frames, camera, force),
         Command::Report { folder } => make_report(&folder).map(|dir| {
             println!("report: {}", dir.join("summary.md").display());
             ExitCode::SUCCESS
@@ -212,6 +249,69 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         eprintln!("all {} runs finished: {}", reports.len(), sw.out.display());
         Ok(ExitCode::SUCCESS)
     }
+}
+
+fn replay_cmd(
+    run_dir: &std::path::Path,
+    episode: Option<usize>,
+    list: bool,
+    render: Option<PathBuf>,
+    frames: Option<PathBuf>,
+    camera: Option<String>,
+    force: bool,
+) -> anyhow::Result<ExitCode> {
+    if list {
+        let (_, eps) = replay::open(run_dir, true)?;
+        for (i, e) in eps.iter().enumerate() {
+            println!(
+                "#{i:<4} {:<36} seed {:<20} {:>3} steps  success {}",
+                e.label(),
+                e.seed,
+                e.steps(),
+                e.success
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let results = if let Some(gif) = render {
+        let (mut env, eps) = replay::open(run_dir, force)?;
+        let i = episode.expect("clap requires --episode with --render");
+        let Some(ep) = eps.get(i) else {
+            anyhow::bail!(
+                "episode {i} does not exist: the run saved {} episodes",
+                eps.len()
+            );
+        };
+        let target = replay::RenderTarget {
+            gif: gif.clone(),
+            frames,
+            camera,
+        };
+        let (verdict, n) = replay::render_episode(&mut env, ep, &target)?;
+        println!("rendered {n} frames to {}", gif.display());
+        vec![replay::Replayed {
+            index: i,
+            episode: ep.clone(),
+            verdict,
+        }]
+    } else {
+        replay::replay_run(run_dir, episode, force)?
+    };
+    let mut bad = 0;
+    for r in &results {
+        println!("{}", replay::describe(r));
+        bad += (r.verdict != replay::Verdict::Identical) as usize;
+    }
+    println!(
+        "{} of {} episodes identical",
+        results.len() - bad,
+        results.len()
+    );
+    Ok(if bad == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }
 
 fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {

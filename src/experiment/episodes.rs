@@ -2,7 +2,7 @@
 //!
 //! Record: magic `PRLEPIS1`, payload length (u64), payload, 64-bit hash of the payload.
 //! Payload: kind, episode, evaluation index, task, task seed, initial simulator state, actions,
-//! rewards, per-step state digests, success.
+//! rewards, per-step state digests, per-step achieved goals, success.
 
 use crate::codec::{hash_bytes, Dec, Enc};
 use crate::mujoco::State;
@@ -34,6 +34,9 @@ pub struct SavedEpisode {
     pub rewards: Vec<f32>,
     /// Digest of the simulator state after each step.
     pub digests: Vec<u64>,
+    /// steps x goal_dim: the achieved goal after each step (to say how far a replay diverged).
+    pub goal_dim: usize,
+    pub achieved_goals: Vec<f32>,
     pub success: bool,
 }
 
@@ -67,6 +70,8 @@ impl SavedEpisode {
         .f32s(&self.actions)
         .f32s(&self.rewards)
         .u64s(&self.digests)
+        .u64(self.goal_dim as u64)
+        .f32s(&self.achieved_goals)
         .bool(self.success);
         e.finish()
     }
@@ -89,11 +94,15 @@ impl SavedEpisode {
             actions: d.f32s()?,
             rewards: d.f32s()?,
             digests: d.u64s()?,
+            goal_dim: d.u64()? as usize,
+            achieved_goals: d.f32s()?,
             success: d.bool()?,
         };
         d.finish()?;
-        if ep.digests.len() != ep.rewards.len()
-            || ep.actions.len() != ep.rewards.len() * ep.action_dim
+        let n = ep.rewards.len();
+        if ep.digests.len() != n
+            || ep.actions.len() != n * ep.action_dim
+            || ep.achieved_goals.len() != n * ep.goal_dim
         {
             return Err("episode record has inconsistent lengths".into());
         }

@@ -6,6 +6,7 @@ pub mod episodes;
 pub mod figure;
 pub mod metrics;
 pub mod pool;
+pub mod replay;
 pub mod report;
 pub mod run;
 pub mod stats;

@@ -343,6 +343,8 @@ fn run_episode(
         actions: Vec::new(),
         rewards: Vec::new(),
         digests: Vec::new(),
+        goal_dim: env.goal_dim(),
+        achieved_goals: Vec::new(),
         success: false,
     });
     let mut stats = UpdateStats::default();
@@ -355,6 +357,7 @@ fn run_episode(
             s.actions.extend_from_slice(&action);
             s.rewards.push(step.reward);
             s.digests.push(env.state_digest());
+            s.achieved_goals.extend_from_slice(&step.obs.achieved_goal);
         }
         if explore {
             stats.add(agent.observe(&Transition {

@@ -79,6 +79,11 @@ impl Data {
         &self.model
     }
 
+    /// For rendering, which only touches mjData scratch memory.
+    pub(super) fn raw_ptr(&self) -> *mut ffi::mjData {
+        self.ptr.as_ptr()
+    }
+
     fn raw(&self) -> &ffi::mjData {
         unsafe { self.ptr.as_ref() }
     }

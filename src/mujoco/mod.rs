@@ -8,6 +8,7 @@
 mod data;
 mod ffi;
 mod model;
+pub mod render;
 mod state;
 
 pub use data::{Contact, Data};
