@@ -1,5 +1,5 @@
 use clap::{Parser, Subcommand};
-use panda_rl::{env, mujoco, system};
+use panda_rl::{bench, env, mujoco, system};
 use std::process::ExitCode;
 
 fn long_version() -> &'static str {
@@ -27,6 +27,32 @@ enum Command {
     Versions,
     /// List the tasks: observation and goal sizes, success rule and threshold.
     Tasks,
+    /// Speed measurements, reported as ratios measured in one run.
+    Bench {
+        #[command(subcommand)]
+        target: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// Replay buffer: bytes per transition of every task's layout, and microseconds per
+    /// sampled batch from a full buffer (uniform, PER, PER + HER).
+    Buffer {
+        /// Task whose layout the sampling runs use (default: the first task).
+        #[arg(long)]
+        task: Option<String>,
+        #[arg(long, default_value_t = 500_000)]
+        capacity: usize,
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Steps per synthetic episode.
+        #[arg(long, default_value_t = 200)]
+        episode_steps: u64,
+        /// Minimum seconds per timing.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -46,6 +72,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Tasks => list_tasks(),
+        Command::Bench { target } => run_bench(target),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -53,6 +80,24 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+fn run_bench(target: BenchTarget) -> anyhow::Result<()> {
+    match target {
+        BenchTarget::Buffer {
+            task,
+            capacity,
+            batch,
+            episode_steps,
+            seconds,
+        } => bench::buffer::run(&bench::buffer::BufferBench {
+            task,
+            capacity,
+            batch,
+            episode_steps,
+            seconds,
+        }),
     }
 }
 

@@ -64,6 +64,8 @@ fn dyadic_updates_match_brute_force_exactly() {
             assert_eq!(tree.find(tree.total() * 2.0), Some(last));
         } else {
             assert_eq!(tree.find(0.0), None);
+            let mut many = vec![7];
+            assert!(!tree.find_many(&[0.0], &mut many) && many.is_empty());
         }
         // Rebuilding from the leaves reproduces every inner node.
         assert!(PriorityTree::from_leaves(&leaves) == tree, "sequence {seq}");

@@ -535,25 +535,31 @@ impl ReplayBuffer {
         batch.desired_goal.reserve(n * d.goal);
 
         let mix = self.cfg.her.mix();
-        let her = self.cfg.her.strategy != HerStrategy::None;
+        let strategy = self.cfg.her.strategy;
         let is = self.is_weight_params(len, beta);
-        for i in 0..n {
-            let (episode, abs, weight) = if self.per.is_some() {
-                let u: f64 = self.rng.gen();
-                self.prioritized_draw(i, n, u, is)
-            } else {
+        // Draw every row first, then every goal, then gather: the row reads of a batch are
+        // independent of each other and overlap in memory.
+        let mut draws: Vec<(usize, u64, f32)> = Vec::with_capacity(n);
+        if self.per.is_some() {
+            self.prioritized_draws(n, is, &mut draws);
+        } else {
+            for _ in 0..n {
                 let (e, abs) = self.uniform_draw(len);
-                (e, abs, 1.0)
-            };
+                draws.push((e, abs, 1.0));
+            }
+        }
+        let choices: Vec<GoalChoice> = draws
+            .iter()
+            .map(|&(episode, abs, _)| {
+                let ep = &self.episodes[episode];
+                let step = abs - ep.start;
+                debug_assert!(step < ep.len, "sampled a row that is not a transition");
+                choose_goal(&mut self.rng, strategy, &mix, step, ep.len)
+            })
+            .collect();
+        for (&(episode, abs, weight), &choice) in draws.iter().zip(&choices) {
             let ep = &self.episodes[episode];
             let step = abs - ep.start;
-            debug_assert!(step < ep.len, "sampled a row that is not a transition");
-            let choice = if her {
-                self.choose_goal(&mix, step, ep.len)
-            } else {
-                GoalChoice::Real
-            };
-            let ep = &self.episodes[episode];
             let next_achieved = self.achieved_row(abs + 1);
             let (goal, reward, done) = match choice {
                 GoalChoice::Real => {
@@ -592,28 +598,31 @@ impl ReplayBuffer {
         Some((count, b, max_w))
     }
 
-    /// Draw `i` of `n` stratified by priority mass, `u` uniform in [0, 1):
+    /// `n` draws stratified by priority mass, one uniform in each of `n` equal slices:
     /// (episode index, absolute row, IS weight).
-    fn prioritized_draw(
-        &self,
-        i: usize,
+    fn prioritized_draws(
+        &mut self,
         n: usize,
-        u: f64,
         is: Option<(f64, f64, f64)>,
-    ) -> (usize, u64, f32) {
+        out: &mut Vec<(usize, u64, f32)>,
+    ) {
+        let total = self.per.as_ref().expect("per state").tree.total();
+        let masses: Vec<f64> = (0..n)
+            .map(|i| total / n as f64 * (i as f64 + self.rng.gen::<f64>()))
+            .collect();
         let tree = &self.per.as_ref().expect("per state").tree;
-        let total = tree.total();
-        let mass = total / n as f64 * (i as f64 + u);
-        let slot = tree
-            .find(mass)
-            .expect("a non-empty buffer has active leaves");
-        let leaf = tree.get(slot);
-        let abs = self.abs_of_slot(slot);
-        let w = match is {
-            Some((count, beta, max_w)) => ((count * (leaf / total)).powf(-beta) / max_w) as f32,
-            None => 1.0,
-        };
-        (self.episode_of_row(abs), abs, w)
+        let mut slots = Vec::with_capacity(n);
+        let found = tree.find_many(&masses, &mut slots);
+        assert!(found, "a non-empty buffer has active leaves");
+        for slot in slots {
+            let leaf = tree.get(slot);
+            let abs = self.abs_of_slot(slot);
+            let w = match is {
+                Some((count, beta, max_w)) => ((count * (leaf / total)).powf(-beta) / max_w) as f32,
+                None => 1.0,
+            };
+            out.push((self.episode_of_row(abs), abs, w));
+        }
     }
 
     /// A uniformly drawn live transition: (episode index, absolute row).
@@ -635,19 +644,6 @@ impl ReplayBuffer {
     /// Index of the live episode containing absolute row `abs`.
     fn episode_of_row(&self, abs: u64) -> usize {
         self.episodes.partition_point(|ep| ep.start <= abs) - 1
-    }
-
-    fn choose_goal(&mut self, mix: &RelabelMix, step: u64, len: u64) -> GoalChoice {
-        let u: f64 = self.rng.gen();
-        if u < mix.real {
-            GoalChoice::Real
-        } else if u < mix.real + mix.final_goal {
-            GoalChoice::Relabel(len - 1)
-        } else if mix.future > 0.0 {
-            GoalChoice::Relabel(self.rng.gen_range(step..len))
-        } else {
-            GoalChoice::Relabel(self.rng.gen_range(0..len))
-        }
     }
 
     /// PER: sets p = |td| + eps for the transitions in ring slots `indices` (from
@@ -707,6 +703,31 @@ impl ReplayBuffer {
     /// PER: the largest priority seen so far.
     pub fn max_priority(&self) -> Option<f64> {
         self.per.as_ref().map(|p| p.max_priority)
+    }
+}
+
+/// The goal of a sampled transition at `step` of an episode of `len` steps.
+fn choose_goal(
+    rng: &mut Rng,
+    strategy: HerStrategy,
+    mix: &RelabelMix,
+    step: u64,
+    len: u64,
+) -> GoalChoice {
+    if strategy == HerStrategy::None {
+        return GoalChoice::Real;
+    }
+    let u: f64 = rng.gen();
+    if u < mix.real {
+        return GoalChoice::Real;
+    }
+    match strategy {
+        HerStrategy::None => GoalChoice::Real,
+        HerStrategy::Final => GoalChoice::Relabel(len - 1),
+        HerStrategy::Future => GoalChoice::Relabel(rng.gen_range(step..len)),
+        HerStrategy::Episode => GoalChoice::Relabel(rng.gen_range(0..len)),
+        HerStrategy::FinalFuture if u < mix.real + mix.final_goal => GoalChoice::Relabel(len - 1),
+        HerStrategy::FinalFuture => GoalChoice::Relabel(rng.gen_range(step..len)),
     }
 }
 

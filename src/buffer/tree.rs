@@ -134,6 +134,35 @@ impl PriorityTree {
         }
         Some(n - self.size)
     }
+
+    /// [`PriorityTree::find`] for many masses at once, descending all of them one level at a
+    /// time so that their memory accesses overlap. `false` (and `out` empty) when no leaf is
+    /// active.
+    pub fn find_many(&self, masses: &[f64], out: &mut Vec<usize>) -> bool {
+        out.clear();
+        if self.total() <= 0.0 {
+            return false;
+        }
+        let mut u = masses.to_vec();
+        out.resize(masses.len(), 1);
+        let mut width = 1;
+        while width < self.size {
+            for (n, u) in out.iter_mut().zip(&mut u) {
+                let left = self.sum[2 * *n];
+                if *u < left || self.sum[2 * *n + 1] <= 0.0 {
+                    *n *= 2;
+                } else {
+                    *u -= left;
+                    *n = 2 * *n + 1;
+                }
+            }
+            width *= 2;
+        }
+        for n in out.iter_mut() {
+            *n -= self.size;
+        }
+        true
+    }
 }
 
 fn leaf_min(v: f64) -> f64 {
