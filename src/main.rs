@@ -1,6 +1,6 @@
 use clap::{Args, Parser, Subcommand};
 use panda_rl::experiment::{pool, replay, report, run, sweep};
-use panda_rl::{env, mujoco, system};
+use panda_rl::{bench, env, mujoco, system};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -82,6 +82,11 @@ enum Command {
         /// The sweep's output folder (it holds sweep.yaml).
         folder: PathBuf,
     },
+    /// Speed measurements, reported as ratios measured in one run.
+    Bench {
+        #[command(subcommand)]
+        target: BenchTarget,
+    },
 }
 
 #[derive(Args)]
@@ -111,6 +116,27 @@ enum SweepAction {
     Status {
         /// The sweep's output folder.
         folder: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// Replay buffer: bytes per transition of every task's layout, and microseconds per
+    /// sampled batch from a full buffer (uniform, PER, PER + HER).
+    Buffer {
+        /// Task whose layout the sampling runs use (default: the first task).
+        #[arg(long)]
+        task: Option<String>,
+        #[arg(long, default_value_t = 500_000)]
+        capacity: usize,
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Steps per synthetic episode.
+        #[arg(long, default_value_t = 200)]
+        episode_steps: u64,
+        /// Minimum seconds per timing.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
     },
 }
 
@@ -153,6 +179,7 @@ fn main() -> ExitCode {
             println!("report: {}", dir.join("summary.md").display());
             ExitCode::SUCCESS
         }),
+        Command::Bench { target } => run_bench(target).map(|()| ExitCode::SUCCESS),
     };
     match result {
         Ok(code) => code,
@@ -325,6 +352,24 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
     let sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
     let r = report::build(&sw)?;
     report::write(&r, folder)
+}
+
+fn run_bench(target: BenchTarget) -> anyhow::Result<()> {
+    match target {
+        BenchTarget::Buffer {
+            task,
+            capacity,
+            batch,
+            episode_steps,
+            seconds,
+        } => bench::buffer::run(&bench::buffer::BufferBench {
+            task,
+            capacity,
+            batch,
+            episode_steps,
+            seconds,
+        }),
+    }
 }
 
 fn list_tasks() -> anyhow::Result<()> {
