@@ -41,6 +41,8 @@ pub enum MjError {
     StateMismatch(String),
     #[error("MuJoCo error: {0}")]
     Engine(String),
+    #[error("offscreen rendering: {0}")]
+    Render(String),
     #[error(
         "panda-rl needs MuJoCo 2.2.x, but the loaded libmujoco is version {0} \
          (install Debian's libmujoco-dev 2.2.2)"

@@ -34,7 +34,7 @@ struct Egl {
 }
 
 fn render_error(msg: impl Into<String>) -> MjError {
-    MjError::Engine(format!("offscreen rendering: {}", msg.into()))
+    MjError::Render(msg.into())
 }
 
 impl Egl {

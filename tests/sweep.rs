@@ -1,0 +1,456 @@
+//! The main job: sweeps, their resume, bad sweep files, reports and replays.
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::metrics::read_csv;
+use panda_rl::experiment::stats::{rolling_mean, t975};
+use std::path::Path;
+
+const GOOD: &str = "name: tiny\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\nseeds: 2\nepisodes: 10\nmax_steps: 30\neval: {every: 5, episodes: 2}\n";
+
+fn sweep_file(dir: &Path, text: &str) -> std::path::PathBuf {
+    let out = dir.join("out");
+    let p = dir.join("sweep.yaml");
+    write(&p, &text.replace("OUT", &out.display().to_string()));
+    p
+}
+
+#[test]
+fn bad_sweep_files_give_clear_errors_and_write_nothing() {
+    let cases: &[(&str, &str, &[&str])] = &[
+        (
+            "yaml syntax",
+            "name: x\ntasks: [point_reach\n",
+            &["sweep.yaml"],
+        ),
+        (
+            "unknown key",
+            &format!("{GOOD}colour: blue\n"),
+            &["unknown field `colour`"],
+        ),
+        (
+            "unknown task",
+            &GOOD.replace("[point_reach]", "[point_reach, fly]"),
+            &["tasks[1]", "unknown task 'fly'", "valid tasks: "],
+        ),
+        (
+            "unknown algorithm",
+            &GOOD.replace("{algorithm: random}", "{algorithm: dqn9}"),
+            &[
+                "variants.random.algorithm",
+                "unknown algorithm 'dqn9'",
+                "valid algorithms: random",
+            ],
+        ),
+        (
+            "wrong type",
+            &GOOD.replace("episodes: 10", "episodes: many"),
+            &["episodes", "invalid type"],
+        ),
+        (
+            "zero episodes",
+            &GOOD.replace("episodes: 10", "episodes: 0"),
+            &["episodes: must be at least 1"],
+        ),
+        (
+            "eval every 0",
+            &GOOD.replace("every: 5", "every: 0"),
+            &["eval.every: must be at least 1"],
+        ),
+        (
+            "no seeds",
+            &GOOD.replace("seeds: 2", "seeds: []"),
+            &["seeds: give at least one seed"],
+        ),
+        (
+            "duplicate seed",
+            &GOOD.replace("seeds: 2", "seeds: [1, 1]"),
+            &["seeds: seed 1 is listed twice"],
+        ),
+        (
+            "variant name",
+            &GOOD.replace("  random: {", "  ran/dom: {"),
+            &["variants.ran/dom", "names a folder"],
+        ),
+        (
+            "unknown hyperparameter",
+            &GOOD.replace(
+                "{algorithm: random}",
+                "{algorithm: random, hyperparameters: {lr: 1}}",
+            ),
+            &["variants.random.hyperparameters", "unknown field `lr`"],
+        ),
+        (
+            "task settings",
+            &format!("{GOOD}task_settings:\n  reach_target: {{eps: 0.1}}\n"),
+            &["task_settings.reach_target", "not in `tasks`"],
+        ),
+        (
+            "threshold",
+            &format!("{GOOD}report: {{threshold: 1.5}}\n"),
+            &["report.threshold: must be in (0, 1]"],
+        ),
+        (
+            "missing tasks",
+            &GOOD.replace("tasks: [point_reach]\n", ""),
+            &["missing field `tasks`"],
+        ),
+        (
+            "negative eps",
+            &format!("{GOOD}eps: -1\n"),
+            &["eps: must be a positive number"],
+        ),
+        (
+            "no variants",
+            &GOOD
+                .replace("  random: {algorithm: random}\n", "")
+                .replace("variants:\n", "variants: {}\n"),
+            &["variants: define at least one variant"],
+        ),
+    ];
+    assert!(cases.len() >= 10);
+    for (label, text, needles) in cases {
+        let d = scratch(&format!("bad_sweep_{}", label.replace(' ', "_")));
+        let f = sweep_file(&d, text);
+        let out = runner()
+            .args(["sweep", "--quiet"])
+            .arg(&f)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{label}: accepted");
+        assert!(
+            err.contains("sweep.yaml"),
+            "{label}: error does not name the file: {err}"
+        );
+        for n in *needles {
+            assert!(err.contains(n), "{label}: error lacks `{n}`: {err}");
+        }
+        assert!(!d.join("out").exists(), "{label}: wrote output");
+    }
+    let out = runner()
+        .args(["sweep", "/nonexistent/s.yaml"])
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("cannot read sweep file /nonexistent/s.yaml")
+    );
+}
+
+#[test]
+fn dry_run_lists_the_grid_and_writes_nothing() {
+    let d = scratch("dry_run");
+    let f = sweep_file(&d, GOOD);
+    let out = runner()
+        .args(["sweep", "--dry-run"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("1 tasks x 1 variants x 2 seeds = 2 runs"),
+        "{text}"
+    );
+    assert!(text.contains("point_reach/random/seed1"), "{text}");
+    assert!(!d.join("out").exists());
+}
+
+#[test]
+fn changed_sweep_is_refused_for_existing_runs() {
+    let d = scratch("changed_sweep");
+    let f = sweep_file(&d, GOOD);
+    assert!(runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .status()
+        .unwrap()
+        .success());
+    let before = std::fs::read(d.join("out/point_reach/random/seed0/train.csv")).unwrap();
+    write(
+        &f,
+        &std::fs::read_to_string(&f)
+            .unwrap()
+            .replace("max_steps: 30", "max_steps: 31"),
+    );
+    let out = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("different spec") && err.contains("max_steps: 30 there, 31 in the sweep"),
+        "{err}"
+    );
+    assert_eq!(
+        before,
+        std::fs::read(d.join("out/point_reach/random/seed0/train.csv")).unwrap()
+    );
+}
+
+/// Hand computation of the report's numbers from the runs' eval.csv files.
+fn check_report_against_csvs(out: &Path, variants: &[&str], seeds: &[u64], window: usize) {
+    let (h, curves) = read_csv(&out.join("report/curves.csv")).unwrap();
+    assert_eq!(
+        h,
+        ["task", "variant", "episode", "seeds", "mean", "ci_low", "ci_high"]
+    );
+    for v in variants {
+        let per_seed: Vec<Vec<(u64, f64)>> = seeds
+            .iter()
+            .map(|s| {
+                let (_, rows) =
+                    read_csv(&out.join(format!("point_reach/{v}/seed{s}/eval.csv"))).unwrap();
+                let xs: Vec<f64> = rows.iter().map(|r| r[2].parse().unwrap()).collect();
+                rows.iter()
+                    .map(|r| r[0].parse().unwrap())
+                    .zip(rolling_mean(&xs, window))
+                    .collect()
+            })
+            .collect();
+        let rows: Vec<&Vec<String>> = curves.iter().filter(|r| r[1] == *v).collect();
+        assert_eq!(rows.len(), per_seed[0].len());
+        for (i, row) in rows.iter().enumerate() {
+            let vals: Vec<f64> = per_seed.iter().map(|s| s[i].1).collect();
+            let n = vals.len() as f64;
+            let mean = vals.iter().sum::<f64>() / n;
+            let sd = (vals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+            let half = t975(vals.len() - 1) * sd / n.sqrt();
+            assert_eq!(row[2].parse::<u64>().unwrap(), per_seed[0][i].0);
+            assert_eq!(row[3], seeds.len().to_string());
+            let got: Vec<f64> = row[4..7].iter().map(|x| x.parse().unwrap()).collect();
+            for (g, want) in got.iter().zip([mean, mean - half, mean + half]) {
+                assert!((g - want).abs() < 1e-12, "{v} row {i}: {g} vs {want}");
+            }
+        }
+    }
+}
+
+#[test]
+fn tiny_sweep_end_to_end_report_and_replay() {
+    let d = scratch("tiny_sweep");
+    let text = "name: tiny\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\n  random_b: {algorithm: random}\nseeds: [0, 1]\nepisodes: 30\nmax_steps: 25\neval: {every: 5, episodes: 4}\nsave_episodes: {train_every: 10}\nreport: {window: 3}\n";
+    let f = sweep_file(&d, text);
+    let out = runner()
+        .args(["sweep", "--quiet", "--jobs", "2"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("report: "), "{stdout}");
+    let o = d.join("out");
+    for f in [
+        "curves.csv",
+        "scores.csv",
+        "summary.csv",
+        "summary.md",
+        "figure.png",
+        "figure.svg",
+    ] {
+        assert!(o.join("report").join(f).exists(), "missing {f}");
+    }
+    check_report_against_csvs(&o, &["random", "random_b"], &[0, 1], 3);
+    let (_, scores) = read_csv(&o.join("report/scores.csv")).unwrap();
+    assert_eq!(scores.len(), 4);
+    let md = std::fs::read_to_string(o.join("report/summary.md")).unwrap();
+    assert!(
+        md.contains("95% Student-t") && md.contains("| random_b | 2 |"),
+        "{md}"
+    );
+    for v in ["random", "random_b"] {
+        for s in [0, 1] {
+            let run = o.join(format!("point_reach/{v}/seed{s}"));
+            let r = runner().arg("replay").arg(&run).output().unwrap();
+            let text = String::from_utf8_lossy(&r.stdout);
+            assert!(r.status.success(), "{text}");
+            // 3 saved training episodes and 6 x 4 evaluation episodes.
+            assert!(text.contains("27 of 27 episodes identical"), "{text}");
+        }
+    }
+    // Rerunning skips everything.
+    let again = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&again.stdout)
+            .matches("finished")
+            .count()
+            >= 4
+    );
+}
+
+#[test]
+fn killed_sweep_resumes_to_the_same_results() {
+    let text = "name: kill\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\nseeds: [0, 1]\nepisodes: 4000\nmax_steps: 25\neval: {every: 50, episodes: 2}\ncheckpoint_every: 20\nsave_episodes: {train_every: 500}\n";
+    let full = scratch("kill_sweep_full");
+    let f_full = sweep_file(&full, text);
+    assert!(runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f_full)
+        .status()
+        .unwrap()
+        .success());
+
+    let d = scratch("kill_sweep_killed");
+    let f = sweep_file(&d, text);
+    let mut parent = runner()
+        .args(["sweep", "--quiet", "--jobs", "2"])
+        .arg(&f)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let runs: Vec<_> = [0, 1]
+        .iter()
+        .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
+        .collect();
+    let statuses = || -> Option<Vec<panda_rl::experiment::run::Status>> {
+        runs.iter()
+            .map(|r| panda_rl::experiment::run::Status::read(&r.join("status.json")))
+            .collect()
+    };
+    loop {
+        if let Some(st) = statuses() {
+            if st.iter().all(|s| s.episode > 100)
+                && runs.iter().all(|r| r.join("checkpoint.bin").exists())
+            {
+                break;
+            }
+        }
+        assert!(
+            parent.try_wait().unwrap().is_none(),
+            "sweep ended before it could be killed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let child_pids: Vec<u32> = statuses().unwrap().iter().map(|s| s.pid).collect();
+    parent.kill().unwrap();
+    for pid in child_pids {
+        let _ = std::process::Command::new("kill")
+            .args(["-9", &pid.to_string()])
+            .status();
+    }
+    parent.wait().unwrap();
+    for r in &runs {
+        let st = panda_rl::experiment::run::Status::read(&r.join("status.json")).unwrap();
+        assert!(st.episode < 4000, "a run finished before the kill");
+    }
+    let out = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for s in [0, 1] {
+        let a = full.join(format!("out/point_reach/random/seed{s}"));
+        let b = d.join(format!("out/point_reach/random/seed{s}"));
+        for f in ["train.csv", "eval.csv"] {
+            assert_eq!(
+                csv_without_wall_clock(&a.join(f)),
+                csv_without_wall_clock(&b.join(f)),
+                "seed{s} {f}"
+            );
+        }
+        assert_eq!(
+            std::fs::read(a.join("episodes.bin")).unwrap(),
+            std::fs::read(b.join("episodes.bin")).unwrap()
+        );
+    }
+}
+
+#[test]
+fn rendered_gif_has_one_frame_per_step_and_is_not_blank() {
+    let d = scratch("render_gif");
+    write(
+        &d.join("run.yaml"),
+        "task: point_reach\nalgorithm: random\nseed: 4\nepisodes: 5\nmax_steps: 20\neval: {every: 5, episodes: 1}\n",
+    );
+    train(&d);
+    let gif_path = d.join("ep.gif");
+    let out = runner()
+        .arg("replay")
+        .arg(&d)
+        .args(["--episode", "0", "--render"])
+        .arg(&gif_path)
+        .arg("--frames")
+        .arg(d.join("frames"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ep = &panda_rl::experiment::episodes::read_episodes(&d.join("episodes.bin")).unwrap()[0];
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut dec = opts
+        .read_info(std::fs::File::open(&gif_path).unwrap())
+        .unwrap();
+    let mut frames = Vec::new();
+    while let Some(f) = dec.read_next_frame().unwrap() {
+        frames.push(f.buffer.to_vec());
+    }
+    // The initial state plus one frame per step.
+    assert_eq!(frames.len(), ep.steps() + 1);
+    assert_eq!(
+        std::fs::read_dir(d.join("frames")).unwrap().count(),
+        ep.steps() + 1
+    );
+    for (i, f) in frames.iter().enumerate() {
+        let distinct: std::collections::BTreeSet<&[u8]> = f.chunks(4).collect();
+        assert!(
+            distinct.len() > 10,
+            "frame {i} is blank ({} colours)",
+            distinct.len()
+        );
+    }
+    assert_ne!(
+        frames[0],
+        frames[frames.len() - 1],
+        "the point mass should move"
+    );
+}
+
+#[test]
+fn render_without_egl_display_is_a_clear_error() {
+    let d = scratch("render_no_egl");
+    write(
+        &d.join("run.yaml"),
+        "task: point_reach\nalgorithm: random\nseed: 4\nepisodes: 5\nmax_steps: 10\neval: {every: 5, episodes: 1}\n",
+    );
+    train(&d);
+    // Point Mesa at a folder without drivers: no EGL display can be made.
+    let out = runner()
+        .arg("replay")
+        .arg(&d)
+        .args(["--episode", "0", "--render"])
+        .arg(d.join("x.gif"))
+        .env("EGL_PLATFORM", "surfaceless")
+        .env("LIBGL_DRIVERS_PATH", "/nonexistent")
+        .env("__EGL_VENDOR_LIBRARY_DIRS", "/nonexistent")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("offscreen rendering: no EGL display could be made"),
+        "{err}"
+    );
+    assert!(!d.join("x.gif").exists());
+}
