@@ -1,5 +1,5 @@
 use clap::{Parser, Subcommand};
-use panda_rl::{env, mujoco, system};
+use panda_rl::{bench, env, mujoco, system};
 use std::process::ExitCode;
 
 fn long_version() -> &'static str {
@@ -27,6 +27,27 @@ enum Command {
     Versions,
     /// List the tasks: observation and goal sizes, success rule and threshold.
     Tasks,
+    /// Speed measurements, reported as ratios measured in one run.
+    Bench {
+        #[command(subcommand)]
+        target: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
+    Env {
+        /// Tasks to measure (repeatable); default: every study task.
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        /// Seconds per task (at least 3 rounds are run).
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Seed of the episode and its random actions.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -46,6 +67,13 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Tasks => list_tasks(),
+        Command::Bench { target } => match target {
+            BenchTarget::Env {
+                tasks,
+                seconds,
+                seed,
+            } => bench_env(tasks, seconds, seed),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -65,7 +93,7 @@ fn list_tasks() -> anyhow::Result<()> {
             .map(|(f, n)| format!("{f} {n}"))
             .collect();
         println!(
-            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
+            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  reset: {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
             i.name,
             if i.debug { " (debug task)" } else { "" },
             i.summary,
@@ -73,11 +101,31 @@ fn list_tasks() -> anyhow::Result<()> {
             layout.join(", "),
             i.goal_dim,
             i.action_dim,
+            i.randomisation,
             i.success_rule,
             i.eps,
             i.substeps,
             i.timestep
         );
     }
+    Ok(())
+}
+
+fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<()> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        anyhow::bail!("--seconds must be a non-negative number, got {seconds}");
+    }
+    let tasks = if tasks.is_empty() {
+        let mut study = Vec::new();
+        for name in env::tasks::NAMES {
+            if !env::tasks::info(name)?.debug {
+                study.push(name.to_string());
+            }
+        }
+        study
+    } else {
+        tasks
+    };
+    bench::env::run(&tasks, seconds, seed)?;
     Ok(())
 }

@@ -8,6 +8,8 @@
 //! and `truncated` (at the step limit, when not terminated).
 
 pub mod goal;
+pub mod oracle;
+pub mod panda;
 pub mod tasks;
 
 pub use goal::GoalSpace;
@@ -48,6 +50,8 @@ pub struct TaskInfo {
     pub observation_layout: Vec<(&'static str, usize)>,
     /// What phi(s) is, what g is, and the success rule.
     pub success_rule: String,
+    /// What a reset randomises (ranges), and any deterministic pre-grasp.
+    pub randomisation: String,
     pub eps: f64,
     /// Physics substeps per action and the physics timestep.
     pub substeps: usize,
@@ -117,6 +121,14 @@ pub trait Task: Send {
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError>;
     /// Observation, achieved goal phi(s) and desired goal g of the current state.
     fn observe(&self, data: &Data) -> GoalObs;
+    /// The task's own success detector, computed from the physical state (RLBench's condition,
+    /// e.g. "button travel > 3 mm"), independent of the goal space. Tasks choose phi, g and eps
+    /// so that it agrees with the goal-space reward; the default is the goal-space test.
+    fn detect_success(&self, data: &Data) -> bool {
+        let o = self.observe(data);
+        self.goal_space()
+            .is_success(&o.achieved_goal, &o.desired_goal)
+    }
 }
 
 /// The MJCF directory: `$PANDA_RL_MJCF_DIR`, else the crate's `mjcf/`.
@@ -233,6 +245,11 @@ impl Env {
     /// Digest of the full simulator state.
     pub fn state_digest(&self) -> u64 {
         self.data.state_digest()
+    }
+
+    /// The task's own success detector on the current state (see [`Task::detect_success`]).
+    pub fn detect_success(&self) -> bool {
+        self.task.detect_success(&self.data)
     }
 
     pub fn observe(&self) -> GoalObs {

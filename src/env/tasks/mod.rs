@@ -1,18 +1,24 @@
 //! The task registry: one file per task.
 
 mod point_reach;
+pub mod push_button;
+pub mod reach_target;
 
 use super::{mjcf_dir, EnvConfig, EnvError, Task, TaskInfo};
-use crate::mujoco::Model;
+use crate::mujoco::{Data, Model, ObjType};
 
 pub use point_reach::PointReach;
+pub use push_button::PushButton;
+pub use reach_target::ReachTarget;
 
-/// Every task name, studies first, debug tasks last.
-pub const NAMES: &[&str] = &["point_reach"];
+/// Every task name, studies first (in the paper's order), debug tasks last.
+pub const NAMES: &[&str] = &["reach_target", "push_button", "point_reach"];
 
 /// Builds a task by name.
-pub fn make(name: &str, _cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+pub fn make(name: &str, cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
     match name {
+        "reach_target" => Ok(Box::new(ReachTarget::new(cfg)?)),
+        "push_button" => Ok(Box::new(PushButton::new(cfg)?)),
         "point_reach" => Ok(Box::new(PointReach::new()?)),
         _ => Err(EnvError::UnknownTask {
             name: name.to_string(),
@@ -30,4 +36,41 @@ pub fn info(name: &str) -> Result<TaskInfo, EnvError> {
 /// Loads a scene from the MJCF directory.
 pub(crate) fn load_scene(file: &str) -> Result<Model, EnvError> {
     Ok(Model::from_xml_file(mjcf_dir().join(file))?)
+}
+
+/// The mocap index of a named mocap body.
+pub fn mocap_of(model: &Model, body: &str) -> Result<usize, EnvError> {
+    let id = model.id(ObjType::Body, body)?;
+    model.body_mocapid(id).ok_or_else(|| {
+        EnvError::Invalid(format!(
+            "{}: body '{body}' must be a mocap body",
+            model.source()
+        ))
+    })
+}
+
+pub fn mocap_pos(data: &Data, mocap: usize) -> [f64; 3] {
+    let p = &data.mocap_pos()[3 * mocap..3 * mocap + 3];
+    [p[0], p[1], p[2]]
+}
+
+/// Places a mocap body at `pos`, turned by `yaw` about world z.
+pub(crate) fn set_mocap(data: &mut Data, mocap: usize, pos: [f64; 3], yaw: f64) {
+    data.mocap_pos_mut()[3 * mocap..3 * mocap + 3].copy_from_slice(&pos);
+    data.mocap_quat_mut()[4 * mocap..4 * mocap + 4].copy_from_slice(&yaw_quat(yaw));
+}
+
+/// Unit quaternion (w, x, y, z) of a rotation by `yaw` about z.
+pub(crate) fn yaw_quat(yaw: f64) -> [f64; 4] {
+    let (s, c) = (0.5 * yaw).sin_cos();
+    [c, 0.0, 0.0, s]
+}
+
+pub fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
+    d.sqrt()
+}
+
+pub(crate) fn f32s<const N: usize>(v: &[f64; N]) -> [f32; N] {
+    v.map(|x| x as f32)
 }

@@ -53,6 +53,8 @@ impl Task for PointReach {
             observation_layout: vec![("position_xy", 2), ("velocity_xy", 2)],
             success_rule: "phi(s) = point xy, g = target xy; success when ||phi(s) - g|| <= eps"
                 .into(),
+            randomisation: "start and target uniform in [-0.4, 0.4]^2 m, at least 0.15 m apart"
+                .into(),
             eps: EPS,
             substeps: SUBSTEPS,
             timestep: self.model.timestep(),

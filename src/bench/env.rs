@@ -1,0 +1,125 @@
+//! `runner bench env`: the env's cost per step against the raw `mj_step` substeps it runs.
+//!
+//! For each task, one episode of uniform random actions (from the seed) is run through the env
+//! and the controls it wrote (ctrl, qfrc_applied) are recorded. Then the same episode is replayed
+//! in rounds, step by step in lockstep: (a) `Env::step` and (b) the raw substeps on a second
+//! `Data` started from the same state, writing the recorded controls and calling `mj_step`. Both
+//! follow the bitwise same trajectory (checked by the final state digest), so each pair runs the
+//! same physics and the ratio of their times is the env's overhead. Resets are not timed.
+
+use crate::env::{Env, EnvConfig, EnvError};
+use crate::mujoco::Data;
+use crate::rng;
+use rand::Rng as _;
+use std::time::Instant;
+
+/// One task's measurement.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvBench {
+    pub task: String,
+    pub substeps: usize,
+    pub env_steps_per_second: f64,
+    pub raw_substeps_per_second: f64,
+    /// Median over steps of (env step time / time of the same raw substeps) - 1.
+    pub overhead: f64,
+    pub rounds: usize,
+    /// Whether the raw replay ended in the env's final state, bit for bit.
+    pub same_trajectory: bool,
+}
+
+/// The overhead the env may add over its physics substeps.
+pub const MAX_OVERHEAD: f64 = 0.05;
+
+/// Measures one task for about `seconds` (at least 3 rounds of `steps` env steps).
+pub fn bench_task(task: &str, seconds: f64, steps: usize, seed: u64) -> Result<EnvBench, EnvError> {
+    let mut env = Env::new(&EnvConfig::new(task))?;
+    let mut action_rng = rng::stream(seed, "bench_env_actions", 0);
+    let actions: Vec<Vec<f32>> = (0..steps)
+        .map(|_| {
+            (0..env.action_dim())
+                .map(|_| action_rng.gen_range(-1.0f32..=1.0))
+                .collect()
+        })
+        .collect();
+
+    // Record the inputs the env writes, once.
+    env.reset(seed)?;
+    let start = env.sim_state();
+    let mut inputs = Vec::with_capacity(steps);
+    for a in &actions {
+        env.step(a)?;
+        let d = env.data();
+        inputs.push((d.ctrl().to_vec(), d.qfrc_applied().to_vec()));
+    }
+    let env_digest = env.state_digest();
+    let substeps = env.info().substeps;
+    let mut raw = Data::new(env.model());
+
+    // Env and raw steps alternate, so both see the same machine load; each pair of steps runs
+    // the same physics, and the median of the paired ratios is robust to preemption spikes.
+    let mut ratios = Vec::new();
+    let (mut env_time, mut raw_time) = (0.0, 0.0);
+    let mut same_trajectory = true;
+    let mut rounds = 0;
+    let began = Instant::now();
+    while rounds < 3 || began.elapsed().as_secs_f64() < seconds {
+        env.reset(seed)?;
+        raw.set_state(&start)?;
+        for (a, (ctrl, qfrc)) in actions.iter().zip(&inputs) {
+            let t = Instant::now();
+            env.step(a)?;
+            let e = t.elapsed().as_secs_f64();
+            let t = Instant::now();
+            raw.ctrl_mut().copy_from_slice(ctrl);
+            raw.qfrc_applied_mut().copy_from_slice(qfrc);
+            for _ in 0..substeps {
+                raw.step()?;
+            }
+            let r = t.elapsed().as_secs_f64();
+            env_time += e;
+            raw_time += r;
+            ratios.push(e / r);
+        }
+        same_trajectory &= raw.state_digest() == env_digest && env.state_digest() == env_digest;
+        rounds += 1;
+    }
+    ratios.sort_by(f64::total_cmp);
+    Ok(EnvBench {
+        task: task.to_string(),
+        substeps,
+        env_steps_per_second: (rounds * steps) as f64 / env_time,
+        raw_substeps_per_second: (rounds * steps * substeps) as f64 / raw_time,
+        overhead: ratios[ratios.len() / 2] - 1.0,
+        rounds,
+        same_trajectory,
+    })
+}
+
+/// Runs [`bench_task`] for each task and prints a table; returns the rows.
+pub fn run(tasks: &[String], seconds: f64, seed: u64) -> Result<Vec<EnvBench>, EnvError> {
+    println!(
+        "{:<18} {:>12} {:>16} {:>9} {:>10} {:>7}  same trajectory",
+        "task", "env steps/s", "raw substeps/s", "substeps", "overhead", "rounds"
+    );
+    let mut rows = Vec::new();
+    for task in tasks {
+        let b = bench_task(task, seconds, 200, seed)?;
+        println!(
+            "{:<18} {:>12.1} {:>16.0} {:>9} {:>9.2}% {:>7}  {}  {}",
+            b.task,
+            b.env_steps_per_second,
+            b.raw_substeps_per_second,
+            b.substeps,
+            100.0 * b.overhead,
+            b.rounds,
+            if b.same_trajectory { "yes" } else { "NO" },
+            if b.overhead <= MAX_OVERHEAD {
+                "ok (<= 5%)"
+            } else {
+                "OVER 5%"
+            }
+        );
+        rows.push(b);
+    }
+    Ok(rows)
+}

@@ -1,0 +1,170 @@
+//! `push_button`: press a spring-loaded button.
+//!
+//! Reset: the arm at home with the gripper open; the button housing (a mocap body) uniform in
+//! x in [0.35, 0.6], y in [-0.25, 0.25] m on the table, yaw uniform in [-pi, pi] (RLBench).
+//!
+//! Observation (26): the robot part (22), button_pos 3 (centre of the cap top at rest) and
+//! button_depth 1 (slide travel, m). The paper's pruned 17 (joint positions, tip pose, button
+//! position) are contained in it.
+//!
+//! Success (RLBench): the button joint moved more than [`PRESS_DEPTH`] = 3 mm.
+//!
+//! Goal space (4 dims), chosen so that the goal test is exactly the pressed test while HER goals
+//! still come from the tip position:
+//! - phi(s) = [p, pressed] where pressed is 1 when the travel exceeds 3 mm, else 0, and p is the
+//!   TCP xyz while not pressed and the press point (below) while pressed;
+//! - g = [press point, 1], the press point being where the TCP is when a gripper pointing down
+//!   has pushed the cap 5 mm: cap top at rest - 5 mm + 12 mm (pad bottom to TCP);
+//! - eps = 0.01 m. Because the flag differs by 1 > eps whenever the button is not pressed and
+//!   p = g whenever it is, ||phi(s) - g|| <= eps holds exactly when the button is pressed, for
+//!   any eps < 1. A plain TCP ball cannot match a pressed button (the press can be made with any
+//!   part of the pads, and hovering above the cap is within 1 cm of any press point). Relabelled
+//!   HER goals are [future TCP, 0] ("reach there without pressing") or the real goal.
+
+use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::mujoco::{Data, Model, ObjType};
+use crate::rng::Rng;
+use rand::Rng as _;
+use std::f64::consts::PI;
+
+pub const SCENE: &str = "push_button.xml";
+pub const EPS: f64 = 0.01;
+/// RLBench's success condition: travel beyond this (m).
+pub const PRESS_DEPTH: f64 = 0.003;
+/// Height of the cap top at rest above the housing's base (m).
+pub const CAP_TOP: f64 = 0.05;
+/// Pad bottom to TCP along the hand axis (m).
+pub const PAD_REACH: f64 = 0.012;
+/// The TCP's height above the base at the press point.
+pub const PRESS_POINT_HEIGHT: f64 = CAP_TOP - 0.005 + PAD_REACH;
+pub const BASE_LOW: [f64; 2] = [0.35, -0.25];
+pub const BASE_HIGH: [f64; 2] = [0.6, 0.25];
+
+pub struct PushButton {
+    model: Model,
+    panda: Panda,
+    base_mocap: usize,
+    button_qpos: usize,
+    eps: f64,
+}
+
+impl PushButton {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
+        let model = super::load_scene(SCENE)?;
+        let panda = Panda::new(&model)?;
+        let base_mocap = super::mocap_of(&model, "button_base")?;
+        let button = model.id(ObjType::Joint, "button")?;
+        let eps = cfg.eps.unwrap_or(EPS);
+        if eps >= 1.0 {
+            return Err(EnvError::Invalid(format!(
+                "push_button: eps must be below 1 (the pressed flag is a goal dimension), got {eps}"
+            )));
+        }
+        Ok(PushButton {
+            panda,
+            base_mocap,
+            button_qpos: model.jnt_qposadr(button),
+            model,
+            eps,
+        })
+    }
+
+    fn depth(&self, data: &Data) -> f64 {
+        data.qpos()[self.button_qpos]
+    }
+
+    fn pressed(&self, data: &Data) -> bool {
+        self.depth(data) > PRESS_DEPTH
+    }
+
+    /// Centre of the cap top at rest (world).
+    pub fn cap_top(data: &Data, base_mocap: usize) -> [f64; 3] {
+        let b = super::mocap_pos(data, base_mocap);
+        [b[0], b[1], b[2] + CAP_TOP]
+    }
+
+    fn press_point(&self, data: &Data) -> [f64; 3] {
+        let b = super::mocap_pos(data, self.base_mocap);
+        [b[0], b[1], b[2] + PRESS_POINT_HEIGHT]
+    }
+}
+
+impl Task for PushButton {
+    fn info(&self) -> TaskInfo {
+        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
+        layout.extend([("button_pos", 3), ("button_depth", 1)]);
+        TaskInfo {
+            name: "push_button",
+            summary: "press a spring-loaded button whose housing is placed on the table with \
+                      random position and yaw",
+            obs_dim: ROBOT_OBS_DIM + 4,
+            goal_dim: 4,
+            action_dim: ACTION_DIM,
+            observation_layout: layout,
+            success_rule: "phi(s) = [p, pressed] with pressed = 1 iff button travel > 3 mm \
+                           (RLBench), p = TCP xyz when not pressed and the press point when \
+                           pressed; g = [press point, 1] (press point = cap top at rest + 7 mm); \
+                           success when ||phi(s) - g|| <= eps, which is exactly 'pressed' for \
+                           any eps < 1"
+                .into(),
+            randomisation: "arm at home, gripper open; housing uniform in x 0.35..0.6, \
+                            y -0.25..0.25 m on the table, yaw uniform in -pi..pi"
+                .into(),
+            eps: self.eps,
+            substeps: SUBSTEPS,
+            timestep: self.model.timestep(),
+            debug: false,
+            scene: SCENE,
+        }
+    }
+
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn goal_space(&self) -> GoalSpace {
+        GoalSpace {
+            dim: 4,
+            eps: self.eps,
+        }
+    }
+
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
+        self.panda.set_home(data);
+        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
+        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
+        let yaw = rng.gen_range(-PI..PI);
+        super::set_mocap(data, self.base_mocap, [x, y, 0.0], yaw);
+        self.panda.compensate_gravity(data)?;
+        data.forward()?;
+        Ok(())
+    }
+
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
+        self.panda.apply_action(data, action, None)
+    }
+
+    fn observe(&self, data: &Data) -> GoalObs {
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 4);
+        self.panda.observe_into(data, &mut observation);
+        observation.extend(super::f32s(&Self::cap_top(data, self.base_mocap)));
+        observation.push(self.depth(data) as f32);
+        let pressed = self.pressed(data);
+        let press_point = super::f32s(&self.press_point(data));
+        let p = if pressed {
+            press_point
+        } else {
+            super::f32s(&self.panda.tcp_pos(data))
+        };
+        GoalObs {
+            observation,
+            achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(pressed))],
+            desired_goal: vec![press_point[0], press_point[1], press_point[2], 1.0],
+        }
+    }
+
+    fn detect_success(&self, data: &Data) -> bool {
+        self.pressed(data)
+    }
+}

@@ -1,0 +1,126 @@
+//! `reach_target`: move the tool centre point to a target sphere.
+//!
+//! Reset: the arm at [`HOME`](crate::env::panda::HOME) with the gripper open; the target uniform in
+//! the box x in [0.25, 0.6], y in [-0.3, 0.3], z in [0.05, 0.45] m (base frame, table top at
+//! z = 0), redrawn until it is at least 0.1 m from the start TCP.
+//!
+//! Observation (25): the robot part (joint_pos 7, joint_vel 7, finger_opening 1, tcp_pos 3,
+//! tcp_quat 4) and target_pos 3. The paper's pruned state (joint positions, tip pose, target)
+//! is contained in it; joint velocities and the finger opening are added because the servos
+//! make them part of the Markov state.
+//!
+//! Goal: phi(s) = TCP xyz, g = target centre; success when ||phi(s) - g|| <= eps, eps = 0.01 m
+//! (the paper's; RLBench's detection sphere has r = 0.025 m). `EnvConfig.eps` changes it, and
+//! the success detector follows.
+
+use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::mujoco::{Data, Model};
+use crate::rng::Rng;
+use rand::Rng as _;
+
+pub const SCENE: &str = "reach_target.xml";
+pub const EPS: f64 = 0.01;
+pub const TARGET_LOW: [f64; 3] = [0.25, -0.3, 0.05];
+pub const TARGET_HIGH: [f64; 3] = [0.6, 0.3, 0.45];
+pub const MIN_START_DISTANCE: f64 = 0.1;
+
+pub struct ReachTarget {
+    model: Model,
+    panda: Panda,
+    target_mocap: usize,
+    eps: f64,
+}
+
+impl ReachTarget {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
+        let model = super::load_scene(SCENE)?;
+        let panda = Panda::new(&model)?;
+        let target_mocap = super::mocap_of(&model, "target")?;
+        Ok(ReachTarget {
+            panda,
+            target_mocap,
+            model,
+            eps: cfg.eps.unwrap_or(EPS),
+        })
+    }
+
+    fn target(&self, data: &Data) -> [f64; 3] {
+        super::mocap_pos(data, self.target_mocap)
+    }
+}
+
+impl Task for ReachTarget {
+    fn info(&self) -> TaskInfo {
+        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
+        layout.push(("target_pos", 3));
+        TaskInfo {
+            name: "reach_target",
+            summary: "move the tool centre point to a target sphere placed uniformly in a box \
+                      in front of the robot",
+            obs_dim: ROBOT_OBS_DIM + 3,
+            goal_dim: 3,
+            action_dim: ACTION_DIM,
+            observation_layout: layout,
+            success_rule: "phi(s) = TCP xyz, g = target centre; success when \
+                           ||phi(s) - g|| <= eps"
+                .into(),
+            randomisation: "arm at home, gripper open; target uniform in x 0.25..0.6, \
+                            y -0.3..0.3, z 0.05..0.45 m, at least 0.1 m from the start TCP"
+                .into(),
+            eps: self.eps,
+            substeps: SUBSTEPS,
+            timestep: self.model.timestep(),
+            debug: false,
+            scene: SCENE,
+        }
+    }
+
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn goal_space(&self) -> GoalSpace {
+        GoalSpace {
+            dim: 3,
+            eps: self.eps,
+        }
+    }
+
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
+        self.panda.set_home(data);
+        data.forward()?;
+        let start = self.panda.tcp_pos(data);
+        let target = loop {
+            let t: [f64; 3] = std::array::from_fn(|i| rng.gen_range(TARGET_LOW[i]..TARGET_HIGH[i]));
+            if super::distance(&t, &start) >= MIN_START_DISTANCE {
+                break t;
+            }
+        };
+        let m = self.target_mocap;
+        data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&target);
+        self.panda.compensate_gravity(data)?;
+        data.forward()?;
+        Ok(())
+    }
+
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
+        self.panda.apply_action(data, action, None)
+    }
+
+    fn observe(&self, data: &Data) -> GoalObs {
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 3);
+        self.panda.observe_into(data, &mut observation);
+        let target = super::f32s(&self.target(data));
+        observation.extend_from_slice(&target);
+        GoalObs {
+            observation,
+            achieved_goal: super::f32s(&self.panda.tcp_pos(data)).to_vec(),
+            desired_goal: target.to_vec(),
+        }
+    }
+
+    fn detect_success(&self, data: &Data) -> bool {
+        super::distance(&self.panda.tcp_pos(data), &self.target(data)) <= self.eps
+    }
+}

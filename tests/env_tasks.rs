@@ -1,0 +1,319 @@
+//! The Panda tasks through the env API: every task solvable by its oracle, a random policy
+//! rarely successful, the success detector equal to the reward, bitwise-reproducible episodes,
+//! task descriptions consistent with what the env produces.
+
+use panda_rl::env::oracle::Oracle;
+use panda_rl::env::{tasks, Env, EnvConfig, EnvError, GoalObs, Step};
+use panda_rl::rng;
+use rand::Rng as _;
+
+/// The study tasks, in the paper's order.
+const STUDY: &[&str] = &["reach_target", "push_button"];
+const SEEDS: u64 = 50;
+
+fn env(task: &str) -> Env {
+    Env::new(&EnvConfig::new(task)).expect("task builds")
+}
+
+/// Checks the reward contract on one step.
+fn check_step(env: &Env, s: &Step) {
+    let r = env.compute_reward(&s.obs.achieved_goal, &s.obs.desired_goal);
+    assert_eq!(s.reward, r, "reward differs from compute_reward");
+    assert_eq!(s.success, r == 1.0);
+    assert_eq!(
+        s.success,
+        env.detect_success(),
+        "{}: goal test {} but success detector {} (ag {:?}, dg {:?})",
+        env.info().name,
+        s.success,
+        env.detect_success(),
+        s.obs.achieved_goal,
+        s.obs.desired_goal
+    );
+    assert_eq!(s.terminated, s.success);
+    assert!(!(s.terminated && s.truncated));
+}
+
+/// Runs one episode; returns (success, steps).
+fn episode(env: &mut Env, seed: u64, mut policy: impl FnMut(&Env) -> Vec<f32>) -> (bool, usize) {
+    env.reset(seed).unwrap();
+    loop {
+        let a = policy(env);
+        let s = env.step(&a).unwrap();
+        check_step(env, &s);
+        if s.terminated || s.truncated {
+            return (s.success, env.steps());
+        }
+    }
+}
+
+fn oracle_rate(task: &str) -> (u64, f64) {
+    let mut env = env(task);
+    let mut oracle = Oracle::for_task(task).unwrap();
+    let (mut wins, mut steps) = (0, 0);
+    for seed in 0..SEEDS {
+        let (ok, n) = episode(&mut env, seed, |e| oracle.act(e));
+        if ok {
+            wins += 1;
+            steps += n;
+        } else {
+            println!("{task}: oracle failed on seed {seed}");
+        }
+    }
+    (wins, steps as f64 / wins.max(1) as f64)
+}
+
+fn assert_oracle_solves(task: &str) {
+    let (wins, mean_steps) = oracle_rate(task);
+    println!("{task}: oracle solved {wins}/{SEEDS} resets, {mean_steps:.1} steps on average");
+    assert!(
+        wins * 100 >= 95 * SEEDS,
+        "{task}: oracle solved only {wins}/{SEEDS}"
+    );
+}
+
+#[test]
+fn oracle_solves_reach_target() {
+    assert_oracle_solves("reach_target");
+}
+
+#[test]
+fn oracle_solves_push_button() {
+    assert_oracle_solves("push_button");
+}
+
+/// Uniform random actions succeed rarely; the rate is printed. Every step is checked against the
+/// reward contract, so this also covers the detector on random trajectories.
+#[test]
+fn random_policy_rarely_succeeds() {
+    for task in STUDY {
+        let mut env = env(task);
+        let mut wins = 0;
+        for seed in 0..SEEDS {
+            let mut r = rng::stream(seed, "random_policy", 0);
+            let (ok, _) = episode(&mut env, seed, |e| {
+                (0..e.action_dim())
+                    .map(|_| r.gen_range(-1.0f32..=1.0))
+                    .collect()
+            });
+            wins += u64::from(ok);
+        }
+        println!("{task}: random policy succeeded on {wins}/{SEEDS} resets");
+        assert!(
+            wins * 5 <= SEEDS,
+            "{task}: random policy too successful ({wins}/{SEEDS})"
+        );
+    }
+}
+
+fn bits(o: &GoalObs) -> Vec<u32> {
+    o.observation
+        .iter()
+        .chain(&o.achieved_goal)
+        .chain(&o.desired_goal)
+        .map(|x| x.to_bits())
+        .collect()
+}
+
+/// The observations and state digests of an episode of seeded random actions.
+fn trace(env: &mut Env, seed: u64, steps: usize) -> Vec<(Vec<u32>, u64)> {
+    let mut r = rng::stream(seed, "trace", 0);
+    let mut out = vec![(bits(&env.reset(seed).unwrap()), env.state_digest())];
+    for _ in 0..steps {
+        let a: Vec<f32> = (0..env.action_dim())
+            .map(|_| r.gen_range(-1.0f32..=1.0))
+            .collect();
+        let s = env.step(&a).unwrap();
+        out.push((bits(&s.obs), env.state_digest()));
+    }
+    out
+}
+
+#[test]
+fn same_seed_same_episode_bitwise() {
+    for task in STUDY {
+        let (mut a, mut b) = (env(task), env(task));
+        let first = trace(&mut a, 11, 60);
+        assert_eq!(first, trace(&mut b, 11, 60), "{task}: two envs differ");
+        // The same env again, after another episode in between.
+        trace(&mut a, 12, 10);
+        assert_eq!(first, trace(&mut a, 11, 60), "{task}: a reused env differs");
+        let other = trace(&mut b, 12, 0);
+        assert_ne!(first[0], other[0], "{task}: seeds 11 and 12 start alike");
+    }
+}
+
+#[test]
+fn task_descriptions_match_what_the_env_produces() {
+    assert_eq!(&tasks::NAMES[..STUDY.len()], STUDY);
+    assert_eq!(tasks::NAMES.last(), Some(&"point_reach"));
+    for name in tasks::NAMES {
+        let mut env = env(name);
+        let info = env.info().clone();
+        assert_eq!(info.name, *name);
+        let o = env.reset(1).unwrap();
+        assert_eq!(o.observation.len(), info.obs_dim, "{name}");
+        assert_eq!(o.achieved_goal.len(), info.goal_dim, "{name}");
+        assert_eq!(o.desired_goal.len(), info.goal_dim, "{name}");
+        let layout: usize = info.observation_layout.iter().map(|(_, n)| n).sum();
+        assert_eq!(layout, info.obs_dim, "{name}");
+        assert!(info.eps > 0.0 && !info.success_rule.is_empty());
+        if !info.debug {
+            assert_eq!(info.action_dim, 8, "{name}");
+            assert_eq!(info.substeps as f64 * info.timestep, 0.05, "{name}");
+            assert_eq!(info.observation_layout[0], ("joint_pos", 7), "{name}");
+        }
+        // A fresh episode is not already solved.
+        assert!(!env.detect_success(), "{name}: success at reset");
+    }
+}
+
+#[test]
+fn bad_actions_are_errors_and_out_of_range_actions_are_clipped() {
+    let mut a = env("push_button");
+    assert!(matches!(a.step(&[0.0; 8]), Err(EnvError::NotReset)));
+    a.reset(3).unwrap();
+    let e = a.step(&[0.0; 7]).unwrap_err().to_string();
+    assert_eq!(e, "action has 7 values, task push_button expects 8");
+    let mut bad = [0.0f32; 8];
+    bad[4] = f32::NAN;
+    let e = a.step(&bad).unwrap_err().to_string();
+    assert_eq!(e, "action[4] is NaN: actions must be finite");
+    let mut b = env("push_button");
+    b.reset(3).unwrap();
+    let big = [5.0, -7.0, 1.0, -1.0, 2.0, 0.5, -0.5, 9.0];
+    let clipped = [1.0, -1.0, 1.0, -1.0, 1.0, 0.5, -0.5, 1.0];
+    let (sa, sb) = (a.step(&big).unwrap(), b.step(&clipped).unwrap());
+    assert_eq!(bits(&sa.obs), bits(&sb.obs));
+    let e = Env::new(&EnvConfig::new("push_butt"))
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        e.contains("unknown task 'push_butt'") && e.contains("reach_target"),
+        "{e}"
+    );
+}
+
+#[test]
+fn reach_target_eps_is_configurable() {
+    let mut cfg = EnvConfig::new("reach_target");
+    cfg.eps = Some(0.05);
+    let mut env = Env::new(&cfg).unwrap();
+    assert_eq!(env.info().eps, 0.05);
+    let mut oracle = Oracle::for_task("reach_target").unwrap();
+    let (ok, _) = episode(&mut env, 4, |e| oracle.act(e));
+    assert!(ok);
+    let o = env.observe();
+    let d = env.goal_space().distance(&o.achieved_goal, &o.desired_goal);
+    assert!(
+        d <= 0.05 && d > 0.01,
+        "the looser threshold ends the episode earlier ({d})"
+    );
+}
+
+mod push_button {
+    use super::*;
+    use panda_rl::env::oracle::TcpController;
+    use panda_rl::env::panda::down_orientation;
+    use panda_rl::env::tasks::push_button::{PushButton, PAD_REACH, PRESS_POINT_HEIGHT};
+    use panda_rl::mujoco::ObjType;
+
+    /// Drives the TCP to `offset` from the cap top (at rest) with the given gripper command;
+    /// returns the last step.
+    fn probe(seed: u64, offset: [f64; 3], gripper: f32, steps: usize) -> (Env, Step) {
+        let mut env = env("push_button");
+        env.reset(seed).unwrap();
+        let mut ctl = TcpController::new(env.model()).unwrap();
+        let base = tasks::mocap_of(env.model(), "button_base").unwrap();
+        let top = PushButton::cap_top(env.data(), base);
+        let mut last = None;
+        for k in 0..steps {
+            // Approach from above, then descend.
+            let above = if k < steps / 2 { 0.06 } else { 0.0 };
+            let p = [
+                top[0] + offset[0],
+                top[1] + offset[1],
+                top[2] + offset[2] + above,
+            ];
+            let speed = if k < steps / 2 { 0.3 } else { 0.05 };
+            let mut a = ctl
+                .move_tcp(
+                    env.data(),
+                    p,
+                    down_orientation(0.0),
+                    speed,
+                    f64::from(gripper),
+                )
+                .unwrap();
+            a[7] = gripper;
+            let s = env.step(&a).unwrap();
+            check_step(&env, &s);
+            let done = s.terminated;
+            last = Some(s);
+            if done {
+                break;
+            }
+        }
+        (env, last.unwrap())
+    }
+
+    fn depth(env: &Env) -> f32 {
+        env.observe().observation[25]
+    }
+
+    /// Resting the closed fingers on the cap puts the TCP within 1 cm of the press point, yet
+    /// it is not a press: the goal test says no, as the detector does.
+    #[test]
+    fn resting_on_the_cap_is_not_success() {
+        let (env, s) = probe(2, [0.0, 0.0, PAD_REACH - 0.001], -1.0, 80);
+        assert!(!s.success);
+        let d = depth(&env);
+        assert!(d < 0.003, "travel {d}");
+        let m = env.model();
+        let cap = m.id(ObjType::Geom, "button_cap").unwrap();
+        let pads = [
+            m.id(ObjType::Geom, "pad_left").unwrap(),
+            m.id(ObjType::Geom, "pad_right").unwrap(),
+        ];
+        let touching = env.data().contacts().any(|c| {
+            (c.geom1 == cap && pads.contains(&c.geom2))
+                || (c.geom2 == cap && pads.contains(&c.geom1))
+        });
+        assert!(touching, "the pads should rest on the cap");
+        let ag = &s.obs.achieved_goal;
+        let dg = &s.obs.desired_goal;
+        let tcp_gap: f32 = (0..3).map(|i| (ag[i] - dg[i]).powi(2)).sum::<f32>().sqrt();
+        assert!(tcp_gap < 0.01, "TCP {tcp_gap} m from the press point");
+        assert_eq!(ag[3], 0.0);
+    }
+
+    /// A press with one finger of the open gripper, 4.4 cm beside the press point, is success.
+    #[test]
+    fn an_off_centre_press_with_one_finger_is_success() {
+        // Hand y is world -y at yaw 0; the left pad's centre is 44 mm from the TCP along it.
+        let (env, s) = probe(2, [0.0, 0.044, PAD_REACH - 0.008], 1.0, 120);
+        assert!(s.success, "travel {}", depth(&env));
+        let tcp = env.observe().observation[15..18].to_vec();
+        let g = &s.obs.desired_goal;
+        let gap: f32 = (0..3).map(|i| (tcp[i] - g[i]).powi(2)).sum::<f32>().sqrt();
+        assert!(gap > 0.03, "TCP only {gap} m from the press point");
+        assert_eq!(s.obs.achieved_goal, s.obs.desired_goal);
+    }
+
+    #[test]
+    fn desired_goal_is_the_press_point_with_the_flag_set() {
+        let mut env = env("push_button");
+        let o = env.reset(9).unwrap();
+        let cap = &o.observation[22..25];
+        assert_eq!(o.desired_goal[..2], cap[..2]);
+        let h = (o.desired_goal[2] - cap[2]) as f64;
+        assert!((h - (PRESS_POINT_HEIGHT - 0.05)).abs() < 1e-6, "{h}");
+        assert_eq!(o.desired_goal[3], 1.0);
+        assert_eq!(o.achieved_goal[3], 0.0);
+        let mut cfg = EnvConfig::new("push_button");
+        cfg.eps = Some(1.0);
+        let e = Env::new(&cfg).err().unwrap().to_string();
+        assert!(e.contains("eps must be below 1"), "{e}");
+    }
+}
