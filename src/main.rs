@@ -121,6 +121,18 @@ enum SweepAction {
 
 #[derive(Subcommand)]
 enum BenchTarget {
+    /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
+    Env {
+        /// Tasks to measure (repeatable); default: every study task.
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        /// Seconds per task (at least 3 rounds are run).
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Seed of the episode and its random actions.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+    },
     /// Replay buffer: bytes per transition of every task's layout, and microseconds per
     /// sampled batch from a full buffer (uniform, PER, PER + HER).
     Buffer {
@@ -179,7 +191,7 @@ fn main() -> ExitCode {
             println!("report: {}", dir.join("summary.md").display());
             ExitCode::SUCCESS
         }),
-        Command::Bench { target } => run_bench(target).map(|()| ExitCode::SUCCESS),
+        Command::Bench { target } => run_bench(target),
     };
     match result {
         Ok(code) => code,
@@ -354,8 +366,13 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
     report::write(&r, folder)
 }
 
-fn run_bench(target: BenchTarget) -> anyhow::Result<()> {
+fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
     match target {
+        BenchTarget::Env {
+            tasks,
+            seconds,
+            seed,
+        } => bench_env(tasks, seconds, seed).map(|()| ExitCode::SUCCESS),
         BenchTarget::Buffer {
             task,
             capacity,
@@ -368,7 +385,8 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<()> {
             batch,
             episode_steps,
             seconds,
-        }),
+        })
+        .map(|()| ExitCode::SUCCESS),
     }
 }
 
@@ -381,7 +399,7 @@ fn list_tasks() -> anyhow::Result<()> {
             .map(|(f, n)| format!("{f} {n}"))
             .collect();
         println!(
-            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
+            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  reset: {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
             i.name,
             if i.debug { " (debug task)" } else { "" },
             i.summary,
@@ -389,11 +407,31 @@ fn list_tasks() -> anyhow::Result<()> {
             layout.join(", "),
             i.goal_dim,
             i.action_dim,
+            i.randomisation,
             i.success_rule,
             i.eps,
             i.substeps,
             i.timestep
         );
     }
+    Ok(())
+}
+
+fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<()> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        anyhow::bail!("--seconds must be a non-negative number, got {seconds}");
+    }
+    let tasks = if tasks.is_empty() {
+        let mut study = Vec::new();
+        for name in env::tasks::NAMES {
+            if !env::tasks::info(name)?.debug {
+                study.push(name.to_string());
+            }
+        }
+        study
+    } else {
+        tasks
+    };
+    bench::env::run(&tasks, seconds, seed)?;
     Ok(())
 }

@@ -1,6 +1,7 @@
 //! `runner bench ...`: speed measurements, reported as ratios measured in one run.
 
 pub mod buffer;
+pub mod env;
 
 use std::time::Instant;
 
