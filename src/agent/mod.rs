@@ -58,6 +58,7 @@ pub trait Agent: Send {
     fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError>;
 }
 
+pub mod normalizer;
 pub mod random;
 
 /// A bad hyperparameter: the key (relative to the run spec) and what is wrong.
