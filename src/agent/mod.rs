@@ -1,5 +1,10 @@
 //! Learners on one small trait; the run loop drives them.
 
+pub mod nets;
+pub mod optim;
+pub mod rbf_dqn;
+pub mod rbf_kernel;
+
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 

@@ -1,0 +1,265 @@
+//! Multilayer perceptrons on plain tensors, initialised from our own [`Rng`] (never torch's),
+//! and the hard and Polyak target updates.
+//!
+//! Weights are stored as PyTorch does (out x in), so fan-in and the init schemes read the same.
+//! Values are drawn layer by layer, weight (row-major) then bias.
+
+use crate::rng::Rng;
+use rand::Rng as _;
+use tch::{Kind, Tensor};
+
+/// How a linear layer is initialised.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Init {
+    /// PyTorch's `nn.Linear` default: kaiming-uniform with a = sqrt(5) for the weight, i.e.
+    /// U(-1/sqrt(fan_in), 1/sqrt(fan_in)), and the same range for the bias.
+    TorchDefault,
+    /// Xavier (Glorot) uniform weight, U(-sqrt(6/(fan_in+fan_out)), +..), zero bias.
+    XavierUniformZeroBias,
+    /// Weight U(-w, w), bias U(-b, b).
+    Uniform { weight: f64, bias: f64 },
+}
+
+/// `n` values from U(-bound, bound) (all zero for bound 0).
+fn uniform(rng: &mut Rng, n: usize, bound: f64) -> Vec<f32> {
+    if bound == 0.0 {
+        return vec![0.0; n];
+    }
+    let b = bound as f32;
+    (0..n).map(|_| rng.gen_range(-b..b)).collect()
+}
+
+/// y = x W^T + b.
+#[derive(Debug)]
+pub struct Linear {
+    /// out x in
+    pub weight: Tensor,
+    /// out
+    pub bias: Tensor,
+}
+
+impl Linear {
+    /// A layer whose parameters track gradients.
+    pub fn new(in_dim: usize, out_dim: usize, init: Init, rng: &mut Rng) -> Linear {
+        assert!(
+            in_dim >= 1 && out_dim >= 1,
+            "linear layer sizes must be >= 1"
+        );
+        let (wb, bb) = match init {
+            Init::TorchDefault => {
+                let b = 1.0 / (in_dim as f64).sqrt();
+                (b, b)
+            }
+            Init::XavierUniformZeroBias => ((6.0 / (in_dim + out_dim) as f64).sqrt(), 0.0),
+            Init::Uniform { weight, bias } => (weight, bias),
+        };
+        let w = uniform(rng, in_dim * out_dim, wb);
+        let b = uniform(rng, out_dim, bb);
+        Linear {
+            weight: Tensor::of_slice(&w)
+                .reshape(&[out_dim as i64, in_dim as i64])
+                .set_requires_grad(true),
+            bias: Tensor::of_slice(&b).set_requires_grad(true),
+        }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        x.linear(&self.weight, Some(&self.bias))
+    }
+
+    pub fn in_dim(&self) -> usize {
+        self.weight.size()[1] as usize
+    }
+
+    pub fn out_dim(&self) -> usize {
+        self.weight.size()[0] as usize
+    }
+}
+
+/// Linear layers with ReLU between them (none after the last).
+#[derive(Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+impl Mlp {
+    /// Layers `sizes[0] -> sizes[1] -> ...`; `init(l)` gives the scheme of layer `l`.
+    pub fn new(sizes: &[usize], init: impl Fn(usize) -> Init, rng: &mut Rng) -> Mlp {
+        assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(l, io)| Linear::new(io[0], io[1], init(l), rng))
+            .collect();
+        Mlp { layers }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.forward_masked(x, &[])
+    }
+
+    /// Forward pass where the pre-activation of hidden layer `l` is multiplied by `masks[l]`
+    /// when present (dropout: mask entries 0 or 1/(1-p)), before the ReLU.
+    pub fn forward_masked(&self, x: &Tensor, masks: &[Option<Tensor>]) -> Tensor {
+        let mut h = self.layers[0].forward(x);
+        for (l, layer) in self.layers.iter().enumerate().skip(1) {
+            if let Some(Some(m)) = masks.get(l - 1) {
+                h *= m;
+            }
+            h = layer.forward(&h.relu());
+        }
+        h
+    }
+
+    /// Output width of every hidden layer.
+    pub fn hidden_sizes(&self) -> Vec<usize> {
+        self.layers[..self.layers.len() - 1]
+            .iter()
+            .map(Linear::out_dim)
+            .collect()
+    }
+
+    /// The parameters (shallow handles sharing storage), weight then bias per layer.
+    pub fn parameters(&self) -> Vec<Tensor> {
+        self.layers
+            .iter()
+            .flat_map(|l| [l.weight.shallow_clone(), l.bias.shallow_clone()])
+            .collect()
+    }
+
+    /// `(name, tensor)` pairs: `<prefix>/<layer>/weight`, `<prefix>/<layer>/bias`.
+    pub fn named_parameters(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        self.layers
+            .iter()
+            .enumerate()
+            .flat_map(|(l, layer)| {
+                [
+                    (format!("{prefix}/{l}/weight"), layer.weight.shallow_clone()),
+                    (format!("{prefix}/{l}/bias"), layer.bias.shallow_clone()),
+                ]
+            })
+            .collect()
+    }
+
+    /// A copy that tracks no gradients (a target network).
+    pub fn frozen_copy(&self) -> Mlp {
+        let layers = self
+            .layers
+            .iter()
+            .map(|l| Linear {
+                weight: l.weight.detach().copy(),
+                bias: l.bias.detach().copy(),
+            })
+            .collect();
+        Mlp { layers }
+    }
+
+    /// Number of scalar parameters.
+    pub fn numel(&self) -> usize {
+        self.layers
+            .iter()
+            .map(|l| l.weight.numel() + l.bias.numel())
+            .sum()
+    }
+
+    /// Multiply-adds of one forward pass for `batch` inputs.
+    pub fn forward_macs(&self, batch: usize) -> u64 {
+        self.layers
+            .iter()
+            .map(|l| (batch * l.in_dim() * l.out_dim()) as u64)
+            .sum()
+    }
+}
+
+/// Copies every parameter of `source` into `target` (same architecture).
+pub fn hard_update(target: &Mlp, source: &Mlp) {
+    tch::no_grad(|| {
+        for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
+            t.copy_(&s);
+        }
+    });
+}
+
+/// Polyak averaging, target <- target + tau (source - target), elementwise in f32.
+pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
+    tch::no_grad(|| {
+        for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
+            let step = (&s - &t) * tau;
+            let _ = t.g_add_(&step);
+        }
+    });
+}
+
+/// Copies `values` (row-major f32) into `t`, checking the element count.
+pub fn copy_into(t: &mut Tensor, values: &[f32]) -> Result<(), String> {
+    if t.numel() != values.len() {
+        return Err(format!(
+            "expected {} values for shape {:?}, got {}",
+            t.numel(),
+            t.size(),
+            values.len()
+        ));
+    }
+    let src = Tensor::of_slice(values).reshape(&t.size());
+    tch::no_grad(|| t.copy_(&src));
+    Ok(())
+}
+
+/// The values of an f32 tensor, row-major.
+pub fn to_vec(t: &Tensor) -> Vec<f32> {
+    let t = t.detach().to_kind(Kind::Float).contiguous();
+    let mut out = vec![0f32; t.numel()];
+    t.copy_data(&mut out, t.numel());
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+
+    #[test]
+    fn init_ranges_follow_the_schemes() {
+        let mut rng = stream(1, "nets-test", 0);
+        let l = Linear::new(64, 32, Init::TorchDefault, &mut rng);
+        let w = to_vec(&l.weight);
+        let b = to_vec(&l.bias);
+        let bound = 1.0 / 8.0;
+        assert!(w.iter().chain(&b).all(|x| x.abs() <= bound));
+        assert!(w.iter().any(|x| x.abs() > 0.9 * bound));
+        let x = Linear::new(64, 32, Init::XavierUniformZeroBias, &mut rng);
+        let xb = (6.0f32 / 96.0).sqrt();
+        assert!(to_vec(&x.weight).iter().all(|v| v.abs() <= xb));
+        assert!(to_vec(&x.bias).iter().all(|&v| v == 0.0));
+        let u = Linear::new(
+            4,
+            300,
+            Init::Uniform {
+                weight: 0.1,
+                bias: 1.0,
+            },
+            &mut rng,
+        );
+        assert!(to_vec(&u.weight).iter().all(|v| v.abs() <= 0.1));
+        let ub = to_vec(&u.bias);
+        assert!(ub.iter().all(|v| v.abs() <= 1.0) && ub.iter().any(|v| v.abs() > 0.9));
+    }
+
+    #[test]
+    fn same_stream_same_parameters() {
+        let a = Mlp::new(&[3, 5, 2], |_| Init::TorchDefault, &mut stream(4, "n", 0));
+        let b = Mlp::new(&[3, 5, 2], |_| Init::TorchDefault, &mut stream(4, "n", 0));
+        let c = Mlp::new(&[3, 5, 2], |_| Init::TorchDefault, &mut stream(5, "n", 0));
+        for ((pa, pb), pc) in a
+            .parameters()
+            .iter()
+            .zip(b.parameters())
+            .zip(c.parameters())
+        {
+            assert_eq!(to_vec(pa), to_vec(&pb));
+            assert_ne!(to_vec(pa), to_vec(&pc));
+        }
+        assert_eq!(a.numel(), 3 * 5 + 5 + 5 * 2 + 2);
+        assert_eq!(a.forward_macs(10), 10 * (15 + 10));
+    }
+}

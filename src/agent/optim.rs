@@ -1,0 +1,295 @@
+//! RMSprop and Adam with PyTorch's update rules (torch.optim, 1.13, defaults: no weight decay,
+//! no momentum, not centred, no amsgrad), with parameter groups and state that goes into a
+//! checkpoint: tch 0.10's optimizers keep their state out of reach, and exact resume needs it.
+//!
+//! RMSprop: v <- alpha v + (1 - alpha) g^2; p <- p - lr g / (sqrt(v) + eps).
+//! Adam: t <- t + 1; m <- b1 m + (1 - b1) g; v <- b2 v + (1 - b2) g^2;
+//!       p <- p - (lr / (1 - b1^t)) m / (sqrt(v) / sqrt(1 - b2^t) + eps).
+//! Parameters without a gradient are skipped, as PyTorch does.
+
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use serde::{Deserialize, Serialize};
+use tch::Tensor;
+
+/// Parameters that share a learning rate.
+#[derive(Debug)]
+pub struct ParamGroup {
+    pub params: Vec<Tensor>,
+    pub lr: f64,
+}
+
+impl ParamGroup {
+    pub fn new(params: Vec<Tensor>, lr: f64) -> Self {
+        ParamGroup { params, lr }
+    }
+}
+
+/// Scalars saved beside the state tensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Meta {
+    kind: String,
+    steps: u64,
+    /// Parameter shapes per group, checked on load.
+    shapes: Vec<Vec<Vec<i64>>>,
+}
+
+/// What both optimizers share: groups, one or two state tensors per parameter, a step count.
+#[derive(Debug)]
+struct Core {
+    kind: &'static str,
+    groups: Vec<ParamGroup>,
+    /// state[g][p][s]
+    state: Vec<Vec<Vec<Tensor>>>,
+    state_names: &'static [&'static str],
+    steps: u64,
+}
+
+impl Core {
+    fn new(
+        kind: &'static str,
+        groups: Vec<ParamGroup>,
+        state_names: &'static [&'static str],
+    ) -> Self {
+        let state = groups
+            .iter()
+            .map(|g| {
+                g.params
+                    .iter()
+                    .map(|p| {
+                        state_names
+                            .iter()
+                            .map(|_| p.detach().zeros_like())
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        Core {
+            kind,
+            groups,
+            state,
+            state_names,
+            steps: 0,
+        }
+    }
+
+    fn zero_grad(&mut self) {
+        for g in &mut self.groups {
+            for p in &mut g.params {
+                p.zero_grad();
+            }
+        }
+    }
+
+    fn shapes(&self) -> Vec<Vec<Vec<i64>>> {
+        self.groups
+            .iter()
+            .map(|g| g.params.iter().map(Tensor::size).collect())
+            .collect()
+    }
+
+    fn save(&self, ck: &mut Checkpoint, name: &str) {
+        let mut tensors = Vec::new();
+        for (gi, group) in self.state.iter().enumerate() {
+            for (pi, states) in group.iter().enumerate() {
+                for (s, t) in self.state_names.iter().zip(states) {
+                    tensors.push((format!("group{gi}/param{pi}/{s}"), t.shallow_clone()));
+                }
+            }
+        }
+        ck.put_tensors(&format!("{name}/state"), &tensors);
+        ck.put_json(
+            &format!("{name}/meta"),
+            &Meta {
+                kind: self.kind.to_string(),
+                steps: self.steps,
+                shapes: self.shapes(),
+            },
+        );
+    }
+
+    fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        let meta_name = format!("{name}/meta");
+        let err = |section: &str, reason: String| CheckpointError::Section {
+            section: section.to_string(),
+            reason,
+        };
+        let meta: Meta = ck.get_json(&meta_name)?;
+        if meta.kind != self.kind {
+            return Err(err(
+                &meta_name,
+                format!("holds {} state, this optimizer is {}", meta.kind, self.kind),
+            ));
+        }
+        if meta.shapes != self.shapes() {
+            return Err(err(
+                &meta_name,
+                format!(
+                    "parameter shapes {:?} do not match this model's {:?}",
+                    meta.shapes,
+                    self.shapes()
+                ),
+            ));
+        }
+        let state_name = format!("{name}/state");
+        let tensors = ck.get_tensors(&state_name)?;
+        let expected: usize =
+            self.state.iter().map(|g| g.len()).sum::<usize>() * self.state_names.len();
+        if tensors.len() != expected {
+            return Err(err(
+                &state_name,
+                format!("{} state tensors, expected {expected}", tensors.len()),
+            ));
+        }
+        let mut it = tensors.into_iter();
+        for (gi, group) in self.state.iter_mut().enumerate() {
+            for (pi, states) in group.iter_mut().enumerate() {
+                for (s, t) in self.state_names.iter().zip(states.iter_mut()) {
+                    let (n, saved) = it.next().expect("count checked");
+                    let want = format!("group{gi}/param{pi}/{s}");
+                    if n != want || saved.size() != t.size() {
+                        return Err(err(
+                            &state_name,
+                            format!(
+                                "found {n} {:?} where {want} {:?} was expected",
+                                saved.size(),
+                                t.size()
+                            ),
+                        ));
+                    }
+                    t.copy_(&saved);
+                }
+            }
+        }
+        self.steps = meta.steps;
+        Ok(())
+    }
+}
+
+/// RMSprop as torch.optim.RMSprop (centered=False, momentum=0, weight_decay=0).
+#[derive(Debug)]
+pub struct RmsProp {
+    core: Core,
+    pub alpha: f64,
+    pub eps: f64,
+}
+
+impl RmsProp {
+    pub fn new(groups: Vec<ParamGroup>, alpha: f64, eps: f64) -> Self {
+        RmsProp {
+            core: Core::new("rmsprop", groups, &["square_avg"]),
+            alpha,
+            eps,
+        }
+    }
+
+    pub fn zero_grad(&mut self) {
+        self.core.zero_grad();
+    }
+
+    /// One update from the gradients the parameters hold.
+    pub fn step(&mut self) {
+        let (alpha, eps) = (self.alpha, self.eps);
+        tch::no_grad(|| {
+            for (group, states) in self.core.groups.iter_mut().zip(&mut self.core.state) {
+                let lr = group.lr;
+                for (p, st) in group.params.iter_mut().zip(states.iter_mut()) {
+                    let g = p.grad();
+                    if !g.defined() {
+                        continue;
+                    }
+                    let v = &mut st[0];
+                    let _ = v.g_mul_scalar_(alpha);
+                    let _ = v.addcmul_(&(&g * (1.0 - alpha)), &g);
+                    let denom = v.sqrt() + eps;
+                    let _ = p.g_sub_(&((&g / &denom) * lr));
+                }
+            }
+        });
+        self.core.steps += 1;
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.core.steps
+    }
+
+    pub fn groups(&self) -> &[ParamGroup] {
+        &self.core.groups
+    }
+
+    /// Writes sections `<name>/state` and `<name>/meta`.
+    pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        self.core.save(ck, name);
+    }
+
+    pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        self.core.load(ck, name)
+    }
+}
+
+/// Adam as torch.optim.Adam (amsgrad=False, weight_decay=0).
+#[derive(Debug)]
+pub struct Adam {
+    core: Core,
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+}
+
+impl Adam {
+    pub fn new(groups: Vec<ParamGroup>, beta1: f64, beta2: f64, eps: f64) -> Self {
+        Adam {
+            core: Core::new("adam", groups, &["exp_avg", "exp_avg_sq"]),
+            beta1,
+            beta2,
+            eps,
+        }
+    }
+
+    pub fn zero_grad(&mut self) {
+        self.core.zero_grad();
+    }
+
+    pub fn step(&mut self) {
+        let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
+        let t = (self.core.steps + 1) as i32;
+        let bias1 = 1.0 - b1.powi(t);
+        let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        tch::no_grad(|| {
+            for (group, states) in self.core.groups.iter_mut().zip(&mut self.core.state) {
+                let step_size = group.lr / bias1;
+                for (p, st) in group.params.iter_mut().zip(states.iter_mut()) {
+                    let g = p.grad();
+                    if !g.defined() {
+                        continue;
+                    }
+                    let (m, v) = st.split_at_mut(1);
+                    let (m, v) = (&mut m[0], &mut v[0]);
+                    let _ = m.g_mul_scalar_(b1);
+                    let _ = m.g_add_(&(&g * (1.0 - b1)));
+                    let _ = v.g_mul_scalar_(b2);
+                    let _ = v.addcmul_(&(&g * (1.0 - b2)), &g);
+                    let denom = v.sqrt() / bias2_sqrt + eps;
+                    let _ = p.g_sub_(&((&*m / &denom) * step_size));
+                }
+            }
+        });
+        self.core.steps += 1;
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.core.steps
+    }
+
+    pub fn groups(&self) -> &[ParamGroup] {
+        &self.core.groups
+    }
+
+    pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        self.core.save(ck, name);
+    }
+
+    pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        self.core.load(ck, name)
+    }
+}

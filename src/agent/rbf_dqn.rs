@@ -1,0 +1,756 @@
+//! RBF-DQN (Asadi et al., "Deep Radial-Basis Value Functions for Continuous Control", 2021).
+//!
+//! Q(s, a) = sum_i softmax_i(-beta ||a - a_i(s)||) v_i(s) with separate value and centroid
+//! location networks on the input s = observation ++ desired goal. The greedy action is the
+//! best centroid, found with the fused kernel of [`super::rbf_kernel`]; the target is
+//! y = r + gamma (1 - done) max_j Q_target(s', a_j) over the target net's own centroids.
+//! MSE loss (IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
+//! head, Polyak target updates after every step, dropout on the location head in training only.
+//! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
+
+use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::optim::{ParamGroup, RmsProp};
+use super::rbf_kernel::{self, q_at_actions};
+use crate::buffer::Batch;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::{stream, Rng};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// How training actions explore.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Exploration {
+    /// Uniform random action with probability epsilon = 1 / episode^(1/p), else greedy.
+    EpsilonGreedy,
+    /// Greedy action plus N(0, noise_std^2) per dimension, clipped to the action bound.
+    Gaussian,
+}
+
+/// RBF-DQN hyperparameters. Defaults: the seed paper's co-authors' RLBench settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RbfDqnConfig {
+    /// Number of centroids N.
+    pub num_centroids: usize,
+    /// RBF temperature (fixed).
+    pub beta: f64,
+    /// Learning rate of the value head.
+    pub lr: f64,
+    /// Learning rate of the location head.
+    pub lr_location: f64,
+    pub rmsprop_alpha: f64,
+    pub rmsprop_eps: f64,
+    pub gamma: f64,
+    /// Polyak coefficient of the target update after every gradient step.
+    pub tau: f64,
+    /// Dropout probability on the location head's hidden layers (training only).
+    pub dropout: f64,
+    /// Hidden widths of the value head.
+    pub value_hidden: Vec<usize>,
+    /// Hidden widths of the location head.
+    pub location_hidden: Vec<usize>,
+    /// Centroids are tanh(...) times this bound; random actions are uniform in [-bound, bound].
+    pub action_bound: f64,
+    pub exploration: Exploration,
+    /// p in epsilon = 1 / episode^(1/p).
+    pub epsilon_power: f64,
+    /// Standard deviation of the Gaussian exploration variant.
+    pub noise_std: f64,
+    /// Online net picks the best centroid of s', target net evaluates it.
+    pub double_q: bool,
+    /// Value head as state value plus mean-subtracted centroid advantages.
+    pub dueling: bool,
+    /// Multiply the squared errors by the batch's importance-sampling weights.
+    pub apply_is_weights: bool,
+    /// Gradient steps after each training episode.
+    pub updates_per_episode: usize,
+    pub batch_size: usize,
+    /// Updates start once the buffer holds this many transitions.
+    pub learning_starts: usize,
+}
+
+impl Default for RbfDqnConfig {
+    fn default() -> Self {
+        RbfDqnConfig {
+            num_centroids: 500,
+            beta: 0.05,
+            lr: 1e-5,
+            lr_location: 5e-6,
+            rmsprop_alpha: 0.99,
+            rmsprop_eps: 1e-8,
+            gamma: 0.99,
+            tau: 0.005,
+            dropout: 0.4,
+            value_hidden: vec![512, 512, 512],
+            location_hidden: vec![512],
+            action_bound: 1.0,
+            exploration: Exploration::EpsilonGreedy,
+            epsilon_power: 5.0,
+            noise_std: 0.1,
+            double_q: false,
+            dueling: false,
+            apply_is_weights: true,
+            updates_per_episode: 1000,
+            batch_size: 256,
+            learning_starts: 256,
+        }
+    }
+}
+
+/// A hyperparameter out of range: which key, and what was expected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("rbf_dqn.{key}: {reason}")]
+pub struct InvalidConfig {
+    pub key: &'static str,
+    pub reason: String,
+}
+
+fn bad(key: &'static str, reason: String) -> InvalidConfig {
+    InvalidConfig { key, reason }
+}
+
+impl RbfDqnConfig {
+    /// Checks every value; the error names the key and the accepted range.
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        let positive = |key: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(key, format!("must be a finite number > 0, got {v}")))
+            }
+        };
+        if self.num_centroids < 1 {
+            return Err(bad("num_centroids", "must be at least 1, got 0".into()));
+        }
+        positive("beta", self.beta)?;
+        positive("lr", self.lr)?;
+        positive("lr_location", self.lr_location)?;
+        if !(0.0..1.0).contains(&self.rmsprop_alpha) {
+            return Err(bad(
+                "rmsprop_alpha",
+                format!("must be in [0, 1), got {}", self.rmsprop_alpha),
+            ));
+        }
+        positive("rmsprop_eps", self.rmsprop_eps)?;
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(bad(
+                "gamma",
+                format!("must be in (0, 1], got {}", self.gamma),
+            ));
+        }
+        if !(self.tau > 0.0 && self.tau <= 1.0) {
+            return Err(bad("tau", format!("must be in (0, 1], got {}", self.tau)));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(bad(
+                "dropout",
+                format!("must be in [0, 1), got {}", self.dropout),
+            ));
+        }
+        for (key, sizes) in [
+            ("value_hidden", &self.value_hidden),
+            ("location_hidden", &self.location_hidden),
+        ] {
+            if let Some(i) = sizes.iter().position(|&h| h == 0) {
+                return Err(bad(
+                    key,
+                    format!("layer {i} has width 0; widths must be >= 1"),
+                ));
+            }
+        }
+        positive("action_bound", self.action_bound)?;
+        positive("epsilon_power", self.epsilon_power)?;
+        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
+            return Err(bad(
+                "noise_std",
+                format!("must be a finite number >= 0, got {}", self.noise_std),
+            ));
+        }
+        if self.batch_size < 1 {
+            return Err(bad("batch_size", "must be at least 1, got 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// What one gradient step reports.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UpdateOutput {
+    /// The loss that was minimised (IS-weighted when weights were applied).
+    pub loss: f64,
+    /// |y - Q(s, a)| per transition, for PER priority updates.
+    pub td_errors: Vec<f32>,
+}
+
+/// A batch that does not fit the learner.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("rbf_dqn update: {0}")]
+pub struct BatchError(pub String);
+
+/// One set of heads (online or target).
+#[derive(Debug)]
+struct Heads {
+    value: Mlp,
+    location: Mlp,
+}
+
+impl Heads {
+    fn named_parameters(&self, prefix: &str) -> Vec<(String, Tensor)> {
+        let mut p = self.value.named_parameters(&format!("{prefix}/value"));
+        p.extend(
+            self.location
+                .named_parameters(&format!("{prefix}/location")),
+        );
+        p
+    }
+}
+
+/// The learner state beside the tensors.
+#[derive(Debug, Serialize, Deserialize)]
+struct SavedState {
+    config: RbfDqnConfig,
+    obs_dim: usize,
+    goal_dim: usize,
+    action_dim: usize,
+    gradient_steps: u64,
+    dropout_rng: Rng,
+    explore_rng: Rng,
+}
+
+/// The RBF-DQN learner: online and target heads, optimizer, random streams, counters.
+#[derive(Debug)]
+pub struct RbfDqn {
+    cfg: RbfDqnConfig,
+    obs_dim: usize,
+    goal_dim: usize,
+    action_dim: usize,
+    online: Heads,
+    target: Heads,
+    optimizer: RmsProp,
+    dropout_rng: Rng,
+    explore_rng: Rng,
+    gradient_steps: u64,
+}
+
+impl RbfDqn {
+    /// Networks initialised from the run seed (streams `rbf_dqn/init` 0 and 1 for the value and
+    /// location heads), target = copy of online.
+    pub fn new(
+        cfg: RbfDqnConfig,
+        obs_dim: usize,
+        goal_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Self, InvalidConfig> {
+        cfg.validate()?;
+        if obs_dim + goal_dim < 1 {
+            return Err(bad(
+                "obs_dim",
+                "observation plus goal must have at least one entry".into(),
+            ));
+        }
+        if action_dim < 1 {
+            return Err(bad("action_dim", "must be at least 1, got 0".into()));
+        }
+        let input_dim = obs_dim + goal_dim;
+        let n = cfg.num_centroids;
+
+        let mut value_sizes = vec![input_dim];
+        value_sizes.extend(&cfg.value_hidden);
+        value_sizes.push(if cfg.dueling { n + 1 } else { n });
+        let value = Mlp::new(
+            &value_sizes,
+            |_| Init::TorchDefault,
+            &mut stream(seed, "rbf_dqn/init", 0),
+        );
+
+        let mut location_sizes = vec![input_dim];
+        location_sizes.extend(&cfg.location_hidden);
+        location_sizes.push(n * action_dim);
+        let last = location_sizes.len() - 2;
+        let location = Mlp::new(
+            &location_sizes,
+            |l| {
+                if l == last {
+                    Init::Uniform {
+                        weight: 0.1,
+                        bias: 1.0,
+                    }
+                } else if l == 0 {
+                    Init::XavierUniformZeroBias
+                } else {
+                    Init::TorchDefault
+                }
+            },
+            &mut stream(seed, "rbf_dqn/init", 1),
+        );
+        let online = Heads { value, location };
+        // Hard copy at the start.
+        let target = Heads {
+            value: online.value.frozen_copy(),
+            location: online.location.frozen_copy(),
+        };
+        let optimizer = RmsProp::new(
+            vec![
+                ParamGroup::new(online.value.parameters(), cfg.lr),
+                ParamGroup::new(online.location.parameters(), cfg.lr_location),
+            ],
+            cfg.rmsprop_alpha,
+            cfg.rmsprop_eps,
+        );
+        Ok(RbfDqn {
+            obs_dim,
+            goal_dim,
+            action_dim,
+            online,
+            target,
+            optimizer,
+            dropout_rng: stream(seed, "rbf_dqn/dropout", 0),
+            explore_rng: stream(seed, "rbf_dqn/explore", 0),
+            gradient_steps: 0,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &RbfDqnConfig {
+        &self.cfg
+    }
+
+    /// Length of the network input, observation ++ desired goal.
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.goal_dim
+    }
+
+    pub fn action_dim(&self) -> usize {
+        self.action_dim
+    }
+
+    pub fn gradient_steps(&self) -> u64 {
+        self.gradient_steps
+    }
+
+    /// epsilon = 1 / episode^(1/p), episodes counted from 1 (episode 0 is treated as 1).
+    pub fn epsilon(&self, episode: u64) -> f64 {
+        1.0 / (episode.max(1) as f64).powf(1.0 / self.cfg.epsilon_power)
+    }
+
+    /// The exploration parameter in effect: epsilon, or the Gaussian noise std.
+    pub fn exploration_value(&self, episode: u64) -> f64 {
+        match self.cfg.exploration {
+            Exploration::EpsilonGreedy => self.epsilon(episode),
+            Exploration::Gaussian => self.cfg.noise_std,
+        }
+    }
+
+    /// An action in [-bound, bound]^A for `input` (observation ++ desired goal). Without
+    /// `explore` it is the greedy action and draws no random numbers.
+    pub fn act(&mut self, input: &[f32], explore: bool, episode: u64) -> Vec<f32> {
+        let bound = self.cfg.action_bound as f32;
+        if explore && self.cfg.exploration == Exploration::EpsilonGreedy {
+            let eps = self.epsilon(episode);
+            if self.explore_rng.gen::<f64>() < eps {
+                return (0..self.action_dim)
+                    .map(|_| self.explore_rng.gen_range(-bound..=bound))
+                    .collect();
+            }
+        }
+        let mut action = self.greedy_action(input);
+        if explore && self.cfg.exploration == Exploration::Gaussian {
+            let std = self.cfg.noise_std as f32;
+            for x in &mut action {
+                let z = standard_normal(&mut self.explore_rng) as f32;
+                *x = (*x + std * z).clamp(-bound, bound);
+            }
+        }
+        action
+    }
+
+    /// The best centroid of the online net (eval mode) for one input.
+    pub fn greedy_action(&self, input: &[f32]) -> Vec<f32> {
+        let (centroids, values) = self.centroids_and_values(input);
+        let a = self.action_dim;
+        let best = rbf_kernel::best_centroids(
+            &centroids,
+            &values,
+            1,
+            self.cfg.num_centroids,
+            a,
+            self.cfg.beta as f32,
+        );
+        let j = best.index[0];
+        centroids[j * a..(j + 1) * a].to_vec()
+    }
+
+    /// Centroids (N x A) and values (N) of the online net in eval mode for one input.
+    pub fn centroids_and_values(&self, input: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        assert_eq!(
+            input.len(),
+            self.input_dim(),
+            "rbf_dqn: input must be observation ++ desired goal ({} values)",
+            self.input_dim()
+        );
+        let x = Tensor::of_slice(input).reshape(&[1, self.input_dim() as i64]);
+        let (v, c) = tch::no_grad(|| self.forward(&self.online, &x, &[]));
+        (to_vec(&c), to_vec(&v))
+    }
+
+    /// Q(s, a_m) of the online net (eval mode) for one input and M actions (M x A).
+    pub fn q_values(&self, input: &[f32], actions: &[f32]) -> Vec<f32> {
+        let a = self.action_dim;
+        assert_eq!(actions.len() % a, 0, "rbf_dqn: actions must be M x A");
+        let m = (actions.len() / a) as i64;
+        let (centroids, values) = self.centroids_and_values(input);
+        let n = self.cfg.num_centroids as i64;
+        let c = Tensor::of_slice(&centroids)
+            .reshape(&[1, n, a as i64])
+            .expand(&[m, n, a as i64], false);
+        let v = Tensor::of_slice(&values)
+            .reshape(&[1, n])
+            .expand(&[m, n], false);
+        let acts = Tensor::of_slice(actions).reshape(&[m, a as i64]);
+        to_vec(&q_at_actions(&c, &v, &acts, self.cfg.beta))
+    }
+
+    /// (values B x N, centroids B x N x A); `masks` are dropout masks of the location head.
+    fn forward(&self, heads: &Heads, x: &Tensor, masks: &[Option<Tensor>]) -> (Tensor, Tensor) {
+        let n = self.cfg.num_centroids as i64;
+        let out = heads.value.forward(x);
+        let values = if self.cfg.dueling {
+            let state = out.narrow(1, 0, 1);
+            let adv = out.narrow(1, 1, n);
+            let mean = adv.mean_dim(&[1i64][..], true, Kind::Float);
+            state + adv - mean
+        } else {
+            out
+        };
+        let batch = x.size()[0];
+        let centroids = (heads.location.forward_masked(x, masks).tanh() * self.cfg.action_bound)
+            .reshape(&[batch, n, self.action_dim as i64]);
+        (values, centroids)
+    }
+
+    /// Inverted-dropout masks (0 or 1/(1-p)) for the location head's hidden layers.
+    fn dropout_masks(&mut self, batch: usize) -> Vec<Option<Tensor>> {
+        let p = self.cfg.dropout;
+        if p == 0.0 {
+            return Vec::new();
+        }
+        let keep = (1.0 / (1.0 - p)) as f32;
+        self.online
+            .location
+            .hidden_sizes()
+            .into_iter()
+            .map(|h| {
+                let m: Vec<f32> = (0..batch * h)
+                    .map(|_| {
+                        if self.dropout_rng.gen::<f64>() < p {
+                            0.0
+                        } else {
+                            keep
+                        }
+                    })
+                    .collect();
+                Some(Tensor::of_slice(&m).reshape(&[batch as i64, h as i64]))
+            })
+            .collect()
+    }
+
+    fn check_batch(&self, b: &Batch) -> Result<(), BatchError> {
+        let err = |m: String| Err(BatchError(m));
+        if b.size == 0 {
+            return err("empty batch".into());
+        }
+        if (b.obs_dim, b.goal_dim, b.action_dim) != (self.obs_dim, self.goal_dim, self.action_dim) {
+            return err(format!(
+                "batch dims (obs {}, goal {}, action {}) do not match the learner's \
+                 (obs {}, goal {}, action {})",
+                b.obs_dim, b.goal_dim, b.action_dim, self.obs_dim, self.goal_dim, self.action_dim
+            ));
+        }
+        let n = b.size;
+        for (name, len, want) in [
+            ("obs", b.obs.len(), n * b.obs_dim),
+            ("next_obs", b.next_obs.len(), n * b.obs_dim),
+            ("desired_goal", b.desired_goal.len(), n * b.goal_dim),
+            ("action", b.action.len(), n * b.action_dim),
+            ("reward", b.reward.len(), n),
+            ("done", b.done.len(), n),
+        ] {
+            if len != want {
+                return err(format!("batch.{name} has {len} values, expected {want}"));
+            }
+        }
+        if !b.weights.is_empty() && b.weights.len() != n {
+            return err(format!(
+                "batch.weights has {} values, expected {n} (or none)",
+                b.weights.len()
+            ));
+        }
+        Ok(())
+    }
+
+    /// Rows of observation ++ desired goal.
+    fn inputs(&self, obs: &[f32], goal: &[f32], batch: usize) -> Tensor {
+        let (o, g) = (self.obs_dim, self.goal_dim);
+        let mut x = Vec::with_capacity(batch * (o + g));
+        for i in 0..batch {
+            x.extend_from_slice(&obs[i * o..(i + 1) * o]);
+            x.extend_from_slice(&goal[i * g..(i + 1) * g]);
+        }
+        Tensor::of_slice(&x).reshape(&[batch as i64, (o + g) as i64])
+    }
+
+    /// max_j Q_target(s', a_j) per transition (or the double-Q estimate).
+    fn next_values(&self, x_next: &Tensor, batch: usize) -> Vec<f32> {
+        let (n, a) = (self.cfg.num_centroids, self.action_dim);
+        let beta = self.cfg.beta as f32;
+        tch::no_grad(|| {
+            let (v_t, c_t) = self.forward(&self.target, x_next, &[]);
+            if self.cfg.double_q {
+                let (v_o, c_o) = self.forward(&self.online, x_next, &[]);
+                let c_online = to_vec(&c_o);
+                let best = rbf_kernel::best_centroids(&c_online, &to_vec(&v_o), batch, n, a, beta);
+                let mut picked = Vec::with_capacity(batch * a);
+                for (b, &j) in best.index.iter().enumerate() {
+                    picked.extend_from_slice(&c_online[(b * n + j) * a..(b * n + j + 1) * a]);
+                }
+                let picked = Tensor::of_slice(&picked).reshape(&[batch as i64, a as i64]);
+                to_vec(&q_at_actions(&c_t, &v_t, &picked, self.cfg.beta))
+            } else {
+                rbf_kernel::best_centroids(&to_vec(&c_t), &to_vec(&v_t), batch, n, a, beta).q
+            }
+        })
+    }
+
+    /// One gradient step on `batch`, then the Polyak target update.
+    pub fn update(&mut self, batch: &Batch) -> Result<UpdateOutput, BatchError> {
+        self.check_batch(batch)?;
+        let bsz = batch.size;
+        let x = self.inputs(&batch.obs, &batch.desired_goal, bsz);
+        let x_next = self.inputs(&batch.next_obs, &batch.desired_goal, bsz);
+
+        let q_next = self.next_values(&x_next, bsz);
+        let gamma = self.cfg.gamma as f32;
+        let y: Vec<f32> = (0..bsz)
+            .map(|i| batch.reward[i] + gamma * (1.0 - batch.done[i]) * q_next[i])
+            .collect();
+        let y = Tensor::of_slice(&y);
+
+        let masks = self.dropout_masks(bsz);
+        let (values, centroids) = self.forward(&self.online, &x, &masks);
+        let actions =
+            Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
+        let q = q_at_actions(&centroids, &values, &actions, self.cfg.beta);
+        let diff = &q - &y;
+        let sq = diff.square();
+        let weighted = self.cfg.apply_is_weights
+            && !batch.weights.is_empty()
+            && batch.weights.iter().any(|&w| w != 1.0);
+        let loss = if weighted {
+            (sq * Tensor::of_slice(&batch.weights)).mean(Kind::Float)
+        } else {
+            sq.mean(Kind::Float)
+        };
+        self.optimizer.zero_grad();
+        loss.backward();
+        self.optimizer.step();
+        polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
+        polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
+        self.gradient_steps += 1;
+        Ok(UpdateOutput {
+            loss: loss.double_value(&[]),
+            td_errors: to_vec(&diff.abs()),
+        })
+    }
+
+    /// Multiply-adds of the network layers in one update on `batch` transitions: target forward
+    /// (and the online forward on s' for double-Q), online forward, and a backward pass of
+    /// twice the forward.
+    pub fn update_matmul_macs(&self, batch: usize) -> u64 {
+        let fwd = self.online.value.forward_macs(batch) + self.online.location.forward_macs(batch);
+        let next = if self.cfg.double_q { 2 * fwd } else { fwd };
+        next + 3 * fwd
+    }
+
+    /// Number of trainable parameters.
+    pub fn num_parameters(&self) -> usize {
+        self.online.value.numel() + self.online.location.numel()
+    }
+
+    /// Every online and target parameter by name (copies), for comparisons.
+    pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
+        self.all_named_parameters()
+            .into_iter()
+            .map(|(n, t)| (n, to_vec(&t)))
+            .collect()
+    }
+
+    fn all_named_parameters(&self) -> Vec<(String, Tensor)> {
+        let mut p = self.online.named_parameters("online");
+        p.extend(self.target.named_parameters("target"));
+        p
+    }
+
+    /// Writes sections `<prefix>/learner` (config, dims, counters, random streams),
+    /// `<prefix>/networks` and `<prefix>/optimizer/{state,meta}`.
+    pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        ck.put_json(
+            &format!("{prefix}/learner"),
+            &SavedState {
+                config: self.cfg.clone(),
+                obs_dim: self.obs_dim,
+                goal_dim: self.goal_dim,
+                action_dim: self.action_dim,
+                gradient_steps: self.gradient_steps,
+                dropout_rng: self.dropout_rng.clone(),
+                explore_rng: self.explore_rng.clone(),
+            },
+        );
+        ck.put_tensors(&format!("{prefix}/networks"), &self.all_named_parameters());
+        self.optimizer.save(ck, &format!("{prefix}/optimizer"));
+    }
+
+    /// Restores what [`RbfDqn::save`] wrote. The architecture (dims, N, hidden sizes, dueling)
+    /// must match; the other hyperparameters are this learner's. Nothing is changed on error.
+    pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        let learner_name = format!("{prefix}/learner");
+        let saved: SavedState = ck.get_json(&learner_name)?;
+        let arch = |c: &RbfDqnConfig| {
+            (
+                c.num_centroids,
+                c.value_hidden.clone(),
+                c.location_hidden.clone(),
+                c.dueling,
+            )
+        };
+        let ours = (
+            self.obs_dim,
+            self.goal_dim,
+            self.action_dim,
+            arch(&self.cfg),
+        );
+        let theirs = (
+            saved.obs_dim,
+            saved.goal_dim,
+            saved.action_dim,
+            arch(&saved.config),
+        );
+        if ours != theirs {
+            return Err(CheckpointError::Section {
+                section: learner_name,
+                reason: format!(
+                    "written for (obs, goal, action, (N, value_hidden, location_hidden, \
+                     dueling)) = {theirs:?}, this learner is {ours:?}"
+                ),
+            });
+        }
+        let nets_name = format!("{prefix}/networks");
+        let saved_tensors = ck.get_tensors(&nets_name)?;
+        let mut params = self.all_named_parameters();
+        if saved_tensors.len() != params.len() {
+            return Err(CheckpointError::Section {
+                section: nets_name,
+                reason: format!("{} tensors, expected {}", saved_tensors.len(), params.len()),
+            });
+        }
+        for ((name, t), (sname, s)) in params.iter().zip(&saved_tensors) {
+            if name != sname || t.size() != s.size() {
+                return Err(CheckpointError::Section {
+                    section: nets_name,
+                    reason: format!(
+                        "found {sname} {:?} where {name} {:?} was expected",
+                        s.size(),
+                        t.size()
+                    ),
+                });
+            }
+        }
+        // The optimizer checks its own sections before changing anything.
+        self.optimizer.load(ck, &format!("{prefix}/optimizer"))?;
+        tch::no_grad(|| {
+            for ((_, t), (_, s)) in params.iter_mut().zip(&saved_tensors) {
+                t.copy_(s);
+            }
+        });
+        self.gradient_steps = saved.gradient_steps;
+        self.dropout_rng = saved.dropout_rng;
+        self.explore_rng = saved.explore_rng;
+        Ok(())
+    }
+}
+
+/// A standard normal draw (Box-Muller, one of the pair).
+fn standard_normal(rng: &mut Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.gen::<f64>(); // (0, 1]
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_match_the_references() {
+        let c = RbfDqnConfig::default();
+        c.validate().unwrap();
+        assert_eq!(
+            (c.num_centroids, c.beta, c.lr, c.lr_location),
+            (500, 0.05, 1e-5, 5e-6)
+        );
+        assert_eq!(
+            (c.batch_size, c.updates_per_episode, c.learning_starts),
+            (256, 1000, 256)
+        );
+    }
+
+    #[test]
+    fn invalid_values_name_their_key() {
+        type Set = fn(&mut RbfDqnConfig);
+        let cases: Vec<(Set, &str)> = vec![
+            (|c| c.num_centroids = 0, "num_centroids"),
+            (|c| c.beta = 0.0, "beta"),
+            (|c| c.lr = -1.0, "lr"),
+            (|c| c.lr_location = f64::NAN, "lr_location"),
+            (|c| c.gamma = 0.0, "gamma"),
+            (|c| c.gamma = 1.5, "gamma"),
+            (|c| c.dropout = 1.0, "dropout"),
+            (|c| c.tau = 0.0, "tau"),
+            (|c| c.value_hidden = vec![64, 0], "value_hidden"),
+            (|c| c.rmsprop_alpha = 1.0, "rmsprop_alpha"),
+            (|c| c.batch_size = 0, "batch_size"),
+            (|c| c.noise_std = -0.1, "noise_std"),
+        ];
+        for (set, key) in cases {
+            let mut c = RbfDqnConfig::default();
+            set(&mut c);
+            let e = c.validate().unwrap_err();
+            assert_eq!(e.key, key, "{e}");
+            assert!(
+                e.to_string().starts_with(&format!("rbf_dqn.{key}: ")),
+                "{e}"
+            );
+        }
+        let edge = RbfDqnConfig {
+            gamma: 1.0,
+            dropout: 0.0,
+            ..RbfDqnConfig::default()
+        };
+        edge.validate().unwrap();
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected_and_missing_keys_default() {
+        let c: RbfDqnConfig = serde_yaml::from_str("num_centroids: 100\nbeta: 1.0\n").unwrap();
+        assert_eq!(c.num_centroids, 100);
+        assert_eq!(c.lr, 1e-5);
+        let e = serde_yaml::from_str::<RbfDqnConfig>("num_centroid: 100\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown field `num_centroid`"), "{e}");
+        let c: RbfDqnConfig = serde_yaml::from_str("exploration: gaussian\n").unwrap();
+        assert_eq!(c.exploration, Exploration::Gaussian);
+    }
+}
