@@ -6,7 +6,6 @@ use common::*;
 use panda_rl::experiment::episodes::read_episodes;
 use panda_rl::experiment::run::{RunState, Status};
 use std::path::Path;
-use std::time::Duration;
 
 fn spec(episodes: u64, algorithm: &str, hyper: &str) -> String {
     format!(
@@ -79,38 +78,6 @@ fn until_then_resume_equals_uninterrupted() {
     );
     train(&part);
     same_logs(&full, &part);
-}
-
-/// Starts a run, SIGKILLs it once a checkpoint at or after `min_episode` exists and the run
-/// has moved past it, resumes it, and compares with an uninterrupted run.
-pub fn kill_and_resume_matches(name: &str, text: &str, min_episode: u64) {
-    let full = run_dir(&format!("{name}_full"), text);
-    train(&full);
-    let killed = run_dir(&format!("{name}_killed"), text);
-    let mut child = runner()
-        .args(["train", "--quiet"])
-        .arg(&killed)
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    loop {
-        if let Some(s) = Status::read(&killed.join("status.json")) {
-            if s.episode > min_episode && killed.join("checkpoint.bin").exists() {
-                break;
-            }
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "run finished before it could be killed"
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    let partial = std::fs::read_to_string(killed.join("train.csv")).unwrap();
-    assert!(partial.lines().count() > 1);
-    train(&killed);
-    same_logs(&full, &killed);
 }
 
 #[test]

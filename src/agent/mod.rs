@@ -53,10 +53,10 @@ pub trait Agent: Send {
     /// greedy and deterministic (evaluation).
     fn act(&mut self, obs: &GoalObs, explore: bool) -> Vec<f32>;
     /// Records a training transition; learners that update per step do it here.
-    fn observe(&mut self, t: &Transition) -> UpdateStats;
+    fn observe(&mut self, t: &Transition) -> anyhow::Result<UpdateStats>;
     /// Called after each training episode (`episode` counts from 1); learners that update per
     /// episode do it here.
-    fn end_episode(&mut self, episode: u64) -> UpdateStats;
+    fn end_episode(&mut self, episode: u64) -> anyhow::Result<UpdateStats>;
     /// The exploration parameter in effect (epsilon or noise scale), for the CSV.
     fn exploration(&self) -> f64;
     fn save(&self, ck: &mut Checkpoint);
@@ -64,7 +64,9 @@ pub trait Agent: Send {
 }
 
 pub mod normalizer;
+pub mod off_policy;
 pub mod random;
+pub mod rbf_agent;
 
 /// A bad hyperparameter: the key (relative to the run spec) and what is wrong.
 #[derive(Debug, Clone, PartialEq)]
@@ -95,7 +97,7 @@ pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
 }
 
 /// Every algorithm name `runner` knows.
-pub const ALGORITHMS: &[&str] = &["random"];
+pub const ALGORITHMS: &[&str] = &["rbf_dqn", "random"];
 
 fn resolve_as<T: Hyperparameters>(
     value: &serde_yaml::Value,
@@ -130,8 +132,10 @@ fn unknown_algorithm(name: &str) -> HyperError {
 pub fn resolve_hyperparameters(
     algorithm: &str,
     value: &serde_yaml::Value,
+    episodes: u64,
 ) -> Result<serde_yaml::Value, HyperError> {
     match algorithm {
+        "rbf_dqn" => rbf_agent::resolve(value, episodes),
         "random" => resolve_as::<random::RandomConfig>(value),
         _ => Err(unknown_algorithm(algorithm)),
     }
@@ -163,6 +167,7 @@ pub fn build(
     ctx: &BuildContext,
 ) -> Result<Box<dyn Agent>, HyperError> {
     match algorithm {
+        "rbf_dqn" => rbf_agent::build(hyperparameters, ctx),
         "random" => {
             let cfg: random::RandomConfig = parse_as(hyperparameters)?;
             Ok(Box::new(random::RandomAgent::new(cfg, ctx.dims, ctx.seed)))

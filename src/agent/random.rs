@@ -39,12 +39,12 @@ impl Agent for RandomAgent {
             .collect()
     }
 
-    fn observe(&mut self, _t: &Transition) -> UpdateStats {
-        UpdateStats::default()
+    fn observe(&mut self, _t: &Transition) -> anyhow::Result<UpdateStats> {
+        Ok(UpdateStats::default())
     }
 
-    fn end_episode(&mut self, _episode: u64) -> UpdateStats {
-        UpdateStats::default()
+    fn end_episode(&mut self, _episode: u64) -> anyhow::Result<UpdateStats> {
+        Ok(UpdateStats::default())
     }
 
     fn exploration(&self) -> f64 {

@@ -189,9 +189,12 @@ impl RunSpec {
         if self.checkpoint_every == 0 {
             return Err(invalid("checkpoint_every", "must be at least 1".into()));
         }
-        self.hyperparameters =
-            crate::agent::resolve_hyperparameters(&self.algorithm, &self.hyperparameters)
-                .map_err(|m| invalid(m.key(), m.message()))?;
+        self.hyperparameters = crate::agent::resolve_hyperparameters(
+            &self.algorithm,
+            &self.hyperparameters,
+            self.episodes,
+        )
+        .map_err(|m| invalid(m.key(), m.message()))?;
         Ok(self)
     }
 }

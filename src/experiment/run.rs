@@ -367,7 +367,7 @@ fn run_episode(
                 next_obs: &step.obs,
                 terminated: step.terminated,
                 truncated: step.truncated,
-            }));
+            })?);
         }
         let end = step.terminated || step.truncated;
         obs = step.obs;
@@ -499,7 +499,7 @@ impl Run {
                 0,
             ));
             let mut r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
-            r.stats.add(self.agent.end_episode(episode));
+            r.stats.add(self.agent.end_episode(episode)?);
             if r.stats.loss_count > 0 && !r.stats.mean_loss().is_finite() {
                 bail!(
                     "training diverged: mean loss is {} in episode {episode}",

@@ -54,3 +54,50 @@ pub fn train(dir: &Path) {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Trains `text` uninterrupted in one folder; in another, SIGKILLs `runner train` once a
+/// checkpoint exists and the run has moved past `min_episode`, resumes it, and asserts that the
+/// logs and saved episodes equal the uninterrupted run's.
+pub fn kill_and_resume_matches(name: &str, text: &str, min_episode: u64) {
+    use panda_rl::experiment::run::Status;
+    let full = scratch(&format!("{name}_full"));
+    write(&full.join("run.yaml"), text);
+    train(&full);
+    let killed = scratch(&format!("{name}_killed"));
+    write(&killed.join("run.yaml"), text);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&killed)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    loop {
+        if let Some(s) = Status::read(&killed.join("status.json")) {
+            if s.episode > min_episode && killed.join("checkpoint.bin").exists() {
+                break;
+            }
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "run finished before it could be killed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = std::fs::read_to_string(killed.join("train.csv")).unwrap();
+    assert!(partial.lines().count() > 1);
+    train(&killed);
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&full.join(f)),
+            csv_without_wall_clock(&killed.join(f)),
+            "{f} differs after SIGKILL and resume"
+        );
+    }
+    assert_eq!(
+        std::fs::read(full.join("episodes.bin")).unwrap(),
+        std::fs::read(killed.join("episodes.bin")).unwrap(),
+        "saved episodes differ after SIGKILL and resume"
+    );
+}

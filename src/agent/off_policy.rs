@@ -1,0 +1,317 @@
+//! Off-policy learners (RBF-DQN, TD3, SAC) behind the [`Agent`] trait: a learner, its replay
+//! buffer (uniform or PER, optionally HER) and optional input normalisers, updated after each
+//! episode and/or every few env steps.
+//!
+//! Hyperparameters of such an algorithm are one mapping: the learner's own keys, plus
+//! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
+
+use super::normalizer::Normalizer;
+use super::{Agent, BuildContext, HyperError, Transition, UpdateStats};
+use crate::buffer::{Batch, BufferConfig, ReplayBuffer};
+use crate::env::GoalObs;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::stream;
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+
+/// Running mean/std normalisation of observations and goals (off by default, as in the
+/// reference implementations).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NormalizeConfig {
+    #[serde(default)]
+    pub enabled: bool,
+    /// Normalised values are clipped to [-clip, clip].
+    #[serde(default = "default_clip")]
+    pub clip: f64,
+}
+
+fn default_clip() -> f64 {
+    5.0
+}
+
+impl Default for NormalizeConfig {
+    fn default() -> Self {
+        NormalizeConfig {
+            enabled: false,
+            clip: default_clip(),
+        }
+    }
+}
+
+/// When gradient steps happen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UpdateSchedule {
+    pub batch_size: usize,
+    /// Updates start once the buffer holds this many transitions.
+    pub learning_starts: usize,
+    /// Gradient steps after each training episode (RBF-DQN).
+    pub updates_per_episode: usize,
+    /// Every `train_freq` env steps, `gradient_steps` updates (TD3, SAC); 0 disables.
+    pub train_freq: usize,
+    pub gradient_steps: usize,
+}
+
+/// One learner update on a batch: the loss and per-transition |TD errors| (for PER).
+pub struct LearnerUpdate {
+    pub loss: f64,
+    pub td_errors: Vec<f32>,
+}
+
+/// What an off-policy learner provides.
+pub trait OffPolicyLearner: Send {
+    /// `input` is the (normalised) observation ++ desired goal; `episode` counts from 1.
+    fn act(&mut self, input: &[f32], explore: bool, episode: u64, env_steps: u64) -> Vec<f32>;
+    fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate>;
+    fn exploration(&self, episode: u64, env_steps: u64) -> f64;
+    fn save(&self, ck: &mut Checkpoint, prefix: &str);
+    fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError>;
+}
+
+/// The split of an off-policy algorithm's hyperparameter mapping.
+pub struct Sections {
+    pub learner: serde_yaml::Value,
+    pub buffer: BufferConfig,
+    pub normalize: NormalizeConfig,
+}
+
+const SECTION_KEYS: [&str; 2] = ["buffer", "normalize"];
+
+/// Splits and checks the `buffer` and `normalize` sections; the rest belongs to the learner.
+pub fn split_sections(value: &serde_yaml::Value, episodes: u64) -> Result<Sections, HyperError> {
+    let mut map = match value {
+        serde_yaml::Value::Null => serde_yaml::Mapping::new(),
+        serde_yaml::Value::Mapping(m) => m.clone(),
+        _ => return Err(HyperError::new("hyperparameters", "must be a mapping")),
+    };
+    let mut take = |key: &str| map.remove(serde_yaml::Value::from(key));
+    let mut buffer_value = take("buffer").unwrap_or(serde_yaml::Value::Mapping(Default::default()));
+    // PER's beta reaches 1 at the end of the run unless told otherwise.
+    if let Some(per) = buffer_value.get_mut("per").and_then(|p| p.as_mapping_mut()) {
+        per.entry("beta_horizon".into())
+            .or_insert_with(|| serde_yaml::Value::from(episodes));
+    }
+    let buffer: BufferConfig = serde_yaml::from_value(buffer_value)
+        .map_err(|e| HyperError::new("hyperparameters.buffer", e.to_string()))?;
+    buffer.validate().map_err(|e| {
+        let msg = e.to_string();
+        let msg = msg
+            .strip_prefix("invalid buffer config: ")
+            .unwrap_or(&msg)
+            .to_string();
+        // Buffer messages start with the key relative to `buffer`.
+        match msg.split_once(": ") {
+            Some((key, rest)) if key.starts_with("buffer.") => {
+                HyperError::new(format!("hyperparameters.{key}"), rest)
+            }
+            _ => HyperError::new("hyperparameters.buffer", msg),
+        }
+    })?;
+    let normalize: NormalizeConfig = match take("normalize") {
+        Some(v) => serde_yaml::from_value(v)
+            .map_err(|e| HyperError::new("hyperparameters.normalize", e.to_string()))?,
+        None => NormalizeConfig::default(),
+    };
+    if !(normalize.clip.is_finite() && normalize.clip > 0.0) {
+        return Err(HyperError::new(
+            "hyperparameters.normalize.clip",
+            "must be a number > 0",
+        ));
+    }
+    Ok(Sections {
+        learner: serde_yaml::Value::Mapping(map),
+        buffer,
+        normalize,
+    })
+}
+
+/// Joins a resolved learner mapping with the sections again (for run.yaml).
+pub fn join_sections(learner: serde_yaml::Value, s: &Sections) -> serde_yaml::Value {
+    let mut map = match learner {
+        serde_yaml::Value::Mapping(m) => m,
+        _ => serde_yaml::Mapping::new(),
+    };
+    for key in SECTION_KEYS {
+        let v = match key {
+            "buffer" => serde_yaml::to_value(&s.buffer),
+            _ => serde_yaml::to_value(&s.normalize),
+        }
+        .expect("sections serialise");
+        map.insert(key.into(), v);
+    }
+    serde_yaml::Value::Mapping(map)
+}
+
+pub struct OffPolicyAgent<L: OffPolicyLearner> {
+    name: &'static str,
+    learner: L,
+    buffer: ReplayBuffer,
+    obs_norm: Option<Normalizer>,
+    goal_norm: Option<Normalizer>,
+    schedule: UpdateSchedule,
+    per: bool,
+    /// Completed training episodes.
+    episodes: u64,
+    env_steps: u64,
+    input: Vec<f32>,
+    batch: Batch,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Counters {
+    episodes: u64,
+    env_steps: u64,
+}
+
+impl<L: OffPolicyLearner> OffPolicyAgent<L> {
+    pub fn new(
+        name: &'static str,
+        learner: L,
+        sections: &Sections,
+        schedule: UpdateSchedule,
+        ctx: &BuildContext,
+    ) -> Result<Self, HyperError> {
+        let dims = crate::buffer::Dims {
+            obs: ctx.dims.obs,
+            goal: ctx.dims.goal,
+            action: ctx.dims.action,
+        };
+        let buffer = ReplayBuffer::new(
+            sections.buffer.clone(),
+            dims,
+            ctx.goal_space,
+            stream(ctx.seed, "buffer", 0),
+        )
+        .map_err(|e| HyperError::new("hyperparameters.buffer", e.to_string()))?;
+        let (obs_norm, goal_norm) = if sections.normalize.enabled {
+            (
+                Some(Normalizer::new(ctx.dims.obs, sections.normalize.clip)),
+                Some(Normalizer::new(ctx.dims.goal, sections.normalize.clip)),
+            )
+        } else {
+            (None, None)
+        };
+        Ok(OffPolicyAgent {
+            name,
+            learner,
+            per: sections.buffer.per.is_some(),
+            buffer,
+            obs_norm,
+            goal_norm,
+            schedule,
+            episodes: 0,
+            env_steps: 0,
+            input: Vec::new(),
+            batch: Batch::default(),
+        })
+    }
+
+    pub fn learner(&self) -> &L {
+        &self.learner
+    }
+
+    fn gradient_steps(&mut self, n: usize) -> Result<UpdateStats> {
+        let mut stats = UpdateStats::default();
+        if n == 0 || self.buffer.len() < self.schedule.learning_starts.max(1) {
+            return Ok(stats);
+        }
+        for _ in 0..n {
+            self.buffer
+                .sample_into(self.schedule.batch_size, None, &mut self.batch)
+                .context("sampling a batch")?;
+            if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
+                on.apply(&mut self.batch.obs);
+                on.apply(&mut self.batch.next_obs);
+                gn.apply(&mut self.batch.desired_goal);
+            }
+            let out = self.learner.update(&self.batch)?;
+            if self.per {
+                self.buffer
+                    .update_priorities(&self.batch.indices, &out.td_errors)
+                    .context("updating priorities")?;
+            }
+            stats.gradient_steps += 1;
+            stats.loss_sum += out.loss;
+            stats.loss_count += 1;
+        }
+        Ok(stats)
+    }
+}
+
+impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
+    fn act(&mut self, obs: &GoalObs, explore: bool) -> Vec<f32> {
+        self.input.clear();
+        self.input.extend_from_slice(&obs.observation);
+        let split = self.input.len();
+        self.input.extend_from_slice(&obs.desired_goal);
+        if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
+            let (o, g) = self.input.split_at_mut(split);
+            on.apply(o);
+            gn.apply(g);
+        }
+        let input = std::mem::take(&mut self.input);
+        let a = self
+            .learner
+            .act(&input, explore, self.episodes + 1, self.env_steps);
+        self.input = input;
+        a
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<UpdateStats> {
+        self.buffer
+            .push(t)
+            .with_context(|| format!("{}: storing a transition", self.name))?;
+        if let (Some(on), Some(gn)) = (&mut self.obs_norm, &mut self.goal_norm) {
+            on.update(&t.obs.observation);
+            gn.update(&t.obs.desired_goal);
+            gn.update(&t.next_obs.achieved_goal);
+        }
+        self.env_steps += 1;
+        let f = self.schedule.train_freq;
+        if f > 0 && self.env_steps.is_multiple_of(f as u64) {
+            self.gradient_steps(self.schedule.gradient_steps)
+        } else {
+            Ok(UpdateStats::default())
+        }
+    }
+
+    fn end_episode(&mut self, episode: u64) -> Result<UpdateStats> {
+        self.buffer.end_episode();
+        self.episodes = episode;
+        self.buffer.set_progress(episode);
+        self.gradient_steps(self.schedule.updates_per_episode)
+    }
+
+    fn exploration(&self) -> f64 {
+        self.learner.exploration(self.episodes + 1, self.env_steps)
+    }
+
+    fn save(&self, ck: &mut Checkpoint) {
+        self.learner.save(ck, "agent.learner");
+        self.buffer.save(ck, "agent.buffer");
+        if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
+            on.save(ck, "agent.obs_norm");
+            gn.save(ck, "agent.goal_norm");
+        }
+        ck.put_json(
+            "agent.counters",
+            &Counters {
+                episodes: self.episodes,
+                env_steps: self.env_steps,
+            },
+        );
+    }
+
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        self.learner.load(ck, "agent.learner")?;
+        self.buffer.load(ck, "agent.buffer")?;
+        if let (Some(on), Some(gn)) = (&mut self.obs_norm, &mut self.goal_norm) {
+            on.load(ck, "agent.obs_norm")?;
+            gn.load(ck, "agent.goal_norm")?;
+        }
+        let c: Counters = ck.get_json("agent.counters")?;
+        self.episodes = c.episodes;
+        self.env_steps = c.env_steps;
+        Ok(())
+    }
+}

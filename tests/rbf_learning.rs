@@ -1,0 +1,91 @@
+//! RBF-DQN through the run loop: learning on point_reach and reach_target, determinism, resume.
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::metrics::read_csv;
+
+const SMALL_RBF: &str = "{num_centroids: 50, beta: 1.0, lr: 1.0e-3, lr_location: 1.0e-4, \
+    value_hidden: [64, 64], location_hidden: [64], updates_per_episode: 50, batch_size: 64, \
+    learning_starts: 64, gamma: 0.95, buffer: {capacity: 100000, her: {strategy: future, k: 4}}}";
+
+fn spec(task: &str, seed: u64, episodes: u64, extra: &str, hyper: &str) -> String {
+    format!(
+        "task: {task}\nalgorithm: rbf_dqn\nseed: {seed}\nepisodes: {episodes}\nmax_steps: 50\n{extra}\
+         eval: {{every: 10, episodes: 10}}\ncheckpoint_every: 20\nsave_episodes: {{train_every: 25}}\n\
+         hyperparameters: {hyper}\n"
+    )
+}
+
+fn eval_success(dir: &std::path::Path) -> Vec<f64> {
+    let (_, rows) = read_csv(&dir.join("eval.csv")).unwrap();
+    rows.iter().map(|r| r[2].parse().unwrap()).collect()
+}
+
+#[test]
+fn rbf_dqn_her_solves_point_reach_for_three_seeds() {
+    for seed in 0..3 {
+        let d = scratch(&format!("rbf_point_reach_{seed}"));
+        write(
+            &d.join("run.yaml"),
+            &spec("point_reach", seed, 150, "", SMALL_RBF),
+        );
+        train(&d);
+        let s = eval_success(&d);
+        let last: f64 = s[s.len() - 3..].iter().sum::<f64>() / 3.0;
+        assert!(
+            last >= 0.9,
+            "seed {seed}: greedy success of the last 3 evaluations {last} ({s:?})"
+        );
+        assert!(s[0] < 0.9, "seed {seed}: solved before learning ({s:?})");
+    }
+}
+
+#[test]
+fn rbf_dqn_her_success_climbs_on_reach_target_with_relaxed_threshold() {
+    let d = scratch("rbf_reach_target");
+    write(
+        &d.join("run.yaml"),
+        &spec("reach_target", 0, 200, "eps: 0.05\n", SMALL_RBF),
+    );
+    train(&d);
+    let s = eval_success(&d);
+    let first: f64 = s[..5].iter().sum::<f64>() / 5.0;
+    let last = s[s.len() - 1];
+    assert!(last >= first + 0.3, "success did not climb: {s:?}");
+}
+
+#[test]
+fn rbf_dqn_same_seed_same_logs_and_sigkill_resume_with_per_and_her() {
+    let hyper =
+        "{num_centroids: 20, beta: 1.0, lr: 1.0e-3, lr_location: 1.0e-4, value_hidden: [32], \
+        location_hidden: [32], updates_per_episode: 20, batch_size: 32, learning_starts: 32, \
+        buffer: {capacity: 5000, per: {alpha: 0.6}, her: {strategy: final_future, k: 4}}, \
+        normalize: {enabled: true}}";
+    let text = spec("point_reach", 5, 400, "", hyper);
+    let a = scratch("rbf_same_a");
+    let b = scratch("rbf_same_b");
+    write(
+        &a.join("run.yaml"),
+        &text.replace("episodes: 400", "episodes: 60"),
+    );
+    write(
+        &b.join("run.yaml"),
+        &text.replace("episodes: 400", "episodes: 60"),
+    );
+    train(&a);
+    train(&b);
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&a.join(f)),
+            csv_without_wall_clock(&b.join(f)),
+            "{f}"
+        );
+    }
+    let (_, rows) = read_csv(&a.join("train.csv")).unwrap();
+    assert!(
+        rows.iter().any(|r| !r[6].is_empty()),
+        "no losses were logged"
+    );
+    kill_and_resume_matches("rbf_kill", &text, 30);
+}
