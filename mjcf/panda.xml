@@ -30,7 +30,7 @@
         <joint type="slide" axis="0 1 0" range="0 0.04" armature="0.001" damping="150"/>
         <geom type="box" rgba="0.25 0.25 0.25 1"/>
         <default class="panda_pad">
-          <geom condim="4" friction="1.5 0.01 0.0002" rgba="0.1 0.1 0.1 1"/>
+          <geom condim="4" friction="1.5 0.01 0.0002" solref="0.004 1" solimp="0.95 0.99 0.001" rgba="0.1 0.1 0.1 1"/>
         </default>
       </default>
     </default>

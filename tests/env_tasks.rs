@@ -8,7 +8,13 @@ use panda_rl::rng;
 use rand::Rng as _;
 
 /// The study tasks, in the paper's order.
-const STUDY: &[&str] = &["reach_target", "push_button"];
+const STUDY: &[&str] = &[
+    "reach_target",
+    "push_button",
+    "toilet_seat_down",
+    "open_drawer",
+    "pick_and_lift",
+];
 const SEEDS: u64 = 50;
 
 fn env(task: &str) -> Env {
@@ -82,28 +88,65 @@ fn oracle_solves_push_button() {
     assert_oracle_solves("push_button");
 }
 
+#[test]
+fn oracle_solves_toilet_seat_down() {
+    assert_oracle_solves("toilet_seat_down");
+}
+
+#[test]
+fn oracle_solves_open_drawer() {
+    assert_oracle_solves("open_drawer");
+}
+
+#[test]
+fn oracle_solves_pick_and_lift() {
+    assert_oracle_solves("pick_and_lift");
+}
+
 /// Uniform random actions succeed rarely; the rate is printed. Every step is checked against the
 /// reward contract, so this also covers the detector on random trajectories.
-#[test]
-fn random_policy_rarely_succeeds() {
-    for task in STUDY {
-        let mut env = env(task);
-        let mut wins = 0;
-        for seed in 0..SEEDS {
-            let mut r = rng::stream(seed, "random_policy", 0);
-            let (ok, _) = episode(&mut env, seed, |e| {
-                (0..e.action_dim())
-                    .map(|_| r.gen_range(-1.0f32..=1.0))
-                    .collect()
-            });
-            wins += u64::from(ok);
-        }
-        println!("{task}: random policy succeeded on {wins}/{SEEDS} resets");
-        assert!(
-            wins * 5 <= SEEDS,
-            "{task}: random policy too successful ({wins}/{SEEDS})"
-        );
+fn assert_random_policy_rarely_succeeds(task: &str) {
+    let mut env = env(task);
+    let mut wins = 0;
+    for seed in 0..SEEDS {
+        let mut r = rng::stream(seed, "random_policy", 0);
+        let (ok, _) = episode(&mut env, seed, |e| {
+            (0..e.action_dim())
+                .map(|_| r.gen_range(-1.0f32..=1.0))
+                .collect()
+        });
+        wins += u64::from(ok);
     }
+    println!("{task}: random policy succeeded on {wins}/{SEEDS} resets");
+    assert!(
+        wins * 5 <= SEEDS,
+        "{task}: random policy too successful ({wins}/{SEEDS})"
+    );
+}
+
+#[test]
+fn random_policy_rarely_solves_reach_target() {
+    assert_random_policy_rarely_succeeds("reach_target");
+}
+
+#[test]
+fn random_policy_rarely_solves_push_button() {
+    assert_random_policy_rarely_succeeds("push_button");
+}
+
+#[test]
+fn random_policy_rarely_solves_toilet_seat_down() {
+    assert_random_policy_rarely_succeeds("toilet_seat_down");
+}
+
+#[test]
+fn random_policy_rarely_solves_open_drawer() {
+    assert_random_policy_rarely_succeeds("open_drawer");
+}
+
+#[test]
+fn random_policy_rarely_solves_pick_and_lift() {
+    assert_random_policy_rarely_succeeds("pick_and_lift");
 }
 
 fn bits(o: &GoalObs) -> Vec<u32> {
@@ -315,5 +358,317 @@ mod push_button {
         cfg.eps = Some(1.0);
         let e = Env::new(&cfg).err().unwrap().to_string();
         assert!(e.contains("eps must be below 1"), "{e}");
+    }
+}
+
+/// The qpos address of a named joint.
+fn qpos_of(env: &Env, joint: &str) -> usize {
+    let m = env.model();
+    m.jnt_qposadr(m.id(panda_rl::mujoco::ObjType::Joint, joint).unwrap())
+}
+
+/// Whether both finger pads touch the named geom.
+fn pads_touch(env: &Env, geom: &str) -> bool {
+    let m = env.model();
+    let g = m.id(panda_rl::mujoco::ObjType::Geom, geom).unwrap();
+    let p = panda_rl::env::panda::Panda::new(m).unwrap();
+    p.pads_touch(env.data(), g)
+}
+
+/// Zero joint velocities with gripper command `a7`.
+fn hold(a7: f32) -> Vec<f32> {
+    let mut a = vec![0.0; 8];
+    a[7] = a7;
+    a
+}
+
+mod toilet_seat_down {
+    use super::*;
+    use panda_rl::env::tasks::toilet_seat_down::{BALANCE, LID_UP};
+
+    /// Starts the episode of `seed` with the lid at `angle`, at rest.
+    fn with_lid_at(seed: u64, angle: f64) -> Env {
+        let mut env = env("toilet_seat_down");
+        env.reset(seed).unwrap();
+        let mut s = env.sim_state();
+        s.qpos[qpos_of(&env, "lid")] = angle;
+        env.restore_sim_state(&s).unwrap();
+        env
+    }
+
+    #[test]
+    fn the_lid_falls_closed_by_itself_past_the_balance_point() {
+        let mut env = with_lid_at(1, BALANCE - 0.05);
+        let mut closed_at = None;
+        for k in 0..40 {
+            let s = env.step(&hold(-1.0)).unwrap();
+            check_step(&env, &s);
+            if s.success {
+                closed_at = Some(k + 1);
+                break;
+            }
+        }
+        let k = closed_at.expect("the lid did not close");
+        println!("lid released 0.05 rad past the balance point closed after {k} steps");
+        // It stays closed, resting on its stop.
+        for _ in 0..20 {
+            let s = env.step(&hold(-1.0)).unwrap();
+            check_step(&env, &s);
+            assert!(s.success);
+        }
+        let lid = env.observe().achieved_goal[0];
+        assert!(lid.abs() < 0.01, "the lid rests at {lid}");
+    }
+
+    #[test]
+    fn the_lid_stays_up_before_the_balance_point() {
+        for start in [LID_UP, BALANCE + 0.05] {
+            let mut env = with_lid_at(1, start);
+            for _ in 0..40 {
+                let s = env.step(&hold(-1.0)).unwrap();
+                check_step(&env, &s);
+                assert!(!s.success);
+            }
+            let lid = f64::from(env.observe().achieved_goal[0]);
+            assert!(
+                (lid - LID_UP).abs() < 0.01,
+                "from {start} the lid went to {lid}"
+            );
+        }
+    }
+
+    #[test]
+    fn goal_is_the_closed_lid() {
+        let mut env = env("toilet_seat_down");
+        let o = env.reset(5).unwrap();
+        assert_eq!(o.desired_goal, vec![0.0]);
+        assert!((f64::from(o.achieved_goal[0]) - LID_UP).abs() < 1e-3);
+        assert_eq!(o.observation[29], o.achieved_goal[0]);
+    }
+}
+
+mod open_drawer {
+    use super::*;
+
+    #[test]
+    fn the_pre_grasp_holds_the_handle_on_every_reset() {
+        let mut env = env("open_drawer");
+        for seed in 0..100 {
+            let o = env.reset(seed).unwrap();
+            assert_eq!(env.steps(), 0);
+            assert_eq!(
+                env.data().time(),
+                0.0,
+                "settling is not part of the episode"
+            );
+            assert!(
+                pads_touch(&env, "drawer_bottom_handle"),
+                "seed {seed}: handle not held"
+            );
+            assert!(
+                o.achieved_goal[0].abs() < 2e-3,
+                "seed {seed}: drawer at {:?}",
+                o.achieved_goal
+            );
+            assert!(!env.detect_success());
+        }
+    }
+
+    #[test]
+    fn the_held_drawer_stays_put_when_the_arm_holds_still() {
+        let mut env = env("open_drawer");
+        for seed in [3, 4] {
+            env.reset(seed).unwrap();
+            for _ in 0..60 {
+                let st = env.step(&hold(-1.0)).unwrap();
+                check_step(&env, &st);
+                let bottom = st.obs.observation[29];
+                assert!(
+                    bottom.abs() < 1e-3,
+                    "seed {seed}: bottom drawer moved to {bottom}"
+                );
+            }
+        }
+    }
+
+    /// With the arm parked at home, drawers pushed open at 0.3 m/s stop within a few
+    /// centimetres and then do not move at all.
+    #[test]
+    fn the_drawers_stay_put_when_nothing_pulls_them() {
+        let mut env = env("open_drawer");
+        env.reset(3).unwrap();
+        let mut s = env.sim_state();
+        s.qpos[..7].copy_from_slice(&panda_rl::env::panda::HOME);
+        s.qpos[7..9].fill(0.04);
+        s.qvel[..9].fill(0.0);
+        let m = env.model();
+        for name in ["drawer_bottom", "drawer_middle", "drawer_top"] {
+            let j = m.id(panda_rl::mujoco::ObjType::Joint, name).unwrap();
+            s.qpos[m.jnt_qposadr(j)] = 0.08;
+            s.qvel[m.jnt_dofadr(j)] = 0.3;
+        }
+        env.restore_sim_state(&s).unwrap();
+        let mut stopped = None;
+        for k in 0..60 {
+            let st = env.step(&hold(1.0)).unwrap();
+            check_step(&env, &st);
+            let drawers = st.obs.observation[29..32].to_vec();
+            if k == 10 {
+                stopped = Some(drawers.clone());
+            }
+            if let Some(at) = &stopped {
+                for (i, (now, then)) in drawers.iter().zip(at).enumerate() {
+                    assert!(*then > 0.08 && *then < 0.12, "drawer {i} slid to {then}");
+                    assert_eq!(now, then, "drawer {i} crept from {then} to {now}");
+                }
+            }
+        }
+        let o = env.observe();
+        for v in &o.observation[32..35] {
+            assert!(
+                v.abs() < 1e-6,
+                "drawer velocities {:?}",
+                &o.observation[32..35]
+            );
+        }
+    }
+
+    #[test]
+    fn the_agent_can_let_go() {
+        let mut env = env("open_drawer");
+        env.reset(8).unwrap();
+        for _ in 0..10 {
+            env.step(&hold(1.0)).unwrap();
+        }
+        assert!(!pads_touch(&env, "drawer_bottom_handle"));
+        let opening = env.observe().observation[14];
+        assert!(opening > 0.035, "fingers at {opening}");
+    }
+
+    #[test]
+    fn goal_is_the_fully_open_drawer() {
+        let mut env = env("open_drawer");
+        let o = env.reset(5).unwrap();
+        assert_eq!(o.desired_goal, vec![0.2]);
+        assert_eq!(o.observation[29], o.achieved_goal[0]);
+        assert_eq!(env.info().eps, 0.05);
+    }
+}
+
+mod pick_and_lift {
+    use super::*;
+    use panda_rl::env::oracle::TcpController;
+
+    fn offset(o: &GoalObs) -> [f32; 3] {
+        // block_pos - tcp_pos
+        std::array::from_fn(|i| o.observation[22 + i] - o.observation[15 + i])
+    }
+
+    fn norm(v: [f32; 3]) -> f32 {
+        v.iter().map(|x| x * x).sum::<f32>().sqrt()
+    }
+
+    #[test]
+    fn the_pre_grasp_holds_the_block_on_every_reset() {
+        let mut env = env("pick_and_lift");
+        for seed in 0..100 {
+            let o = env.reset(seed).unwrap();
+            assert_eq!(env.steps(), 0);
+            assert_eq!(env.data().time(), 0.0);
+            assert_eq!(o.observation[32], 1.0, "seed {seed}: block not held");
+            assert!(pads_touch(&env, "block"));
+            assert!(
+                norm(offset(&o)) < 0.01,
+                "seed {seed}: block {:?} from the TCP",
+                offset(&o)
+            );
+            assert_eq!(o.achieved_goal[3], 1.0);
+            assert_eq!(&o.achieved_goal[..3], &o.observation[22..25]);
+        }
+    }
+
+    /// During oracle episodes the block stays held and does not slip in the fingers.
+    #[test]
+    fn the_grasp_holds_under_the_oracle() {
+        let mut env = env("pick_and_lift");
+        let mut oracle = Oracle::for_task("pick_and_lift").unwrap();
+        let mut worst = 0.0f32;
+        for seed in 0..20 {
+            let start = offset(&env.reset(seed).unwrap());
+            loop {
+                let s = env.step(&oracle.act(&env)).unwrap();
+                assert_eq!(s.obs.observation[32], 1.0, "seed {seed}: dropped the block");
+                let o = offset(&s.obs);
+                worst = worst.max(norm(std::array::from_fn(|i| o[i] - start[i])));
+                if s.terminated || s.truncated {
+                    break;
+                }
+            }
+        }
+        println!("largest slip of the block in the fingers: {worst:.4} m");
+        assert!(worst < 0.005, "the block slipped {worst} m");
+    }
+
+    /// A fast motion (0.6 m/s up, across and down) does not shake the block out.
+    #[test]
+    fn the_block_stays_in_the_closed_gripper_during_a_fast_motion() {
+        let mut env = env("pick_and_lift");
+        let o = env.reset(4).unwrap();
+        let start = offset(&o);
+        let mut ctl = TcpController::new(env.model()).unwrap();
+        let rot = ctl.panda().tcp_mat(env.data());
+        let p0 = ctl.panda().tcp_pos(env.data());
+        let waypoints = [
+            [p0[0], p0[1], p0[2] + 0.25],
+            [p0[0] - 0.1, p0[1] + 0.25, p0[2] + 0.25],
+            [p0[0] + 0.05, p0[1] - 0.2, p0[2] + 0.1],
+            [p0[0], p0[1], p0[2] + 0.3],
+        ];
+        let (mut worst, mut peak_speed) = (0.0f32, 0.0f32);
+        for w in waypoints {
+            for _ in 0..25 {
+                let a = ctl.move_tcp(env.data(), w, rot, 0.6, -1.0).unwrap();
+                let before = env.observe().observation[15..18].to_vec();
+                let s = env.step(&a).unwrap();
+                let v: [f32; 3] =
+                    std::array::from_fn(|i| (s.obs.observation[15 + i] - before[i]) / 0.05);
+                peak_speed = peak_speed.max(norm(v));
+                assert_eq!(s.obs.observation[32], 1.0, "the block fell out");
+                let off = offset(&s.obs);
+                worst = worst.max(norm(std::array::from_fn(|i| off[i] - start[i])));
+            }
+        }
+        println!("fast motion: peak TCP speed {peak_speed:.2} m/s, block slip {worst:.4} m");
+        assert!(
+            peak_speed > 0.4,
+            "the motion was not fast ({peak_speed} m/s)"
+        );
+        assert!(worst < 0.01, "the block slipped {worst} m");
+    }
+
+    #[test]
+    fn the_gripper_is_locked_closed() {
+        let (mut a, mut b) = (env("pick_and_lift"), env("pick_and_lift"));
+        a.reset(6).unwrap();
+        b.reset(6).unwrap();
+        let mut r = rng::stream(6, "locked", 0);
+        for _ in 0..20 {
+            let mut act: Vec<f32> = (0..8).map(|_| r.gen_range(-1.0f32..=1.0)).collect();
+            let sa = a.step(&act).unwrap();
+            act[7] = -act[7];
+            let sb = b.step(&act).unwrap();
+            assert_eq!(bits(&sa.obs), bits(&sb.obs));
+        }
+    }
+
+    #[test]
+    fn goal_is_the_sphere_with_the_held_flag() {
+        let mut env = env("pick_and_lift");
+        let o = env.reset(2).unwrap();
+        assert_eq!(&o.desired_goal[..3], &o.observation[29..32]);
+        assert_eq!(o.desired_goal[3], 1.0);
+        assert_eq!(env.info().eps, 0.04);
+        let sphere_height = o.desired_goal[2];
+        assert!((0.15..0.3).contains(&sphere_height));
     }
 }

@@ -4,8 +4,9 @@
 //! and the controls it wrote (ctrl, qfrc_applied) are recorded. Then the same episode is replayed
 //! in rounds, step by step in lockstep: (a) `Env::step` and (b) the raw substeps on a second
 //! `Data` started from the same state, writing the recorded controls and calling `mj_step`. Both
-//! follow the bitwise same trajectory (checked by the final state digest), so each pair runs the
-//! same physics and the ratio of their times is the env's overhead. Resets are not timed.
+//! run the same physics (the env's only addition is one `mj_kinematics` per action, which
+//! renormalises quaternions in place; an untimed replay with it ends in the env's state bit for
+//! bit), so the ratio of their times is the env's overhead. Resets are not timed.
 
 use crate::env::{Env, EnvConfig, EnvError};
 use crate::mujoco::Data;
@@ -23,7 +24,8 @@ pub struct EnvBench {
     /// Median over steps of (env step time / time of the same raw substeps) - 1.
     pub overhead: f64,
     pub rounds: usize,
-    /// Whether the raw replay ended in the env's final state, bit for bit.
+    /// Whether every env replay, and an untimed raw replay with one `mj_kinematics` per action
+    /// (what `Env::step` adds to the physics), ended in the same state, bit for bit.
     pub same_trajectory: bool,
 }
 
@@ -80,9 +82,21 @@ pub fn bench_task(task: &str, seconds: f64, steps: usize, seed: u64) -> Result<E
             raw_time += r;
             ratios.push(e / r);
         }
-        same_trajectory &= raw.state_digest() == env_digest && env.state_digest() == env_digest;
+        same_trajectory &= env.state_digest() == env_digest;
         rounds += 1;
     }
+    // Untimed check that the env adds nothing to the physics but its one mj_kinematics per
+    // action (which renormalises quaternions in place, so it shows in the last bits).
+    raw.set_state(&start)?;
+    for (ctrl, qfrc) in &inputs {
+        raw.ctrl_mut().copy_from_slice(ctrl);
+        raw.qfrc_applied_mut().copy_from_slice(qfrc);
+        for _ in 0..substeps {
+            raw.step()?;
+        }
+        raw.kinematics()?;
+    }
+    same_trajectory &= raw.state_digest() == env_digest;
     ratios.sort_by(f64::total_cmp);
     Ok(EnvBench {
         task: task.to_string(),

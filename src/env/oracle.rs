@@ -2,8 +2,15 @@
 //! proof that every task is solvable and that every success detector fires.
 //!
 //! Each oracle is a short sequence of TCP waypoints followed by resolved-rate control on the TCP
-//! Jacobian (damped least squares, posture kept near home in the null space), converted to
-//! normalised joint-velocity actions. Oracles read privileged state from `env.data()`.
+//! Jacobian (damped least squares, posture kept near home in the null space, joints at a limit
+//! frozen), converted to normalised joint-velocity actions. Oracles read privileged state from
+//! `env.data()`:
+//! - reach_target: straight to the target, gripper pointing down;
+//! - push_button: close the gripper, go 5 cm above the cap, descend at 8 cm/s aiming 8 mm into it;
+//! - toilet_seat_down: above and behind the raised lid, down, push forward at 15 cm/s until the lid
+//!   is 0.3 rad past its balance point, then back off and let it fall;
+//! - open_drawer: keep the grasp orientation and pull straight out of the cabinet at 12 cm/s;
+//! - pick_and_lift: keep the grasp orientation and carry the block to the sphere at 20 cm/s.
 //!
 //! ```no_run
 //! # use panda_rl::env::{Env, EnvConfig, oracle::Oracle};
@@ -19,13 +26,16 @@
 use super::panda::{self, Panda, HOME, VELOCITY_FRACTION, VELOCITY_LIMITS};
 use super::tasks;
 use super::{Env, EnvError};
-use crate::mujoco::Data;
+use crate::mujoco::{Data, ObjType};
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, Vector6};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Kind {
     Reach,
     Button,
+    Toilet,
+    Drawer,
+    Pick,
 }
 
 /// A scripted controller for one task.
@@ -33,6 +43,11 @@ pub struct Oracle {
     kind: Kind,
     phase: usize,
     ctx: Option<Context>,
+    /// The TCP pose at the start of the episode (kept by the grasping oracles).
+    start_pos: [f64; 3],
+    start_rot: [f64; 9],
+    /// Block centre minus TCP at the start (pick_and_lift).
+    grasp_offset: [f64; 3],
 }
 
 /// Ids and scratch state, bound to the env's model on first use.
@@ -60,6 +75,9 @@ impl Oracle {
         let kind = match name {
             "reach_target" => Kind::Reach,
             "push_button" => Kind::Button,
+            "toilet_seat_down" => Kind::Toilet,
+            "open_drawer" => Kind::Drawer,
+            "pick_and_lift" => Kind::Pick,
             _ => {
                 return Err(EnvError::Invalid(format!(
                     "no oracle for task '{name}' (oracles: {})",
@@ -71,11 +89,20 @@ impl Oracle {
             kind,
             phase: 0,
             ctx: None,
+            start_pos: [0.0; 3],
+            start_rot: [0.0; 9],
+            grasp_offset: [0.0; 3],
         })
     }
 
     /// Tasks with an oracle.
-    pub const TASKS: &'static [&'static str] = &["reach_target", "push_button"];
+    pub const TASKS: &'static [&'static str] = &[
+        "reach_target",
+        "push_button",
+        "toilet_seat_down",
+        "open_drawer",
+        "pick_and_lift",
+    ];
 
     /// The next action for the env's current state. Panics if the env runs another task than
     /// the one the oracle was made for (a programming error).
@@ -88,11 +115,17 @@ impl Oracle {
         if self.ctx.is_none() {
             self.ctx = Some(self.bind(env)?);
         }
-        if env.steps() == 0 {
-            self.phase = 0;
-        }
         let ctx = self.ctx.as_mut().unwrap();
         let data = env.data();
+        if env.steps() == 0 {
+            self.phase = 0;
+            self.start_pos = ctx.ctl.panda.tcp_pos(data);
+            self.start_rot = ctx.ctl.panda.tcp_mat(data);
+            if self.kind == Kind::Pick {
+                let block = &data.qpos()[ctx.ids[1]..ctx.ids[1] + 3];
+                self.grasp_offset = std::array::from_fn(|i| block[i] - self.start_pos[i]);
+            }
+        }
         let action = match self.kind {
             Kind::Reach => {
                 let target = tasks::mocap_pos(data, ctx.ids[0]);
@@ -115,8 +148,69 @@ impl Oracle {
                     ctx.ctl.move_tcp(data, press, down, 0.08, -1.0)?
                 }
             }
+            Kind::Toilet => self.toilet(env)?,
+            Kind::Drawer => {
+                // Pull straight out of the cabinet, holding the grasp orientation; the slide's
+                // end stops the drawer.
+                let r = self.start_rot;
+                let p = self.start_pos;
+                let yaw = mocap_yaw(data, ctx.ids[0]);
+                let pull = [-yaw.cos(), -yaw.sin(), 0.0];
+                let target = std::array::from_fn(|i| p[i] + 0.22 * pull[i]);
+                ctx.ctl.move_tcp(data, target, r, 0.12, -1.0)?
+            }
+            Kind::Pick => {
+                let sphere = tasks::mocap_pos(data, ctx.ids[0]);
+                let target = std::array::from_fn(|i| sphere[i] - self.grasp_offset[i]);
+                ctx.ctl.move_tcp(data, target, self.start_rot, 0.2, -1.0)?
+            }
         };
         Ok(action)
+    }
+
+    /// Behind the raised lid (seen from its hinge), push it forward past its balance point,
+    /// then back off and let it fall.
+    fn toilet(&mut self, env: &Env) -> Result<Vec<f32>, EnvError> {
+        use tasks::toilet_seat_down::{BALANCE, HINGE, LID_THICKNESS, LID_UP};
+        let ctx = self.ctx.as_mut().unwrap();
+        let data = env.data();
+        let m = ctx.ids[0];
+        let base = tasks::mocap_pos(data, m);
+        let yaw = mocap_yaw(data, m);
+        let f = [yaw.cos(), yaw.sin()];
+        let lid = data.qpos()[ctx.ids[1]];
+        // Where the lid's back face is at the push height, in the toilet's forward coordinate.
+        let push_height = 0.09;
+        let (s_up, c_up) = LID_UP.sin_cos();
+        let along = (push_height - LID_THICKNESS * c_up) / s_up;
+        let face = HINGE[0] + along * c_up - LID_THICKNESS * s_up;
+        let at = |forward: f64, up: f64| {
+            [
+                base[0] + forward * f[0],
+                base[1] + forward * f[1],
+                base[2] + HINGE[2] + up,
+            ]
+        };
+        let behind = at(face - 0.07, push_height);
+        let above_behind = at(face - 0.07, push_height + 0.15);
+        let rot = panda::down_orientation(yaw);
+        if self.phase == 0 && ctx.ctl.tcp_distance(data, &above_behind) < 0.01 {
+            self.phase = 1;
+        }
+        if self.phase == 1 && ctx.ctl.tcp_distance(data, &behind) < 0.005 {
+            self.phase = 2;
+        }
+        if self.phase == 2 && lid < BALANCE - 0.3 {
+            self.phase = 3;
+        }
+        match self.phase {
+            0 => ctx.ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
+            1 => ctx.ctl.move_tcp(data, behind, rot, MAX_SPEED, -1.0),
+            2 => ctx
+                .ctl
+                .move_tcp(data, at(face + 0.15, push_height), rot, 0.15, -1.0),
+            _ => ctx.ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
+        }
     }
 
     fn bind(&self, env: &Env) -> Result<Context, EnvError> {
@@ -124,6 +218,15 @@ impl Oracle {
         let ids = match self.kind {
             Kind::Reach => vec![tasks::mocap_of(model, "target")?],
             Kind::Button => vec![tasks::mocap_of(model, "button_base")?],
+            Kind::Toilet => {
+                let lid = model.id(ObjType::Joint, "lid")?;
+                vec![tasks::mocap_of(model, "toilet")?, model.jnt_qposadr(lid)]
+            }
+            Kind::Drawer => vec![tasks::mocap_of(model, "cabinet")?],
+            Kind::Pick => {
+                let block = model.id(ObjType::Joint, "block")?;
+                vec![tasks::mocap_of(model, "success")?, model.jnt_qposadr(block)]
+            }
         };
         Ok(Context {
             ctl: TcpController::new(model)?,
@@ -192,6 +295,12 @@ impl TcpController {
         action.push(gripper);
         Ok(action.into_iter().map(|a| a as f32).collect())
     }
+}
+
+/// The yaw of a mocap body whose orientation is a rotation about z.
+fn mocap_yaw(data: &Data, mocap: usize) -> f64 {
+    let q = &data.mocap_quat()[4 * mocap..4 * mocap + 4];
+    2.0 * q[3].atan2(q[0])
 }
 
 /// Damped least-squares joint velocities for a TCP twist, with a null-space pull towards home.

@@ -16,7 +16,7 @@
 
 use crate::env::EnvError;
 use crate::mujoco::{Data, Model, ObjType};
-use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
 
 pub const ACTION_DIM: usize = 8;
@@ -58,9 +58,16 @@ pub const ROBOT_OBS_DIM: usize = 22;
 /// Row-major 3x3 orientation of a gripper pointing straight down (hand z = world -z), turned by
 /// `yaw` about world z from the home orientation (hand x = world x, closing axis y = world -y).
 pub fn down_orientation(yaw: f64) -> [f64; 9] {
+    tilted_orientation(yaw, 0.0)
+}
+
+/// [`down_orientation`] tilted by `pitch` about the closing axis, the hand axis leaning towards
+/// the hand's x direction (pitch pi/2: horizontal, pointing along (cos yaw, sin yaw, 0)).
+pub fn tilted_orientation(yaw: f64, pitch: f64) -> [f64; 9] {
     let (s, c) = yaw.sin_cos();
-    // Columns: hand x = (c, s, 0), hand y = (s, -c, 0), hand z = (0, 0, -1).
-    [c, s, 0.0, s, -c, 0.0, 0.0, 0.0, -1.0]
+    let (sp, cp) = pitch.sin_cos();
+    // Columns: hand x = (cp c, cp s, sp), hand y = (s, -c, 0), hand z = (sp c, sp s, -cp).
+    [cp * c, s, sp * c, cp * s, -c, sp * s, sp, 0.0, -cp]
 }
 
 /// Names, ids and scratch space for the robot in a loaded scene.
@@ -236,6 +243,11 @@ impl Panda {
         ctrl[self.gripper_actuator] = finger.clamp(0.0, FINGER_MAX);
     }
 
+    /// Sets the gripper's finger target (m, clamped to 0..0.04).
+    pub fn set_gripper_target(&self, data: &mut Data, finger: f64) {
+        data.ctrl_mut()[self.gripper_actuator] = finger.clamp(0.0, FINGER_MAX);
+    }
+
     /// The home pose with the gripper open.
     pub fn set_home(&self, data: &mut Data) {
         self.set_configuration(data, &HOME, FINGER_MAX);
@@ -282,6 +294,37 @@ impl Panda {
         Ok(())
     }
 
+    /// Lets the robot hold its pose for `actions` control periods (zero velocity targets, the
+    /// gripper target unchanged, gravity compensation refreshed each period), e.g. to let a
+    /// pre-grasp settle during a reset. Leaves `data` forward-computed.
+    pub fn settle(&mut self, data: &mut Data, actions: usize) -> Result<(), EnvError> {
+        for _ in 0..actions {
+            let ctrl = data.ctrl_mut();
+            for &a in &self.arm_actuators {
+                ctrl[a] = 0.0;
+            }
+            self.compensate_gravity(data)?;
+            for _ in 0..SUBSTEPS {
+                data.step()?;
+            }
+        }
+        data.forward()?;
+        Ok(())
+    }
+
+    /// Whether both finger pads touch `geom` (active contacts of the last collision pass).
+    pub fn pads_touch(&self, data: &Data, geom: usize) -> bool {
+        let mut touching = [false; 2];
+        for c in data.contacts().filter(|c| c.active) {
+            for (k, &pad) in self.pads.iter().enumerate() {
+                if (c.geom1 == pad && c.geom2 == geom) || (c.geom2 == pad && c.geom1 == geom) {
+                    touching[k] = true;
+                }
+            }
+        }
+        touching[0] && touching[1]
+    }
+
     /// The 6x7 TCP Jacobian (linear rows, then angular) over the arm joints. `data` must be
     /// forward-computed (or at least have current `cdof`).
     pub fn tcp_jacobian(&mut self, data: &mut Data) -> Result<SMatrix<f64, 6, 7>, EnvError> {
@@ -325,6 +368,9 @@ impl Panda {
             };
             let dq: SVector<f64, 7> = j.transpose() * y;
             let step = (dq.norm() / 0.3).max(1.0);
+            if !dq.iter().all(|x| x.is_finite()) {
+                break;
+            }
             let qpos = data.qpos_mut();
             for i in 0..7 {
                 let a = self.qpos_adr[i];
@@ -349,7 +395,22 @@ pub fn pose_error(
     target_rot: &Rotation3<f64>,
 ) -> Vector6<f64> {
     let current = Rotation3::from_matrix_unchecked(Matrix3::from_row_slice(mat));
-    let w = (target_rot * current.inverse()).scaled_axis();
+    let delta = UnitQuaternion::from_rotation_matrix(&(target_rot * current.inverse()));
+    let w = delta.scaled_axis();
     let p = Vector3::from(*target_pos) - Vector3::from(*pos);
     Vector6::new(p[0], p[1], p[2], w[0], w[1], w[2])
+}
+
+/// Row-major product `a * b` of two row-major 3x3 matrices.
+pub fn mat_mul(a: &[f64; 9], b: &[f64; 9]) -> [f64; 9] {
+    std::array::from_fn(|k| {
+        let (i, j) = (k / 3, k % 3);
+        (0..3).map(|m| a[3 * i + m] * b[3 * m + j]).sum()
+    })
+}
+
+/// Row-major rotation by `angle` about the unit `axis`.
+pub fn axis_rotation(axis: [f64; 3], angle: f64) -> [f64; 9] {
+    let r = Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::from(axis)), angle);
+    std::array::from_fn(|k| r[(k / 3, k % 3)])
 }

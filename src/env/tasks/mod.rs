@@ -1,24 +1,40 @@
 //! The task registry: one file per task.
 
+pub mod open_drawer;
+pub mod pick_and_lift;
 mod point_reach;
 pub mod push_button;
 pub mod reach_target;
+pub mod toilet_seat_down;
 
 use super::{mjcf_dir, EnvConfig, EnvError, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 
+pub use open_drawer::OpenDrawer;
+pub use pick_and_lift::PickAndLift;
 pub use point_reach::PointReach;
 pub use push_button::PushButton;
 pub use reach_target::ReachTarget;
+pub use toilet_seat_down::ToiletSeatDown;
 
 /// Every task name, studies first (in the paper's order), debug tasks last.
-pub const NAMES: &[&str] = &["reach_target", "push_button", "point_reach"];
+pub const NAMES: &[&str] = &[
+    "reach_target",
+    "push_button",
+    "toilet_seat_down",
+    "open_drawer",
+    "pick_and_lift",
+    "point_reach",
+];
 
 /// Builds a task by name.
 pub fn make(name: &str, cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
     match name {
         "reach_target" => Ok(Box::new(ReachTarget::new(cfg)?)),
         "push_button" => Ok(Box::new(PushButton::new(cfg)?)),
+        "toilet_seat_down" => Ok(Box::new(ToiletSeatDown::new(cfg)?)),
+        "open_drawer" => Ok(Box::new(OpenDrawer::new(cfg)?)),
+        "pick_and_lift" => Ok(Box::new(PickAndLift::new(cfg)?)),
         "point_reach" => Ok(Box::new(PointReach::new()?)),
         _ => Err(EnvError::UnknownTask {
             name: name.to_string(),

@@ -1,0 +1,201 @@
+//! `open_drawer`: pull the bottom drawer of a cabinet open.
+//!
+//! Reset: the cabinet (a mocap body, drawers closed) uniform in x in [0.7, 0.75], y in
+//! [-0.1, 0.1] m with its base yaw uniform in [-pi/4, pi/4] (RLBench), drawers facing the robot.
+//! As in the paper, the episode starts with the gripper grasping the bottom drawer's handle (a
+//! knob on a 6 cm stem): a deterministic pre-grasp, not counted as agent steps, solves IK for the
+//! TCP on the stem 4.5 cm out of the panel with the gripper pointing down, closing across the
+//! stem and rolled 34 degrees about it (so that the wrist clears the handles above), puts the
+//! fingers just open around it, closes the gripper and lets the scene settle for
+//! 0.3 s. Pulling, the fingers bear on the knob. (A horizontal hand at the bottom drawer's height,
+//! 9 cm above the table, is out of the Panda's range: the wrist would hit the table or joint 5/6
+//! limits.) The reset fails loudly if the handle is not held. The agent then has
+//! all 8 action dims, `a[7]` included: it can let go.
+//!
+//! Observation (38): the robot part (22), cabinet_pos 3, cabinet_quat 4 (w, x, y, z),
+//! drawer_pos 3 and drawer_vel 3 (bottom, middle, top; m out), bottom_handle_pos 3.
+//!
+//! Goal: phi(s) = [bottom drawer slide position], g = [0.2] (fully open), eps = 0.05 m. The
+//! slide's range ends at 0.2 m, so ||phi(s) - g|| <= 0.05 is exactly RLBench's "the drawer moved
+//! more than 0.15 m". A different eps moves the goal window; the success detector stays
+//! RLBench's condition.
+
+use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::mujoco::{Data, Model, ObjType};
+use crate::rng::Rng;
+use rand::Rng as _;
+use std::f64::consts::FRAC_PI_4;
+
+pub const SCENE: &str = "open_drawer.xml";
+pub const EPS: f64 = 0.05;
+/// The desired slide position: fully open (the end of its range).
+pub const OPEN: f64 = 0.2;
+/// RLBench's success condition: the drawer moved more than this (m).
+pub const OPEN_TRAVEL: f64 = 0.15;
+pub const BASE_LOW: [f64; 2] = [0.7, -0.1];
+pub const BASE_HIGH: [f64; 2] = [0.75, 0.1];
+pub const YAW_RANGE: f64 = FRAC_PI_4;
+/// Half the handle stem's thickness across the fingers (m).
+pub const HANDLE_HALF: f64 = 0.006;
+/// The gripper's roll about the handle's stem in the pre-grasp (rad): the wrist leans sideways,
+/// clear of the handles above.
+pub const GRASP_ROLL: f64 = -0.6;
+
+/// The pre-grasp orientation for a cabinet at `yaw`: pointing down, closing across the stem,
+/// rolled by [`GRASP_ROLL`] about the stem's axis.
+pub fn grasp_orientation(yaw: f64) -> [f64; 9] {
+    let stem = [yaw.cos(), yaw.sin(), 0.0];
+    panda::mat_mul(
+        &panda::axis_rotation(stem, GRASP_ROLL),
+        &panda::down_orientation(yaw),
+    )
+}
+/// Settling after the pre-grasp, in control periods (0.3 s).
+pub const SETTLE_ACTIONS: usize = 6;
+pub const DRAWERS: [&str; 3] = ["drawer_bottom", "drawer_middle", "drawer_top"];
+
+pub struct OpenDrawer {
+    model: Model,
+    panda: Panda,
+    cabinet_mocap: usize,
+    drawer_qpos: [usize; 3],
+    drawer_dof: [usize; 3],
+    handle_site: usize,
+    handle_geom: usize,
+}
+
+impl OpenDrawer {
+    pub fn new(_cfg: &EnvConfig) -> Result<Self, EnvError> {
+        let model = super::load_scene(SCENE)?;
+        let panda = Panda::new(&model)?;
+        let mut drawer_qpos = [0; 3];
+        let mut drawer_dof = [0; 3];
+        for (i, name) in DRAWERS.iter().enumerate() {
+            let j = model.id(ObjType::Joint, name)?;
+            drawer_qpos[i] = model.jnt_qposadr(j);
+            drawer_dof[i] = model.jnt_dofadr(j);
+        }
+        Ok(OpenDrawer {
+            panda,
+            cabinet_mocap: super::mocap_of(&model, "cabinet")?,
+            drawer_qpos,
+            drawer_dof,
+            handle_site: model.id(ObjType::Site, "drawer_bottom_handle")?,
+            handle_geom: model.id(ObjType::Geom, "drawer_bottom_handle")?,
+            model,
+        })
+    }
+
+    fn bottom(&self, data: &Data) -> f64 {
+        data.qpos()[self.drawer_qpos[0]]
+    }
+}
+
+impl Task for OpenDrawer {
+    fn info(&self) -> TaskInfo {
+        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
+        layout.extend([
+            ("cabinet_pos", 3),
+            ("cabinet_quat_wxyz", 4),
+            ("drawer_pos", 3),
+            ("drawer_vel", 3),
+            ("bottom_handle_pos", 3),
+        ]);
+        TaskInfo {
+            name: "open_drawer",
+            summary: "pull the bottom drawer of a three-drawer cabinet open, starting with its \
+                      handle grasped",
+            obs_dim: ROBOT_OBS_DIM + 16,
+            goal_dim: 1,
+            action_dim: ACTION_DIM,
+            observation_layout: layout,
+            success_rule: "phi(s) = bottom drawer slide position (0 closed .. 0.2 m, its range), \
+                           g = 0.2; success when |phi(s) - g| <= eps; at eps = 0.05 this is \
+                           exactly RLBench's 'drawer moved more than 0.15 m'"
+                .into(),
+            randomisation: "cabinet uniform in x 0.7..0.75, y -0.1..0.1 m, base yaw -pi/4..pi/4 \
+                            (RLBench); pre-grasp: IK to the bottom handle's stem, gripper \
+                            down, rolled 34 deg about the stem, closed on it, 0.3 s settling; then all 8 \
+                            action dims are the agent's"
+                .into(),
+            eps: EPS,
+            substeps: SUBSTEPS,
+            timestep: self.model.timestep(),
+            debug: false,
+            scene: SCENE,
+        }
+    }
+
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn goal_space(&self) -> GoalSpace {
+        GoalSpace { dim: 1, eps: EPS }
+    }
+
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
+        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
+        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
+        let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
+        super::set_mocap(data, self.cabinet_mocap, [x, y, 0.0], yaw);
+        for (&a, &d) in self.drawer_qpos.iter().zip(&self.drawer_dof) {
+            data.qpos_mut()[a] = 0.0;
+            data.qvel_mut()[d] = 0.0;
+        }
+        self.panda.set_home(data);
+        data.forward()?;
+        let handle = data.site_pos(self.handle_site);
+        let (pos_err, rot_err) = self
+            .panda
+            .solve_ik(data, handle, grasp_orientation(yaw), 100)?;
+        if pos_err > 1e-3 || rot_err > 1e-2 {
+            return Err(EnvError::Invalid(format!(
+                "open_drawer: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) for a \
+                 cabinet at ({x}, {y}), yaw {yaw}"
+            )));
+        }
+        let q = self.panda.joint_pos(data);
+        self.panda.set_configuration(data, &q, HANDLE_HALF + 0.003);
+        self.panda.set_gripper_target(data, 0.0);
+        data.forward()?;
+        self.panda.settle(data, SETTLE_ACTIONS)?;
+        data.set_time(0.0);
+        if !self.panda.pads_touch(data, self.handle_geom) {
+            return Err(EnvError::Invalid(format!(
+                "open_drawer: pre-grasp failed, the handle of a cabinet at ({x}, {y}), yaw {yaw} \
+                 is not held"
+            )));
+        }
+        Ok(())
+    }
+
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
+        self.panda.apply_action(data, action, None)
+    }
+
+    fn observe(&self, data: &Data) -> GoalObs {
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 16);
+        self.panda.observe_into(data, &mut observation);
+        let m = self.cabinet_mocap;
+        observation.extend(data.mocap_pos()[3 * m..3 * m + 3].iter().map(|&v| v as f32));
+        observation.extend(
+            data.mocap_quat()[4 * m..4 * m + 4]
+                .iter()
+                .map(|&v| v as f32),
+        );
+        observation.extend(self.drawer_qpos.iter().map(|&a| data.qpos()[a] as f32));
+        observation.extend(self.drawer_dof.iter().map(|&a| data.qvel()[a] as f32));
+        observation.extend(super::f32s(&data.site_pos(self.handle_site)));
+        GoalObs {
+            observation,
+            achieved_goal: vec![self.bottom(data) as f32],
+            desired_goal: vec![OPEN as f32],
+        }
+    }
+
+    fn detect_success(&self, data: &Data) -> bool {
+        self.bottom(data) > OPEN_TRAVEL
+    }
+}

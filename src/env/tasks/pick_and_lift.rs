@@ -1,0 +1,222 @@
+//! `pick_and_lift`: lift a grasped block into a success sphere.
+//!
+//! Reset (as in the paper, the block starts grasped and the gripper is locked closed):
+//! - the block (5 cm, 0.1 kg) on the table uniform in x in [0.4, 0.6], y in [-0.2, 0.2] m, yaw
+//!   uniform in [-pi, pi] (RLBench);
+//! - the success sphere (r 0.04 m) above it: centre = block xy + uniform [-0.1, 0.1]^2 m, height
+//!   uniform in [0.15, 0.3] m above the table;
+//! - deterministic pre-grasp, not counted as agent steps: IK puts the TCP 5 mm above the block
+//!   centre with the gripper pointing down and its closing axis normal to a pair of block faces
+//!   (the grasp yaw nearest to the home yaw), the fingers just open around the block; the gripper
+//!   then closes and the scene settles for 0.3 s. The reset fails loudly if the block is not held.
+//!
+//! Action: `a[7]` is ignored; the gripper target stays closed (about 50 N of squeeze).
+//!
+//! Observation (33): the robot part (22), block_pos 3, block_quat 4 (w, x, y, z), sphere_pos 3,
+//! held 1 (both pads touch the block).
+//!
+//! Goal space (4 dims): phi(s) = [p, held] with p = the block centre while held (the TCP is 5 mm
+//! above it, plus any slip) and the TCP xyz otherwise; g = [sphere centre, 1]; eps = the sphere
+//! radius 0.04 m. So ||phi(s) - g|| <= eps is exactly RLBench's "block grasped and inside the
+//! success sphere" (for any eps < 1), and HER relabels with tip positions.
+
+use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::mujoco::{Data, Model, ObjType};
+use crate::rng::Rng;
+use rand::Rng as _;
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+
+pub const SCENE: &str = "pick_and_lift.xml";
+/// The success sphere's radius (RLBench).
+pub const EPS: f64 = 0.04;
+pub const BLOCK_HALF: f64 = 0.025;
+pub const BLOCK_LOW: [f64; 2] = [0.4, -0.2];
+pub const BLOCK_HIGH: [f64; 2] = [0.6, 0.2];
+pub const SPHERE_OFFSET: f64 = 0.1;
+pub const SPHERE_HEIGHT: [f64; 2] = [0.15, 0.3];
+/// Height of the TCP above the block centre in the pre-grasp.
+pub const GRASP_HEIGHT: f64 = 0.005;
+/// Settling after the pre-grasp, in control periods (0.3 s).
+pub const SETTLE_ACTIONS: usize = 6;
+
+pub struct PickAndLift {
+    model: Model,
+    panda: Panda,
+    block_qpos: usize,
+    block_dof: usize,
+    block_geom: usize,
+    sphere_mocap: usize,
+    eps: f64,
+}
+
+/// The grasp yaw for a block at `yaw`: a face-normal direction, folded into [-pi/4, pi/4].
+pub fn grasp_yaw(yaw: f64) -> f64 {
+    let y = (yaw + FRAC_PI_4).rem_euclid(FRAC_PI_2) - FRAC_PI_4;
+    y.clamp(-FRAC_PI_4, FRAC_PI_4)
+}
+
+impl PickAndLift {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
+        let model = super::load_scene(SCENE)?;
+        let panda = Panda::new(&model)?;
+        let joint = model.id(ObjType::Joint, "block")?;
+        let eps = cfg.eps.unwrap_or(EPS);
+        if eps >= 1.0 {
+            return Err(EnvError::Invalid(format!(
+                "pick_and_lift: eps must be below 1 (the held flag is a goal dimension), got {eps}"
+            )));
+        }
+        Ok(PickAndLift {
+            panda,
+            block_qpos: model.jnt_qposadr(joint),
+            block_dof: model.jnt_dofadr(joint),
+            block_geom: model.id(ObjType::Geom, "block")?,
+            sphere_mocap: super::mocap_of(&model, "success")?,
+            model,
+            eps,
+        })
+    }
+
+    fn block_pos(&self, data: &Data) -> [f64; 3] {
+        let q = &data.qpos()[self.block_qpos..self.block_qpos + 3];
+        [q[0], q[1], q[2]]
+    }
+
+    fn block_quat(&self, data: &Data) -> [f64; 4] {
+        let q = &data.qpos()[self.block_qpos + 3..self.block_qpos + 7];
+        [q[0], q[1], q[2], q[3]]
+    }
+
+    fn held(&self, data: &Data) -> bool {
+        self.panda.pads_touch(data, self.block_geom)
+    }
+
+    fn sphere(&self, data: &Data) -> [f64; 3] {
+        super::mocap_pos(data, self.sphere_mocap)
+    }
+}
+
+impl Task for PickAndLift {
+    fn info(&self) -> TaskInfo {
+        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
+        layout.extend([
+            ("block_pos", 3),
+            ("block_quat_wxyz", 4),
+            ("sphere_pos", 3),
+            ("held", 1),
+        ]);
+        TaskInfo {
+            name: "pick_and_lift",
+            summary: "lift a block, grasped at the start with the gripper locked closed, into \
+                      a success sphere above the table",
+            obs_dim: ROBOT_OBS_DIM + 11,
+            goal_dim: 4,
+            action_dim: ACTION_DIM,
+            observation_layout: layout,
+            success_rule: "phi(s) = [p, held] with held = 1 iff both pads touch the block, p = \
+                           block centre while held and TCP xyz otherwise; g = [sphere centre, \
+                           1]; success when ||phi(s) - g|| <= eps (eps = sphere radius): exactly \
+                           RLBench's 'block grasped and inside the sphere'. action[7] is ignored \
+                           (gripper locked closed)"
+                .into(),
+            randomisation: "block uniform in x 0.4..0.6, y -0.2..0.2 m on the table, yaw \
+                            -pi..pi; sphere centre = block xy + uniform -0.1..0.1 m, height \
+                            0.15..0.3 m; pre-grasp: IK to 5 mm above the block centre, gripper \
+                            down and normal to a face pair, closed, 0.3 s settling"
+                .into(),
+            eps: self.eps,
+            substeps: SUBSTEPS,
+            timestep: self.model.timestep(),
+            debug: false,
+            scene: SCENE,
+        }
+    }
+
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn goal_space(&self) -> GoalSpace {
+        GoalSpace {
+            dim: 4,
+            eps: self.eps,
+        }
+    }
+
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
+        let x = rng.gen_range(BLOCK_LOW[0]..BLOCK_HIGH[0]);
+        let y = rng.gen_range(BLOCK_LOW[1]..BLOCK_HIGH[1]);
+        let yaw = rng.gen_range(-PI..PI);
+        let sphere = [
+            x + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
+            y + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
+            rng.gen_range(SPHERE_HEIGHT[0]..SPHERE_HEIGHT[1]),
+        ];
+        let m = self.sphere_mocap;
+        data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
+
+        // The block at rest on the table.
+        let quat = super::yaw_quat(yaw);
+        let a = self.block_qpos;
+        let qpos = data.qpos_mut();
+        qpos[a..a + 3].copy_from_slice(&[x, y, BLOCK_HALF]);
+        qpos[a + 3..a + 7].copy_from_slice(&quat);
+        data.qvel_mut()[self.block_dof..self.block_dof + 6].fill(0.0);
+
+        // Pre-grasp: the hand around the block, fingers just open, then close and settle.
+        self.panda.set_home(data);
+        let target = [x, y, BLOCK_HALF + GRASP_HEIGHT];
+        let rot = panda::down_orientation(grasp_yaw(yaw));
+        let (pos_err, rot_err) = self.panda.solve_ik(data, target, rot, 100)?;
+        if pos_err > 1e-3 || rot_err > 1e-2 {
+            return Err(EnvError::Invalid(format!(
+                "pick_and_lift: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) \
+                 for a block at ({x}, {y}), yaw {yaw}"
+            )));
+        }
+        let q = self.panda.joint_pos(data);
+        self.panda.set_configuration(data, &q, BLOCK_HALF + 0.002);
+        self.panda.set_gripper_target(data, 0.0);
+        data.forward()?;
+        self.panda.settle(data, SETTLE_ACTIONS)?;
+        data.set_time(0.0);
+        if !self.held(data) {
+            return Err(EnvError::Invalid(format!(
+                "pick_and_lift: pre-grasp failed, the block at ({x}, {y}), yaw {yaw} is not held"
+            )));
+        }
+        Ok(())
+    }
+
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
+        self.panda.apply_action(data, action, Some(0.0))
+    }
+
+    fn observe(&self, data: &Data) -> GoalObs {
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 11);
+        self.panda.observe_into(data, &mut observation);
+        let block = self.block_pos(data);
+        observation.extend(super::f32s(&block));
+        observation.extend(super::f32s(&self.block_quat(data)));
+        let sphere = super::f32s(&self.sphere(data));
+        observation.extend(sphere);
+        let held = self.held(data);
+        observation.push(f32::from(u8::from(held)));
+        let p = if held {
+            block
+        } else {
+            self.panda.tcp_pos(data)
+        };
+        let p = super::f32s(&p);
+        GoalObs {
+            observation,
+            achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(held))],
+            desired_goal: vec![sphere[0], sphere[1], sphere[2], 1.0],
+        }
+    }
+
+    fn detect_success(&self, data: &Data) -> bool {
+        self.held(data) && super::distance(&self.block_pos(data), &self.sphere(data)) <= self.eps
+    }
+}

@@ -1,0 +1,154 @@
+//! `toilet_seat_down`: push the raised toilet lid past its balance point so that it falls shut.
+//!
+//! Reset: the arm at home with the gripper open; the toilet (a mocap body) uniform in
+//! x in [0.45, 0.6], y in [-0.2, 0.2] m on the table with its front (local +x) turned by a yaw
+//! uniform in [-pi/2, pi/2] from world +x, i.e. facing away from the robot or sideways, so that
+//! the back of the raised lid can be reached (RLBench draws the yaw from [-pi, pi]; facing the
+//! robot, the lid would have to be hooked from the far side). The lid starts up at
+//! [`LID_UP`] = 1.8 rad, leaning back against its stop; its balance point is
+//! [`BALANCE`] = 1.504 rad; below it gravity closes the lid, slowed by the hinge damping.
+//!
+//! Observation (31): the robot part (22), toilet_pos 3, toilet_quat 4 (w, x, y, z), lid_angle 1
+//! (0 closed), lid_velocity 1.
+//!
+//! Goal: phi(s) = [lid hinge angle], g = [0] (closed), eps = 0.1 rad. The lid cannot go below 0
+//! (its range), so ||phi(s) - g|| <= 0.1 is exactly RLBench's "the hinge moved more than 1.7 rad
+//! from its start" (start 1.8). A different eps moves the goal window; the success detector
+//! stays RLBench's condition.
+
+use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::mujoco::{Data, Model, ObjType};
+use crate::rng::Rng;
+use rand::Rng as _;
+use std::f64::consts::FRAC_PI_2;
+
+pub const SCENE: &str = "toilet_seat_down.xml";
+pub const EPS: f64 = 0.1;
+/// The lid's start angle, against its upper stop (rad).
+pub const LID_UP: f64 = 1.8;
+/// RLBench's success condition: the lid moved more than this from its start (rad).
+pub const LID_TRAVEL: f64 = 1.7;
+/// Lid angle at which its centre of mass is over the hinge (rad).
+pub const BALANCE: f64 = FRAC_PI_2 - 0.0666;
+pub const BASE_LOW: [f64; 2] = [0.45, -0.2];
+pub const BASE_HIGH: [f64; 2] = [0.6, 0.2];
+pub const YAW_RANGE: f64 = FRAC_PI_2;
+/// The hinge in the toilet frame (m).
+pub const HINGE: [f64; 3] = [-0.09, 0.0, 0.156];
+pub const LID_LENGTH: f64 = 0.18;
+pub const LID_THICKNESS: f64 = 0.012;
+
+pub struct ToiletSeatDown {
+    model: Model,
+    panda: Panda,
+    toilet_mocap: usize,
+    lid_qpos: usize,
+    lid_dof: usize,
+    eps: f64,
+}
+
+impl ToiletSeatDown {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
+        let model = super::load_scene(SCENE)?;
+        let panda = Panda::new(&model)?;
+        let lid = model.id(ObjType::Joint, "lid")?;
+        Ok(ToiletSeatDown {
+            panda,
+            toilet_mocap: super::mocap_of(&model, "toilet")?,
+            lid_qpos: model.jnt_qposadr(lid),
+            lid_dof: model.jnt_dofadr(lid),
+            model,
+            eps: cfg.eps.unwrap_or(EPS),
+        })
+    }
+
+    fn lid(&self, data: &Data) -> f64 {
+        data.qpos()[self.lid_qpos]
+    }
+}
+
+impl Task for ToiletSeatDown {
+    fn info(&self) -> TaskInfo {
+        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
+        layout.extend([
+            ("toilet_pos", 3),
+            ("toilet_quat_wxyz", 4),
+            ("lid_angle", 1),
+            ("lid_velocity", 1),
+        ]);
+        TaskInfo {
+            name: "toilet_seat_down",
+            summary: "push the raised toilet lid past its balance point so that it falls shut",
+            obs_dim: ROBOT_OBS_DIM + 9,
+            goal_dim: 1,
+            action_dim: ACTION_DIM,
+            observation_layout: layout,
+            success_rule: "phi(s) = lid hinge angle (0 closed, starts at 1.8 rad), g = 0; \
+                           success when |phi(s) - g| <= eps; at eps = 0.1 this is exactly \
+                           RLBench's 'hinge moved more than 1.7 rad'"
+                .into(),
+            randomisation: "arm at home, gripper open; toilet uniform in x 0.45..0.6, \
+                            y -0.2..0.2 m, front turned by a yaw uniform in -pi/2..pi/2 from \
+                            world +x (RLBench: -pi..pi); lid up at 1.8 rad"
+                .into(),
+            eps: self.eps,
+            substeps: SUBSTEPS,
+            timestep: self.model.timestep(),
+            debug: false,
+            scene: SCENE,
+        }
+    }
+
+    fn model(&self) -> &Model {
+        &self.model
+    }
+
+    fn goal_space(&self) -> GoalSpace {
+        GoalSpace {
+            dim: 1,
+            eps: self.eps,
+        }
+    }
+
+    fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
+        self.panda.set_home(data);
+        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
+        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
+        let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
+        super::set_mocap(data, self.toilet_mocap, [x, y, 0.0], yaw);
+        data.qpos_mut()[self.lid_qpos] = LID_UP;
+        data.qvel_mut()[self.lid_dof] = 0.0;
+        self.panda.compensate_gravity(data)?;
+        data.forward()?;
+        Ok(())
+    }
+
+    fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
+        self.panda.apply_action(data, action, None)
+    }
+
+    fn observe(&self, data: &Data) -> GoalObs {
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 9);
+        self.panda.observe_into(data, &mut observation);
+        let m = self.toilet_mocap;
+        observation.extend(data.mocap_pos()[3 * m..3 * m + 3].iter().map(|&v| v as f32));
+        observation.extend(
+            data.mocap_quat()[4 * m..4 * m + 4]
+                .iter()
+                .map(|&v| v as f32),
+        );
+        let angle = self.lid(data) as f32;
+        observation.push(angle);
+        observation.push(data.qvel()[self.lid_dof] as f32);
+        GoalObs {
+            observation,
+            achieved_goal: vec![angle],
+            desired_goal: vec![0.0],
+        }
+    }
+
+    fn detect_success(&self, data: &Data) -> bool {
+        LID_UP - self.lid(data) > LID_TRAVEL
+    }
+}
