@@ -1,5 +1,5 @@
 use clap::{Parser, Subcommand};
-use panda_rl::{env, mujoco, system};
+use panda_rl::{bench, env, mujoco, system};
 use std::process::ExitCode;
 
 fn long_version() -> &'static str {
@@ -27,6 +27,23 @@ enum Command {
     Versions,
     /// List the tasks: observation and goal sizes, success rule and threshold.
     Tasks,
+    /// Speed measurements, reported as ratios measured in one run.
+    Bench {
+        #[command(subcommand)]
+        target: BenchTarget,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchTarget {
+    /// A learner's gradient step, kernels and FLOP rate at the paper's settings (rbf_dqn).
+    Agent {
+        /// The learner: rbf_dqn.
+        learner: String,
+        /// Minimum seconds per measurement.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+    },
 }
 
 fn main() -> ExitCode {
@@ -46,6 +63,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Tasks => list_tasks(),
+        Command::Bench { target } => run_bench(target),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -53,6 +71,16 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+fn run_bench(target: BenchTarget) -> anyhow::Result<()> {
+    match target {
+        BenchTarget::Agent { learner, seconds } => bench::agent::run(
+            &learner,
+            &bench::agent::AgentBenchOptions { seconds },
+            &mut std::io::stdout(),
+        ),
     }
 }
 

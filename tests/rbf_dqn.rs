@@ -447,3 +447,20 @@ fn new_rejects_bad_config_and_dims() {
         "obs_dim"
     );
 }
+
+#[test]
+fn centroids_and_random_actions_respect_the_action_bound() {
+    setup();
+    let cfg = RbfDqnConfig {
+        action_bound: 0.5,
+        ..small_config()
+    };
+    let mut l = RbfDqn::new(cfg, OBS, GOAL, ACT, 6).unwrap();
+    run(&mut l, 2, 3, false);
+    let input = vec![0.2f32; OBS + GOAL];
+    let (c, _) = l.centroids_and_values(&input);
+    assert!(c.iter().all(|x| x.abs() <= 0.5));
+    let acts: Vec<f32> = (0..500).flat_map(|_| l.act(&input, true, 1)).collect();
+    assert!(acts.iter().all(|x| x.abs() <= 0.5));
+    assert!(acts.iter().any(|x| x.abs() > 0.45));
+}

@@ -37,6 +37,8 @@ fn fused_kernel_equals_tensor_formula() {
         (8, 100, 8),
         (2, 500, 8),
         (3, 64, 5),
+        (2, 40, 11),
+        (1, 17, 9),
     ];
     let mut worst_same_sign = 0f64;
     let mut worst_mixed = 0f64;

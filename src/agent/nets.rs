@@ -184,7 +184,8 @@ pub fn hard_update(target: &Mlp, source: &Mlp) {
 pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
     tch::no_grad(|| {
         for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
-            let step = (&s - &t) * tau;
+            let mut step = &s - &t;
+            let _ = step.g_mul_scalar_(tau);
             let _ = t.g_add_(&step);
         }
     });

@@ -41,6 +41,8 @@ struct Core {
     /// state[g][p][s]
     state: Vec<Vec<Vec<Tensor>>>,
     state_names: &'static [&'static str],
+    /// One work tensor per parameter, so that a step allocates nothing (not saved).
+    scratch: Vec<Vec<Tensor>>,
     steps: u64,
 }
 
@@ -64,11 +66,16 @@ impl Core {
                     .collect()
             })
             .collect();
+        let scratch = groups
+            .iter()
+            .map(|g| g.params.iter().map(|p| p.detach().zeros_like()).collect())
+            .collect();
         Core {
             kind,
             groups,
             state,
             state_names,
+            scratch,
             steps: 0,
         }
     }
@@ -190,19 +197,32 @@ impl RmsProp {
     /// One update from the gradients the parameters hold.
     pub fn step(&mut self) {
         let (alpha, eps) = (self.alpha, self.eps);
+        let core = &mut self.core;
         tch::no_grad(|| {
-            for (group, states) in self.core.groups.iter_mut().zip(&mut self.core.state) {
+            for ((group, states), scratch) in core
+                .groups
+                .iter_mut()
+                .zip(&mut core.state)
+                .zip(&core.scratch)
+            {
                 let lr = group.lr;
-                for (p, st) in group.params.iter_mut().zip(states.iter_mut()) {
+                for ((p, st), tmp) in group.params.iter_mut().zip(states.iter_mut()).zip(scratch) {
                     let g = p.grad();
                     if !g.defined() {
                         continue;
                     }
+                    let mut tmp = tmp.shallow_clone();
                     let v = &mut st[0];
+                    // v <- alpha v + ((1 - alpha) g) g
                     let _ = v.g_mul_scalar_(alpha);
-                    let _ = v.addcmul_(&(&g * (1.0 - alpha)), &g);
-                    let denom = v.sqrt() + eps;
-                    let _ = p.g_sub_(&((&g / &denom) * lr));
+                    let _ = g.mul_scalar_out(&tmp, 1.0 - alpha);
+                    let _ = v.addcmul_(&tmp, &g);
+                    // p <- p - lr (g / (sqrt(v) + eps))
+                    let _ = v.sqrt_out(&tmp);
+                    let _ = tmp.g_add_scalar_(eps);
+                    let _ = g.div_out(&tmp, &tmp);
+                    let _ = tmp.g_mul_scalar_(lr);
+                    let _ = p.g_sub_(&tmp);
                 }
             }
         });
@@ -255,22 +275,38 @@ impl Adam {
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        let core = &mut self.core;
         tch::no_grad(|| {
-            for (group, states) in self.core.groups.iter_mut().zip(&mut self.core.state) {
+            for ((group, states), scratch) in core
+                .groups
+                .iter_mut()
+                .zip(&mut core.state)
+                .zip(&core.scratch)
+            {
                 let step_size = group.lr / bias1;
-                for (p, st) in group.params.iter_mut().zip(states.iter_mut()) {
+                for ((p, st), tmp) in group.params.iter_mut().zip(states.iter_mut()).zip(scratch) {
                     let g = p.grad();
                     if !g.defined() {
                         continue;
                     }
+                    let mut tmp = tmp.shallow_clone();
                     let (m, v) = st.split_at_mut(1);
                     let (m, v) = (&mut m[0], &mut v[0]);
+                    // m <- b1 m + (1 - b1) g
                     let _ = m.g_mul_scalar_(b1);
-                    let _ = m.g_add_(&(&g * (1.0 - b1)));
+                    let _ = g.mul_scalar_out(&tmp, 1.0 - b1);
+                    let _ = m.g_add_(&tmp);
+                    // v <- b2 v + ((1 - b2) g) g
                     let _ = v.g_mul_scalar_(b2);
-                    let _ = v.addcmul_(&(&g * (1.0 - b2)), &g);
-                    let denom = v.sqrt() / bias2_sqrt + eps;
-                    let _ = p.g_sub_(&((&*m / &denom) * step_size));
+                    let _ = g.mul_scalar_out(&tmp, 1.0 - b2);
+                    let _ = v.addcmul_(&tmp, &g);
+                    // p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps))
+                    let _ = v.sqrt_out(&tmp);
+                    let _ = tmp.g_div_scalar_(bias2_sqrt);
+                    let _ = tmp.g_add_scalar_(eps);
+                    let _ = m.div_out(&tmp, &tmp);
+                    let _ = tmp.g_mul_scalar_(step_size);
+                    let _ = p.g_sub_(&tmp);
                 }
             }
         });

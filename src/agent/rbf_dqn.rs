@@ -426,8 +426,14 @@ impl RbfDqn {
             out
         };
         let batch = x.size()[0];
-        let centroids = (heads.location.forward_masked(x, masks).tanh() * self.cfg.action_bound)
-            .reshape(&[batch, n, self.action_dim as i64]);
+        let unit = heads.location.forward_masked(x, masks).tanh();
+        // Not in place: tanh's backward needs its output.
+        let centroids = if self.cfg.action_bound == 1.0 {
+            unit
+        } else {
+            unit * self.cfg.action_bound
+        };
+        let centroids = centroids.reshape(&[batch, n, self.action_dim as i64]);
         (values, centroids)
     }
 

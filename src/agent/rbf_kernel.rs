@@ -4,9 +4,14 @@
 //! One pass per state over the pairs i < j (the distance is symmetric): each pair's
 //! exp(-beta * d_ij) is added to the numerator and denominator of both rows. Every d_ij >= d_ii
 //! (the diagonal is the smallest distance), so exp(-beta * d) <= 1 and no running maximum is
-//! needed: the softmax is the plain ratio and the common factor cancels. Plain f32 loops over
-//! fixed-width lanes, laid out for auto-vectorisation; the fixed order makes the result
-//! bitwise reproducible.
+//! needed: the softmax is the plain ratio and the common factor cancels. The coordinates are
+//! scaled once by kappa = beta log2(e), so that exp(-beta d) = 2^-(kappa d) with kappa d the
+//! distance of the scaled points (the 1e-7 scaled by kappa^2).
+//!
+//! Plain safe f32 loops laid out for auto-vectorisation: coordinates transposed so that the
+//! loop over j reads contiguous memory, the action dimension a compile-time constant up to 8,
+//! row sums in fixed-width lane accumulators. The order of every sum is fixed, so the result is
+//! bitwise reproducible and does not depend on the vector width the compiler picks.
 
 use tch::{Kind, Tensor};
 
@@ -16,43 +21,52 @@ pub const DIST_EPS: f32 = 1e-7;
 /// Width of the accumulators of the row sums.
 const LANES: usize = 8;
 
-/// Below this exponent 2^y is flushed to zero (2^-126 is the smallest normal f32).
-const EXP2_MIN: f32 = -126.0;
+/// Above this x, 2^-x is flushed to zero (2^-126 is the smallest normal f32).
+const EXP2_MAX_ARG: f32 = 126.0;
 
-/// 2^y for y <= 0 (also accurate for small positive y), relative error below 3e-7; exactly 0
-/// for y < -126. Split y = n + f with n = round(y), |f| <= 1/2 (exact), 2^f from its degree-6
+/// 2^-x for x >= 0 (also accurate for small negative x), relative error below 3e-7; exactly 0
+/// for x > 126. Split -x = n + f with n = round(-x), |f| <= 1/2 (exact), 2^f from its degree-6
 /// Taylor polynomial in f ln 2, 2^n from the exponent bits; branch-free so that loops over it
 /// vectorise.
 #[inline(always)]
-pub fn exp2_nonpositive(y: f32) -> f32 {
+pub fn exp2_neg(x: f32) -> f32 {
+    exp2_neg_kernel::<true>(x)
+}
+
+/// [`exp2_neg`]; without `FLUSH` the caller guarantees x <= 126 and the two selects that
+/// handle larger x are left out.
+#[inline(always)]
+fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
     // Adding 1.5 * 2^23 rounds to an integer that then sits in the low mantissa bits.
     const ROUNDER: f32 = 12_582_912.0;
+    // Taylor coefficients of 2^f = e^(f ln 2) with the odd ones negated, as the polynomial is
+    // evaluated at g = -f; the degree-7 remainder is below 1.2e-7 relative.
     const LN2: f64 = std::f64::consts::LN_2;
-    const C1: f32 = LN2 as f32;
+    const C1: f32 = -(LN2 as f32);
     const C2: f32 = (LN2 * LN2 / 2.0) as f32;
-    const C3: f32 = (LN2 * LN2 * LN2 / 6.0) as f32;
+    const C3: f32 = -((LN2 * LN2 * LN2 / 6.0) as f32);
     const C4: f32 = (LN2 * LN2 * LN2 * LN2 / 24.0) as f32;
-    const C5: f32 = (LN2 * LN2 * LN2 * LN2 * LN2 / 120.0) as f32;
+    const C5: f32 = -((LN2 * LN2 * LN2 * LN2 * LN2 / 120.0) as f32);
     const C6: f32 = (LN2 * LN2 * LN2 * LN2 * LN2 * LN2 / 720.0) as f32;
-    let yc = if y < EXP2_MIN { EXP2_MIN } else { y };
-    let t = yc + ROUNDER;
-    let n = t - ROUNDER;
-    let f = yc - n;
-    let p = 1.0 + f * (C1 + f * (C2 + f * (C3 + f * (C4 + f * (C5 + f * C6)))));
+    let xc = if FLUSH && x > EXP2_MAX_ARG {
+        EXP2_MAX_ARG
+    } else {
+        x
+    };
+    let t = ROUNDER - xc;
+    let n = t - ROUNDER; // round(-x)
+    let g = xc + n; // -f
+                    // Estrin's scheme: a shorter dependency chain than Horner's, so iterations overlap.
+    let g2 = g * g;
+    let g4 = g2 * g2;
+    let p = ((1.0 + C1 * g) + g2 * (C2 + C3 * g)) + g4 * ((C4 + C5 * g) + C6 * g2);
     let n_int = t.to_bits().wrapping_sub(ROUNDER.to_bits()) as i32;
     let scale = f32::from_bits(((n_int + 127) as u32) << 23);
-    if y < EXP2_MIN {
+    if FLUSH && x > EXP2_MAX_ARG {
         0.0
     } else {
         p * scale
     }
-}
-
-/// e^x through [`exp2_nonpositive`] (x log2(e) rounds once more: relative error about
-/// 4e-8 |x| on top).
-#[inline(always)]
-pub fn exp_nonpositive(x: f32) -> f32 {
-    exp2_nonpositive(x * std::f32::consts::LOG2_E)
 }
 
 /// Reusable buffers for [`centroid_q_values_into`].
@@ -170,12 +184,13 @@ fn state_q_values(
     s: &mut Scratch,
     out: &mut [f32],
 ) {
-    // Coordinates transposed to A rows of N, so that the loops over j read contiguous memory.
+    // Scaled coordinates transposed to A rows of N.
+    let kappa = beta * std::f32::consts::LOG2_E;
     s.coords.clear();
     s.coords.resize(a * n, 0.0);
     for (j, c) in centroids.chunks_exact(a).enumerate() {
         for (k, &x) in c.iter().enumerate() {
-            s.coords[k * n + j] = x;
+            s.coords[k * n + j] = kappa * x;
         }
     }
     s.num.clear();
@@ -185,53 +200,149 @@ fn state_q_values(
     s.weights.clear();
     s.weights.resize(n, 0.0);
 
-    // exp(-beta d) = 2^(-beta log2(e) d)
-    let neg_beta = -beta * std::f32::consts::LOG2_E;
-    let diag = exp2_nonpositive(neg_beta * DIST_EPS.sqrt());
-    for i in 0..n {
-        let vi = values[i];
-        // Squared distances from centroid i to every centroid j > i, summed over the
-        // coordinates in order (two per pass to halve the memory traffic).
-        let w = &mut s.weights[i + 1..n];
-        w.fill(0.0);
-        let mut k = 0;
-        while k + 1 < a {
-            let row0 = &s.coords[k * n + i..(k + 1) * n];
-            let row1 = &s.coords[(k + 1) * n + i..(k + 2) * n];
-            let (c0, c1) = (row0[0], row1[0]);
-            for ((d, &x0), &x1) in w.iter_mut().zip(&row0[1..]).zip(&row1[1..]) {
-                let t0 = x0 - c0;
-                let t1 = x1 - c1;
-                *d = *d + t0 * t0 + t1 * t1;
-            }
-            k += 2;
+    let eps = kappa * kappa * DIST_EPS;
+    // When no pair is far enough for its weight to underflow, the exponential needs no
+    // flush-to-zero: every scaled distance is at most 2 sqrt(A) max |x| (one unit of margin
+    // covers rounding; NaN inputs give NaN either way).
+    let max_abs = max_abs(&s.coords);
+    let no_underflow = 2.0 * (a as f32).sqrt() * max_abs + eps.sqrt() < EXP2_MAX_ARG - 1.0;
+    let rows = RowArgs {
+        coords: &s.coords,
+        values,
+        n,
+        eps,
+    };
+    if no_underflow {
+        dispatch::<false>(&rows, a, &mut s.weights, &mut s.num, &mut s.den);
+    } else {
+        dispatch::<true>(&rows, a, &mut s.weights, &mut s.num, &mut s.den);
+    }
+    for ((o, &nj), &dj) in out.iter_mut().zip(&s.num).zip(&s.den) {
+        *o = nj / dj;
+    }
+}
+
+/// max |x| over lane accumulators (vectorises, unlike a fold over `f32::max`).
+fn max_abs(x: &[f32]) -> f32 {
+    let mut acc = [0f32; LANES];
+    let chunks = x.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..LANES {
+            let v = c[l].abs();
+            acc[l] = if v > acc[l] { v } else { acc[l] };
         }
-        if k < a {
-            let row = &s.coords[k * n + i..(k + 1) * n];
+    }
+    let mut m = 0f32;
+    for &v in acc.iter().chain(rest) {
+        let v = v.abs();
+        m = if v > m { v } else { m };
+    }
+    m
+}
+
+/// One state's inputs to the pair loops.
+struct RowArgs<'a> {
+    /// A rows of N scaled coordinates.
+    coords: &'a [f32],
+    values: &'a [f32],
+    n: usize,
+    /// kappa^2 1e-7
+    eps: f32,
+}
+
+/// Picks the loop compiled for this action dimension (1 to 8), else the general one.
+fn dispatch<const FLUSH: bool>(
+    r: &RowArgs,
+    a: usize,
+    w: &mut [f32],
+    num: &mut [f32],
+    den: &mut [f32],
+) {
+    match a {
+        1 => pairs_fixed::<1, FLUSH>(r, w, num, den),
+        2 => pairs_fixed::<2, FLUSH>(r, w, num, den),
+        3 => pairs_fixed::<3, FLUSH>(r, w, num, den),
+        4 => pairs_fixed::<4, FLUSH>(r, w, num, den),
+        5 => pairs_fixed::<5, FLUSH>(r, w, num, den),
+        6 => pairs_fixed::<6, FLUSH>(r, w, num, den),
+        7 => pairs_fixed::<7, FLUSH>(r, w, num, den),
+        8 => pairs_fixed::<8, FLUSH>(r, w, num, den),
+        _ => pairs_any::<FLUSH>(r, a, w, num, den),
+    }
+}
+
+/// The pair loop for a compile-time action dimension: distance, weight and row j's update in
+/// one pass over j > i (the coordinate loop unrolls, the j loop vectorises), then row i's sums.
+fn pairs_fixed<const A: usize, const FLUSH: bool>(
+    r: &RowArgs,
+    weights: &mut [f32],
+    num: &mut [f32],
+    den: &mut [f32],
+) {
+    let n = r.n;
+    let diag = exp2_neg_kernel::<FLUSH>(r.eps.sqrt());
+    for i in 0..n {
+        let vi = r.values[i];
+        let m = n - i - 1;
+        let ci: [f32; A] = std::array::from_fn(|k| r.coords[k * n + i]);
+        // Every slice the loop indexes has length exactly m, so no bounds check remains.
+        let rows: [&[f32]; A] = std::array::from_fn(|k| &r.coords[k * n + i + 1..][..m]);
+        let w = &mut weights[..m];
+        let (head, tail) = num.split_at_mut(i + 1);
+        let (dhead, dtail) = den.split_at_mut(i + 1);
+        let (tail, dtail) = (&mut tail[..m], &mut dtail[..m]);
+        for j in 0..m {
+            let mut d2 = r.eps;
+            for k in 0..A {
+                let t = rows[k][j] - ci[k];
+                d2 += t * t;
+            }
+            let e = exp2_neg_kernel::<FLUSH>(d2.sqrt());
+            w[j] = e;
+            tail[j] += e * vi;
+            dtail[j] += e;
+        }
+        let (rn, rd) = dot_and_sum(w, &r.values[i + 1..]);
+        head[i] += diag * vi + rn;
+        dhead[i] += diag + rd;
+    }
+}
+
+/// The pair loop for any action dimension: distances accumulated one coordinate row at a
+/// time (the same summation order as [`pairs_fixed`]), then weights and updates.
+fn pairs_any<const FLUSH: bool>(
+    r: &RowArgs,
+    a: usize,
+    weights: &mut [f32],
+    num: &mut [f32],
+    den: &mut [f32],
+) {
+    let n = r.n;
+    let diag = exp2_neg_kernel::<FLUSH>(r.eps.sqrt());
+    for i in 0..n {
+        let vi = r.values[i];
+        let w = &mut weights[i + 1..n];
+        w.fill(r.eps);
+        for k in 0..a {
+            let row = &r.coords[k * n + i..(k + 1) * n];
             let c = row[0];
             for (d, &x) in w.iter_mut().zip(&row[1..]) {
                 let t = x - c;
                 *d += t * t;
             }
         }
-        // Weights; pair (i, j) contributes to row j ...
-        for ((d, nj), dj) in w
-            .iter_mut()
-            .zip(s.num[i + 1..].iter_mut())
-            .zip(s.den[i + 1..].iter_mut())
-        {
-            let e = exp2_nonpositive(neg_beta * (*d + DIST_EPS).sqrt());
+        let (head, tail) = num.split_at_mut(i + 1);
+        let (dhead, dtail) = den.split_at_mut(i + 1);
+        for ((d, nj), dj) in w.iter_mut().zip(tail.iter_mut()).zip(dtail.iter_mut()) {
+            let e = exp2_neg_kernel::<FLUSH>(d.sqrt());
             *d = e;
             *nj += e * vi;
             *dj += e;
         }
-        // ... and to row i.
-        let (rn, rd) = dot_and_sum(w, &values[i + 1..]);
-        s.num[i] += diag * vi + rn;
-        s.den[i] += diag + rd;
-    }
-    for ((o, &nj), &dj) in out.iter_mut().zip(&s.num).zip(&s.den) {
-        *o = nj / dj;
+        let (rn, rd) = dot_and_sum(w, &r.values[i + 1..]);
+        head[i] += diag * vi + rn;
+        dhead[i] += diag + rd;
     }
 }
 
@@ -293,22 +404,31 @@ mod tests {
     #[test]
     fn fast_exp_is_accurate() {
         let mut worst = 0f64;
-        let mut y = -126.0f32;
-        while y <= 0.5 {
-            let want = f64::from(y).exp2();
-            let got = f64::from(exp2_nonpositive(y));
+        let mut x = 0.0f32;
+        while x <= 126.0 {
+            let want = (-f64::from(x)).exp2();
+            let got = f64::from(exp2_neg(x));
             worst = worst.max((got - want).abs() / want);
-            y += 0.000_37;
+            x += 0.000_37;
         }
         assert!(worst < 3e-7, "worst relative error {worst}");
-        assert_eq!(exp2_nonpositive(0.0), 1.0);
-        assert_eq!(exp2_nonpositive(-3.0), 0.125);
-        assert_eq!(exp2_nonpositive(-126.5), 0.0);
-        assert_eq!(exp2_nonpositive(f32::NEG_INFINITY), 0.0);
-        assert!(exp2_nonpositive(f32::NAN).is_nan());
-        let x = -3.7f32;
-        let rel = (f64::from(exp_nonpositive(x)) - f64::from(x).exp()).abs() / f64::from(x).exp();
-        assert!(rel < 5e-7, "{rel}");
+        assert_eq!(exp2_neg(0.0), 1.0);
+        assert_eq!(exp2_neg(3.0), 0.125);
+        assert_eq!(exp2_neg(126.5), 0.0);
+        assert_eq!(exp2_neg(f32::INFINITY), 0.0);
+        assert!(exp2_neg(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn exp_without_flush_is_the_same_below_the_limit() {
+        let mut x = 0.0f32;
+        while x <= 126.0 {
+            assert_eq!(
+                exp2_neg_kernel::<false>(x).to_bits(),
+                exp2_neg_kernel::<true>(x).to_bits()
+            );
+            x += 0.0013;
+        }
     }
 
     #[test]

@@ -1,5 +1,7 @@
 //! `runner bench ...`: speed measurements, reported as ratios measured in one run.
 
+pub mod agent;
+
 use std::time::Instant;
 
 /// Runs `f` repeatedly for at least `min_seconds` (and at least `min_iters` times);
