@@ -464,3 +464,10 @@ fn centroids_and_random_actions_respect_the_action_bound() {
     assert!(acts.iter().all(|x| x.abs() <= 0.5));
     assert!(acts.iter().any(|x| x.abs() > 0.45));
 }
+
+/// The run loop moves learners across threads (the Agent trait requires Send).
+#[test]
+fn the_learner_is_send() {
+    fn send<T: Send>() {}
+    send::<RbfDqn>();
+}

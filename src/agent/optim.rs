@@ -148,23 +148,31 @@ impl Core {
                 format!("{} state tensors, expected {expected}", tensors.len()),
             ));
         }
-        let mut it = tensors.into_iter();
-        for (gi, group) in self.state.iter_mut().enumerate() {
-            for (pi, states) in group.iter_mut().enumerate() {
-                for (s, t) in self.state_names.iter().zip(states.iter_mut()) {
-                    let (n, saved) = it.next().expect("count checked");
-                    let want = format!("group{gi}/param{pi}/{s}");
-                    if n != want || saved.size() != t.size() {
-                        return Err(err(
-                            &state_name,
-                            format!(
-                                "found {n} {:?} where {want} {:?} was expected",
-                                saved.size(),
-                                t.size()
-                            ),
-                        ));
-                    }
-                    t.copy_(&saved);
+        // Check everything before changing anything.
+        let mut expected_names = Vec::with_capacity(tensors.len());
+        for (gi, group) in self.state.iter().enumerate() {
+            for (pi, states) in group.iter().enumerate() {
+                for (s, t) in self.state_names.iter().zip(states) {
+                    expected_names.push((format!("group{gi}/param{pi}/{s}"), t.size()));
+                }
+            }
+        }
+        for ((name, saved), (want, shape)) in tensors.iter().zip(&expected_names) {
+            if name != want || &saved.size() != shape {
+                return Err(err(
+                    &state_name,
+                    format!(
+                        "found {name} {:?} where {want} {shape:?} was expected",
+                        saved.size()
+                    ),
+                ));
+            }
+        }
+        let mut saved = tensors.into_iter().map(|(_, t)| t);
+        for group in &mut self.state {
+            for states in group {
+                for t in states {
+                    t.copy_(&saved.next().expect("count checked"));
                 }
             }
         }
