@@ -121,6 +121,14 @@ enum SweepAction {
 
 #[derive(Subcommand)]
 enum BenchTarget {
+    /// A learner's gradient step, kernels and FLOP rate at the paper's settings (rbf_dqn).
+    Agent {
+        /// The learner: rbf_dqn.
+        learner: String,
+        /// Minimum seconds per measurement.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+    },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
         /// Tasks to measure (repeatable); default: every study task.
@@ -368,6 +376,12 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
 
 fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
     match target {
+        BenchTarget::Agent { learner, seconds } => bench::agent::run(
+            &learner,
+            &bench::agent::AgentBenchOptions { seconds },
+            &mut std::io::stdout(),
+        )
+        .map(|()| ExitCode::SUCCESS),
         BenchTarget::Env {
             tasks,
             seconds,
