@@ -242,7 +242,7 @@ fn train(
 fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     if let Some(SweepAction::Status { folder }) = args.action {
         let sweep = sweep::Sweep::load(&folder.join("sweep.yaml"), Some(&folder))?;
-        print!("{}", sweep::status_table(&sweep));
+        emit(&sweep::status_table(&sweep))?;
         return Ok(ExitCode::SUCCESS);
     }
     let Some(file) = args.file else {
@@ -251,7 +251,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     let sw = sweep::Sweep::load(&file, args.out.as_deref())?;
     sw.check_existing()?;
     if args.dry_run {
-        print!("{}", sweep::dry_run_listing(&sw));
+        emit(&sweep::dry_run_listing(&sw))?;
         return Ok(ExitCode::SUCCESS);
     }
     sw.materialise()?;
@@ -266,7 +266,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         runner: std::env::current_exe()?,
     };
     let reports = pool::run_local(&sw, &opts)?;
-    print!("{}", pool::summary_table(&reports));
+    emit(&pool::summary_table(&reports))?;
     match make_report(&sw.out) {
         Ok(dir) => println!("report: {}", dir.join("summary.md").display()),
         Err(e) => eprintln!("warning: no report: {e:#}"),
@@ -309,15 +309,17 @@ fn replay_cmd(
 ) -> anyhow::Result<ExitCode> {
     if list {
         let (_, eps) = replay::open(run_dir, true)?;
+        let mut text = String::new();
         for (i, e) in eps.iter().enumerate() {
-            println!(
-                "#{i:<4} {:<36} seed {:<20} {:>3} steps  success {}",
+            text += &format!(
+                "#{i:<4} {:<36} seed {:<20} {:>3} steps  success {}\n",
                 e.label(),
                 e.seed,
                 e.steps(),
                 e.success
             );
         }
+        emit(&text)?;
         return Ok(ExitCode::SUCCESS);
     }
     let results = if let Some(gif) = render {
@@ -404,7 +406,18 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
     }
 }
 
+/// Writes to stdout; a closed pipe (`runner tasks | head`) is not an error.
+fn emit(text: &str) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
 fn list_tasks() -> anyhow::Result<()> {
+    let mut text = String::new();
     for name in env::tasks::NAMES {
         let i = env::tasks::info(name)?;
         let layout: Vec<String> = i
@@ -412,8 +425,8 @@ fn list_tasks() -> anyhow::Result<()> {
             .iter()
             .map(|(f, n)| format!("{f} {n}"))
             .collect();
-        println!(
-            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  reset: {}\n  {}\n  eps = {}, {} substeps of {} s per action\n",
+        text += &format!(
+            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  reset: {}\n  {}\n  eps = {}, {} substeps of {} s per action\n\n",
             i.name,
             if i.debug { " (debug task)" } else { "" },
             i.summary,
@@ -428,7 +441,7 @@ fn list_tasks() -> anyhow::Result<()> {
             i.timestep
         );
     }
-    Ok(())
+    emit(&text)
 }
 
 fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<()> {

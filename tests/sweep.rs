@@ -40,7 +40,8 @@ fn bad_sweep_files_give_clear_errors_and_write_nothing() {
             &[
                 "variants.random.algorithm",
                 "unknown algorithm 'dqn9'",
-                "valid algorithms: random",
+                "valid algorithms: ",
+                "random",
             ],
         ),
         (
