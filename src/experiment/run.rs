@@ -498,6 +498,7 @@ impl Run {
                 episode,
                 0,
             ));
+            let exploration = self.agent.exploration();
             let mut r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
             r.stats.add(self.agent.end_episode(episode)?);
             if r.stats.loss_count > 0 && !r.stats.mean_loss().is_finite() {
@@ -522,7 +523,7 @@ impl Run {
                 (r.success as u8).to_string(),
                 fmt_num(r.ret),
                 r.length.to_string(),
-                fmt_num(self.agent.exploration()),
+                fmt_num(exploration),
                 fmt_num(r.stats.mean_loss()),
                 st.gradient_steps.to_string(),
                 fmt_num(st.wall_seconds),
