@@ -1,6 +1,12 @@
 #!/usr/bin/env bash
-# Sets up the machine (scripts/setup.sh) and runs the whole test suite in release mode.
+# Sets up the machine (scripts/setup.sh --slurm: build dependencies and a one-node Slurm), starts
+# that Slurm for the Slurm backend's tests unless it runs already (and stops it afterwards), and
+# runs the whole test suite in release mode.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh "$@"
+scripts/setup.sh --slurm
+if ! scripts/slurm-local.sh status >/dev/null 2>&1; then
+  trap 'scripts/slurm-local.sh down' EXIT
+  scripts/slurm-local.sh up
+fi
 cargo test --release --all-targets

@@ -1,5 +1,5 @@
 use clap::{Args, Parser, Subcommand};
-use panda_rl::experiment::{pool, replay, report, run, sweep};
+use panda_rl::experiment::{pool, replay, report, run, slurm, sweep};
 use panda_rl::{bench, env, mujoco, system};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -87,6 +87,99 @@ enum Command {
         #[command(subcommand)]
         target: BenchTarget,
     },
+    /// One Slurm array task (written into the array script by `runner sweep --backend slurm`):
+    /// trains the run at grid index INDEX of <out>/sweep.yaml. Exit code 0: done, 3: stopped
+    /// with a checkpoint.
+    #[command(hide = true)]
+    SweepTask {
+        /// The sweep folder's copy of the sweep file (<out>/sweep.yaml).
+        sweep: PathBuf,
+        /// The run's index in the grid ($SLURM_ARRAY_TASK_ID).
+        #[arg(long)]
+        index: usize,
+        /// Refuse to run unless the sweep file has this digest (the one the array was made for).
+        #[arg(long)]
+        digest: Option<String>,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    /// Child processes on this machine, --jobs at a time.
+    Local,
+    /// A Slurm job array, one task per unfinished run.
+    Slurm,
+}
+
+#[derive(Args)]
+struct SlurmArgs {
+    /// Partition to submit to.
+    #[arg(long, help_heading = "Slurm backend")]
+    partition: Option<String>,
+    /// Time limit per run, in a Slurm format (MM, HH:MM:SS, D-HH:MM, ...).
+    #[arg(long, help_heading = "Slurm backend")]
+    time: Option<String>,
+    /// CPUs per run [default: 1].
+    #[arg(long, help_heading = "Slurm backend")]
+    cpus_per_task: Option<usize>,
+    /// Memory per run, e.g. 4G.
+    #[arg(long, help_heading = "Slurm backend")]
+    mem: Option<String>,
+    /// At most this many runs of the array at once (%K).
+    #[arg(long, help_heading = "Slurm backend")]
+    array_limit: Option<usize>,
+    /// Warn a run this many seconds before its time limit, so that it checkpoints and requeues
+    /// [default: 300].
+    #[arg(long, help_heading = "Slurm backend")]
+    warn_seconds: Option<u64>,
+    /// An extra #SBATCH line, e.g. --sbatch-line=--account=rl (repeatable).
+    #[arg(
+        long = "sbatch-line",
+        help_heading = "Slurm backend",
+        allow_hyphen_values = true
+    )]
+    sbatch_lines: Vec<String>,
+    /// Job name [default: the sweep's name].
+    #[arg(long, help_heading = "Slurm backend")]
+    job_name: Option<String>,
+    /// Write <out>/slurm/array.sbatch without submitting it.
+    #[arg(long, help_heading = "Slurm backend")]
+    emit_only: bool,
+}
+
+impl SlurmArgs {
+    /// The options given, by flag name.
+    fn given(&self) -> Vec<&'static str> {
+        let mut v = Vec::new();
+        let mut note = |set: bool, name: &'static str| {
+            if set {
+                v.push(name);
+            }
+        };
+        note(self.partition.is_some(), "--partition");
+        note(self.time.is_some(), "--time");
+        note(self.cpus_per_task.is_some(), "--cpus-per-task");
+        note(self.mem.is_some(), "--mem");
+        note(self.array_limit.is_some(), "--array-limit");
+        note(self.warn_seconds.is_some(), "--warn-seconds");
+        note(!self.sbatch_lines.is_empty(), "--sbatch-line");
+        note(self.job_name.is_some(), "--job-name");
+        note(self.emit_only, "--emit-only");
+        v
+    }
+
+    fn options(self, runner: PathBuf) -> slurm::SlurmOptions {
+        let mut o = slurm::SlurmOptions::new(runner);
+        o.partition = self.partition;
+        o.time = self.time;
+        o.cpus_per_task = self.cpus_per_task.unwrap_or(1);
+        o.mem = self.mem;
+        o.array_limit = self.array_limit;
+        o.warn_seconds = self.warn_seconds.unwrap_or(slurm::DEFAULT_WARN_SECONDS);
+        o.sbatch_lines = self.sbatch_lines;
+        o.job_name = self.job_name;
+        o
+    }
 }
 
 #[derive(Args)]
@@ -96,7 +189,10 @@ struct SweepArgs {
     action: Option<SweepAction>,
     /// The sweep file (YAML), e.g. configs/quickstart.yaml.
     file: Option<PathBuf>,
-    /// Runs at a time (default: the number of cores).
+    /// Where the runs run.
+    #[arg(long, value_enum, default_value = "local")]
+    backend: Backend,
+    /// Runs at a time (default: the number of cores; local backend).
     #[arg(long)]
     jobs: Option<usize>,
     /// Print the grid, the folders and the number of runs; start nothing.
@@ -108,6 +204,8 @@ struct SweepArgs {
     /// No progress display.
     #[arg(long)]
     quiet: bool,
+    #[command(flatten)]
+    slurm: SlurmArgs,
 }
 
 #[derive(Subcommand)]
@@ -180,6 +278,11 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }),
         Command::Bench { target } => run_bench(target).map(|()| ExitCode::SUCCESS),
+        Command::SweepTask {
+            sweep,
+            index,
+            digest,
+        } => sweep_task(&sweep, index, digest.as_deref()),
     };
     match result {
         Ok(code) => code,
@@ -222,16 +325,37 @@ fn train(
 fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     if let Some(SweepAction::Status { folder }) = args.action {
         let sweep = sweep::Sweep::load(&folder.join("sweep.yaml"), Some(&folder))?;
-        print!("{}", sweep::status_table(&sweep));
+        print!("{}", slurm::status_table(&sweep));
         return Ok(ExitCode::SUCCESS);
     }
     let Some(file) = args.file else {
         anyhow::bail!("give a sweep file, e.g. `runner sweep configs/quickstart.yaml`");
     };
+    match args.backend {
+        Backend::Local => {
+            if let Some(flag) = args.slurm.given().first() {
+                anyhow::bail!("{flag} is an option of the Slurm backend: add --backend slurm");
+            }
+        }
+        Backend::Slurm => {
+            if args.jobs.is_some() {
+                anyhow::bail!(
+                    "--jobs is an option of the local backend; with Slurm use --array-limit"
+                );
+            }
+        }
+    }
     let sw = sweep::Sweep::load(&file, args.out.as_deref())?;
     sw.check_existing()?;
     if args.dry_run {
         print!("{}", sweep::dry_run_listing(&sw));
+        return Ok(ExitCode::SUCCESS);
+    }
+    if args.backend == Backend::Slurm {
+        let emit_only = args.slurm.emit_only;
+        let opts = args.slurm.options(std::env::current_exe()?);
+        let report = slurm::submit(&sw, &opts, emit_only)?;
+        print!("{}", report.describe(&sw));
         return Ok(ExitCode::SUCCESS);
     }
     sw.materialise()?;
@@ -276,6 +400,25 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         eprintln!("all {} runs finished: {}", reports.len(), sw.out.display());
         Ok(ExitCode::SUCCESS)
     }
+}
+
+fn sweep_task(
+    sweep_file: &std::path::Path,
+    index: usize,
+    digest: Option<&str>,
+) -> anyhow::Result<ExitCode> {
+    let outcome = slurm::run_task(sweep_file, index, digest)?;
+    match &outcome {
+        slurm::TaskOutcome::AlreadyFinished => {
+            eprintln!("run {index} of {} is finished already", sweep_file.display())
+        }
+        slurm::TaskOutcome::Busy(holder) => eprintln!(
+            "run {index} of {} is being trained by another process ({holder}); leaving it to that one",
+            sweep_file.display()
+        ),
+        _ => {}
+    }
+    Ok(ExitCode::from(outcome.exit_code()))
 }
 
 fn replay_cmd(

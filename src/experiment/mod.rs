@@ -9,5 +9,6 @@ pub mod pool;
 pub mod replay;
 pub mod report;
 pub mod run;
+pub mod slurm;
 pub mod stats;
 pub mod sweep;
