@@ -48,7 +48,8 @@ enum Command {
         quiet: bool,
     },
     /// Run a study: expand a sweep file into run folders <out>/<task>/<variant>/seed<k>/ and
-    /// train them; rerunning resumes (finished runs are skipped).
+    /// train them here or as a Slurm job array (--backend slurm); rerunning resumes (finished
+    /// runs are skipped).
     Sweep(SweepArgs),
     /// Re-simulate a run's saved episodes and verify them bit for bit; optionally render one.
     /// Exit code 0 when every replayed episode matched.

@@ -137,6 +137,21 @@ fn emit_only_lists_unfinished_runs_and_tasks_map_indices_to_runs() {
         text(&o.stderr)
     );
     assert!(!d.join("out/point_reach/a/seed3/status.json").exists());
+
+    // Submissions made for another version of the sweep file are not joined with its grid.
+    write(
+        &d.join("out/slurm/submissions.jsonl"),
+        "{\"job_id\":\"7\",\"indices\":[0,1],\"sweep_digest\":\"0000000000000000\",\"submitted\":0}\n",
+    );
+    let o = run_in(&d, &["sweep", "status", "out"]);
+    let table = text(&o.stdout);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        table.contains("4 runs: 1 done, 3 new")
+            && table.contains("1 earlier submission(s) were made for another version")
+            && !table.contains("7_0"),
+        "{table}"
+    );
 }
 
 #[test]

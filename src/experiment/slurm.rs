@@ -502,7 +502,7 @@ pub fn render_script(plan: &ScriptPlan) -> String {
     let mut s = String::new();
     s.push_str("#!/bin/bash\n");
     s.push_str(&format!(
-        "# Written by `runner sweep --backend slurm` for sweep '{}' in {out}.\n\
+        "# Written by `runner sweep --backend slurm` for sweep {:?} in {out}.\n\
          # One array task per unfinished run; the array index is the run's index in the sweep\n\
          # grid (`runner sweep status {out}` lists them). Resubmitting the sweep submits only\n\
          # unfinished runs; partial runs resume from their checkpoints.\n",
@@ -624,7 +624,8 @@ impl SubmitReport {
         match &self.outcome {
             SubmitOutcome::NothingToDo => s.push_str("nothing to submit\n"),
             SubmitOutcome::Emitted { script } => s.push_str(&format!(
-                "wrote {} (not submitted: `sbatch {}` submits it)\n",
+                "wrote {} (not submitted: `sbatch {}` submits it, unrecorded, so \
+                 `runner sweep status` will not show its tasks)\n",
                 script.display(),
                 script.display()
             )),
@@ -819,8 +820,11 @@ impl TaskOutcome {
 /// The lock a task holds on its run folder while it trains.
 pub const LOCK_FILE: &str = "train.lock";
 
-fn log_line(dir: &Path, text: &str) {
-    eprintln!("{text}");
+/// A line for the task's Slurm log (stderr, unless `main` prints it anyway) and `train.log`.
+fn log_line(dir: &Path, text: &str, to_stderr: bool) {
+    if to_stderr {
+        eprintln!("{text}");
+    }
     if let Ok(mut f) = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -908,6 +912,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
                 "starting".into()
             }
         ),
+        true,
     );
     crate::system::configure_torch_threads(None);
     let opts = run::TrainOptions {
@@ -923,7 +928,8 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
         ),
         Err(e) => format!("{me}: error: {e:#}"),
     };
-    log_line(&run.dir, &line);
+    // `main` prints an error itself.
+    log_line(&run.dir, &line, result.is_ok());
     drop(lock);
     Ok(match result? {
         run::Outcome::Done => TaskOutcome::Done,
@@ -979,12 +985,28 @@ pub fn status_table(sweep: &Sweep) -> String {
             )
         }
     };
+    // Indices of submissions made for another version of the sweep file name other runs.
+    let digest = std::fs::read(&sweep.source).map(|b| sweep_digest(&b)).ok();
+    let all = subs.len();
+    let subs: Vec<Submission> = subs
+        .into_iter()
+        .filter(|s| Some(&s.sweep_digest) == digest.as_ref())
+        .collect();
+    let older = if subs.len() < all {
+        format!(
+            "note: {} earlier submission(s) were made for another version of {} and are not shown\n",
+            all - subs.len(),
+            sweep.source.display()
+        )
+    } else {
+        String::new()
+    };
     if subs.is_empty() {
-        return super::sweep::status_table(sweep);
+        return super::sweep::status_table(sweep) + &older;
     }
     let latest = latest_jobs(&subs);
     let view = query_scheduler(&unique_jobs(&subs));
-    status_table_with(sweep, &latest, view.as_ref().map_err(|e| format!("{e:#}")))
+    status_table_with(sweep, &latest, view.as_ref().map_err(|e| format!("{e:#}"))) + &older
 }
 
 /// [`status_table`] with the scheduler's answer given (for tests).
@@ -1245,6 +1267,22 @@ mod tests {
         ));
         assert!(s.contains("sweep='/data/runs/abl/sweep.yaml'\n"));
         assert!(s.contains("scontrol requeue \"$task\""));
+        assert!(s.contains("for sweep \"ablation v2\" in /data/runs/abl.\n"));
+
+        // A sweep name cannot add lines to the script.
+        let s = render_script(&ScriptPlan {
+            sweep_name: "x\nrm -rf /",
+            out: &out,
+            indices: &[0],
+            digest: "00ff00ff00ff00ff",
+            opts: &opts(),
+        });
+        let head: Vec<&str> = s.lines().take_while(|l| *l != "set -u").collect();
+        assert!(
+            head.iter().all(|l| l.is_empty() || l.starts_with('#')),
+            "{s}"
+        );
+        assert!(s.contains("#SBATCH --job-name=x_rm_-rf__\n"));
     }
 
     #[test]
