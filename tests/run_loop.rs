@@ -156,3 +156,28 @@ fn bad_run_spec_is_refused_before_work() {
     );
     assert!(!d.join("train.csv").exists());
 }
+
+#[test]
+fn a_second_trainer_of_the_same_folder_is_refused() {
+    let d = run_dir("busy_folder", &spec(100_000, "random", "{}"));
+    let mut first = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    while Status::read(&d.join("status.json")).is_none_or(|s| s.episode < 5) {
+        assert!(first.try_wait().unwrap().is_none());
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let out = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("is being trained by pid"), "{err}");
+}

@@ -59,6 +59,68 @@ impl RunDir {
     pub fn log(&self) -> PathBuf {
         self.root.join("train.log")
     }
+    pub fn lock(&self) -> PathBuf {
+        self.root.join("train.lock")
+    }
+}
+
+/// Another process is training this run folder (it holds `train.lock`).
+#[derive(Debug, thiserror::Error)]
+#[error("{dir} is being trained by {holder} (it holds {dir}/train.lock)")]
+pub struct RunBusy {
+    pub dir: String,
+    pub holder: String,
+}
+
+/// Who holds a lock: the Slurm task if any, the pid and the host.
+pub fn holder_description() -> String {
+    let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let pid = std::process::id();
+    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
+        (Some(a), Some(i)) => format!(
+            "slurm task {a}_{i} (job {}), pid {pid} on {host}",
+            var("SLURM_JOB_ID").unwrap_or_else(|| "?".into())
+        ),
+        _ => format!("pid {pid} on {host}"),
+    }
+}
+
+/// Takes the run folder's lock (released when the file is dropped, or when the process dies).
+/// The holder is written into it by [`claim`] once the run's files checked out.
+fn lock_run(rd: &RunDir) -> Result<std::fs::File> {
+    let path = rd.lock();
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .read(true)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    match f.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let holder = std::fs::read_to_string(&path).unwrap_or_default();
+            return Err(RunBusy {
+                dir: rd.root.display().to_string(),
+                holder: holder.trim().to_string(),
+            }
+            .into());
+        }
+        Err(std::fs::TryLockError::Error(e)) => {
+            return Err(e).with_context(|| format!("cannot lock {}", path.display()))
+        }
+    }
+    Ok(f)
+}
+
+fn claim(lock: &mut std::fs::File) -> Result<()> {
+    use std::io::Write;
+    lock.set_len(0)?;
+    lock.write_all(holder_description().as_bytes())?;
+    Ok(())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -216,10 +278,13 @@ struct Run {
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
+/// Holds the folder's lock while it trains: a second process gets [`RunBusy`].
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
+    let mut lock = lock_run(&rd)?;
     let mut run = open(spec, rd)?;
+    claim(&mut lock)?;
     let result = run.train_loop(opts);
     if let Err(e) = &result {
         let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
