@@ -92,7 +92,7 @@ pub fn holder_description() -> String {
 /// The holder is written into it by [`claim`] once the run's files checked out.
 fn lock_run(rd: &RunDir) -> Result<std::fs::File> {
     let path = rd.lock();
-    let mut f = std::fs::OpenOptions::new()
+    let f = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
         .read(true)
