@@ -259,7 +259,9 @@ mod push_button {
     use super::*;
     use panda_rl::env::oracle::TcpController;
     use panda_rl::env::panda::down_orientation;
-    use panda_rl::env::tasks::push_button::{PushButton, PAD_REACH, PRESS_POINT_HEIGHT};
+    use panda_rl::env::tasks::push_button::{
+        PushButton, PAD_REACH, PRESSED_FLAG, PRESS_POINT_HEIGHT,
+    };
     use panda_rl::mujoco::ObjType;
 
     /// Drives the TCP to `offset` from the cap top (at rest) with the given gripper command;
@@ -352,12 +354,12 @@ mod push_button {
         assert_eq!(o.desired_goal[..2], cap[..2]);
         let h = (o.desired_goal[2] - cap[2]) as f64;
         assert!((h - (PRESS_POINT_HEIGHT - 0.05)).abs() < 1e-6, "{h}");
-        assert_eq!(o.desired_goal[3], 1.0);
+        assert_eq!(o.desired_goal[3], PRESSED_FLAG);
         assert_eq!(o.achieved_goal[3], 0.0);
         let mut cfg = EnvConfig::new("push_button");
-        cfg.eps = Some(1.0);
+        cfg.eps = Some(0.1);
         let e = Env::new(&cfg).err().unwrap().to_string();
-        assert!(e.contains("eps must be below 1"), "{e}");
+        assert!(e.contains("eps must be below 0.1"), "{e}");
     }
 }
 

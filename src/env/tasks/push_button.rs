@@ -11,15 +11,17 @@
 //!
 //! Goal space (4 dims), chosen so that the goal test is exactly the pressed test while HER goals
 //! still come from the tip position:
-//! - phi(s) = [p, pressed] where pressed is 1 when the travel exceeds 3 mm, else 0, and p is the
-//!   TCP xyz while not pressed and the press point (below) while pressed;
-//! - g = [press point, 1], the press point being where the TCP is when a gripper pointing down
+//! - phi(s) = [p, f] where f is [`PRESSED_FLAG`] (0.1) when the travel exceeds 3 mm, else 0,
+//!   and p is the TCP xyz while not pressed and the press point (below) while pressed;
+//! - g = [press point, 0.1], the press point being where the TCP is when a gripper pointing down
 //!   has pushed the cap 5 mm: cap top at rest - 5 mm + 12 mm (pad bottom to TCP);
-//! - eps = 0.01 m. Because the flag differs by 1 > eps whenever the button is not pressed and
+//! - eps = 0.01 m. Because the flag differs by 0.1 > eps whenever the button is not pressed and
 //!   p = g whenever it is, ||phi(s) - g|| <= eps holds exactly when the button is pressed, for
-//!   any eps < 1. A plain TCP ball cannot match a pressed button (the press can be made with any
-//!   part of the pads, and hovering above the cap is within 1 cm of any press point). Relabelled
-//!   HER goals are [future TCP, 0] ("reach there without pressing") or the real goal.
+//!   any eps < 0.1. A plain TCP ball cannot match a pressed button (the press can be made with
+//!   any part of the pads, and hovering above the cap is within 1 cm of any press point).
+//!   Relabelled HER goals are [future TCP, 0] ("reach there") or the real goal. The flag is
+//!   small so that relabelled goals lie close to the real one in the learner's input: what is
+//!   learnt about reaching a point carries over to reaching the press point.
 
 use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
 use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
@@ -30,6 +32,8 @@ use std::f64::consts::PI;
 
 pub const SCENE: &str = "push_button.xml";
 pub const EPS: f64 = 0.01;
+/// The goal's pressed dimension when the button is pressed (eps must stay below it).
+pub const PRESSED_FLAG: f32 = 0.1;
 /// RLBench's success condition: travel beyond this (m).
 pub const PRESS_DEPTH: f64 = 0.003;
 /// Height of the cap top at rest above the housing's base (m).
@@ -56,9 +60,9 @@ impl PushButton {
         let base_mocap = super::mocap_of(&model, "button_base")?;
         let button = model.id(ObjType::Joint, "button")?;
         let eps = cfg.eps.unwrap_or(EPS);
-        if eps >= 1.0 {
+        if eps as f32 >= PRESSED_FLAG {
             return Err(EnvError::Invalid(format!(
-                "push_button: eps must be below 1 (the pressed flag is a goal dimension), got {eps}"
+                "push_button: eps must be below {PRESSED_FLAG} (the pressed flag is a goal dimension), got {eps}"
             )));
         }
         Ok(PushButton {
@@ -102,11 +106,11 @@ impl Task for PushButton {
             goal_dim: 4,
             action_dim: ACTION_DIM,
             observation_layout: layout,
-            success_rule: "phi(s) = [p, pressed] with pressed = 1 iff button travel > 3 mm \
-                           (RLBench), p = TCP xyz when not pressed and the press point when \
-                           pressed; g = [press point, 1] (press point = cap top at rest + 7 mm); \
-                           success when ||phi(s) - g|| <= eps, which is exactly 'pressed' for \
-                           any eps < 1"
+            success_rule: "phi(s) = [p, f] with f = 0.1 iff button travel > 3 mm (RLBench), \
+                           else 0; p = TCP xyz when not pressed and the press point when \
+                           pressed; g = [press point, 0.1] (press point = cap top at rest + \
+                           7 mm); success when ||phi(s) - g|| <= eps, which is exactly 'pressed' \
+                           for any eps < 0.1"
                 .into(),
             randomisation: "arm at home, gripper open; housing uniform in x 0.35..0.6, \
                             y -0.25..0.25 m on the table, yaw uniform in -pi..pi"
@@ -159,8 +163,8 @@ impl Task for PushButton {
         };
         GoalObs {
             observation,
-            achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(pressed))],
-            desired_goal: vec![press_point[0], press_point[1], press_point[2], 1.0],
+            achieved_goal: vec![p[0], p[1], p[2], if pressed { PRESSED_FLAG } else { 0.0 }],
+            desired_goal: vec![press_point[0], press_point[1], press_point[2], PRESSED_FLAG],
         }
     }
 
