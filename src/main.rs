@@ -150,6 +150,18 @@ enum BenchTarget {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
+    /// A learner's gradient steps per second at its default settings and its FLOP rate as a
+    /// fraction of the machine's matmul rate, measured in the same run (td3, sac, ppo).
+    Agent {
+        /// The learner: td3, sac or ppo.
+        learner: String,
+        /// Minimum seconds per measurement.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Task whose observation, goal and action sizes the networks get.
+        #[arg(long, default_value = "push_button")]
+        task: String,
+    },
 }
 
 fn main() -> ExitCode {
@@ -386,6 +398,16 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
             episode_steps,
             seconds,
         })
+        .map(|()| ExitCode::SUCCESS),
+        BenchTarget::Agent {
+            learner,
+            seconds,
+            task,
+        } => bench::baselines::run(
+            &learner,
+            &bench::baselines::BaselineBenchOptions { seconds, task },
+            &mut std::io::stdout(),
+        )
         .map(|()| ExitCode::SUCCESS),
     }
 }

@@ -63,10 +63,15 @@ pub trait Agent: Send {
     fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError>;
 }
 
+pub mod actor_critic;
+pub mod gaussian;
 pub mod normalizer;
 pub mod off_policy;
+pub mod ppo;
 pub mod random;
 pub mod rbf_agent;
+pub mod sac;
+pub mod td3;
 
 /// A bad hyperparameter: the key (relative to the run spec) and what is wrong.
 #[derive(Debug, Clone, PartialEq)]
@@ -97,7 +102,7 @@ pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
 }
 
 /// Every algorithm name `runner` knows.
-pub const ALGORITHMS: &[&str] = &["rbf_dqn", "random"];
+pub const ALGORITHMS: &[&str] = &["rbf_dqn", "td3", "sac", "ppo", "random"];
 
 fn resolve_as<T: Hyperparameters>(
     value: &serde_yaml::Value,
@@ -136,6 +141,9 @@ pub fn resolve_hyperparameters(
 ) -> Result<serde_yaml::Value, HyperError> {
     match algorithm {
         "rbf_dqn" => rbf_agent::resolve(value, episodes),
+        "td3" => td3::resolve(value, episodes),
+        "sac" => sac::resolve(value, episodes),
+        "ppo" => ppo::resolve(value),
         "random" => resolve_as::<random::RandomConfig>(value),
         _ => Err(unknown_algorithm(algorithm)),
     }
@@ -168,6 +176,9 @@ pub fn build(
 ) -> Result<Box<dyn Agent>, HyperError> {
     match algorithm {
         "rbf_dqn" => rbf_agent::build(hyperparameters, ctx),
+        "td3" => td3::build(hyperparameters, ctx),
+        "sac" => sac::build(hyperparameters, ctx),
+        "ppo" => ppo::build(hyperparameters, ctx),
         "random" => {
             let cfg: random::RandomConfig = parse_as(hyperparameters)?;
             Ok(Box::new(random::RandomAgent::new(cfg, ctx.dims, ctx.seed)))

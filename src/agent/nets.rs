@@ -18,6 +18,26 @@ pub enum Init {
     XavierUniformZeroBias,
     /// Weight U(-w, w), bias U(-b, b).
     Uniform { weight: f64, bias: f64 },
+    /// Orthogonal weight times `gain` (as `torch.nn.init.orthogonal_`: QR of a standard normal
+    /// matrix, signs fixed by the diagonal of R), zero bias.
+    Orthogonal { gain: f64 },
+}
+
+/// The nonlinearity between the layers of an [`Mlp`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Activation {
+    Relu,
+    Tanh,
+}
+
+impl Activation {
+    pub fn apply(self, x: &Tensor) -> Tensor {
+        match self {
+            Activation::Relu => x.relu(),
+            Activation::Tanh => x.tanh(),
+        }
+    }
 }
 
 /// `n` values from U(-bound, bound) (all zero for bound 0).
@@ -45,16 +65,25 @@ impl Linear {
             in_dim >= 1 && out_dim >= 1,
             "linear layer sizes must be >= 1"
         );
-        let (wb, bb) = match init {
+        let uniform_bounds = |weight: f64, bias: f64, rng: &mut Rng| {
+            (
+                uniform(rng, in_dim * out_dim, weight),
+                uniform(rng, out_dim, bias),
+            )
+        };
+        let (w, b) = match init {
             Init::TorchDefault => {
                 let b = 1.0 / (in_dim as f64).sqrt();
-                (b, b)
+                uniform_bounds(b, b, rng)
             }
-            Init::XavierUniformZeroBias => ((6.0 / (in_dim + out_dim) as f64).sqrt(), 0.0),
-            Init::Uniform { weight, bias } => (weight, bias),
+            Init::XavierUniformZeroBias => {
+                uniform_bounds((6.0 / (in_dim + out_dim) as f64).sqrt(), 0.0, rng)
+            }
+            Init::Uniform { weight, bias } => uniform_bounds(weight, bias, rng),
+            Init::Orthogonal { gain } => {
+                (orthogonal(rng, out_dim, in_dim, gain), vec![0.0; out_dim])
+            }
         };
-        let w = uniform(rng, in_dim * out_dim, wb);
-        let b = uniform(rng, out_dim, bb);
         Linear {
             weight: Tensor::of_slice(&w)
                 .reshape(&[out_dim as i64, in_dim as i64])
@@ -76,22 +105,34 @@ impl Linear {
     }
 }
 
-/// Linear layers with ReLU between them (none after the last).
+/// Linear layers with an activation (ReLU unless built otherwise) between them, none after
+/// the last.
 #[derive(Debug)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
+    pub activation: Activation,
 }
 
 impl Mlp {
-    /// Layers `sizes[0] -> sizes[1] -> ...`; `init(l)` gives the scheme of layer `l`.
+    /// Layers `sizes[0] -> sizes[1] -> ...` with ReLU; `init(l)` gives the scheme of layer `l`.
     pub fn new(sizes: &[usize], init: impl Fn(usize) -> Init, rng: &mut Rng) -> Mlp {
+        Mlp::with_activation(sizes, Activation::Relu, init, rng)
+    }
+
+    /// As [`Mlp::new`] with another activation between the layers.
+    pub fn with_activation(
+        sizes: &[usize],
+        activation: Activation,
+        init: impl Fn(usize) -> Init,
+        rng: &mut Rng,
+    ) -> Mlp {
         assert!(sizes.len() >= 2, "an MLP needs an input and an output size");
         let layers = sizes
             .windows(2)
             .enumerate()
             .map(|(l, io)| Linear::new(io[0], io[1], init(l), rng))
             .collect();
-        Mlp { layers }
+        Mlp { layers, activation }
     }
 
     pub fn forward(&self, x: &Tensor) -> Tensor {
@@ -99,14 +140,14 @@ impl Mlp {
     }
 
     /// Forward pass where the pre-activation of hidden layer `l` is multiplied by `masks[l]`
-    /// when present (dropout: mask entries 0 or 1/(1-p)), before the ReLU.
+    /// when present (dropout: mask entries 0 or 1/(1-p)), before the activation.
     pub fn forward_masked(&self, x: &Tensor, masks: &[Option<Tensor>]) -> Tensor {
         let mut h = self.layers[0].forward(x);
         for (l, layer) in self.layers.iter().enumerate().skip(1) {
             if let Some(Some(m)) = masks.get(l - 1) {
                 h *= m;
             }
-            h = layer.forward(&h.relu());
+            h = layer.forward(&self.activation.apply(&h));
         }
         h
     }
@@ -151,7 +192,10 @@ impl Mlp {
                 bias: l.bias.detach().copy(),
             })
             .collect();
-        Mlp { layers }
+        Mlp {
+            layers,
+            activation: self.activation,
+        }
     }
 
     /// Number of scalar parameters.
@@ -188,6 +232,36 @@ pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
             let _ = t.g_add_(&step);
         }
     });
+}
+
+/// A `rows x cols` matrix (row-major) with orthonormal rows or columns (whichever are fewer),
+/// times `gain`, drawn from `rng` as `torch.nn.init.orthogonal_` does from torch's generator.
+pub fn orthogonal(rng: &mut Rng, rows: usize, cols: usize, gain: f64) -> Vec<f32> {
+    // QR of the tall orientation; the signs of R's diagonal make the result unique.
+    let (m, n) = if rows < cols {
+        (cols, rows)
+    } else {
+        (rows, cols)
+    };
+    let z: Vec<f64> = (0..m * n)
+        .map(|_| super::gaussian::standard_normal(rng))
+        .collect();
+    let a = nalgebra::DMatrix::from_row_slice(m, n, &z);
+    let qr = a.qr();
+    let (mut q, r) = (qr.q(), qr.r());
+    for j in 0..n {
+        if r[(j, j)] < 0.0 {
+            q.column_mut(j).neg_mut();
+        }
+    }
+    let q = if rows < cols { q.transpose() } else { q };
+    let mut out = Vec::with_capacity(rows * cols);
+    for i in 0..rows {
+        for j in 0..cols {
+            out.push((gain * q[(i, j)]) as f32);
+        }
+    }
+    out
 }
 
 /// Copies `values` (row-major f32) into `t`, checking the element count.

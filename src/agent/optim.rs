@@ -293,3 +293,28 @@ impl Adam {
         self.core.load(ck, name)
     }
 }
+
+/// Scales the gradients of `params` so that their joint L2 norm is at most `max_norm`, as
+/// `torch.nn.utils.clip_grad_norm_` does (factor `max_norm / (norm + 1e-6)` when below 1).
+/// Returns the norm before clipping; parameters without a gradient are skipped.
+pub fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
+    tch::no_grad(|| {
+        let grads: Vec<Tensor> = params
+            .iter()
+            .map(Tensor::grad)
+            .filter(Tensor::defined)
+            .collect();
+        if grads.is_empty() {
+            return 0.0;
+        }
+        let norms: Vec<Tensor> = grads.iter().map(Tensor::norm).collect();
+        let total = Tensor::stack(&norms, 0).norm().double_value(&[]);
+        let coef = max_norm / (total + 1e-6);
+        if coef < 1.0 {
+            for mut g in grads {
+                let _ = g.g_mul_scalar_(coef);
+            }
+        }
+        total
+    })
+}

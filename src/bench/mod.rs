@@ -1,5 +1,6 @@
 //! `runner bench ...`: speed measurements, reported as ratios measured in one run.
 
+pub mod baselines;
 pub mod buffer;
 pub mod env;
 

@@ -1,0 +1,75 @@
+//! Gaussian policies: normal draws from our own [`Rng`] (never torch's), diagonal Gaussian
+//! log-densities and entropies (PPO), and the tanh-squashed Gaussian (SAC).
+//!
+//! For a = tanh(u), u ~ N(mean, diag(std^2)), the density of a is
+//! log p(a) = log N(u; mean, std) - sum_i log(1 - tanh(u_i)^2), and the correction is computed
+//! as log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u)), exact and finite for every u.
+
+use crate::rng::Rng;
+use rand::Rng as _;
+use tch::{Kind, Tensor};
+
+/// ln(sqrt(2 pi)).
+pub const LN_SQRT_2PI: f64 = 0.918_938_533_204_672_8;
+
+/// A standard normal draw (Box-Muller, one of the pair).
+pub fn standard_normal(rng: &mut Rng) -> f64 {
+    let u1: f64 = 1.0 - rng.gen::<f64>(); // (0, 1]
+    let u2: f64 = rng.gen();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// `n` standard normal draws as f32.
+pub fn normal_vec(rng: &mut Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| standard_normal(rng) as f32).collect()
+}
+
+/// A `rows x cols` tensor of standard normal draws.
+pub fn normal_tensor(rng: &mut Rng, rows: usize, cols: usize) -> Tensor {
+    Tensor::of_slice(&normal_vec(rng, rows * cols)).reshape(&[rows as i64, cols as i64])
+}
+
+/// Per row, sum_i log N(x_i; mean_i, exp(log_std_i)). `x` and `mean` are B x A; `log_std`
+/// is B x A or A (broadcast). Returns B values.
+pub fn diag_gaussian_log_prob(x: &Tensor, mean: &Tensor, log_std: &Tensor) -> Tensor {
+    let z = (x - mean) * (-log_std).exp();
+    let per_dim = z.square() * -0.5 - log_std - LN_SQRT_2PI;
+    per_dim.sum_dim_intlist(&[-1i64][..], false, Kind::Float)
+}
+
+/// sum_i (0.5 + ln sqrt(2 pi) + log_std_i) over the last dimension.
+pub fn diag_gaussian_entropy(log_std: &Tensor) -> Tensor {
+    (log_std + (0.5 + LN_SQRT_2PI)).sum_dim_intlist(&[-1i64][..], false, Kind::Float)
+}
+
+/// log(1 - tanh(u)^2), elementwise, in the stable form 2 (ln 2 - u - softplus(-2u)).
+pub fn tanh_log_det(u: &Tensor) -> Tensor {
+    let ln2 = std::f64::consts::LN_2;
+    ((-u) - (u * -2.0).softplus() + ln2) * 2.0
+}
+
+/// A draw of the tanh-squashed Gaussian from standard normal `noise` (B x A):
+/// u = mean + exp(log_std) noise, a = tanh(u). Returns (a, log p(a)) with B log-densities.
+pub fn squashed_sample(mean: &Tensor, log_std: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
+    let u = mean + log_std.exp() * noise;
+    let log_prob = diag_gaussian_log_prob(&u, mean, log_std)
+        - tanh_log_det(&u).sum_dim_intlist(&[-1i64][..], false, Kind::Float);
+    (u.tanh(), log_prob)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+
+    #[test]
+    fn normal_draws_have_unit_moments() {
+        let mut rng = stream(3, "gaussian-test", 0);
+        let x: Vec<f64> = (0..200_000).map(|_| standard_normal(&mut rng)).collect();
+        let mean = x.iter().sum::<f64>() / x.len() as f64;
+        let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64;
+        // Standard errors: 1/sqrt(n) = 0.0022 for the mean, sqrt(2/n) = 0.0032 for the variance.
+        assert!(mean.abs() < 0.01, "{mean}");
+        assert!((var - 1.0).abs() < 0.015, "{var}");
+    }
+}

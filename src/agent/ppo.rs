@@ -1,0 +1,720 @@
+//! PPO (Schulman et al., "Proximal Policy Optimization Algorithms", 2017) with
+//! stable-baselines3's defaults, as an [`Agent`] of its own (no replay buffer).
+//!
+//! Policy: a = mean(s) + exp(log_std) z with a state-independent log_std (initialised at 0),
+//! separate policy and value MLPs (Tanh, orthogonal init: gain sqrt 2 hidden, 0.01 policy
+//! output, 1 value output, zero biases) on s = observation ++ desired goal, optionally
+//! normalised by running mean/std. The env receives the sample clipped to [-1, 1]; the rollout
+//! keeps the unclipped sample for the log-density (as SB3).
+//!
+//! Rollouts hold `n_steps` training transitions and cross episode boundaries. Each step stores
+//! V(s_t) and V(s_{t+1}), the latter 0 when the episode terminated (success) and the value of
+//! the next observation otherwise (the time-limit truncation and the rollout's last step are
+//! bootstrapped). GAE: delta_t = r_t + gamma V(s_{t+1}) - V(s_t),
+//! A_t = delta_t + gamma lambda (1 - end_t) A_{t+1}, where end_t marks any episode end; the
+//! value target is A_t + V(s_t). The update, run inside `observe` when the rollout is full:
+//! `n_epochs` passes over shuffled minibatches of `batch_size`, advantages normalised per
+//! minibatch, clipped surrogate + vf_coef MSE - ent_coef entropy, gradients clipped to a
+//! joint norm of `max_grad_norm`, Adam (eps 1e-5). Every random draw comes from the agent's
+//! own streams; the rollout, the pending step, the normaliser, the optimizer and the counters
+//! are all in the checkpoint, so a run stopped in the middle of a rollout resumes exactly.
+
+use super::actor_critic::{
+    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
+    check_saved, check_unit, check_widths, copy_saved, row, InvalidConfig,
+};
+use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
+use super::nets::{to_vec, Activation, Init, Mlp};
+use super::normalizer::Normalizer;
+use super::off_policy::NormalizeConfig;
+use super::optim::{clip_grad_norm, Adam, ParamGroup};
+use super::{Agent, BuildContext, Dims, HyperError, Transition, UpdateStats};
+use crate::codec::{Dec, Enc};
+use crate::env::GoalObs;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::{stream, Rng};
+use anyhow::{bail, Result};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// PPO hyperparameters; defaults are stable-baselines3's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Adam learning rate (constant).
+    pub lr: f64,
+    /// Transitions per rollout.
+    pub n_steps: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Passes over each rollout.
+    pub n_epochs: usize,
+    pub gamma: f64,
+    pub gae_lambda: f64,
+    /// Probability ratios are clipped to [1 - clip, 1 + clip].
+    pub clip_range: f64,
+    /// Value clipping around the rollout's values (`null`: none, SB3's default).
+    pub clip_range_vf: Option<f64>,
+    /// Advantages normalised to mean 0, std 1 within each minibatch.
+    pub normalize_advantage: bool,
+    pub ent_coef: f64,
+    pub vf_coef: f64,
+    /// Joint L2 norm the gradients are clipped to.
+    pub max_grad_norm: f64,
+    /// Hidden widths of the policy network.
+    pub pi_net: Vec<usize>,
+    /// Hidden widths of the value network.
+    pub vf_net: Vec<usize>,
+    pub activation: Activation,
+    /// Orthogonal init (else PyTorch's default).
+    pub ortho_init: bool,
+    /// Initial value of the state-independent log std.
+    pub log_std_init: f64,
+    pub adam_eps: f64,
+    /// Running mean/std normalisation of observation ++ desired goal.
+    pub normalize: NormalizeConfig,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            lr: 3e-4,
+            n_steps: 2048,
+            batch_size: 64,
+            n_epochs: 10,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            clip_range_vf: None,
+            normalize_advantage: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            pi_net: vec![64, 64],
+            vf_net: vec![64, 64],
+            activation: Activation::Tanh,
+            ortho_init: true,
+            log_std_init: 0.0,
+            adam_eps: 1e-5,
+            normalize: NormalizeConfig::default(),
+        }
+    }
+}
+
+impl PpoConfig {
+    pub fn validate(&self) -> Result<(), InvalidConfig> {
+        check_positive("lr", self.lr)?;
+        check_at_least("n_steps", self.n_steps, 1)?;
+        check_at_least(
+            "batch_size",
+            self.batch_size,
+            if self.normalize_advantage { 2 } else { 1 },
+        )
+        .map_err(|e| InvalidConfig {
+            reason: format!("{} (advantage normalisation needs 2)", e.reason),
+            ..e
+        })?;
+        if self.batch_size > self.n_steps {
+            return Err(bad(
+                "batch_size",
+                format!(
+                    "must be at most n_steps ({}), got {}",
+                    self.n_steps, self.batch_size
+                ),
+            ));
+        }
+        check_at_least("n_epochs", self.n_epochs, 1)?;
+        check_fraction("gamma", self.gamma)?;
+        check_unit("gae_lambda", self.gae_lambda)?;
+        check_positive("clip_range", self.clip_range)?;
+        if let Some(c) = self.clip_range_vf {
+            check_positive("clip_range_vf", c)?;
+        }
+        check_non_negative("ent_coef", self.ent_coef)?;
+        check_non_negative("vf_coef", self.vf_coef)?;
+        check_positive("max_grad_norm", self.max_grad_norm)?;
+        check_widths("pi_net", &self.pi_net)?;
+        check_widths("vf_net", &self.vf_net)?;
+        if !self.log_std_init.is_finite() {
+            return Err(bad(
+                "log_std_init",
+                format!("must be a finite number, got {}", self.log_std_init),
+            ));
+        }
+        check_positive("adam_eps", self.adam_eps)?;
+        check_positive("normalize.clip", self.normalize.clip)?;
+        Ok(())
+    }
+}
+
+/// Generalised advantage estimates and value targets of a rollout.
+///
+/// `next_values[t]` is V(s_{t+1}), already 0 where the episode terminated; `episode_ends[t]`
+/// marks any episode end (terminated or truncated), where the recursion restarts.
+pub fn gae(
+    rewards: &[f32],
+    values: &[f32],
+    next_values: &[f32],
+    episode_ends: &[bool],
+    gamma: f64,
+    lambda: f64,
+) -> (Vec<f32>, Vec<f32>) {
+    let n = rewards.len();
+    assert!(
+        values.len() == n && next_values.len() == n && episode_ends.len() == n,
+        "gae: every input needs one value per step"
+    );
+    let mut adv = vec![0f32; n];
+    let mut next_adv = 0.0f64;
+    for t in (0..n).rev() {
+        let delta =
+            f64::from(rewards[t]) + gamma * f64::from(next_values[t]) - f64::from(values[t]);
+        let carry = if episode_ends[t] { 0.0 } else { next_adv };
+        next_adv = delta + gamma * lambda * carry;
+        adv[t] = next_adv as f32;
+    }
+    let returns = adv.iter().zip(values).map(|(a, v)| a + v).collect();
+    (adv, returns)
+}
+
+/// The transitions of the rollout being collected.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Rollout {
+    /// T x D (normalised at collection time).
+    pub inputs: Vec<f32>,
+    /// T x A, the unclipped samples.
+    pub actions: Vec<f32>,
+    pub log_probs: Vec<f32>,
+    pub values: Vec<f32>,
+    pub rewards: Vec<f32>,
+    /// V(s_{t+1}); 0 where the episode terminated.
+    pub next_values: Vec<f32>,
+    /// Terminated or truncated.
+    pub episode_ends: Vec<bool>,
+}
+
+impl Rollout {
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    fn clear(&mut self) {
+        self.inputs.clear();
+        self.actions.clear();
+        self.log_probs.clear();
+        self.values.clear();
+        self.rewards.clear();
+        self.next_values.clear();
+        self.episode_ends.clear();
+    }
+
+    fn encode(&self) -> Vec<u8> {
+        let mut e = Enc::new();
+        let ends: Vec<u64> = self.episode_ends.iter().map(|&b| u64::from(b)).collect();
+        e.f32s(&self.inputs)
+            .f32s(&self.actions)
+            .f32s(&self.log_probs)
+            .f32s(&self.values)
+            .f32s(&self.rewards)
+            .f32s(&self.next_values)
+            .u64s(&ends);
+        e.finish()
+    }
+
+    fn decode(bytes: &[u8], input_dim: usize, action_dim: usize) -> Result<Rollout, String> {
+        let mut d = Dec::new(bytes, "ppo rollout");
+        let r = Rollout {
+            inputs: d.f32s()?,
+            actions: d.f32s()?,
+            log_probs: d.f32s()?,
+            values: d.f32s()?,
+            rewards: d.f32s()?,
+            next_values: d.f32s()?,
+            episode_ends: d.u64s()?.into_iter().map(|v| v != 0).collect(),
+        };
+        d.finish()?;
+        r.check(input_dim, action_dim)?;
+        Ok(r)
+    }
+
+    fn check(&self, input_dim: usize, action_dim: usize) -> Result<(), String> {
+        let n = self.len();
+        for (name, len, want) in [
+            ("inputs", self.inputs.len(), n * input_dim),
+            ("actions", self.actions.len(), n * action_dim),
+            ("log_probs", self.log_probs.len(), n),
+            ("values", self.values.len(), n),
+            ("next_values", self.next_values.len(), n),
+            ("episode_ends", self.episode_ends.len(), n),
+        ] {
+            if len != want {
+                return Err(format!(
+                    "rollout.{name} has {len} values, expected {want} for {n} steps"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What `act(explore = true)` remembers for the following `observe`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Pending {
+    input: Vec<f32>,
+    action: Vec<f32>,
+    log_prob: f32,
+    value: f32,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct SavedState {
+    config: PpoConfig,
+    dims: (usize, usize, usize),
+    env_steps: u64,
+    rollouts: u64,
+    gradient_steps: u64,
+    sample_rng: Rng,
+    shuffle_rng: Rng,
+    pending: Option<Pending>,
+}
+
+/// The PPO agent.
+pub struct Ppo {
+    cfg: PpoConfig,
+    dims: Dims,
+    pi: Mlp,
+    vf: Mlp,
+    log_std: Tensor,
+    optimizer: Adam,
+    norm: Option<Normalizer>,
+    sample_rng: Rng,
+    shuffle_rng: Rng,
+    rollout: Rollout,
+    pending: Option<Pending>,
+    /// V of the last non-terminal next observation, reused when the next act sees the same
+    /// input (the same network and normaliser give the same bits).
+    next_value_cache: Option<(Vec<f32>, f32)>,
+    env_steps: u64,
+    rollouts: u64,
+    gradient_steps: u64,
+}
+
+impl Ppo {
+    /// Networks from the run seed (stream `ppo/init`: 0 policy, 1 value).
+    pub fn new(cfg: PpoConfig, dims: Dims, seed: u64) -> Result<Self, InvalidConfig> {
+        cfg.validate()?;
+        if dims.obs + dims.goal < 1 {
+            return Err(bad(
+                "obs_dim",
+                "observation plus goal must not be empty".into(),
+            ));
+        }
+        check_at_least("action_dim", dims.action, 1)?;
+        let input = dims.obs + dims.goal;
+        let net = |hidden: &[usize], out: usize, out_gain: f64, index: u64| {
+            let mut sizes = vec![input];
+            sizes.extend(hidden);
+            sizes.push(out);
+            let last = sizes.len() - 2;
+            let ortho = cfg.ortho_init;
+            Mlp::with_activation(
+                &sizes,
+                cfg.activation,
+                |l| match (ortho, l == last) {
+                    (false, _) => Init::TorchDefault,
+                    (true, false) => Init::Orthogonal {
+                        gain: std::f64::consts::SQRT_2,
+                    },
+                    (true, true) => Init::Orthogonal { gain: out_gain },
+                },
+                &mut stream(seed, "ppo/init", index),
+            )
+        };
+        let pi = net(&cfg.pi_net, dims.action, 0.01, 0);
+        let vf = net(&cfg.vf_net, 1, 1.0, 1);
+        let log_std =
+            Tensor::of_slice(&vec![cfg.log_std_init as f32; dims.action]).set_requires_grad(true);
+        let mut params = pi.parameters();
+        params.extend(vf.parameters());
+        params.push(log_std.shallow_clone());
+        let optimizer = Adam::new(
+            vec![ParamGroup::new(params, cfg.lr)],
+            0.9,
+            0.999,
+            cfg.adam_eps,
+        );
+        let norm = cfg
+            .normalize
+            .enabled
+            .then(|| Normalizer::new(input, cfg.normalize.clip));
+        Ok(Ppo {
+            dims,
+            pi,
+            vf,
+            log_std,
+            optimizer,
+            norm,
+            sample_rng: stream(seed, "ppo/sample", 0),
+            shuffle_rng: stream(seed, "ppo/shuffle", 0),
+            rollout: Rollout::default(),
+            pending: None,
+            next_value_cache: None,
+            env_steps: 0,
+            rollouts: 0,
+            gradient_steps: 0,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &PpoConfig {
+        &self.cfg
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.dims.obs + self.dims.goal
+    }
+
+    /// The rollout collected so far.
+    pub fn rollout(&self) -> &Rollout {
+        &self.rollout
+    }
+
+    /// Training transitions observed.
+    pub fn env_steps(&self) -> u64 {
+        self.env_steps
+    }
+
+    /// Completed rollout updates.
+    pub fn rollouts(&self) -> u64 {
+        self.rollouts
+    }
+
+    pub fn gradient_steps(&self) -> u64 {
+        self.gradient_steps
+    }
+
+    /// Observation ++ desired goal, normalised with the current statistics.
+    pub fn input_of(&self, obs: &GoalObs) -> Vec<f32> {
+        assert!(
+            obs.observation.len() == self.dims.obs && obs.desired_goal.len() == self.dims.goal,
+            "ppo: observation/goal sizes do not match the agent's"
+        );
+        let mut x = Vec::with_capacity(self.input_dim());
+        x.extend_from_slice(&obs.observation);
+        x.extend_from_slice(&obs.desired_goal);
+        if let Some(n) = &self.norm {
+            n.apply(&mut x);
+        }
+        x
+    }
+
+    /// V(s) for an observation, with the current statistics and network.
+    pub fn value_of(&self, obs: &GoalObs) -> f32 {
+        self.value_of_input(&self.input_of(obs))
+    }
+
+    fn value_of_input(&self, input: &[f32]) -> f32 {
+        tch::no_grad(|| self.vf.forward(&row(input)).double_value(&[0, 0]) as f32)
+    }
+
+    /// The policy mean for an input (1 x A tensor).
+    fn mean_of_input(&self, input: &[f32]) -> Tensor {
+        tch::no_grad(|| self.pi.forward(&row(input)))
+    }
+
+    /// The policy's std, per action dimension.
+    pub fn std(&self) -> Vec<f32> {
+        to_vec(&self.log_std.exp())
+    }
+
+    /// Replaces the rollout being collected (benches and tests); dims are checked.
+    pub fn set_rollout(&mut self, rollout: Rollout) -> Result<()> {
+        rollout
+            .check(self.input_dim(), self.dims.action)
+            .map_err(anyhow::Error::msg)?;
+        self.rollout = rollout;
+        Ok(())
+    }
+
+    /// PPO epochs on the collected rollout, which is then cleared.
+    pub fn train_rollout(&mut self) -> Result<UpdateStats> {
+        let t = self.rollout.len();
+        let mut stats = UpdateStats::default();
+        if t == 0 {
+            return Ok(stats);
+        }
+        let r = &self.rollout;
+        let (adv, ret) = gae(
+            &r.rewards,
+            &r.values,
+            &r.next_values,
+            &r.episode_ends,
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        );
+        let (d, a) = (self.input_dim() as i64, self.dims.action as i64);
+        let x_all = Tensor::of_slice(&r.inputs).reshape(&[t as i64, d]);
+        let a_all = Tensor::of_slice(&r.actions).reshape(&[t as i64, a]);
+        let logp_all = Tensor::of_slice(&r.log_probs);
+        let v_all = Tensor::of_slice(&r.values);
+        let adv_all = Tensor::of_slice(&adv);
+        let ret_all = Tensor::of_slice(&ret);
+        let c = self.cfg.clip_range;
+        let mut params = self.pi.parameters();
+        params.extend(self.vf.parameters());
+        params.push(self.log_std.shallow_clone());
+        let mut order: Vec<i64> = (0..t as i64).collect();
+        for _ in 0..self.cfg.n_epochs {
+            shuffle(&mut self.shuffle_rng, &mut order);
+            for chunk in order.chunks(self.cfg.batch_size) {
+                let idx = Tensor::of_slice(chunk);
+                let pick = |x: &Tensor| x.index_select(0, &idx);
+                let x = pick(&x_all);
+                let mean = self.pi.forward(&x);
+                let log_prob = diag_gaussian_log_prob(&pick(&a_all), &mean, &self.log_std);
+                let values = self.vf.forward(&x).reshape(&[-1]);
+                let mut adv_b = pick(&adv_all);
+                if self.cfg.normalize_advantage && chunk.len() > 1 {
+                    let m = adv_b.mean(Kind::Float);
+                    let s = adv_b.std(true);
+                    adv_b = (adv_b - m) / (s + 1e-8);
+                }
+                let ratio = (log_prob - pick(&logp_all)).exp();
+                let surrogate =
+                    (&adv_b * &ratio).min_other(&(&adv_b * ratio.clamp(1.0 - c, 1.0 + c)));
+                let policy_loss = -surrogate.mean(Kind::Float);
+                let values_pred = match self.cfg.clip_range_vf {
+                    Some(cv) => {
+                        let old = pick(&v_all);
+                        &old + (&values - &old).clamp(-cv, cv)
+                    }
+                    None => values,
+                };
+                let value_loss = (pick(&ret_all) - values_pred).square().mean(Kind::Float);
+                let entropy_loss = -diag_gaussian_entropy(&self.log_std);
+                let loss =
+                    policy_loss + entropy_loss * self.cfg.ent_coef + value_loss * self.cfg.vf_coef;
+                self.optimizer.zero_grad();
+                loss.backward();
+                clip_grad_norm(&params, self.cfg.max_grad_norm);
+                self.optimizer.step();
+                stats.gradient_steps += 1;
+                stats.loss_sum += loss.double_value(&[]);
+                stats.loss_count += 1;
+            }
+        }
+        self.gradient_steps += stats.gradient_steps;
+        self.rollouts += 1;
+        self.rollout.clear();
+        self.next_value_cache = None;
+        Ok(stats)
+    }
+
+    /// Layer multiply-adds of one minibatch step (backward = twice forward).
+    pub fn minibatch_macs(&self) -> f64 {
+        let b = self.cfg.batch_size;
+        3.0 * (self.pi.forward_macs(b) + self.vf.forward_macs(b)) as f64
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        self.pi.numel() + self.vf.numel() + self.dims.action
+    }
+
+    fn named_parameters(&self) -> Vec<(String, Tensor)> {
+        let mut p = self.pi.named_parameters("pi");
+        p.extend(self.vf.named_parameters("vf"));
+        p.push(("log_std".into(), self.log_std.shallow_clone()));
+        p
+    }
+
+    /// Every parameter by name, as copies.
+    pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
+        self.named_parameters()
+            .into_iter()
+            .map(|(n, t)| (n, to_vec(&t)))
+            .collect()
+    }
+}
+
+/// Fisher-Yates shuffle from our generator.
+fn shuffle(rng: &mut Rng, v: &mut [i64]) {
+    for i in (1..v.len()).rev() {
+        let j = rng.gen_range(0..=i);
+        v.swap(i, j);
+    }
+}
+
+const PREFIX: &str = "agent.ppo";
+
+impl Agent for Ppo {
+    fn act(&mut self, obs: &GoalObs, explore: bool) -> Vec<f32> {
+        let input = self.input_of(obs);
+        let mean = self.mean_of_input(&input);
+        if !explore {
+            return to_vec(&mean.clamp(-1.0, 1.0));
+        }
+        let noise = Tensor::of_slice(&normal_vec(&mut self.sample_rng, self.dims.action))
+            .reshape(&[1, self.dims.action as i64]);
+        let (action, log_prob) = tch::no_grad(|| {
+            let a = &mean + self.log_std.exp() * noise;
+            let lp = diag_gaussian_log_prob(&a, &mean, &self.log_std);
+            (a, lp.double_value(&[0]) as f32)
+        });
+        let value = match self.next_value_cache.take() {
+            Some((cached, v)) if cached == input => v,
+            _ => self.value_of_input(&input),
+        };
+        let action = to_vec(&action);
+        let clipped = action.iter().map(|x| x.clamp(-1.0, 1.0)).collect();
+        self.pending = Some(Pending {
+            input,
+            action,
+            log_prob,
+            value,
+        });
+        clipped
+    }
+
+    fn observe(&mut self, t: &Transition) -> Result<UpdateStats> {
+        let Some(p) = self.pending.take() else {
+            bail!("ppo: observe() without a preceding act(explore = true)");
+        };
+        if t.action.len() != self.dims.action {
+            bail!(
+                "ppo: transition action has {} values, expected {}",
+                t.action.len(),
+                self.dims.action
+            );
+        }
+        if let Some(n) = &mut self.norm {
+            let mut raw = t.obs.observation.clone();
+            raw.extend_from_slice(&t.obs.desired_goal);
+            n.update(&raw);
+        }
+        let next_value = if t.terminated {
+            self.next_value_cache = None;
+            0.0
+        } else {
+            let next = self.input_of(t.next_obs);
+            let v = self.value_of_input(&next);
+            self.next_value_cache = Some((next, v));
+            v
+        };
+        let r = &mut self.rollout;
+        r.inputs.extend_from_slice(&p.input);
+        r.actions.extend_from_slice(&p.action);
+        r.log_probs.push(p.log_prob);
+        r.values.push(p.value);
+        r.rewards.push(t.reward);
+        r.next_values.push(next_value);
+        r.episode_ends.push(t.terminated || t.truncated);
+        self.env_steps += 1;
+        if self.rollout.len() >= self.cfg.n_steps {
+            self.train_rollout()
+        } else {
+            Ok(UpdateStats::default())
+        }
+    }
+
+    fn end_episode(&mut self, _episode: u64) -> Result<UpdateStats> {
+        Ok(UpdateStats::default())
+    }
+
+    /// The mean std of the policy.
+    fn exploration(&self) -> f64 {
+        let s = self.std();
+        s.iter().map(|&x| f64::from(x)).sum::<f64>() / s.len() as f64
+    }
+
+    fn save(&self, ck: &mut Checkpoint) {
+        ck.put_json(
+            &format!("{PREFIX}/state"),
+            &SavedState {
+                config: self.cfg.clone(),
+                dims: (self.dims.obs, self.dims.goal, self.dims.action),
+                env_steps: self.env_steps,
+                rollouts: self.rollouts,
+                gradient_steps: self.gradient_steps,
+                sample_rng: self.sample_rng.clone(),
+                shuffle_rng: self.shuffle_rng.clone(),
+                pending: self.pending.clone(),
+            },
+        );
+        ck.put(&format!("{PREFIX}/rollout"), self.rollout.encode());
+        ck.put_tensors(&format!("{PREFIX}/networks"), &self.named_parameters());
+        self.optimizer.save(ck, &format!("{PREFIX}/optimizer"));
+        if let Some(n) = &self.norm {
+            n.save(ck, &format!("{PREFIX}/normalizer"));
+        }
+    }
+
+    fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
+        let name = format!("{PREFIX}/state");
+        let saved: SavedState = ck.get_json(&name)?;
+        let arch = |d: (usize, usize, usize), c: &PpoConfig| {
+            format!(
+                "(obs, goal, action) {d:?}, pi_net {:?}, vf_net {:?}, normalize {}",
+                c.pi_net, c.vf_net, c.normalize.enabled
+            )
+        };
+        let ours = arch((self.dims.obs, self.dims.goal, self.dims.action), &self.cfg);
+        let theirs = arch(saved.dims, &saved.config);
+        if ours != theirs {
+            return Err(arch_mismatch(&name, theirs, ours));
+        }
+        let rollout_name = format!("{PREFIX}/rollout");
+        let rollout = Rollout::decode(ck.get(&rollout_name)?, self.input_dim(), self.dims.action)
+            .map_err(|reason| CheckpointError::Section {
+            section: rollout_name,
+            reason,
+        })?;
+        let nets = format!("{PREFIX}/networks");
+        let tensors = ck.get_tensors(&nets)?;
+        let mut params = self.named_parameters();
+        check_saved(&nets, &params, &tensors)?;
+        let mut norm = self.norm.clone();
+        if let Some(n) = &mut norm {
+            n.load(ck, &format!("{PREFIX}/normalizer"))?;
+        }
+        self.optimizer.load(ck, &format!("{PREFIX}/optimizer"))?;
+        copy_saved(&mut params, &tensors);
+        self.norm = norm;
+        self.rollout = rollout;
+        self.pending = saved.pending;
+        self.next_value_cache = None;
+        self.env_steps = saved.env_steps;
+        self.rollouts = saved.rollouts;
+        self.gradient_steps = saved.gradient_steps;
+        self.sample_rng = saved.sample_rng;
+        self.shuffle_rng = saved.shuffle_rng;
+        Ok(())
+    }
+}
+
+fn parse(value: &serde_yaml::Value) -> Result<PpoConfig, HyperError> {
+    let value = match value {
+        serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
+        v => v.clone(),
+    };
+    let cfg: PpoConfig = serde_yaml::from_value(value)
+        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
+    cfg.validate().map_err(InvalidConfig::into_hyper)?;
+    Ok(cfg)
+}
+
+/// Checks PPO's hyperparameters and writes every default out.
+pub fn resolve(value: &serde_yaml::Value) -> Result<serde_yaml::Value, HyperError> {
+    Ok(serde_yaml::to_value(parse(value)?).expect("config serialises"))
+}
+
+pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
+    let cfg = parse(value)?;
+    Ok(Box::new(
+        Ppo::new(cfg, ctx.dims, ctx.seed).map_err(InvalidConfig::into_hyper)?,
+    ))
+}

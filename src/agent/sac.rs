@@ -1,0 +1,536 @@
+//! SAC (Haarnoja et al., "Soft Actor-Critic Algorithms and Applications", 2018) with
+//! stable-baselines3's defaults, on the shared off-policy loop (buffer, HER, PER,
+//! normalisation) of [`super::off_policy`].
+//!
+//! Actor: an MLP trunk (ReLU after every hidden layer) with a mean and a log-std head,
+//! log-std clamped to [-20, 2], a = tanh(u), u ~ N(mean, std^2); the greedy action is
+//! tanh(mean). `n_critics` Q-networks on s ++ a with Polyak-averaged targets. Per update, as
+//! SB3 orders it: (1) a ~ pi(s) with log-density; (2) with a learned coefficient,
+//! log alpha descends -(log alpha (log pi + target_entropy)) (target entropy -dim(A));
+//! (3) y = r + gamma (1 - done) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(s');
+//! critic loss 0.5 sum_i MSE(Q_i, y); (4) actor loss mean(alpha log pi(a|s) - min_i Q_i(s, a));
+//! (5) targets move by `tau` every `target_update_interval` updates. Uniform random actions
+//! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
+//! own streams.
+
+use super::actor_critic::{
+    arch_mismatch, bad, check_at_least, check_fraction, check_positive, check_saved, check_widths,
+    copy_saved, load_optimizers, min_q, parse_off_policy, q_value, resolve_off_policy, row,
+    uniform_action, BatchError, BatchTensors, InvalidConfig, LearnerConfig,
+};
+use super::gaussian::{normal_tensor, squashed_sample};
+use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::optim::{Adam, ParamGroup};
+use super::{Agent, BuildContext, HyperError};
+use crate::buffer::Batch;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::{stream, Rng};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// Replay capacity unless `buffer.capacity` says otherwise (SB3: 1e6).
+pub const DEFAULT_CAPACITY: usize = 1_000_000;
+
+/// The word `auto` in a config.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Auto {
+    Auto,
+}
+
+/// `auto` or a number.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum AutoOr {
+    Auto(Auto),
+    Value(f64),
+}
+
+/// SAC hyperparameters; defaults are stable-baselines3's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SacConfig {
+    /// Adam learning rate of actor, critics and entropy coefficient.
+    pub lr: f64,
+    pub gamma: f64,
+    pub tau: f64,
+    pub batch_size: usize,
+    /// Uniform random actions for this many env steps; updates start once the buffer holds
+    /// this many transitions.
+    pub learning_starts: usize,
+    pub train_freq: usize,
+    pub gradient_steps: usize,
+    /// Hidden widths of actor trunk and critics.
+    pub net_arch: Vec<usize>,
+    pub n_critics: usize,
+    /// `auto`: alpha is learned, starting at `ent_coef_init`; a number: alpha fixed at it.
+    pub ent_coef: AutoOr,
+    pub ent_coef_init: f64,
+    /// `auto`: -dim(A).
+    pub target_entropy: AutoOr,
+    /// Targets move every this many updates.
+    pub target_update_interval: usize,
+    pub log_std_min: f64,
+    pub log_std_max: f64,
+    pub adam_eps: f64,
+    /// Multiply the squared TD errors by the batch's importance-sampling weights (PER).
+    pub apply_is_weights: bool,
+}
+
+impl Default for SacConfig {
+    fn default() -> Self {
+        SacConfig {
+            lr: 3e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            learning_starts: 100,
+            train_freq: 1,
+            gradient_steps: 1,
+            net_arch: vec![256, 256],
+            n_critics: 2,
+            ent_coef: AutoOr::Auto(Auto::Auto),
+            ent_coef_init: 1.0,
+            target_entropy: AutoOr::Auto(Auto::Auto),
+            target_update_interval: 1,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            adam_eps: 1e-8,
+            apply_is_weights: true,
+        }
+    }
+}
+
+impl LearnerConfig for SacConfig {
+    fn validate(&self) -> Result<(), InvalidConfig> {
+        check_positive("lr", self.lr)?;
+        check_fraction("gamma", self.gamma)?;
+        check_fraction("tau", self.tau)?;
+        check_at_least("batch_size", self.batch_size, 1)?;
+        check_at_least("train_freq", self.train_freq, 1)?;
+        check_widths("net_arch", &self.net_arch)?;
+        check_at_least("n_critics", self.n_critics, 1)?;
+        if let AutoOr::Value(v) = self.ent_coef {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(
+                    "ent_coef",
+                    format!("must be `auto` or a finite number >= 0, got {v}"),
+                ));
+            }
+        }
+        check_positive("ent_coef_init", self.ent_coef_init)?;
+        if let AutoOr::Value(v) = self.target_entropy {
+            if !v.is_finite() {
+                return Err(bad(
+                    "target_entropy",
+                    format!("must be `auto` or a finite number, got {v}"),
+                ));
+            }
+        }
+        check_at_least("target_update_interval", self.target_update_interval, 1)?;
+        if !(self.log_std_min.is_finite()
+            && self.log_std_max.is_finite()
+            && self.log_std_min < self.log_std_max)
+        {
+            return Err(bad(
+                "log_std_max",
+                format!(
+                    "log_std_min ({}) must be below log_std_max ({}), both finite",
+                    self.log_std_min, self.log_std_max
+                ),
+            ));
+        }
+        check_positive("adam_eps", self.adam_eps)?;
+        Ok(())
+    }
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct SavedState {
+    config: SacConfig,
+    dims: (usize, usize, usize),
+    updates: u64,
+    explore_rng: Rng,
+    update_rng: Rng,
+}
+
+/// What one SAC update did, beyond the critic loss.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SacUpdateInfo {
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    /// The coefficient the update used (before its own step on log alpha).
+    pub ent_coef: f64,
+}
+
+/// The SAC learner: actor, critics, critic targets, log alpha, optimizers, random streams.
+#[derive(Debug)]
+pub struct Sac {
+    cfg: SacConfig,
+    obs_dim: usize,
+    goal_dim: usize,
+    action_dim: usize,
+    target_entropy: f64,
+    /// Trunk and both heads: outputs [mean (A), log_std (A)].
+    actor: Mlp,
+    critics: Vec<Mlp>,
+    critic_targets: Vec<Mlp>,
+    log_alpha: Tensor,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    alpha_opt: Adam,
+    explore_rng: Rng,
+    update_rng: Rng,
+    updates: u64,
+    last: Option<SacUpdateInfo>,
+}
+
+impl Sac {
+    /// Networks from the run seed (stream `sac/init`: 0 actor, 1.. critics), targets = copies.
+    pub fn new(
+        cfg: SacConfig,
+        obs_dim: usize,
+        goal_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Self, InvalidConfig> {
+        cfg.validate()?;
+        if obs_dim + goal_dim < 1 {
+            return Err(bad(
+                "obs_dim",
+                "observation plus goal must not be empty".into(),
+            ));
+        }
+        check_at_least("action_dim", action_dim, 1)?;
+        let input = obs_dim + goal_dim;
+        let sizes = |i: usize, out: usize| {
+            let mut s = vec![i];
+            s.extend(&cfg.net_arch);
+            s.push(out);
+            s
+        };
+        // One output layer for both heads: the same as two Linear(h, A) heads.
+        let actor = Mlp::new(
+            &sizes(input, 2 * action_dim),
+            |_| Init::TorchDefault,
+            &mut stream(seed, "sac/init", 0),
+        );
+        let critics: Vec<Mlp> = (0..cfg.n_critics)
+            .map(|i| {
+                Mlp::new(
+                    &sizes(input + action_dim, 1),
+                    |_| Init::TorchDefault,
+                    &mut stream(seed, "sac/init", 1 + i as u64),
+                )
+            })
+            .collect();
+        let critic_targets = critics.iter().map(Mlp::frozen_copy).collect();
+        let init_alpha = match cfg.ent_coef {
+            AutoOr::Auto(_) => cfg.ent_coef_init,
+            AutoOr::Value(v) => v,
+        };
+        let log_alpha = Tensor::of_slice(&[init_alpha.ln() as f32]).set_requires_grad(true);
+        let target_entropy = match cfg.target_entropy {
+            AutoOr::Auto(_) => -(action_dim as f64),
+            AutoOr::Value(v) => v,
+        };
+        let adam = |params: Vec<Tensor>| {
+            Adam::new(
+                vec![ParamGroup::new(params, cfg.lr)],
+                0.9,
+                0.999,
+                cfg.adam_eps,
+            )
+        };
+        Ok(Sac {
+            actor_opt: adam(actor.parameters()),
+            critic_opt: adam(critics.iter().flat_map(Mlp::parameters).collect()),
+            alpha_opt: adam(vec![log_alpha.shallow_clone()]),
+            obs_dim,
+            goal_dim,
+            action_dim,
+            target_entropy,
+            actor,
+            critics,
+            critic_targets,
+            log_alpha,
+            explore_rng: stream(seed, "sac/explore", 0),
+            update_rng: stream(seed, "sac/update", 0),
+            updates: 0,
+            last: None,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &SacConfig {
+        &self.cfg
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.goal_dim
+    }
+
+    pub fn target_entropy(&self) -> f64 {
+        self.target_entropy
+    }
+
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// What the last update did (not saved in checkpoints).
+    pub fn last_update(&self) -> Option<SacUpdateInfo> {
+        self.last
+    }
+
+    fn learns_alpha(&self) -> bool {
+        matches!(self.cfg.ent_coef, AutoOr::Auto(_))
+    }
+
+    /// The entropy coefficient alpha in effect.
+    pub fn ent_coef(&self) -> f64 {
+        self.log_alpha.double_value(&[0]).exp()
+    }
+
+    /// (mean, clamped log_std), each B x A, for rows `x`.
+    pub fn policy(&self, x: &Tensor) -> (Tensor, Tensor) {
+        let out = self.actor.forward(x);
+        let a = self.action_dim as i64;
+        let mean = out.narrow(1, 0, a);
+        let log_std = out
+            .narrow(1, a, a)
+            .clamp(self.cfg.log_std_min, self.cfg.log_std_max);
+        (mean, log_std)
+    }
+
+    /// tanh(mean) for one input; draws no random numbers.
+    pub fn greedy_action(&self, input: &[f32]) -> Vec<f32> {
+        assert_eq!(
+            input.len(),
+            self.input_dim(),
+            "sac: input must be observation ++ desired goal"
+        );
+        to_vec(&tch::no_grad(|| self.policy(&row(input)).0.tanh()))
+    }
+
+    /// Uniform random while `env_steps < learning_starts`, then a draw of the squashed
+    /// Gaussian; without `explore`, tanh(mean).
+    pub fn act(&mut self, input: &[f32], explore: bool, env_steps: u64) -> Vec<f32> {
+        if !explore {
+            return self.greedy_action(input);
+        }
+        if env_steps < self.cfg.learning_starts as u64 {
+            return uniform_action(&mut self.explore_rng, self.action_dim);
+        }
+        let noise = normal_tensor(&mut self.explore_rng, 1, self.action_dim);
+        tch::no_grad(|| {
+            let (mean, log_std) = self.policy(&row(input));
+            to_vec(&squashed_sample(&mean, &log_std, &noise).0)
+        })
+    }
+
+    /// One update of entropy coefficient, critics and actor on `batch` (SB3's order), then
+    /// the target update when due. The loss is the critics'.
+    pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
+        let dims = (self.obs_dim, self.goal_dim, self.action_dim);
+        let bt = BatchTensors::new("sac", batch, dims, self.cfg.apply_is_weights)?;
+        let (b, a) = (bt.size, self.action_dim);
+        self.updates += 1;
+
+        // (1) actions of the current policy with their log-densities.
+        let noise_pi = normal_tensor(&mut self.update_rng, b, a);
+        let (mean, log_std) = self.policy(&bt.x);
+        let (a_pi, log_pi) = squashed_sample(&mean, &log_std, &noise_pi);
+
+        // (2) the entropy coefficient.
+        let alpha = self.ent_coef();
+        if self.learns_alpha() {
+            let err = (log_pi.detach() + self.target_entropy).mean(Kind::Float);
+            let alpha_loss = -(&self.log_alpha * err).sum(Kind::Float);
+            self.alpha_opt.zero_grad();
+            alpha_loss.backward();
+            self.alpha_opt.step();
+        }
+
+        // (3) critics.
+        let noise_next = normal_tensor(&mut self.update_rng, b, a);
+        let y = tch::no_grad(|| {
+            let (m, s) = self.policy(&bt.x_next);
+            let (a_next, log_next) = squashed_sample(&m, &s, &noise_next);
+            let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next) - log_next * alpha;
+            &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
+        });
+        let qs: Vec<Tensor> = self
+            .critics
+            .iter()
+            .map(|c| q_value(c, &bt.x, &bt.action))
+            .collect();
+        let critic_loss = qs
+            .iter()
+            .map(|q| bt.mse(q, &y))
+            .reduce(|a, b| a + b)
+            .expect("at least one critic");
+        let critic_loss = critic_loss * 0.5;
+        self.critic_opt.zero_grad();
+        critic_loss.backward();
+        self.critic_opt.step();
+
+        // (4) actor, through the updated critics.
+        let q_pi = min_q(&self.critics, &bt.x, &a_pi);
+        let actor_loss = (log_pi * alpha - q_pi).mean(Kind::Float);
+        self.actor_opt.zero_grad();
+        actor_loss.backward();
+        self.actor_opt.step();
+
+        // (5) targets.
+        if self
+            .updates
+            .is_multiple_of(self.cfg.target_update_interval as u64)
+        {
+            for (t, c) in self.critic_targets.iter().zip(&self.critics) {
+                polyak_update(t, c, self.cfg.tau);
+            }
+        }
+        let loss = critic_loss.double_value(&[]);
+        self.last = Some(SacUpdateInfo {
+            critic_loss: loss,
+            actor_loss: actor_loss.double_value(&[]),
+            ent_coef: alpha,
+        });
+        Ok(LearnerUpdate {
+            loss,
+            td_errors: to_vec(&(&qs[0] - &y).abs()),
+        })
+    }
+
+    /// Layer multiply-adds of one update on `batch` transitions (backward = twice forward).
+    pub fn update_macs(&self, batch: usize) -> f64 {
+        let fa = self.actor.forward_macs(batch) as f64;
+        let fc = self.critics[0].forward_macs(batch) as f64;
+        let n = self.critics.len() as f64;
+        // Actor on s (forward, later backward); actor on s' and target critics (forward);
+        // critics forward and backward; critics on (s, a_pi) forward and backward.
+        3.0 * fa + (fa + n * fc) + 3.0 * n * fc + 3.0 * n * fc
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        self.actor.numel() + self.critics.iter().map(Mlp::numel).sum::<usize>() + 1
+    }
+
+    fn named_parameters(&self) -> Vec<(String, Tensor)> {
+        let mut p = self.actor.named_parameters("actor");
+        for (i, (c, t)) in self.critics.iter().zip(&self.critic_targets).enumerate() {
+            p.extend(c.named_parameters(&format!("critic{i}")));
+            p.extend(t.named_parameters(&format!("critic_target{i}")));
+        }
+        p.push(("log_alpha".into(), self.log_alpha.shallow_clone()));
+        p
+    }
+
+    /// Every parameter (online, target, log alpha) by name, as copies.
+    pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
+        self.named_parameters()
+            .into_iter()
+            .map(|(n, t)| (n, to_vec(&t)))
+            .collect()
+    }
+
+    /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic,alpha}_optimizer`.
+    pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        ck.put_json(
+            &format!("{prefix}/learner"),
+            &SavedState {
+                config: self.cfg.clone(),
+                dims: (self.obs_dim, self.goal_dim, self.action_dim),
+                updates: self.updates,
+                explore_rng: self.explore_rng.clone(),
+                update_rng: self.update_rng.clone(),
+            },
+        );
+        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        self.actor_opt
+            .save(ck, &format!("{prefix}/actor_optimizer"));
+        self.critic_opt
+            .save(ck, &format!("{prefix}/critic_optimizer"));
+        self.alpha_opt
+            .save(ck, &format!("{prefix}/alpha_optimizer"));
+    }
+
+    /// Restores what [`Sac::save`] wrote; the architecture must match. Nothing changes on error.
+    pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        let name = format!("{prefix}/learner");
+        let saved: SavedState = ck.get_json(&name)?;
+        let arch = |d: (usize, usize, usize), c: &SacConfig| {
+            format!(
+                "(obs, goal, action) {d:?}, net_arch {:?}, {} critics",
+                c.net_arch, c.n_critics
+            )
+        };
+        let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
+        let theirs = arch(saved.dims, &saved.config);
+        if ours != theirs {
+            return Err(arch_mismatch(&name, theirs, ours));
+        }
+        let nets = format!("{prefix}/networks");
+        let tensors = ck.get_tensors(&nets)?;
+        let mut params = self.named_parameters();
+        check_saved(&nets, &params, &tensors)?;
+        load_optimizers(
+            ck,
+            &mut [
+                (&mut self.actor_opt, format!("{prefix}/actor_optimizer")),
+                (&mut self.critic_opt, format!("{prefix}/critic_optimizer")),
+                (&mut self.alpha_opt, format!("{prefix}/alpha_optimizer")),
+            ],
+        )?;
+        copy_saved(&mut params, &tensors);
+        self.updates = saved.updates;
+        self.explore_rng = saved.explore_rng;
+        self.update_rng = saved.update_rng;
+        Ok(())
+    }
+}
+
+impl OffPolicyLearner for Sac {
+    fn act(&mut self, input: &[f32], explore: bool, _episode: u64, env_steps: u64) -> Vec<f32> {
+        Sac::act(self, input, explore, env_steps)
+    }
+
+    fn update(&mut self, batch: &Batch) -> anyhow::Result<LearnerUpdate> {
+        Ok(Sac::update(self, batch)?)
+    }
+
+    /// The entropy coefficient alpha.
+    fn exploration(&self, _episode: u64, _env_steps: u64) -> f64 {
+        self.ent_coef()
+    }
+
+    fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        Sac::save(self, ck, prefix)
+    }
+
+    fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        Sac::load(self, ck, prefix)
+    }
+}
+
+pub fn resolve(value: &serde_yaml::Value, episodes: u64) -> Result<serde_yaml::Value, HyperError> {
+    resolve_off_policy::<SacConfig>(value, episodes, DEFAULT_CAPACITY)
+}
+
+pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
+    let (cfg, sections) = parse_off_policy::<SacConfig>(value, ctx.episodes, DEFAULT_CAPACITY)?;
+    let schedule = UpdateSchedule {
+        batch_size: cfg.batch_size,
+        learning_starts: cfg.learning_starts,
+        updates_per_episode: 0,
+        train_freq: cfg.train_freq,
+        gradient_steps: cfg.gradient_steps,
+    };
+    let learner = Sac::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
+        .map_err(InvalidConfig::into_hyper)?;
+    Ok(Box::new(OffPolicyAgent::new(
+        "sac", learner, &sections, schedule, ctx,
+    )?))
+}

@@ -1,0 +1,434 @@
+//! TD3 (Fujimoto et al., "Addressing Function Approximation Error in Actor-Critic Methods",
+//! 2018) with stable-baselines3's defaults, on the shared off-policy loop (buffer, HER, PER,
+//! normalisation) of [`super::off_policy`].
+//!
+//! Deterministic actor pi(s) = tanh(MLP(s)) and `n_critics` Q-networks on s ++ a, all on the
+//! input s = observation ++ desired goal. Target: y = r + gamma (1 - done) min_i Q'_i(s', a'),
+//! with target policy smoothing a' = clip(pi'(s') + clip(N(0, 0.2^2), -0.5, 0.5), -1, 1).
+//! Critic loss: the sum over critics of their MSE (IS-weighted with PER weights). Every
+//! `policy_delay`-th update the actor ascends Q_1(s, pi(s)) and all targets move by Polyak
+//! averaging with `tau`. Exploration: uniform random actions for the first `learning_starts`
+//! env steps (SB3), then pi(s) + N(0, 0.1^2) clipped to [-1, 1] (the TD3 paper's noise; SB3
+//! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
+//! random draw comes from the learner's own streams.
+
+use super::actor_critic::{
+    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
+    check_saved, check_widths, copy_saved, load_optimizers, min_q, parse_off_policy, q_value,
+    resolve_off_policy, row, uniform_action, BatchError, BatchTensors, InvalidConfig,
+    LearnerConfig,
+};
+use super::gaussian::{normal_tensor, standard_normal};
+use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::optim::{Adam, ParamGroup};
+use super::{Agent, BuildContext, HyperError};
+use crate::buffer::Batch;
+use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::rng::{stream, Rng};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// Replay capacity unless `buffer.capacity` says otherwise (SB3: 1e6).
+pub const DEFAULT_CAPACITY: usize = 1_000_000;
+
+/// TD3 hyperparameters; defaults are stable-baselines3's (>= 2.3) plus the TD3 paper's
+/// exploration noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Td3Config {
+    /// Adam learning rate of actor and critics.
+    pub lr: f64,
+    pub gamma: f64,
+    /// Polyak coefficient of the target updates.
+    pub tau: f64,
+    pub batch_size: usize,
+    /// Uniform random actions for this many env steps; updates start once the buffer holds
+    /// this many transitions.
+    pub learning_starts: usize,
+    /// Every `train_freq` env steps, `gradient_steps` updates.
+    pub train_freq: usize,
+    pub gradient_steps: usize,
+    /// Actor and target updates every this many critic updates.
+    pub policy_delay: usize,
+    /// Std of the target policy smoothing noise.
+    pub target_policy_noise: f64,
+    /// The smoothing noise is clipped to [-clip, clip].
+    pub target_noise_clip: f64,
+    /// Std of the Gaussian exploration noise (0: none, as SB3's default).
+    pub exploration_noise: f64,
+    /// Hidden widths of actor and critics.
+    pub net_arch: Vec<usize>,
+    pub n_critics: usize,
+    pub adam_eps: f64,
+    /// Multiply the squared TD errors by the batch's importance-sampling weights (PER).
+    pub apply_is_weights: bool,
+}
+
+impl Default for Td3Config {
+    fn default() -> Self {
+        Td3Config {
+            lr: 1e-3,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 256,
+            learning_starts: 100,
+            train_freq: 1,
+            gradient_steps: 1,
+            policy_delay: 2,
+            target_policy_noise: 0.2,
+            target_noise_clip: 0.5,
+            exploration_noise: 0.1,
+            net_arch: vec![400, 300],
+            n_critics: 2,
+            adam_eps: 1e-8,
+            apply_is_weights: true,
+        }
+    }
+}
+
+impl LearnerConfig for Td3Config {
+    fn validate(&self) -> Result<(), InvalidConfig> {
+        check_positive("lr", self.lr)?;
+        check_fraction("gamma", self.gamma)?;
+        check_fraction("tau", self.tau)?;
+        check_at_least("batch_size", self.batch_size, 1)?;
+        check_at_least("train_freq", self.train_freq, 1)?;
+        check_at_least("policy_delay", self.policy_delay, 1)?;
+        check_non_negative("target_policy_noise", self.target_policy_noise)?;
+        check_non_negative("target_noise_clip", self.target_noise_clip)?;
+        check_non_negative("exploration_noise", self.exploration_noise)?;
+        check_widths("net_arch", &self.net_arch)?;
+        check_at_least("n_critics", self.n_critics, 1)?;
+        check_positive("adam_eps", self.adam_eps)?;
+        Ok(())
+    }
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct SavedState {
+    config: Td3Config,
+    dims: (usize, usize, usize),
+    updates: u64,
+    explore_rng: Rng,
+    noise_rng: Rng,
+}
+
+/// The TD3 learner: actor, critics, their targets and optimizers, random streams, counters.
+#[derive(Debug)]
+pub struct Td3 {
+    cfg: Td3Config,
+    obs_dim: usize,
+    goal_dim: usize,
+    action_dim: usize,
+    actor: Mlp,
+    actor_target: Mlp,
+    critics: Vec<Mlp>,
+    critic_targets: Vec<Mlp>,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    explore_rng: Rng,
+    noise_rng: Rng,
+    updates: u64,
+}
+
+impl Td3 {
+    /// Networks from the run seed (stream `td3/init`: 0 actor, 1.. critics), targets = copies.
+    pub fn new(
+        cfg: Td3Config,
+        obs_dim: usize,
+        goal_dim: usize,
+        action_dim: usize,
+        seed: u64,
+    ) -> Result<Self, InvalidConfig> {
+        cfg.validate()?;
+        if obs_dim + goal_dim < 1 {
+            return Err(bad(
+                "obs_dim",
+                "observation plus goal must not be empty".into(),
+            ));
+        }
+        check_at_least("action_dim", action_dim, 1)?;
+        let input = obs_dim + goal_dim;
+        let sizes = |i: usize, out: usize| {
+            let mut s = vec![i];
+            s.extend(&cfg.net_arch);
+            s.push(out);
+            s
+        };
+        let actor = Mlp::new(
+            &sizes(input, action_dim),
+            |_| Init::TorchDefault,
+            &mut stream(seed, "td3/init", 0),
+        );
+        let critics: Vec<Mlp> = (0..cfg.n_critics)
+            .map(|i| {
+                Mlp::new(
+                    &sizes(input + action_dim, 1),
+                    |_| Init::TorchDefault,
+                    &mut stream(seed, "td3/init", 1 + i as u64),
+                )
+            })
+            .collect();
+        let actor_target = actor.frozen_copy();
+        let critic_targets = critics.iter().map(Mlp::frozen_copy).collect();
+        let adam = |params: Vec<Tensor>| {
+            Adam::new(
+                vec![ParamGroup::new(params, cfg.lr)],
+                0.9,
+                0.999,
+                cfg.adam_eps,
+            )
+        };
+        let actor_opt = adam(actor.parameters());
+        let critic_opt = adam(critics.iter().flat_map(Mlp::parameters).collect());
+        Ok(Td3 {
+            obs_dim,
+            goal_dim,
+            action_dim,
+            actor,
+            actor_target,
+            critics,
+            critic_targets,
+            actor_opt,
+            critic_opt,
+            explore_rng: stream(seed, "td3/explore", 0),
+            noise_rng: stream(seed, "td3/target_noise", 0),
+            updates: 0,
+            cfg,
+        })
+    }
+
+    pub fn config(&self) -> &Td3Config {
+        &self.cfg
+    }
+
+    pub fn input_dim(&self) -> usize {
+        self.obs_dim + self.goal_dim
+    }
+
+    /// Gradient steps of the critics so far.
+    pub fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    /// pi(input) for one input (observation ++ desired goal); draws no random numbers.
+    pub fn greedy_action(&self, input: &[f32]) -> Vec<f32> {
+        assert_eq!(
+            input.len(),
+            self.input_dim(),
+            "td3: input must be observation ++ desired goal"
+        );
+        to_vec(&tch::no_grad(|| self.actor.forward(&row(input)).tanh()))
+    }
+
+    /// Uniform random while `env_steps < learning_starts`, then pi(input) plus clipped
+    /// Gaussian noise; without `explore`, pi(input).
+    pub fn act(&mut self, input: &[f32], explore: bool, env_steps: u64) -> Vec<f32> {
+        if explore && env_steps < self.cfg.learning_starts as u64 {
+            return uniform_action(&mut self.explore_rng, self.action_dim);
+        }
+        let mut a = self.greedy_action(input);
+        if explore && self.cfg.exploration_noise > 0.0 {
+            let std = self.cfg.exploration_noise;
+            for x in &mut a {
+                *x = (f64::from(*x) + std * standard_normal(&mut self.explore_rng)).clamp(-1.0, 1.0)
+                    as f32;
+            }
+        }
+        a
+    }
+
+    /// The exploration in effect: 1 during the uniform warm-up, else the noise std.
+    pub fn exploration_value(&self, env_steps: u64) -> f64 {
+        if env_steps < self.cfg.learning_starts as u64 {
+            1.0
+        } else {
+            self.cfg.exploration_noise
+        }
+    }
+
+    /// Target policy smoothing noise for `rows` actions: N(0, sigma^2) clipped to [-c, c].
+    pub fn smoothing_noise(&mut self, rows: usize) -> Tensor {
+        let c = self.cfg.target_noise_clip;
+        (normal_tensor(&mut self.noise_rng, rows, self.action_dim) * self.cfg.target_policy_noise)
+            .clamp(-c, c)
+    }
+
+    /// The smoothed target actions clip(pi'(x') + noise, -1, 1) for rows `x_next`.
+    pub fn target_actions(&mut self, x_next: &Tensor) -> Tensor {
+        let noise = self.smoothing_noise(x_next.size()[0] as usize);
+        tch::no_grad(|| (self.actor_target.forward(x_next).tanh() + noise).clamp(-1.0, 1.0))
+    }
+
+    /// One critic update on `batch`; every `policy_delay`-th one also updates the actor and
+    /// moves the targets. The loss is the critics' (summed over critics).
+    pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
+        let dims = (self.obs_dim, self.goal_dim, self.action_dim);
+        let bt = BatchTensors::new("td3", batch, dims, self.cfg.apply_is_weights)?;
+        self.updates += 1;
+        let a_next = self.target_actions(&bt.x_next);
+        let y = tch::no_grad(|| {
+            let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next);
+            &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
+        });
+        let qs: Vec<Tensor> = self
+            .critics
+            .iter()
+            .map(|c| q_value(c, &bt.x, &bt.action))
+            .collect();
+        let critic_loss = qs
+            .iter()
+            .map(|q| bt.mse(q, &y))
+            .reduce(|a, b| a + b)
+            .expect("at least one critic");
+        self.critic_opt.zero_grad();
+        critic_loss.backward();
+        self.critic_opt.step();
+
+        if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
+            let pi = self.actor.forward(&bt.x).tanh();
+            let actor_loss = -q_value(&self.critics[0], &bt.x, &pi).mean(Kind::Float);
+            self.actor_opt.zero_grad();
+            actor_loss.backward();
+            self.actor_opt.step();
+            for (t, c) in self.critic_targets.iter().zip(&self.critics) {
+                polyak_update(t, c, self.cfg.tau);
+            }
+            polyak_update(&self.actor_target, &self.actor, self.cfg.tau);
+        }
+        Ok(LearnerUpdate {
+            loss: critic_loss.double_value(&[]),
+            td_errors: to_vec(&(&qs[0] - &y).abs()),
+        })
+    }
+
+    /// Layer multiply-adds of one update on `batch` transitions, averaged over `policy_delay`
+    /// updates (a backward pass counted as twice its forward).
+    pub fn update_macs(&self, batch: usize) -> f64 {
+        let fa = self.actor.forward_macs(batch) as f64;
+        let fc = self.critics[0].forward_macs(batch) as f64;
+        let n = self.critics.len() as f64;
+        // Target actor and critics forward, then critics forward and backward.
+        let critic_step = fa + n * fc + 3.0 * n * fc;
+        // Actor forward, Q_1 forward, backward through both.
+        let actor_step = 3.0 * (fa + fc);
+        critic_step + actor_step / self.cfg.policy_delay as f64
+    }
+
+    pub fn num_parameters(&self) -> usize {
+        self.actor.numel() + self.critics.iter().map(Mlp::numel).sum::<usize>()
+    }
+
+    fn named_parameters(&self) -> Vec<(String, Tensor)> {
+        let mut p = self.actor.named_parameters("actor");
+        p.extend(self.actor_target.named_parameters("actor_target"));
+        for (i, (c, t)) in self.critics.iter().zip(&self.critic_targets).enumerate() {
+            p.extend(c.named_parameters(&format!("critic{i}")));
+            p.extend(t.named_parameters(&format!("critic_target{i}")));
+        }
+        p
+    }
+
+    /// Every parameter of every network (online and target) by name, as copies.
+    pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
+        self.named_parameters()
+            .into_iter()
+            .map(|(n, t)| (n, to_vec(&t)))
+            .collect()
+    }
+
+    /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic}_optimizer`.
+    pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        ck.put_json(
+            &format!("{prefix}/learner"),
+            &SavedState {
+                config: self.cfg.clone(),
+                dims: (self.obs_dim, self.goal_dim, self.action_dim),
+                updates: self.updates,
+                explore_rng: self.explore_rng.clone(),
+                noise_rng: self.noise_rng.clone(),
+            },
+        );
+        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        self.actor_opt
+            .save(ck, &format!("{prefix}/actor_optimizer"));
+        self.critic_opt
+            .save(ck, &format!("{prefix}/critic_optimizer"));
+    }
+
+    /// Restores what [`Td3::save`] wrote; the architecture must match. Nothing changes on error.
+    pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        let name = format!("{prefix}/learner");
+        let saved: SavedState = ck.get_json(&name)?;
+        let arch = |d: (usize, usize, usize), c: &Td3Config| {
+            format!(
+                "(obs, goal, action) {d:?}, net_arch {:?}, {} critics",
+                c.net_arch, c.n_critics
+            )
+        };
+        let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
+        let theirs = arch(saved.dims, &saved.config);
+        if ours != theirs {
+            return Err(arch_mismatch(&name, theirs, ours));
+        }
+        let nets = format!("{prefix}/networks");
+        let tensors = ck.get_tensors(&nets)?;
+        let mut params = self.named_parameters();
+        check_saved(&nets, &params, &tensors)?;
+        load_optimizers(
+            ck,
+            &mut [
+                (&mut self.actor_opt, format!("{prefix}/actor_optimizer")),
+                (&mut self.critic_opt, format!("{prefix}/critic_optimizer")),
+            ],
+        )?;
+        copy_saved(&mut params, &tensors);
+        self.updates = saved.updates;
+        self.explore_rng = saved.explore_rng;
+        self.noise_rng = saved.noise_rng;
+        Ok(())
+    }
+}
+
+impl OffPolicyLearner for Td3 {
+    fn act(&mut self, input: &[f32], explore: bool, _episode: u64, env_steps: u64) -> Vec<f32> {
+        Td3::act(self, input, explore, env_steps)
+    }
+
+    fn update(&mut self, batch: &Batch) -> anyhow::Result<LearnerUpdate> {
+        Ok(Td3::update(self, batch)?)
+    }
+
+    fn exploration(&self, _episode: u64, env_steps: u64) -> f64 {
+        self.exploration_value(env_steps)
+    }
+
+    fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        Td3::save(self, ck, prefix)
+    }
+
+    fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        Td3::load(self, ck, prefix)
+    }
+}
+
+pub fn resolve(value: &serde_yaml::Value, episodes: u64) -> Result<serde_yaml::Value, HyperError> {
+    resolve_off_policy::<Td3Config>(value, episodes, DEFAULT_CAPACITY)
+}
+
+pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
+    let (cfg, sections) = parse_off_policy::<Td3Config>(value, ctx.episodes, DEFAULT_CAPACITY)?;
+    let schedule = UpdateSchedule {
+        batch_size: cfg.batch_size,
+        learning_starts: cfg.learning_starts,
+        updates_per_episode: 0,
+        train_freq: cfg.train_freq,
+        gradient_steps: cfg.gradient_steps,
+    };
+    let learner = Td3::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
+        .map_err(InvalidConfig::into_hyper)?;
+    Ok(Box::new(OffPolicyAgent::new(
+        "td3", learner, &sections, schedule, ctx,
+    )?))
+}
