@@ -1,0 +1,132 @@
+//! Helpers of the baseline tests that train through `runner train` (TD3, SAC, PPO).
+#![allow(dead_code)]
+
+use crate::common::*;
+use panda_rl::experiment::checkpoint::Checkpoint;
+use panda_rl::experiment::metrics::read_csv;
+use panda_rl::experiment::run::Status;
+use std::path::Path;
+use std::process::Stdio;
+
+/// A point_reach run spec with 50-step episodes.
+pub fn spec(
+    algorithm: &str,
+    seed: u64,
+    episodes: u64,
+    eval_every: u64,
+    checkpoint_every: u64,
+    hyper: &str,
+) -> String {
+    format!(
+        "task: point_reach\nalgorithm: {algorithm}\nseed: {seed}\nepisodes: {episodes}\n\
+         max_steps: 50\neval: {{every: {eval_every}, episodes: 10}}\n\
+         checkpoint_every: {checkpoint_every}\nsave_episodes: {{train_every: 25}}\n\
+         hyperparameters: {hyper}\n"
+    )
+}
+
+/// Greedy success rate of every evaluation.
+pub fn eval_success(dir: &Path) -> Vec<f64> {
+    let (_, rows) = read_csv(&dir.join("eval.csv")).unwrap();
+    rows.iter().map(|r| r[2].parse().unwrap()).collect()
+}
+
+/// Trains seeds 0, 1, 2 and asserts that each one's last three evaluations average at least
+/// 90% greedy success, and that the first evaluation did not.
+pub fn assert_solves_point_reach(algorithm: &str, episodes: u64, eval_every: u64, hyper: &str) {
+    for seed in 0..3 {
+        let d = scratch(&format!("{algorithm}_point_reach_{seed}"));
+        write(
+            &d.join("run.yaml"),
+            &spec(algorithm, seed, episodes, eval_every, episodes, hyper),
+        );
+        train(&d);
+        let s = eval_success(&d);
+        let last = s[s.len() - 3..].iter().sum::<f64>() / 3.0;
+        assert!(
+            last >= 0.9,
+            "{algorithm} seed {seed}: greedy success of the last 3 evaluations {last} ({s:?})"
+        );
+        assert!(
+            s[0] < 0.9,
+            "{algorithm} seed {seed}: solved before learning ({s:?})"
+        );
+    }
+}
+
+/// Trains `text` twice in fresh folders and asserts identical logs and saved episodes, and
+/// that losses were logged.
+pub fn assert_same_seed_same_run(name: &str, text: &str) {
+    let a = scratch(&format!("{name}_a"));
+    let b = scratch(&format!("{name}_b"));
+    write(&a.join("run.yaml"), text);
+    write(&b.join("run.yaml"), text);
+    train(&a);
+    train(&b);
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&a.join(f)),
+            csv_without_wall_clock(&b.join(f)),
+            "{name}: {f} differs between same-seed runs"
+        );
+    }
+    assert_eq!(
+        std::fs::read(a.join("episodes.bin")).unwrap(),
+        std::fs::read(b.join("episodes.bin")).unwrap(),
+        "{name}: saved episodes differ between same-seed runs"
+    );
+    let (_, rows) = read_csv(&a.join("train.csv")).unwrap();
+    assert!(
+        rows.iter().any(|r| !r[6].is_empty()),
+        "{name}: no losses were logged"
+    );
+}
+
+/// As `common::kill_and_resume_matches`, and hands the checkpoint the killed run left to
+/// `inspect` before resuming it.
+pub fn kill_inspect_and_resume_matches(
+    name: &str,
+    text: &str,
+    min_episode: u64,
+    inspect: impl Fn(&Checkpoint),
+) {
+    let full = scratch(&format!("{name}_full"));
+    write(&full.join("run.yaml"), text);
+    train(&full);
+    let killed = scratch(&format!("{name}_killed"));
+    write(&killed.join("run.yaml"), text);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&killed)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    loop {
+        if let Some(s) = Status::read(&killed.join("status.json")) {
+            if s.episode > min_episode && killed.join("checkpoint.bin").exists() {
+                break;
+            }
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "run finished before it could be killed"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    inspect(&Checkpoint::read(&killed.join("checkpoint.bin")).unwrap());
+    train(&killed);
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&full.join(f)),
+            csv_without_wall_clock(&killed.join(f)),
+            "{name}: {f} differs after SIGKILL and resume"
+        );
+    }
+    assert_eq!(
+        std::fs::read(full.join("episodes.bin")).unwrap(),
+        std::fs::read(killed.join("episodes.bin")).unwrap(),
+        "{name}: saved episodes differ after SIGKILL and resume"
+    );
+}
