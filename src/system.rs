@@ -77,12 +77,15 @@ pub fn versions() -> Versions {
     }
 }
 
-/// One LibTorch thread per process unless `PANDA_RL_TORCH_THREADS` says otherwise.
+/// One LibTorch thread per process unless `threads` or `PANDA_RL_TORCH_THREADS` says
+/// otherwise. LibTorch accepts its inter-op setting once per process: later calls only change
+/// the intra-op thread count.
 pub fn configure_torch_threads(threads: Option<usize>) {
+    static INTEROP: std::sync::Once = std::sync::Once::new();
     let n = threads
         .or_else(|| std::env::var("PANDA_RL_TORCH_THREADS").ok()?.parse().ok())
         .unwrap_or(1)
         .max(1);
     tch::set_num_threads(n as i32);
-    tch::set_num_interop_threads(1);
+    INTEROP.call_once(|| tch::set_num_interop_threads(1));
 }
