@@ -220,13 +220,19 @@ enum SweepAction {
 
 #[derive(Subcommand)]
 enum BenchTarget {
-    /// A learner's gradient step, kernels and FLOP rate at the paper's settings (rbf_dqn).
+    /// A learner's gradient step and FLOP rate against the machine's matmul rate, measured in
+    /// the same run: rbf_dqn at the paper's settings (with its kernels), td3, sac and ppo at
+    /// their defaults.
     Agent {
-        /// The learner: rbf_dqn.
+        /// The learner: rbf_dqn, td3, sac or ppo.
         learner: String,
         /// Minimum seconds per measurement.
         #[arg(long, default_value_t = 3.0)]
         seconds: f64,
+        /// td3, sac, ppo: the task whose observation, goal and action sizes the networks get
+        /// (default push_button).
+        #[arg(long)]
+        task: Option<String>,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -522,12 +528,11 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
 
 fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
     match target {
-        BenchTarget::Agent { learner, seconds } => bench::agent::run(
-            &learner,
-            &bench::agent::AgentBenchOptions { seconds },
-            &mut std::io::stdout(),
-        )
-        .map(|()| ExitCode::SUCCESS),
+        BenchTarget::Agent {
+            learner,
+            seconds,
+            task,
+        } => bench_agent(&learner, seconds, task).map(|()| ExitCode::SUCCESS),
         BenchTarget::Env {
             tasks,
             seconds,
@@ -548,6 +553,34 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
         })
         .map(|()| ExitCode::SUCCESS),
     }
+}
+
+fn bench_agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<()> {
+    let out = &mut std::io::stdout();
+    if bench::baselines::LEARNERS.contains(&learner) {
+        let mut opts = bench::baselines::BaselineBenchOptions {
+            seconds,
+            ..Default::default()
+        };
+        if let Some(task) = task {
+            opts.task = task;
+        }
+        return bench::baselines::run(learner, &opts, out);
+    }
+    if bench::agent::LEARNERS.contains(&learner) && task.is_some() {
+        anyhow::bail!(
+            "--task applies to {}",
+            bench::baselines::LEARNERS.join(", ")
+        );
+    }
+    if !bench::agent::LEARNERS.contains(&learner) {
+        anyhow::bail!(
+            "unknown learner '{learner}' for `bench agent`; known: {}, {}",
+            bench::agent::LEARNERS.join(", "),
+            bench::baselines::LEARNERS.join(", ")
+        );
+    }
+    bench::agent::run(learner, &bench::agent::AgentBenchOptions { seconds }, out)
 }
 
 /// Writes to stdout; a closed pipe (`runner tasks | head`) is not an error.
