@@ -89,3 +89,24 @@ pub fn configure_torch_threads(threads: Option<usize>) {
     tch::set_num_threads(n as i32);
     INTEROP.call_once(|| tch::set_num_interop_threads(1));
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_blas_is_told_apart_from_optimised_ones() {
+        assert!(is_reference_blas(
+            "/usr/lib/x86_64-linux-gnu/blas/libblas.so.3.11.0"
+        ));
+        assert!(!is_reference_blas(
+            "/usr/lib/x86_64-linux-gnu/openblas-openmp/libblas.so.3"
+        ));
+        assert!(!is_reference_blas(
+            "/usr/lib/x86_64-linux-gnu/blis-openmp/libblas.so.3"
+        ));
+        // What this process loaded is recorded with every run.
+        assert_ne!(blas_library(), "");
+        assert_ne!(libtorch_version(), "unknown");
+    }
+}

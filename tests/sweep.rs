@@ -193,18 +193,51 @@ fn changed_sweep_is_refused_for_existing_runs() {
 }
 
 /// Hand computation of the report's numbers from the runs' eval.csv files.
-fn check_report_against_csvs(out: &Path, variants: &[&str], seeds: &[u64], window: usize) {
+fn check_report_against_csvs(
+    out: &Path,
+    tasks: &[&str],
+    variants: &[&str],
+    seeds: &[u64],
+    window: usize,
+) {
+    for t in tasks {
+        check_task_report(out, t, variants, seeds, window);
+    }
+}
+
+fn check_task_report(out: &Path, task: &str, variants: &[&str], seeds: &[u64], window: usize) {
     let (h, curves) = read_csv(&out.join("report/curves.csv")).unwrap();
     assert_eq!(
         h,
         ["task", "variant", "episode", "seeds", "mean", "ci_low", "ci_high"]
     );
+    let (sh, summary) = read_csv(&out.join("report/summary.csv")).unwrap();
+    assert_eq!(sh[3], "final_success");
     for v in variants {
+        let raw: Vec<Vec<f64>> = seeds
+            .iter()
+            .map(|s| {
+                let (_, rows) =
+                    read_csv(&out.join(format!("{task}/{v}/seed{s}/eval.csv"))).unwrap();
+                rows.iter().map(|r| r[2].parse().unwrap()).collect()
+            })
+            .collect();
+        // Final success: each seed's last `window` evaluations, then the mean over seeds.
+        let finals: Vec<f64> = raw
+            .iter()
+            .map(|xs| xs[xs.len() - window..].iter().sum::<f64>() / window as f64)
+            .collect();
+        let want = finals.iter().sum::<f64>() / finals.len() as f64;
+        let row = summary.iter().find(|r| r[0] == task && r[1] == *v).unwrap();
+        assert!(
+            (row[3].parse::<f64>().unwrap() - want).abs() < 1e-12,
+            "{task} {v} final"
+        );
         let per_seed: Vec<Vec<(u64, f64)>> = seeds
             .iter()
             .map(|s| {
                 let (_, rows) =
-                    read_csv(&out.join(format!("point_reach/{v}/seed{s}/eval.csv"))).unwrap();
+                    read_csv(&out.join(format!("{task}/{v}/seed{s}/eval.csv"))).unwrap();
                 let xs: Vec<f64> = rows.iter().map(|r| r[2].parse().unwrap()).collect();
                 rows.iter()
                     .map(|r| r[0].parse().unwrap())
@@ -212,7 +245,10 @@ fn check_report_against_csvs(out: &Path, variants: &[&str], seeds: &[u64], windo
                     .collect()
             })
             .collect();
-        let rows: Vec<&Vec<String>> = curves.iter().filter(|r| r[1] == *v).collect();
+        let rows: Vec<&Vec<String>> = curves
+            .iter()
+            .filter(|r| r[0] == task && r[1] == *v)
+            .collect();
         assert_eq!(rows.len(), per_seed[0].len());
         for (i, row) in rows.iter().enumerate() {
             let vals: Vec<f64> = per_seed.iter().map(|s| s[i].1).collect();
@@ -233,7 +269,7 @@ fn check_report_against_csvs(out: &Path, variants: &[&str], seeds: &[u64], windo
 #[test]
 fn tiny_sweep_end_to_end_report_and_replay() {
     let d = scratch("tiny_sweep");
-    let text = "name: tiny\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\n  random_b: {algorithm: random}\nseeds: [0, 1]\nepisodes: 30\nmax_steps: 25\neval: {every: 5, episodes: 4}\nsave_episodes: {train_every: 10}\nreport: {window: 3}\n";
+    let text = "name: tiny\nout: OUT\ntasks: [point_reach, reach_target]\nvariants:\n  random: {algorithm: random}\n  rbf_dqn: {algorithm: rbf_dqn, hyperparameters: {num_centroids: 10, value_hidden: [16], location_hidden: [16], updates_per_episode: 5, batch_size: 16, learning_starts: 16, buffer: {capacity: 5000, her: {strategy: future}}}}\nseeds: [0, 1]\nepisodes: 20\nmax_steps: 25\neval: {every: 5, episodes: 4}\nsave_episodes: {train_every: 10}\nreport: {window: 3}\n";
     let f = sweep_file(&d, text);
     let out = runner()
         .args(["sweep", "--quiet", "--jobs", "2"])
@@ -258,22 +294,25 @@ fn tiny_sweep_end_to_end_report_and_replay() {
     ] {
         assert!(o.join("report").join(f).exists(), "missing {f}");
     }
-    check_report_against_csvs(&o, &["random", "random_b"], &[0, 1], 3);
+    let tasks = ["point_reach", "reach_target"];
+    check_report_against_csvs(&o, &tasks, &["random", "rbf_dqn"], &[0, 1], 3);
     let (_, scores) = read_csv(&o.join("report/scores.csv")).unwrap();
-    assert_eq!(scores.len(), 4);
+    assert_eq!(scores.len(), 8);
     let md = std::fs::read_to_string(o.join("report/summary.md")).unwrap();
     assert!(
-        md.contains("95% Student-t") && md.contains("| random_b | 2 |"),
+        md.contains("95% Student-t") && md.contains("| rbf_dqn | 2 |"),
         "{md}"
     );
-    for v in ["random", "random_b"] {
-        for s in [0, 1] {
-            let run = o.join(format!("point_reach/{v}/seed{s}"));
-            let r = runner().arg("replay").arg(&run).output().unwrap();
-            let text = String::from_utf8_lossy(&r.stdout);
-            assert!(r.status.success(), "{text}");
-            // 3 saved training episodes and 6 x 4 evaluation episodes.
-            assert!(text.contains("27 of 27 episodes identical"), "{text}");
+    for t in tasks {
+        for v in ["random", "rbf_dqn"] {
+            for s in [0, 1] {
+                let run = o.join(format!("{t}/{v}/seed{s}"));
+                let r = runner().arg("replay").arg(&run).output().unwrap();
+                let text = String::from_utf8_lossy(&r.stdout);
+                assert!(r.status.success(), "{text}");
+                // 2 saved training episodes and 4 x 4 evaluation episodes.
+                assert!(text.contains("18 of 18 episodes identical"), "{text}");
+            }
         }
     }
     // Rerunning skips everything.
