@@ -5,6 +5,7 @@ mod baselines_support;
 mod common;
 
 use baselines_support::*;
+use common::kill_inspect_and_resume_matches;
 
 /// SB3's PPO with shorter rollouts (512 steps), lr 1e-3, gamma 0.95 and observation
 /// normalisation: about 12k-17k env steps (500 episodes of at most 50 steps) solve point_reach.

@@ -4,6 +4,7 @@ mod baselines_support;
 mod common;
 
 use baselines_support::*;
+use common::kill_inspect_and_resume_matches;
 
 /// rl-baselines3-zoo's goal-env settings (gamma 0.95, [64, 64], learning_starts 1000,
 /// observation normalisation, HER future k = 4) with tau 0.05.

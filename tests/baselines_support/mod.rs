@@ -2,11 +2,8 @@
 #![allow(dead_code)]
 
 use crate::common::*;
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::experiment::metrics::read_csv;
-use panda_rl::experiment::run::Status;
 use std::path::Path;
-use std::process::Stdio;
 
 /// A point_reach run spec with 50-step episodes.
 pub fn spec(
@@ -79,54 +76,5 @@ pub fn assert_same_seed_same_run(name: &str, text: &str) {
     assert!(
         rows.iter().any(|r| !r[6].is_empty()),
         "{name}: no losses were logged"
-    );
-}
-
-/// As `common::kill_and_resume_matches`, and hands the checkpoint the killed run left to
-/// `inspect` before resuming it.
-pub fn kill_inspect_and_resume_matches(
-    name: &str,
-    text: &str,
-    min_episode: u64,
-    inspect: impl Fn(&Checkpoint),
-) {
-    let full = scratch(&format!("{name}_full"));
-    write(&full.join("run.yaml"), text);
-    train(&full);
-    let killed = scratch(&format!("{name}_killed"));
-    write(&killed.join("run.yaml"), text);
-    let mut child = runner()
-        .args(["train", "--quiet"])
-        .arg(&killed)
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    loop {
-        if let Some(s) = Status::read(&killed.join("status.json")) {
-            if s.episode > min_episode && killed.join("checkpoint.bin").exists() {
-                break;
-            }
-        }
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "run finished before it could be killed"
-        );
-        std::thread::sleep(std::time::Duration::from_millis(5));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
-    inspect(&Checkpoint::read(&killed.join("checkpoint.bin")).unwrap());
-    train(&killed);
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&killed.join(f)),
-            "{name}: {f} differs after SIGKILL and resume"
-        );
-    }
-    assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(killed.join("episodes.bin")).unwrap(),
-        "{name}: saved episodes differ after SIGKILL and resume"
     );
 }

@@ -59,6 +59,17 @@ pub fn train(dir: &Path) {
 /// checkpoint exists and the run has moved past `min_episode`, resumes it, and asserts that the
 /// logs and saved episodes equal the uninterrupted run's.
 pub fn kill_and_resume_matches(name: &str, text: &str, min_episode: u64) {
+    kill_inspect_and_resume_matches(name, text, min_episode, |_| {});
+}
+
+/// As [`kill_and_resume_matches`], handing the checkpoint the killed run left to `inspect`
+/// before resuming it.
+pub fn kill_inspect_and_resume_matches(
+    name: &str,
+    text: &str,
+    min_episode: u64,
+    inspect: impl Fn(&panda_rl::experiment::checkpoint::Checkpoint),
+) {
     use panda_rl::experiment::run::Status;
     let full = scratch(&format!("{name}_full"));
     write(&full.join("run.yaml"), text);
@@ -87,17 +98,21 @@ pub fn kill_and_resume_matches(name: &str, text: &str, min_episode: u64) {
     child.wait().unwrap();
     let partial = std::fs::read_to_string(killed.join("train.csv")).unwrap();
     assert!(partial.lines().count() > 1);
+    inspect(
+        &panda_rl::experiment::checkpoint::Checkpoint::read(&killed.join("checkpoint.bin"))
+            .unwrap(),
+    );
     train(&killed);
     for f in ["train.csv", "eval.csv"] {
         assert_eq!(
             csv_without_wall_clock(&full.join(f)),
             csv_without_wall_clock(&killed.join(f)),
-            "{f} differs after SIGKILL and resume"
+            "{name}: {f} differs after SIGKILL and resume"
         );
     }
     assert_eq!(
         std::fs::read(full.join("episodes.bin")).unwrap(),
         std::fs::read(killed.join("episodes.bin")).unwrap(),
-        "saved episodes differ after SIGKILL and resume"
+        "{name}: saved episodes differ after SIGKILL and resume"
     );
 }
