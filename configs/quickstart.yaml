@@ -1,14 +1,14 @@
 # Quick start: a small study that finishes in a few minutes on a 2-core machine and shows
 # learning curves. Reach Target with a relaxed threshold (eps 0.05 m instead of the paper's
 # 0.01), 50-step episodes, small networks; RBF-DQN, TD3 and SAC, all with HER (future, k = 4),
-# against a uniform random policy; 2 seeds.
+# against a uniform random policy; 3 seeds, 400 episodes.
 #   scripts/quickstart.sh          (or: runner sweep configs/quickstart.yaml)
 #   then look at runs/quickstart/report/summary.md and figure.png
 name: quickstart
 out: runs/quickstart
 tasks: [reach_target]
-seeds: 2
-episodes: 300
+seeds: 3
+episodes: 400
 max_steps: 50
 eps: 0.05
 eval: {every: 10, episodes: 10}

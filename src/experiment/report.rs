@@ -43,7 +43,8 @@ pub struct Summary {
     /// evaluated episode for seeds that never reach it).
     pub to_threshold: MeanCi,
     pub reached: usize,
-    /// to_threshold mean over the baseline's (NaN when either is missing).
+    /// to_threshold mean over the baseline's; NaN unless every seed of both reached the
+    /// threshold (a ratio of censored values says nothing).
     pub ratio_to_baseline: f64,
     pub steps_per_second: f64,
     pub wall_hours: f64,
@@ -206,13 +207,19 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             });
         }
     }
+    let all_reached = |s: &Summary| s.seeds > 0 && s.reached == s.seeds;
     for i in 0..summaries.len() {
         let base = summaries
             .iter()
             .find(|s| s.task == summaries[i].task && s.variant == baseline)
+            .filter(|s| all_reached(s))
             .map(|s| s.to_threshold.mean)
             .unwrap_or(f64::NAN);
-        summaries[i].ratio_to_baseline = summaries[i].to_threshold.mean / base;
+        summaries[i].ratio_to_baseline = if all_reached(&summaries[i]) {
+            summaries[i].to_threshold.mean / base
+        } else {
+            f64::NAN
+        };
     }
     Ok(Report {
         name: sweep.spec.name.clone(),
@@ -227,15 +234,17 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
     })
 }
 
-fn fmt_ci(c: &MeanCi, digits: usize) -> String {
+/// "mean [lo, hi]", the interval clipped to `range` (success rates live in [0, 1]).
+fn fmt_ci(c: &MeanCi, digits: usize, range: (f64, f64)) -> String {
     if c.n == 0 {
         "-".into()
     } else if c.lo.is_nan() {
         format!("{:.*}", digits, c.mean)
     } else {
+        let (lo, hi) = (c.lo.max(range.0), c.hi.min(range.1));
         format!(
             "{:.*} [{:.*}, {:.*}]",
-            digits, c.mean, digits, c.lo, digits, c.hi
+            digits, c.mean, digits, lo, digits, hi
         )
     }
 }
@@ -322,7 +331,9 @@ fn summary_md(r: &Report) -> String {
          intervals across seeds (n = seeds with data; none for n = 1). Final success: mean of each \
          seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
          curve reaches {}; seeds that never reach it count at their last evaluated episode \
-         (marked with >=). Ratio: episodes to threshold over {}'s.\n\n",
+         (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
+         reached it. Intervals in this table are clipped to the possible range; summary.csv \
+         has them unclipped.\n\n",
         done,
         r.runs.len(),
         r.window,
@@ -342,9 +353,9 @@ fn summary_md(r: &Report) -> String {
                 "| {} | {} | {} | {}{} | {}/{} | {} | {:.0} | {:.2} |\n",
                 x.variant,
                 x.seeds,
-                fmt_ci(&x.final_success, 2),
+                fmt_ci(&x.final_success, 2, (0.0, 1.0)),
                 if censored { ">= " } else { "" },
-                fmt_ci(&x.to_threshold, 0),
+                fmt_ci(&x.to_threshold, 0, (0.0, f64::INFINITY)),
                 x.reached,
                 x.seeds,
                 if x.ratio_to_baseline.is_nan() {
