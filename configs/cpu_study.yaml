@@ -6,12 +6,12 @@
 # - Reach Target succeeds within 0.05 m (paper: 0.01 m); Push Button is exact (button pressed).
 # - Smaller learners: RBF-DQN with 100 centroids (paper 500), 256-wide layers (paper 512), 100
 #   updates per episode (paper 1000); the paper's settings cost ~170 s per episode here.
-# - Goal-environment settings for every off-policy learner (as rl-baselines3-zoo uses with HER):
-#   HER (future, k = 4), gamma 0.95, tau 0.05, batch 256, 1000 warm-up transitions, input
-#   normalisation. RBF-DQN additionally: beta 1, lr 3e-4 / 3e-5, a double-Q target (the plain
-#   target diverged with these settings) and Gaussian exploration (0.2) instead of
-#   epsilon-greedy (epsilon 1/episode^(1/5) is still 0.25 at episode 1000 and almost never
-#   pressed the button).
+# - Goal-environment settings for the off-policy learners (as rl-baselines3-zoo uses with HER):
+#   HER (future, k = 4), gamma 0.95, batch 256, 1000 warm-up transitions; TD3 and SAC also with
+#   tau 0.05 and input normalisation. RBF-DQN keeps its tau 0.005 and raw inputs (with tau 0.05
+#   and normalisation its Q-values diverged in our trials) and uses beta 1, lr 3e-4 / 3e-5, a
+#   double-Q target and Gaussian exploration (std 0.2) instead of epsilon-greedy (epsilon
+#   1/episode^(1/5) is still 0.25 at episode 1000 and almost never pressed the button).
 # - PPO: stable-baselines3 defaults with input normalisation (no HER: it is on-policy).
 name: cpu_study
 out: runs/cpu_study
@@ -38,12 +38,10 @@ variants:
       batch_size: 256
       learning_starts: 1000
       gamma: 0.95
-      tau: 0.05
       double_q: true
       exploration: gaussian
       noise_std: 0.2
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-      normalize: {enabled: true}
   td3_her:
     algorithm: td3
     hyperparameters:
