@@ -494,3 +494,83 @@ fn render_without_egl_display_is_a_clear_error() {
     );
     assert!(!d.join("x.gif").exists());
 }
+
+#[test]
+fn ctrl_c_stops_every_run_with_a_checkpoint_and_the_rerun_completes_identically() {
+    let text = "name: ctrlc\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\nseeds: [0, 1]\nepisodes: 4000\nmax_steps: 25\neval: {every: 50, episodes: 2}\ncheckpoint_every: 1000\nsave_episodes: {train_every: 500}\n";
+    let full = scratch("ctrlc_full");
+    let f_full = sweep_file(&full, text);
+    assert!(runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f_full)
+        .status()
+        .unwrap()
+        .success());
+
+    let d = scratch("ctrlc_stopped");
+    let f = sweep_file(&d, text);
+    let mut parent = runner()
+        .args(["sweep", "--quiet", "--jobs", "2"])
+        .arg(&f)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let runs: Vec<_> = [0, 1]
+        .iter()
+        .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
+        .collect();
+    let status = |r: &Path| panda_rl::experiment::run::Status::read(&r.join("status.json"));
+    while !runs
+        .iter()
+        .all(|r| status(r).is_some_and(|s| s.episode > 100))
+    {
+        assert!(
+            parent.try_wait().unwrap().is_none(),
+            "sweep ended too early"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // What a terminal's Ctrl-C sends to the sweep.
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(parent.id() as i32),
+        nix::sys::signal::Signal::SIGINT,
+    )
+    .unwrap();
+    let code = parent.wait().unwrap().code();
+    assert_eq!(code, Some(3), "a stopped sweep exits 3");
+    for r in &runs {
+        let s = status(r).unwrap();
+        assert_eq!(
+            s.state,
+            panda_rl::experiment::run::RunState::Stopped,
+            "{}",
+            r.display()
+        );
+        assert!(s.episode < 4000);
+        // The checkpoint was taken at the stop, not only every 1000 episodes.
+        let ck =
+            panda_rl::experiment::checkpoint::Checkpoint::read(&r.join("checkpoint.bin")).unwrap();
+        assert!(ck.has("run"));
+    }
+    let out = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for s in [0, 1] {
+        let a = full.join(format!("out/point_reach/random/seed{s}"));
+        let b = d.join(format!("out/point_reach/random/seed{s}"));
+        for f in ["train.csv", "eval.csv"] {
+            assert_eq!(
+                csv_without_wall_clock(&a.join(f)),
+                csv_without_wall_clock(&b.join(f))
+            );
+        }
+    }
+}

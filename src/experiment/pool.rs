@@ -69,7 +69,11 @@ fn spawn(opts: &PoolOptions, run: &GridRun) -> Result<Child> {
         .append(true)
         .open(&log_path)
         .with_context(|| format!("cannot open {}", log_path.display()))?;
+    use std::os::unix::process::CommandExt;
     Command::new(&opts.runner)
+        // Its own process group: a Ctrl-C in the terminal reaches only the sweep, which then
+        // asks each run once to checkpoint and stop.
+        .process_group(0)
         .arg("train")
         .arg("--quiet")
         .arg(&run.dir)
@@ -106,14 +110,12 @@ pub fn fmt_duration(seconds: f64) -> String {
     }
 }
 
-/// Sends a signal with kill(1); children stop at the end of their current episode and checkpoint.
-pub fn send_signal(pid: u32, sig: i32) {
-    let _ = Command::new("kill")
-        .arg(format!("-{sig}"))
-        .arg(pid.to_string())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status();
+/// Asks a child to stop: it checkpoints at the end of its current episode and exits 3.
+fn request_stop(child: &Child) -> Result<()> {
+    use nix::sys::signal::{kill, Signal};
+    use nix::unistd::Pid;
+    kill(Pid::from_raw(child.id() as i32), Signal::SIGTERM)
+        .with_context(|| format!("cannot signal run process {}", child.id()))
 }
 
 /// Runs every unfinished run of the sweep; returns one report per grid run, in grid order.
@@ -197,7 +199,10 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
         }
         if stopping {
             for a in active.iter_mut().filter(|a| !a.signalled) {
-                send_signal(a.child.id(), 15);
+                if let Err(e) = request_stop(&a.child) {
+                    // It may have just exited; it is collected below either way.
+                    say(format!("warning: {e:#}"));
+                }
                 a.signalled = true;
             }
         }

@@ -620,14 +620,13 @@ impl Run {
     }
 }
 
-/// Installs SIGINT/SIGTERM/SIGUSR1 handlers that set the returned flag; a second SIGINT or
-/// SIGTERM while the flag is set exits at once.
+/// Installs SIGINT/SIGTERM/SIGUSR1 handlers that set the returned flag. A second Ctrl-C
+/// (SIGINT while the flag is set) exits at once; SIGTERM and SIGUSR1, which schedulers send,
+/// only ever ask for a checkpoint.
 pub fn install_stop_handlers() -> Result<Arc<AtomicBool>> {
     use signal_hook::consts::{SIGINT, SIGTERM, SIGUSR1};
     let flag = Arc::new(AtomicBool::new(false));
-    for sig in [SIGINT, SIGTERM] {
-        signal_hook::flag::register_conditional_shutdown(sig, 130, Arc::clone(&flag))?;
-    }
+    signal_hook::flag::register_conditional_shutdown(SIGINT, 130, Arc::clone(&flag))?;
     for sig in [SIGINT, SIGTERM, SIGUSR1] {
         signal_hook::flag::register(sig, Arc::clone(&flag))?;
     }
