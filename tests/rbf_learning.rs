@@ -89,3 +89,60 @@ fn rbf_dqn_same_seed_same_logs_and_sigkill_resume_with_per_and_her() {
     );
     kill_and_resume_matches("rbf_kill", &text, 30);
 }
+
+#[test]
+fn a_stop_during_end_of_episode_updates_checkpoints_them_half_done_and_resumes_exactly() {
+    // Ten-step episodes followed by 3000 tiny updates: a stop request almost surely lands
+    // among the updates.
+    let hyper = "{num_centroids: 8, value_hidden: [16], location_hidden: [16], \
+        updates_per_episode: 3000, batch_size: 16, learning_starts: 16, \
+        buffer: {capacity: 2000, per: {}, her: {strategy: future}}}";
+    let text = format!(
+        "task: point_reach\nalgorithm: rbf_dqn\nseed: 2\nepisodes: 6\nmax_steps: 10\n\
+         eval: {{every: 2, episodes: 2}}\ncheckpoint_every: 100\nhyperparameters: {hyper}\n"
+    );
+    let full = scratch("rbf_midupdate_full");
+    write(&full.join("run.yaml"), &text);
+    train(&full);
+    let d = scratch("rbf_midupdate_stopped");
+    write(&d.join("run.yaml"), &text);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = || panda_rl::experiment::run::Status::read(&d.join("status.json"));
+    while status().is_none_or(|s| s.episode < 2) {
+        assert!(child.try_wait().unwrap().is_none(), "run ended too early");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(50));
+    nix::sys::signal::kill(
+        nix::unistd::Pid::from_raw(child.id() as i32),
+        nix::sys::signal::Signal::SIGTERM,
+    )
+    .unwrap();
+    assert_eq!(child.wait().unwrap().code(), Some(3));
+    let ck = panda_rl::experiment::checkpoint::Checkpoint::read(&d.join("checkpoint.bin")).unwrap();
+    let counters: serde_json::Value = ck.get_json("agent.counters").unwrap();
+    let pending = counters["pending_updates"].as_u64().unwrap();
+    assert!(
+        pending > 0 && pending < 3000,
+        "the stop did not land among the updates ({pending})"
+    );
+    let run: serde_json::Value = ck.get_json("run").unwrap();
+    assert!(run["unfinished"].is_object());
+    train(&d);
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&full.join(f)),
+            csv_without_wall_clock(&d.join(f)),
+            "{f}"
+        );
+    }
+    assert_eq!(
+        std::fs::read(full.join("episodes.bin")).unwrap(),
+        std::fs::read(d.join("episodes.bin")).unwrap()
+    );
+}

@@ -55,8 +55,19 @@ pub trait Agent: Send {
     /// Records a training transition; learners that update per step do it here.
     fn observe(&mut self, t: &Transition) -> anyhow::Result<UpdateStats>;
     /// Called after each training episode (`episode` counts from 1); learners that update per
-    /// episode do it here.
+    /// episode do it here. If a stop request (see [`Agent::watch_stop`]) cuts the work short,
+    /// it returns early with [`Agent::end_episode_pending`] true; the rest is saved in the
+    /// checkpoint and done by [`Agent::finish_end_episode`], which then returns the stats of
+    /// all of it.
     fn end_episode(&mut self, episode: u64) -> anyhow::Result<UpdateStats>;
+    /// The run's stop flag, for learners whose end-of-episode work is long.
+    fn watch_stop(&mut self, _stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {}
+    fn end_episode_pending(&self) -> bool {
+        false
+    }
+    fn finish_end_episode(&mut self) -> anyhow::Result<UpdateStats> {
+        Ok(UpdateStats::default())
+    }
     /// The exploration parameter in effect (epsilon or noise scale), for the CSV.
     fn exploration(&self) -> f64;
     fn save(&self, ck: &mut Checkpoint);

@@ -13,6 +13,8 @@ use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::stream;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// Running mean/std normalisation of observations and goals (off by default, as in the
 /// reference implementations).
@@ -153,6 +155,11 @@ pub struct OffPolicyAgent<L: OffPolicyLearner> {
     /// Completed training episodes.
     episodes: u64,
     env_steps: u64,
+    /// End-of-episode gradient steps not yet done (a stop request came first).
+    pending_updates: usize,
+    /// What the end-of-episode updates did so far.
+    pending_stats: UpdateStats,
+    stop: Option<Arc<AtomicBool>>,
     input: Vec<f32>,
     batch: Batch,
 }
@@ -161,6 +168,10 @@ pub struct OffPolicyAgent<L: OffPolicyLearner> {
 struct Counters {
     episodes: u64,
     env_steps: u64,
+    #[serde(default)]
+    pending_updates: usize,
+    #[serde(default)]
+    pending_stats: (u64, f64, u64),
 }
 
 impl<L: OffPolicyLearner> OffPolicyAgent<L> {
@@ -201,6 +212,9 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             schedule,
             episodes: 0,
             env_steps: 0,
+            pending_updates: 0,
+            pending_stats: UpdateStats::default(),
+            stop: None,
             input: Vec::new(),
             batch: Batch::default(),
         })
@@ -210,31 +224,37 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
         &self.learner
     }
 
-    fn gradient_steps(&mut self, n: usize) -> Result<UpdateStats> {
-        let mut stats = UpdateStats::default();
-        if n == 0 || self.buffer.len() < self.schedule.learning_starts.max(1) {
-            return Ok(stats);
+    fn ready(&self) -> bool {
+        self.buffer.len() >= self.schedule.learning_starts.max(1)
+    }
+
+    /// One gradient step on a sampled batch; returns the loss.
+    fn gradient_step(&mut self) -> Result<f64> {
+        self.buffer
+            .sample_into(self.schedule.batch_size, None, &mut self.batch)
+            .context("sampling a batch")?;
+        if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
+            on.apply(&mut self.batch.obs);
+            on.apply(&mut self.batch.next_obs);
+            gn.apply(&mut self.batch.desired_goal);
         }
-        for _ in 0..n {
+        let out = self.learner.update(&self.batch)?;
+        if self.per {
             self.buffer
-                .sample_into(self.schedule.batch_size, None, &mut self.batch)
-                .context("sampling a batch")?;
-            if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
-                on.apply(&mut self.batch.obs);
-                on.apply(&mut self.batch.next_obs);
-                gn.apply(&mut self.batch.desired_goal);
-            }
-            let out = self.learner.update(&self.batch)?;
-            if self.per {
-                self.buffer
-                    .update_priorities(&self.batch.indices, &out.td_errors)
-                    .context("updating priorities")?;
-            }
-            stats.gradient_steps += 1;
-            stats.loss_sum += out.loss;
-            stats.loss_count += 1;
+                .update_priorities(&self.batch.indices, &out.td_errors)
+                .context("updating priorities")?;
         }
-        Ok(stats)
+        Ok(out.loss)
+    }
+
+    fn record(stats: &mut UpdateStats, loss: f64) {
+        stats.gradient_steps += 1;
+        stats.loss_sum += loss;
+        stats.loss_count += 1;
+    }
+
+    fn stop_requested(&self) -> bool {
+        self.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst))
     }
 }
 
@@ -267,19 +287,48 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
             gn.update(&t.next_obs.achieved_goal);
         }
         self.env_steps += 1;
+        let mut stats = UpdateStats::default();
         let f = self.schedule.train_freq;
-        if f > 0 && self.env_steps.is_multiple_of(f as u64) {
-            self.gradient_steps(self.schedule.gradient_steps)
-        } else {
-            Ok(UpdateStats::default())
+        if f > 0 && self.env_steps.is_multiple_of(f as u64) && self.ready() {
+            for _ in 0..self.schedule.gradient_steps {
+                let loss = self.gradient_step()?;
+                Self::record(&mut stats, loss);
+            }
         }
+        Ok(stats)
     }
 
     fn end_episode(&mut self, episode: u64) -> Result<UpdateStats> {
         self.buffer.end_episode();
         self.episodes = episode;
         self.buffer.set_progress(episode);
-        self.gradient_steps(self.schedule.updates_per_episode)
+        self.pending_updates = if self.ready() {
+            self.schedule.updates_per_episode
+        } else {
+            0
+        };
+        self.pending_stats = UpdateStats::default();
+        self.finish_end_episode()
+    }
+
+    fn watch_stop(&mut self, stop: Arc<AtomicBool>) {
+        self.stop = Some(stop);
+    }
+
+    fn end_episode_pending(&self) -> bool {
+        self.pending_updates > 0
+    }
+
+    fn finish_end_episode(&mut self) -> Result<UpdateStats> {
+        while self.pending_updates > 0 {
+            if self.stop_requested() {
+                return Ok(UpdateStats::default());
+            }
+            let loss = self.gradient_step()?;
+            Self::record(&mut self.pending_stats, loss);
+            self.pending_updates -= 1;
+        }
+        Ok(std::mem::take(&mut self.pending_stats))
     }
 
     fn exploration(&self) -> f64 {
@@ -298,6 +347,12 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
             &Counters {
                 episodes: self.episodes,
                 env_steps: self.env_steps,
+                pending_updates: self.pending_updates,
+                pending_stats: (
+                    self.pending_stats.gradient_steps,
+                    self.pending_stats.loss_sum,
+                    self.pending_stats.loss_count,
+                ),
             },
         );
     }
@@ -312,6 +367,13 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
         let c: Counters = ck.get_json("agent.counters")?;
         self.episodes = c.episodes;
         self.env_steps = c.env_steps;
+        self.pending_updates = c.pending_updates;
+        let (gradient_steps, loss_sum, loss_count) = c.pending_stats;
+        self.pending_stats = UpdateStats {
+            gradient_steps,
+            loss_sum,
+            loss_count,
+        };
         Ok(())
     }
 }

@@ -176,6 +176,23 @@ struct LoopState {
     eval_csv_len: u64,
     episodes_len: u64,
     spec_yaml: String,
+    /// An episode whose acting is done but whose end-of-episode updates a stop request cut
+    /// short; its row is written once the learner has finished them.
+    #[serde(default)]
+    unfinished: Option<ActedEpisode>,
+}
+
+/// What the row of a training episode needs from its acting phase.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct ActedEpisode {
+    episode: u64,
+    ret: f64,
+    length: usize,
+    success: bool,
+    exploration: f64,
+    /// Updates made while acting (per-step learners): (gradient steps, loss sum, loss count).
+    acting: (u64, f64, u64),
+    seconds: f64,
 }
 
 #[derive(Debug, Clone, Default)]
@@ -350,6 +367,7 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
             eval_csv_len: 0,
             episodes_len: 0,
             spec_yaml,
+            unfinished: None,
         }
     };
     let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
@@ -523,6 +541,68 @@ impl Run {
         Ok(())
     }
 
+    /// Writes the row of an episode whose updates are done, evaluates and checkpoints on
+    /// schedule, and updates the status.
+    fn finish_episode(
+        &mut self,
+        acted: ActedEpisode,
+        updates: UpdateStats,
+        extra_seconds: f64,
+        bar: &ProgressBar,
+    ) -> Result<()> {
+        let episode = acted.episode;
+        let mut stats = UpdateStats {
+            gradient_steps: acted.acting.0,
+            loss_sum: acted.acting.1,
+            loss_count: acted.acting.2,
+        };
+        stats.add(updates);
+        if stats.loss_count > 0 && !stats.mean_loss().is_finite() {
+            bail!(
+                "training diverged: mean loss is {} in episode {episode}",
+                stats.mean_loss()
+            );
+        }
+        let seconds = acted.seconds + extra_seconds;
+        let st = &mut self.state;
+        st.episode = episode;
+        st.env_steps += acted.length as u64;
+        st.gradient_steps += stats.gradient_steps;
+        st.recent.push_back(acted.success);
+        if st.recent.len() > RECENT {
+            st.recent.pop_front();
+        }
+        st.wall_seconds += seconds;
+        self.train_log.append(&[
+            episode.to_string(),
+            st.env_steps.to_string(),
+            (acted.success as u8).to_string(),
+            fmt_num(acted.ret),
+            acted.length.to_string(),
+            fmt_num(acted.exploration),
+            fmt_num(stats.mean_loss()),
+            st.gradient_steps.to_string(),
+            fmt_num(st.wall_seconds),
+        ])?;
+        if episode.is_multiple_of(self.spec.eval.every) {
+            let t = Instant::now();
+            self.evaluate()?;
+            self.state.wall_seconds += t.elapsed().as_secs_f64();
+        }
+        if episode.is_multiple_of(self.spec.checkpoint_every) || episode == self.spec.episodes {
+            self.checkpoint()?;
+        }
+        let sps = acted.length as f64 / seconds.max(1e-9);
+        let status = self.status(RunState::Running, sps, None);
+        bar.set_position(episode);
+        bar.set_message(format!(
+            "success {:.0}%  {:.0} steps/s",
+            100.0 * status.recent_success,
+            sps
+        ));
+        write_status(&self.rd, &status)
+    }
+
     fn train_loop(&mut self, opts: &TrainOptions) -> Result<Outcome> {
         let total = self.spec.episodes;
         let bar = if opts.progress {
@@ -545,14 +625,30 @@ impl Run {
         write_status(&self.rd, &self.status(RunState::Running, 0.0, None))?;
 
         let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        if let Some(stop) = &opts.stop {
+            self.agent.watch_stop(Arc::clone(stop));
+        }
+        let stopped = |run: &mut Run| -> Result<Outcome> {
+            run.checkpoint()?;
+            write_status(&run.rd, &run.status(RunState::Stopped, 0.0, None))?;
+            bar.abandon_with_message("stopped (checkpointed)");
+            Ok(Outcome::Stopped {
+                episode: run.state.episode,
+            })
+        };
+        if let Some(acted) = self.state.unfinished.take() {
+            // Resume the end-of-episode updates a stop request interrupted.
+            let started = Instant::now();
+            let stats = self.agent.finish_end_episode()?;
+            if self.agent.end_episode_pending() {
+                self.state.unfinished = Some(acted);
+                return stopped(self);
+            }
+            self.finish_episode(acted, stats, started.elapsed().as_secs_f64(), &bar)?;
+        }
         while self.state.episode < total {
             if stop_requested() || opts.until.is_some_and(|u| self.state.episode >= u) {
-                self.checkpoint()?;
-                write_status(&self.rd, &self.status(RunState::Stopped, 0.0, None))?;
-                bar.abandon_with_message("stopped (checkpointed)");
-                return Ok(Outcome::Stopped {
-                    episode: self.state.episode,
-                });
+                return stopped(self);
             }
             let started = Instant::now();
             let episode = self.state.episode + 1;
@@ -564,55 +660,25 @@ impl Run {
                 0,
             ));
             let exploration = self.agent.exploration();
-            let mut r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
-            r.stats.add(self.agent.end_episode(episode)?);
-            if r.stats.loss_count > 0 && !r.stats.mean_loss().is_finite() {
-                bail!(
-                    "training diverged: mean loss is {} in episode {episode}",
-                    r.stats.mean_loss()
-                );
+            let r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
+            if let Some(s) = &r.saved {
+                self.episode_log.append(s)?;
             }
-            let st = &mut self.state;
-            st.episode = episode;
-            st.env_steps += r.length as u64;
-            st.gradient_steps += r.stats.gradient_steps;
-            st.recent.push_back(r.success);
-            if st.recent.len() > RECENT {
-                st.recent.pop_front();
+            let stats = self.agent.end_episode(episode)?;
+            let acted = ActedEpisode {
+                episode,
+                ret: r.ret,
+                length: r.length,
+                success: r.success,
+                exploration,
+                acting: (r.stats.gradient_steps, r.stats.loss_sum, r.stats.loss_count),
+                seconds: started.elapsed().as_secs_f64(),
+            };
+            if self.agent.end_episode_pending() {
+                self.state.unfinished = Some(acted);
+                return stopped(self);
             }
-            let seconds = started.elapsed().as_secs_f64();
-            st.wall_seconds += seconds;
-            self.train_log.append(&[
-                episode.to_string(),
-                st.env_steps.to_string(),
-                (r.success as u8).to_string(),
-                fmt_num(r.ret),
-                r.length.to_string(),
-                fmt_num(exploration),
-                fmt_num(r.stats.mean_loss()),
-                st.gradient_steps.to_string(),
-                fmt_num(st.wall_seconds),
-            ])?;
-            if let Some(s) = r.saved {
-                self.episode_log.append(&s)?;
-            }
-            if episode.is_multiple_of(self.spec.eval.every) {
-                let t = Instant::now();
-                self.evaluate()?;
-                self.state.wall_seconds += t.elapsed().as_secs_f64();
-            }
-            if episode.is_multiple_of(self.spec.checkpoint_every) || episode == total {
-                self.checkpoint()?;
-            }
-            let sps = r.length as f64 / seconds.max(1e-9);
-            let status = self.status(RunState::Running, sps, None);
-            bar.set_position(episode);
-            bar.set_message(format!(
-                "success {:.0}%  {:.0} steps/s",
-                100.0 * status.recent_success,
-                sps
-            ));
-            write_status(&self.rd, &status)?;
+            self.finish_episode(acted, stats, 0.0, &bar)?;
         }
         write_status(&self.rd, &self.status(RunState::Done, 0.0, None))?;
         bar.finish_with_message("done");
