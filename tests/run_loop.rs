@@ -181,3 +181,67 @@ fn a_second_trainer_of_the_same_folder_is_refused() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("is being trained by pid"), "{err}");
 }
+
+/// A copy of the MJCF folder with a comment added to point_reach.xml (same physics, new hash).
+fn changed_mjcf_copy(name: &str) -> std::path::PathBuf {
+    let dir = scratch(name);
+    for e in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+    }
+    let p = dir.join("point_reach.xml");
+    let text = std::fs::read_to_string(&p).unwrap();
+    std::fs::write(&p, format!("{text}\n<!-- edited -->\n")).unwrap();
+    dir
+}
+
+#[test]
+fn changed_mjcf_is_refused_by_resume_and_by_replay_unless_forced() {
+    let d = run_dir("changed_mjcf", &spec(10, "random", "{}"));
+    let out = runner()
+        .args(["train", "--quiet", "--until", "5"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    let mjcf = changed_mjcf_copy("changed_mjcf_files");
+    let before = std::fs::read(d.join("train.csv")).unwrap();
+    let out = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .env("PANDA_RL_MJCF_DIR", &mjcf)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("MJCF files of task point_reach changed") && err.contains("point_reach.xml: "),
+        "{err}"
+    );
+    assert_eq!(before, std::fs::read(d.join("train.csv")).unwrap());
+
+    let out = runner()
+        .arg("replay")
+        .arg(&d)
+        .env("PANDA_RL_MJCF_DIR", &mjcf)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        err.contains("MJCF changed since the run was recorded") && err.contains("--force"),
+        "{err}"
+    );
+    let out = runner()
+        .args(["replay", "--force"])
+        .arg(&d)
+        .env("PANDA_RL_MJCF_DIR", &mjcf)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("episodes identical"));
+}

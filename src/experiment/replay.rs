@@ -3,7 +3,7 @@
 
 use super::config::RunSpec;
 use super::episodes::{read_episodes, SavedEpisode};
-use super::run::{mjcf_hashes, RunDir, Session};
+use super::run::{describe_mjcf_change, mjcf_hashes, RunDir, Session};
 use crate::env::Env;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
@@ -32,29 +32,21 @@ pub struct Replayed {
     pub verdict: Verdict,
 }
 
-/// Which MJCF files changed since the run recorded them: (file, recorded, now).
-pub fn changed_mjcf(rd: &RunDir, scene: &str) -> Result<Vec<(String, String, String)>> {
+/// How the MJCF files differ from what any session of the run recorded, if they do.
+pub fn changed_mjcf(rd: &RunDir, scene: &str) -> Result<Option<String>> {
     let sessions: Vec<Session> = serde_json::from_slice(
         &std::fs::read(rd.versions())
             .with_context(|| format!("cannot read {}", rd.versions().display()))?,
     )
     .with_context(|| format!("{} is corrupt", rd.versions().display()))?;
-    let Some(last) = sessions.last() else {
+    if sessions.is_empty() {
         bail!("{} records no session", rd.versions().display());
-    };
-    let now = mjcf_hashes(scene);
-    let mut changed = Vec::new();
-    for (file, hash) in &last.mjcf {
-        let current = now
-            .iter()
-            .find(|(f, _)| f == file)
-            .map(|(_, h)| h.clone())
-            .unwrap_or_else(|| "missing".into());
-        if &current != hash {
-            changed.push((file.clone(), hash.clone(), current));
-        }
     }
-    Ok(changed)
+    let now = mjcf_hashes(scene);
+    Ok(sessions
+        .iter()
+        .find(|s| s.mjcf != now)
+        .map(|s| describe_mjcf_change(&s.mjcf, &now)))
 }
 
 fn distance(a: &[f32], b: &[f32]) -> f64 {
@@ -119,22 +111,13 @@ pub fn open(run: &Path, force: bool) -> Result<(Env, Vec<SavedEpisode>)> {
     let rd = RunDir::new(run);
     let spec = RunSpec::load(&rd.spec())?;
     let env = Env::new(&spec.env_config())?;
-    let changed = changed_mjcf(&rd, env.info().scene)?;
-    if !changed.is_empty() {
-        let list: Vec<String> = changed
-            .iter()
-            .map(|(f, was, now)| format!("{f} (recorded {was}, now {now})"))
-            .collect();
+    if let Some(change) = changed_mjcf(&rd, env.info().scene)? {
         if force {
-            eprintln!(
-                "warning: MJCF changed since the run: {}; replaying anyway (--force)",
-                list.join(", ")
-            );
+            eprintln!("warning: MJCF changed since the run: {change}; replaying anyway (--force)");
         } else {
             bail!(
-                "MJCF changed since the run was recorded: {}; replay would not be faithful \
-                 (use --force to replay anyway)",
-                list.join(", ")
+                "MJCF changed since the run was recorded: {change}; replay would not be \
+                 faithful (use --force to replay anyway)"
             );
         }
     }

@@ -282,6 +282,26 @@ pub fn mjcf_hashes(scene: &str) -> Vec<(String, String)> {
     out
 }
 
+/// "file (hash -> hash), ..." for the files whose hashes differ.
+pub fn describe_mjcf_change(was: &[(String, String)], now: &[(String, String)]) -> String {
+    let mut out = Vec::new();
+    for (f, h) in was {
+        let current = now
+            .iter()
+            .find(|(n, _)| n == f)
+            .map_or("missing", |(_, h)| h.as_str());
+        if current != h {
+            out.push(format!("{f}: {h} -> {current}"));
+        }
+    }
+    for (f, h) in now {
+        if !was.iter().any(|(n, _)| n == f) {
+            out.push(format!("{f}: new, {h}"));
+        }
+    }
+    out.join(", ")
+}
+
 struct Run {
     spec: RunSpec,
     rd: RunDir,
@@ -327,8 +347,35 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
     let mut agent = agent::build(&spec.algorithm, &spec.hyperparameters, &ctx)
         .map_err(|e| anyhow::anyhow!("{}: {}: {}", rd.spec().display(), e.key, e.message))?;
     let spec_yaml = spec.to_yaml();
+    let mjcf = mjcf_hashes(env.info().scene);
+    let versions = crate::system::versions();
+    let mut sessions: Vec<Session> = match std::fs::read(rd.versions()) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
+        Err(_) => Vec::new(),
+    };
 
     let state = if rd.checkpoint().exists() {
+        if let Some(last) = sessions.last() {
+            if last.mjcf != mjcf {
+                bail!(
+                    "the MJCF files of task {} changed since this run last trained ({}): resuming \
+                     would mix two models in one run; restore them (see versions.json) or start a \
+                     new run",
+                    spec.task,
+                    describe_mjcf_change(&last.mjcf, &mjcf)
+                );
+            }
+            if last.versions != versions {
+                eprintln!(
+                    "warning: resuming {} with another build than the one it started with \
+                     (git {} -> {}); versions.json records both",
+                    rd.root.display(),
+                    last.versions.git_commit,
+                    versions.git_commit
+                );
+            }
+        }
         // Refuse a bad checkpoint before touching anything else in the folder.
         let ck = Checkpoint::read(&rd.checkpoint())?;
         let state: LoopState = ck.get_json("run")?;
@@ -374,14 +421,10 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
     let eval_log = CsvLog::open(&rd.eval_csv(), EVAL_COLUMNS)?;
     let episode_log = EpisodeLog::open(&rd.episodes())?;
 
-    let mut sessions: Vec<Session> = std::fs::read(rd.versions())
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .unwrap_or_default();
     sessions.push(Session {
         from_episode: state.episode,
-        versions: crate::system::versions(),
-        mjcf: mjcf_hashes(env.info().scene),
+        versions,
+        mjcf,
     });
     write_atomic(&rd.versions(), &serde_json::to_vec_pretty(&sessions)?)?;
 
