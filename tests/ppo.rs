@@ -3,7 +3,9 @@
 //! the middle of a rollout, orthogonal init, hyperparameter checks.
 
 use panda_rl::agent::ppo::{Ppo, PpoConfig};
-use panda_rl::agent::{build, resolve_hyperparameters, Agent, BuildContext, Dims, Transition};
+use panda_rl::agent::{
+    build, resolve_hyperparameters, Agent, BuildContext, Dims, RunLength, Transition,
+};
 use panda_rl::env::{GoalObs, GoalSpace};
 use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::{stream, Rng};
@@ -277,7 +279,7 @@ fn networks_start_orthogonal_with_zero_biases_and_unit_std() {
 
 #[test]
 fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
-    let r = resolve_hyperparameters("ppo", &serde_yaml::Value::Null, 10).unwrap();
+    let r = resolve_hyperparameters("ppo", &serde_yaml::Value::Null, run(10)).unwrap();
     assert_eq!(r["lr"].as_f64(), Some(3e-4));
     assert_eq!(r["n_steps"].as_u64(), Some(2048));
     assert_eq!(r["batch_size"].as_u64(), Some(64));
@@ -306,12 +308,12 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{activation: sigmoid}", "hyperparameters"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
-        let e = resolve_hyperparameters("ppo", &v, 10).unwrap_err();
+        let e = resolve_hyperparameters("ppo", &v, run(10)).unwrap_err();
         assert_eq!(e.key(), key, "{yaml}: {}", e.message());
     }
     let v: serde_yaml::Value =
         serde_yaml::from_str("{batch_size: 1, normalize_advantage: false}").unwrap();
-    resolve_hyperparameters("ppo", &v, 10).unwrap();
+    resolve_hyperparameters("ppo", &v, run(10)).unwrap();
     // Built through the registry like the run loop does.
     let ctx = BuildContext {
         dims: DIMS,
@@ -324,4 +326,11 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     let mut rng = stream(0, "b", 0);
     let a = agent.act(&obs(&mut rng), true);
     assert!(a.iter().all(|x| x.abs() <= 1.0));
+}
+
+fn run(episodes: u64) -> RunLength {
+    RunLength {
+        episodes,
+        max_steps: 100,
+    }
 }

@@ -2,7 +2,7 @@
 //! checkpoints, hyperparameter checks.
 
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};
-use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
+use panda_rl::agent::{resolve_hyperparameters, RunLength, ALGORITHMS};
 use panda_rl::buffer::Batch;
 use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
@@ -173,7 +173,7 @@ fn checkpoint_round_trip_continues_identically() {
 #[test]
 fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     assert!(ALGORITHMS.contains(&"sac"));
-    let r = resolve_hyperparameters("sac", &serde_yaml::Value::Null, 100).unwrap();
+    let r = resolve_hyperparameters("sac", &serde_yaml::Value::Null, run(100)).unwrap();
     assert_eq!(r["lr"].as_f64(), Some(3e-4));
     assert_eq!(r["ent_coef"].as_str(), Some("auto"));
     assert_eq!(r["target_entropy"].as_str(), Some("auto"));
@@ -183,7 +183,7 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     assert_eq!(r["n_critics"].as_u64(), Some(2));
     assert_eq!(r["buffer"]["capacity"].as_u64(), Some(1_000_000));
     let v: serde_yaml::Value = serde_yaml::from_str("{ent_coef: 0.1, target_entropy: -3}").unwrap();
-    let r = resolve_hyperparameters("sac", &v, 100).unwrap();
+    let r = resolve_hyperparameters("sac", &v, run(100)).unwrap();
     assert_eq!(r["ent_coef"].as_f64(), Some(0.1));
     assert_eq!(r["target_entropy"].as_f64(), Some(-3.0));
     for (yaml, key) in [
@@ -199,7 +199,14 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{ent_coef: automatic}", "hyperparameters"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
-        let e = resolve_hyperparameters("sac", &v, 100).unwrap_err();
+        let e = resolve_hyperparameters("sac", &v, run(100)).unwrap_err();
         assert_eq!(e.key(), key, "{yaml}: {}", e.message());
+    }
+}
+
+fn run(episodes: u64) -> RunLength {
+    RunLength {
+        episodes,
+        max_steps: 100,
     }
 }

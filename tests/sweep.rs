@@ -103,6 +103,35 @@ fn bad_sweep_files_give_clear_errors_and_write_nothing() {
             &["eps: must be a positive number"],
         ),
         (
+            "eval episodes 0",
+            &GOOD.replace("episodes: 2}", "episodes: 0}"),
+            &["eval.episodes: must be at least 1"],
+        ),
+        (
+            "too many seeds",
+            &GOOD.replace("seeds: 2", "seeds: 1000000"),
+            &["seeds: 1000000 seeds is more than 10000"],
+        ),
+        (
+            "buffer smaller than an episode",
+            &GOOD.replace(
+                "{algorithm: random}",
+                "{algorithm: td3, hyperparameters: {buffer: {capacity: 30}}}",
+            ),
+            &["variants.random.hyperparameters.buffer.capacity", "31"],
+        ),
+        (
+            "task eps out of range",
+            &(GOOD.replace("[point_reach]", "[push_button]")
+                + "task_settings:\n  push_button: {eps: 0.2}\n"),
+            &["task_settings.push_button.eps", "below 0.1"],
+        ),
+        (
+            "sweep eps out of range",
+            &(GOOD.replace("[point_reach]", "[push_button]") + "eps: 0.5\n"),
+            &["eps:", "push_button: eps must be below 0.1"],
+        ),
+        (
             "no variants",
             &GOOD
                 .replace("  random: {algorithm: random}\n", "")

@@ -2,7 +2,7 @@
 //! checkpoints, hyperparameter checks.
 
 use panda_rl::agent::td3::{Td3, Td3Config};
-use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
+use panda_rl::agent::{resolve_hyperparameters, RunLength, ALGORITHMS};
 use panda_rl::buffer::Batch;
 use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
@@ -236,7 +236,7 @@ fn checkpoint_round_trip_continues_identically() {
 #[test]
 fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     assert!(ALGORITHMS.contains(&"td3"));
-    let r = resolve_hyperparameters("td3", &serde_yaml::Value::Null, 100).unwrap();
+    let r = resolve_hyperparameters("td3", &serde_yaml::Value::Null, run(100)).unwrap();
     let get = |k: &str| {
         r.get(k)
             .unwrap_or_else(|| panic!("{k} missing: {r:?}"))
@@ -257,7 +257,7 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     assert_eq!(get("normalize")["enabled"].as_bool(), Some(false));
     // A user's capacity stays.
     let v: serde_yaml::Value = serde_yaml::from_str("{buffer: {capacity: 5000}}").unwrap();
-    let r = resolve_hyperparameters("td3", &v, 100).unwrap();
+    let r = resolve_hyperparameters("td3", &v, run(100)).unwrap();
     assert_eq!(r["buffer"]["capacity"].as_u64(), Some(5000));
 
     for (yaml, key) in [
@@ -282,14 +282,21 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{polcy_delay: 2}", "hyperparameters"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
-        let e = resolve_hyperparameters("td3", &v, 100).unwrap_err();
+        let e = resolve_hyperparameters("td3", &v, run(100)).unwrap_err();
         assert_eq!(e.key(), key, "{yaml}: {}", e.message());
     }
     let v: serde_yaml::Value = serde_yaml::from_str("{polcy_delay: 2}").unwrap();
-    let e = resolve_hyperparameters("td3", &v, 100).unwrap_err();
+    let e = resolve_hyperparameters("td3", &v, run(100)).unwrap_err();
     assert!(
         e.message().contains("unknown field `polcy_delay`"),
         "{}",
         e.message()
     );
+}
+
+fn run(episodes: u64) -> RunLength {
+    RunLength {
+        episodes,
+        max_steps: 100,
+    }
 }

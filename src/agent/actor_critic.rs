@@ -4,7 +4,7 @@
 use super::nets::Mlp;
 use super::off_policy::{join_sections, split_sections, Sections};
 use super::optim::Adam;
-use super::HyperError;
+use super::{HyperError, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use tch::{Kind, Tensor};
@@ -91,7 +91,7 @@ pub trait LearnerConfig: serde::Serialize + serde::de::DeserializeOwned {
 /// the buffer's capacity defaulting to `capacity` rows, and checks the learner's keys.
 pub fn parse_off_policy<C: LearnerConfig>(
     value: &serde_yaml::Value,
-    episodes: u64,
+    run: RunLength,
     capacity: usize,
 ) -> Result<(C, Sections), HyperError> {
     let mut value = match value {
@@ -107,7 +107,7 @@ pub fn parse_off_policy<C: LearnerConfig>(
                 .or_insert_with(|| serde_yaml::Value::from(capacity as u64));
         }
     }
-    let sections = split_sections(&value, episodes)?;
+    let sections = split_sections(&value, run)?;
     let cfg: C = serde_yaml::from_value(sections.learner.clone())
         .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
     cfg.validate().map_err(InvalidConfig::into_hyper)?;
@@ -117,10 +117,10 @@ pub fn parse_off_policy<C: LearnerConfig>(
 /// The resolved mapping (every default written out) of an off-policy learner.
 pub fn resolve_off_policy<C: LearnerConfig>(
     value: &serde_yaml::Value,
-    episodes: u64,
+    run: RunLength,
     capacity: usize,
 ) -> Result<serde_yaml::Value, HyperError> {
-    let (cfg, sections) = parse_off_policy::<C>(value, episodes, capacity)?;
+    let (cfg, sections) = parse_off_policy::<C>(value, run, capacity)?;
     Ok(join_sections(
         serde_yaml::to_value(&cfg).expect("config serialises"),
         &sections,

@@ -144,16 +144,23 @@ fn unknown_algorithm(name: &str) -> HyperError {
     )
 }
 
+/// What hyperparameters are checked against: the run's length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunLength {
+    pub episodes: u64,
+    pub max_steps: usize,
+}
+
 /// Checks an algorithm's hyperparameters and returns them with every default written out.
 pub fn resolve_hyperparameters(
     algorithm: &str,
     value: &serde_yaml::Value,
-    episodes: u64,
+    run: RunLength,
 ) -> Result<serde_yaml::Value, HyperError> {
     match algorithm {
-        "rbf_dqn" => rbf_agent::resolve(value, episodes),
-        "td3" => td3::resolve(value, episodes),
-        "sac" => sac::resolve(value, episodes),
+        "rbf_dqn" => rbf_agent::resolve(value, run),
+        "td3" => td3::resolve(value, run),
+        "sac" => sac::resolve(value, run),
         "ppo" => ppo::resolve(value),
         "random" => resolve_as::<random::RandomConfig>(value),
         _ => Err(unknown_algorithm(algorithm)),
@@ -177,6 +184,15 @@ pub struct BuildContext {
     pub seed: u64,
     pub episodes: u64,
     pub max_steps: usize,
+}
+
+impl BuildContext {
+    pub fn run_length(&self) -> RunLength {
+        RunLength {
+            episodes: self.episodes,
+            max_steps: self.max_steps,
+        }
+    }
 }
 
 /// Builds the learner of a resolved run spec.

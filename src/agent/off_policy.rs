@@ -6,7 +6,7 @@
 //! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
 
 use super::normalizer::Normalizer;
-use super::{Agent, BuildContext, HyperError, Transition, UpdateStats};
+use super::{Agent, BuildContext, HyperError, RunLength, Transition, UpdateStats};
 use crate::buffer::{Batch, BufferConfig, ReplayBuffer};
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -80,7 +80,7 @@ pub struct Sections {
 const SECTION_KEYS: [&str; 2] = ["buffer", "normalize"];
 
 /// Splits and checks the `buffer` and `normalize` sections; the rest belongs to the learner.
-pub fn split_sections(value: &serde_yaml::Value, episodes: u64) -> Result<Sections, HyperError> {
+pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Sections, HyperError> {
     let mut map = match value {
         serde_yaml::Value::Null => serde_yaml::Mapping::new(),
         serde_yaml::Value::Mapping(m) => m.clone(),
@@ -91,7 +91,7 @@ pub fn split_sections(value: &serde_yaml::Value, episodes: u64) -> Result<Sectio
     // PER's beta reaches 1 at the end of the run unless told otherwise.
     if let Some(per) = buffer_value.get_mut("per").and_then(|p| p.as_mapping_mut()) {
         per.entry("beta_horizon".into())
-            .or_insert_with(|| serde_yaml::Value::from(episodes));
+            .or_insert_with(|| serde_yaml::Value::from(run.episodes));
     }
     let buffer: BufferConfig = serde_yaml::from_value(buffer_value)
         .map_err(|e| HyperError::new("hyperparameters.buffer", e.to_string()))?;
@@ -109,6 +109,16 @@ pub fn split_sections(value: &serde_yaml::Value, episodes: u64) -> Result<Sectio
             _ => HyperError::new("hyperparameters.buffer", msg),
         }
     })?;
+    let rows = run.max_steps + 1;
+    if buffer.capacity < rows {
+        return Err(HyperError::new(
+            "hyperparameters.buffer.capacity",
+            format!(
+                "{} rows cannot hold one episode of max_steps = {} (it needs {rows})",
+                buffer.capacity, run.max_steps
+            ),
+        ));
+    }
     let normalize: NormalizeConfig = match take("normalize") {
         Some(v) => serde_yaml::from_value(v)
             .map_err(|e| HyperError::new("hyperparameters.normalize", e.to_string()))?,

@@ -1,11 +1,10 @@
 //! `rbf_dqn` as an [`Agent`](super::Agent): the learner of [`super::rbf_dqn`] on the shared
 //! off-policy loop (buffer, HER, PER, normalisation), updated after every episode.
 
-use super::off_policy::{
-    join_sections, split_sections, LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule,
-};
+use super::actor_critic::{parse_off_policy, resolve_off_policy, InvalidConfig, LearnerConfig};
+use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
 use super::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use super::{Agent, BuildContext, HyperError};
+use super::{Agent, BuildContext, HyperError, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 
@@ -35,28 +34,22 @@ impl OffPolicyLearner for RbfDqn {
     }
 }
 
-fn parse(
-    value: &serde_yaml::Value,
-    episodes: u64,
-) -> Result<(RbfDqnConfig, super::off_policy::Sections), HyperError> {
-    let sections = split_sections(value, episodes)?;
-    let cfg: RbfDqnConfig = serde_yaml::from_value(sections.learner.clone())
-        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
-    cfg.validate()
-        .map_err(|e| HyperError::new(format!("hyperparameters.{}", e.key), e.reason))?;
-    Ok((cfg, sections))
+/// The buffer holds 500k rows unless told otherwise (the seed paper's co-authors' setting).
+const DEFAULT_CAPACITY: usize = 500_000;
+
+impl LearnerConfig for RbfDqnConfig {
+    fn validate(&self) -> Result<(), InvalidConfig> {
+        RbfDqnConfig::validate(self)
+    }
 }
 
-pub fn resolve(value: &serde_yaml::Value, episodes: u64) -> Result<serde_yaml::Value, HyperError> {
-    let (cfg, sections) = parse(value, episodes)?;
-    Ok(join_sections(
-        serde_yaml::to_value(&cfg).expect("config serialises"),
-        &sections,
-    ))
+pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
+    resolve_off_policy::<RbfDqnConfig>(value, run, DEFAULT_CAPACITY)
 }
 
 pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let (cfg, sections) = parse(value, ctx.episodes)?;
+    let (cfg, sections) =
+        parse_off_policy::<RbfDqnConfig>(value, ctx.run_length(), DEFAULT_CAPACITY)?;
     let schedule = UpdateSchedule {
         batch_size: cfg.batch_size,
         learning_starts: cfg.learning_starts,
@@ -65,7 +58,7 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
         gradient_steps: 0,
     };
     let learner = RbfDqn::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(|e| HyperError::new(format!("hyperparameters.{}", e.key), e.reason))?;
+        .map_err(InvalidConfig::into_hyper)?;
     Ok(Box::new(OffPolicyAgent::new(
         "rbf_dqn", learner, &sections, schedule, ctx,
     )?))

@@ -8,6 +8,7 @@
 //! head, Polyak target updates after every step, dropout on the location head in training only.
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
+use super::actor_critic::{bad, InvalidConfig};
 use super::nets::{polyak_update, to_vec, Init, Mlp};
 use super::optim::{ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
@@ -97,18 +98,6 @@ impl Default for RbfDqnConfig {
             learning_starts: 256,
         }
     }
-}
-
-/// A hyperparameter out of range: which key, and what was expected.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("rbf_dqn.{key}: {reason}")]
-pub struct InvalidConfig {
-    pub key: &'static str,
-    pub reason: String,
-}
-
-fn bad(key: &'static str, reason: String) -> InvalidConfig {
-    InvalidConfig { key, reason }
 }
 
 impl RbfDqnConfig {
@@ -734,10 +723,7 @@ mod tests {
             set(&mut c);
             let e = c.validate().unwrap_err();
             assert_eq!(e.key, key, "{e}");
-            assert!(
-                e.to_string().starts_with(&format!("rbf_dqn.{key}: ")),
-                "{e}"
-            );
+            assert!(e.to_string().starts_with(&format!("{key}: ")), "{e}");
         }
         let edge = RbfDqnConfig {
             gamma: 1.0,

@@ -22,7 +22,7 @@ use super::gaussian::{normal_tensor, standard_normal};
 use super::nets::{polyak_update, to_vec, Init, Mlp};
 use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
 use super::optim::{Adam, ParamGroup};
-use super::{Agent, BuildContext, HyperError};
+use super::{Agent, BuildContext, HyperError, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -413,12 +413,12 @@ impl OffPolicyLearner for Td3 {
     }
 }
 
-pub fn resolve(value: &serde_yaml::Value, episodes: u64) -> Result<serde_yaml::Value, HyperError> {
-    resolve_off_policy::<Td3Config>(value, episodes, DEFAULT_CAPACITY)
+pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
+    resolve_off_policy::<Td3Config>(value, run, DEFAULT_CAPACITY)
 }
 
 pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let (cfg, sections) = parse_off_policy::<Td3Config>(value, ctx.episodes, DEFAULT_CAPACITY)?;
+    let (cfg, sections) = parse_off_policy::<Td3Config>(value, ctx.run_length(), DEFAULT_CAPACITY)?;
     let schedule = UpdateSchedule {
         batch_size: cfg.batch_size,
         learning_starts: cfg.learning_starts,

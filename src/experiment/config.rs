@@ -186,13 +186,24 @@ impl RunSpec {
         if self.eval.every == 0 {
             return Err(invalid("eval.every", "must be at least 1".into()));
         }
+        if self.eval.episodes == 0 {
+            return Err(invalid("eval.episodes", "must be at least 1".into()));
+        }
         if self.checkpoint_every == 0 {
             return Err(invalid("checkpoint_every", "must be at least 1".into()));
         }
+        // The task checks its own settings (eps ranges, its scene files) before any work.
+        crate::env::Env::new(&self.env_config()).map_err(|e| match e {
+            crate::env::EnvError::Invalid(m) if m.contains("eps") => invalid("eps", m),
+            e => invalid("task", format!("{} cannot be built: {e}", self.task)),
+        })?;
         self.hyperparameters = crate::agent::resolve_hyperparameters(
             &self.algorithm,
             &self.hyperparameters,
-            self.episodes,
+            crate::agent::RunLength {
+                episodes: self.episodes,
+                max_steps: self.max_steps,
+            },
         )
         .map_err(|m| invalid(m.key(), m.message()))?;
         Ok(self)

@@ -101,7 +101,16 @@ impl CsvLog {
 
 /// Cuts a file back to `len` bytes (resume drops rows written after the checkpoint).
 pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
-    let f = OpenOptions::new().write(true).open(path)?;
+    let f = OpenOptions::new().write(true).open(path).map_err(|e| {
+        io::Error::new(
+            e.kind(),
+            format!(
+                "{}: {e} (the checkpoint recorded {len} bytes of it; restore it or delete the \
+                 checkpoint to start over)",
+                path.display()
+            ),
+        )
+    })?;
     let now = f.metadata()?.len();
     if now < len {
         return Err(io::Error::new(
@@ -116,19 +125,59 @@ pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
     f.sync_data()
 }
 
-/// Reads a CSV written by [`CsvLog`] into (header, rows).
+/// Reads a CSV written by [`CsvLog`] into (header, rows); every row has the header's width,
+/// or the error names the file and the line.
 pub fn read_csv(path: &Path) -> io::Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
-    let header = lines
+    let header: Vec<String> = lines
         .next()
         .unwrap_or("")
         .split(',')
         .map(str::to_string)
         .collect();
-    let rows = lines
-        .filter(|l| !l.is_empty())
-        .map(|l| l.split(',').map(str::to_string).collect())
-        .collect();
+    let mut rows = Vec::new();
+    for (i, l) in lines.enumerate() {
+        if l.is_empty() {
+            continue;
+        }
+        let row: Vec<String> = l.split(',').map(str::to_string).collect();
+        if row.len() != header.len() {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!(
+                    "{} line {}: {} fields, the header has {}",
+                    path.display(),
+                    i + 2,
+                    row.len(),
+                    header.len()
+                ),
+            ));
+        }
+        rows.push(row);
+    }
     Ok((header, rows))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn read_csv_rejects_a_row_of_the_wrong_width() {
+        let dir = std::env::temp_dir().join(format!("panda_rl_csv_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("m.csv");
+        std::fs::write(&p, "a,b,c\n1,2,3\n\n4,5,6\n").unwrap();
+        let (h, rows) = read_csv(&p).unwrap();
+        assert_eq!(h, ["a", "b", "c"]);
+        assert_eq!(rows, [["1", "2", "3"], ["4", "5", "6"]]);
+        std::fs::write(&p, "a,b,c\n1,2,3\n4,5\n").unwrap();
+        let e = read_csv(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("m.csv line 3: 2 fields, the header has 3"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -179,7 +179,15 @@ impl Sweep {
                 ));
             }
         }
+        const MAX_SEEDS: u64 = 10_000;
         let seeds: Vec<u64> = match &spec.seeds {
+            Seeds::Count(n) if *n > MAX_SEEDS => {
+                return Err(err(
+                    shown,
+                    "seeds",
+                    format!("{n} seeds is more than {MAX_SEEDS}: list them if you mean it"),
+                ))
+            }
             Seeds::Count(n) => (0..*n).collect(),
             Seeds::List(v) => v.clone(),
         };
@@ -259,8 +267,17 @@ impl Sweep {
                         // Point at the sweep key the value came from.
                         let msg = e.to_string();
                         let rest = msg.strip_prefix(&format!("{shown}: ")).unwrap_or(&msg);
-                        if rest.starts_with("hyperparameters") || rest.starts_with("algorithm") {
+                        let key = rest.split(':').next().unwrap_or("");
+                        let from_task = match key {
+                            "max_steps" => ts.max_steps.is_some(),
+                            "eps" => ts.eps.is_some(),
+                            "episodes" => ts.episodes.is_some(),
+                            _ => false,
+                        };
+                        if key.starts_with("hyperparameters") || key == "algorithm" {
                             anyhow::anyhow!("{shown}: variants.{vname}.{rest}")
+                        } else if from_task {
+                            anyhow::anyhow!("{shown}: task_settings.{task}.{rest}")
                         } else {
                             anyhow::anyhow!("{shown}: {rest}")
                         }
