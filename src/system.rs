@@ -28,17 +28,40 @@ fn mapped_libraries(prefix: &str) -> Vec<String> {
     found
 }
 
-/// The LibTorch library that is loaded, as "1.13.0" from its file name.
+/// The LibTorch library that is loaded: its own version (from the file name) and, when dpkg
+/// owns the file, the Debian package's, e.g. "1.13.0 (Debian libtorch1.13 1.13.1+dfsg-4)".
 pub fn libtorch_version() -> String {
     // Makes sure libtorch is loaded and initialised.
     let _ = tch::Tensor::zeros(&[1], (tch::Kind::Float, tch::Device::Cpu));
-    mapped_libraries("libtorch_cpu.so")
-        .first()
-        .and_then(|p| {
-            p.rsplit_once("libtorch_cpu.so.")
-                .map(|(_, v)| v.to_string())
-        })
-        .unwrap_or_else(|| "unknown".into())
+    let Some(path) = mapped_libraries("libtorch_cpu.so").into_iter().next() else {
+        return "unknown".into();
+    };
+    let own = path
+        .rsplit_once("libtorch_cpu.so.")
+        .map_or("unknown", |(_, v)| v)
+        .to_string();
+    match debian_package_of(&path) {
+        Some((package, version)) => format!("{own} (Debian {package} {version})"),
+        None => own,
+    }
+}
+
+/// The Debian package that owns `path`, and its version.
+fn debian_package_of(path: &str) -> Option<(String, String)> {
+    let query = |args: &[&str]| {
+        let out = std::process::Command::new("dpkg-query")
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()?;
+        out.status
+            .success()
+            .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let owner = query(&["-S", path])?;
+    let package = owner.split(':').next()?.trim().to_string();
+    let version = query(&["-W", "-f=${Version}", &package])?;
+    (!version.is_empty()).then_some((package, version))
 }
 
 /// The BLAS library LibTorch resolved to (Debian's alternatives pick it).
@@ -107,6 +130,10 @@ mod tests {
         ));
         // What this process loaded is recorded with every run.
         assert_ne!(blas_library(), "");
-        assert_ne!(libtorch_version(), "unknown");
+        let torch = libtorch_version();
+        assert!(torch.starts_with("1.13."), "{torch}");
+        if std::path::Path::new("/var/lib/dpkg/status").exists() {
+            assert!(torch.contains("(Debian libtorch1.13 1.13.1"), "{torch}");
+        }
     }
 }

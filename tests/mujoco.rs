@@ -158,14 +158,17 @@ fn snapshot_restore_replays_bit_for_bit() {
     let (decoded, used) = State::from_bytes(&snapshot.to_bytes()).unwrap();
     assert_eq!(used, snapshot.to_bytes().len());
     assert_eq!(decoded, snapshot);
-    let mut e = Data::new(&m);
-    e.set_state(&decoded).unwrap();
-    assert_eq!(e.state_digest(), snapshot.digest());
-    for (i, t) in (300..1000).enumerate() {
-        e.ctrl_mut()[0] = control(t);
-        e.step().unwrap();
-        let now = (bits(e.qpos()), bits(e.qvel()), e.state_digest());
-        assert_eq!(now, first[i], "diverged at step {t}");
+    // Into a fresh Data, and into the same Data that went on 700 steps past the snapshot.
+    let fresh = Data::new(&m);
+    for (label, mut e) in [("fresh", fresh), ("reused", d)] {
+        e.set_state(&decoded).unwrap();
+        assert_eq!(e.state_digest(), snapshot.digest(), "{label}");
+        for (i, t) in (300..1000).enumerate() {
+            e.ctrl_mut()[0] = control(t);
+            e.step().unwrap();
+            let now = (bits(e.qpos()), bits(e.qvel()), e.state_digest());
+            assert_eq!(now, first[i], "{label}: diverged at step {t}");
+        }
     }
 }
 

@@ -294,11 +294,15 @@ fn td_errors_and_weighted_loss_match_an_independent_computation() {
     for apply in [true, false] {
         let cfg = RbfDqnConfig {
             dropout: 0.0,
-            apply_is_weights: apply,
             ..small_config()
         };
         let mut l = RbfDqn::new(cfg, OBS, GOAL, ACT, 9).unwrap();
-        let b = random_batch(&mut stream(1, "td", 0), 16, true);
+        let mut b = random_batch(&mut stream(1, "td", 0), 16, true);
+        assert!(b.weights.iter().any(|&w| w != 1.0));
+        if !apply {
+            // What the buffer hands out without PER.
+            b.weights.clear();
+        }
         let mut want_td = Vec::new();
         for i in 0..b.size {
             let row = |o: &[f32]| {

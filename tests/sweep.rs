@@ -103,6 +103,22 @@ fn bad_sweep_files_give_clear_errors_and_write_nothing() {
             &["eps: must be a positive number"],
         ),
         (
+            "nested wrong type",
+            &GOOD.replace(
+                "{algorithm: random}",
+                "{algorithm: sac, hyperparameters: {buffer: {per: {alpha: x}}}}",
+            ),
+            &["variants.random.hyperparameters.buffer.per.alpha: invalid type"],
+        ),
+        (
+            "learner wrong type",
+            &GOOD.replace(
+                "{algorithm: random}",
+                "{algorithm: rbf_dqn, hyperparameters: {value_hidden: [64, x]}}",
+            ),
+            &["variants.random.hyperparameters.value_hidden[1]: invalid type"],
+        ),
+        (
             "eval episodes 0",
             &GOOD.replace("episodes: 2}", "episodes: 0}"),
             &["eval.episodes: must be at least 1"],

@@ -108,8 +108,7 @@ pub fn parse_off_policy<C: LearnerConfig>(
         }
     }
     let sections = split_sections(&value, run)?;
-    let cfg: C = serde_yaml::from_value(sections.learner.clone())
-        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
+    let cfg: C = super::from_section(sections.learner.clone(), "hyperparameters")?;
     cfg.validate().map_err(InvalidConfig::into_hyper)?;
     Ok((cfg, sections))
 }
@@ -164,7 +163,6 @@ impl BatchTensors {
         learner: &'static str,
         b: &Batch,
         dims: (usize, usize, usize),
-        apply_is_weights: bool,
     ) -> Result<BatchTensors, BatchError> {
         let err = |reason: String| Err(BatchError { learner, reason });
         if b.size == 0 {
@@ -196,7 +194,7 @@ impl BatchTensors {
             ));
         }
         let (o, g, a) = dims;
-        let weighted = apply_is_weights && b.weights.iter().any(|&w| w != 1.0);
+        let weighted = b.weights.iter().any(|&w| w != 1.0);
         Ok(BatchTensors {
             size: n,
             x: input_rows(&b.obs, &b.desired_goal, n, o, g),

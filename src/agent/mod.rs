@@ -106,6 +106,23 @@ impl HyperError {
     }
 }
 
+/// Deserialises the hyperparameter section `section` (e.g. "hyperparameters.buffer"); an error
+/// names the key that failed, e.g. `hyperparameters.buffer.per.alpha`.
+pub fn from_section<T: serde::de::DeserializeOwned>(
+    value: serde_yaml::Value,
+    section: &str,
+) -> Result<T, HyperError> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let key = if path.is_empty() || path == "." {
+            section.to_string()
+        } else {
+            format!("{section}.{path}")
+        };
+        HyperError::new(key, e.into_inner().to_string())
+    })
+}
+
 /// A learner's hyperparameter struct: serde defaults plus range checks.
 pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
     /// Err((field, message)) for the first value out of range.
@@ -127,8 +144,7 @@ fn parse_as<T: Hyperparameters>(value: &serde_yaml::Value) -> Result<T, HyperErr
         serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
         v => v.clone(),
     };
-    let cfg: T = serde_yaml::from_value(value)
-        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
+    let cfg: T = from_section(value, "hyperparameters")?;
     cfg.validate()
         .map_err(|(field, msg)| HyperError::new(format!("hyperparameters.{field}"), msg))?;
     Ok(cfg)

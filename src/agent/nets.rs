@@ -265,21 +265,6 @@ pub fn orthogonal(rng: &mut Rng, rows: usize, cols: usize, gain: f64) -> Vec<f32
     out
 }
 
-/// Copies `values` (row-major f32) into `t`, checking the element count.
-pub fn copy_into(t: &mut Tensor, values: &[f32]) -> Result<(), String> {
-    if t.numel() != values.len() {
-        return Err(format!(
-            "expected {} values for shape {:?}, got {}",
-            t.numel(),
-            t.size(),
-            values.len()
-        ));
-    }
-    let src = Tensor::of_slice(values).reshape(&t.size());
-    tch::no_grad(|| t.copy_(&src));
-    Ok(())
-}
-
 /// The values of an f32 tensor, row-major.
 pub fn to_vec(t: &Tensor) -> Vec<f32> {
     let t = t.detach().to_kind(Kind::Float).contiguous();

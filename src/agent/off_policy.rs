@@ -93,8 +93,7 @@ pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Secti
         per.entry("beta_horizon".into())
             .or_insert_with(|| serde_yaml::Value::from(run.episodes));
     }
-    let buffer: BufferConfig = serde_yaml::from_value(buffer_value)
-        .map_err(|e| HyperError::new("hyperparameters.buffer", e.to_string()))?;
+    let buffer: BufferConfig = super::from_section(buffer_value, "hyperparameters.buffer")?;
     buffer.validate().map_err(|e| {
         let msg = e.to_string();
         let msg = msg
@@ -120,8 +119,7 @@ pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Secti
         ));
     }
     let normalize: NormalizeConfig = match take("normalize") {
-        Some(v) => serde_yaml::from_value(v)
-            .map_err(|e| HyperError::new("hyperparameters.normalize", e.to_string()))?,
+        Some(v) => super::from_section(v, "hyperparameters.normalize")?,
         None => NormalizeConfig::default(),
     };
     if !(normalize.clip.is_finite() && normalize.clip > 0.0) {

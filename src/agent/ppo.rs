@@ -701,8 +701,7 @@ fn parse(value: &serde_yaml::Value) -> Result<PpoConfig, HyperError> {
         serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
         v => v.clone(),
     };
-    let cfg: PpoConfig = serde_yaml::from_value(value)
-        .map_err(|e| HyperError::new("hyperparameters", e.to_string()))?;
+    let cfg: PpoConfig = super::from_section(value, "hyperparameters")?;
     cfg.validate().map_err(InvalidConfig::into_hyper)?;
     Ok(cfg)
 }

@@ -9,6 +9,7 @@
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
 use super::actor_critic::{bad, InvalidConfig};
+use super::gaussian::standard_normal;
 use super::nets::{polyak_update, to_vec, Init, Mlp};
 use super::optim::{ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
@@ -63,8 +64,6 @@ pub struct RbfDqnConfig {
     pub double_q: bool,
     /// Value head as state value plus mean-subtracted centroid advantages.
     pub dueling: bool,
-    /// Multiply the squared errors by the batch's importance-sampling weights.
-    pub apply_is_weights: bool,
     /// Gradient steps after each training episode.
     pub updates_per_episode: usize,
     pub batch_size: usize,
@@ -92,7 +91,6 @@ impl Default for RbfDqnConfig {
             noise_std: 0.1,
             double_q: false,
             dueling: false,
-            apply_is_weights: true,
             updates_per_episode: 1000,
             batch_size: 256,
             learning_starts: 256,
@@ -540,9 +538,8 @@ impl RbfDqn {
         let q = q_at_actions(&centroids, &values, &actions, self.cfg.beta);
         let diff = &q - &y;
         let sq = diff.square();
-        let weighted = self.cfg.apply_is_weights
-            && !batch.weights.is_empty()
-            && batch.weights.iter().any(|&w| w != 1.0);
+        // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
+        let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
         let loss = if weighted {
             (sq * Tensor::of_slice(&batch.weights)).mean(Kind::Float)
         } else {
@@ -674,13 +671,6 @@ impl RbfDqn {
         self.explore_rng = saved.explore_rng;
         Ok(())
     }
-}
-
-/// A standard normal draw (Box-Muller, one of the pair).
-fn standard_normal(rng: &mut Rng) -> f64 {
-    let u1: f64 = 1.0 - rng.gen::<f64>(); // (0, 1]
-    let u2: f64 = rng.gen();
-    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 #[cfg(test)]

@@ -74,8 +74,6 @@ pub struct SacConfig {
     pub log_std_min: f64,
     pub log_std_max: f64,
     pub adam_eps: f64,
-    /// Multiply the squared TD errors by the batch's importance-sampling weights (PER).
-    pub apply_is_weights: bool,
 }
 
 impl Default for SacConfig {
@@ -97,7 +95,6 @@ impl Default for SacConfig {
             log_std_min: -20.0,
             log_std_max: 2.0,
             adam_eps: 1e-8,
-            apply_is_weights: true,
         }
     }
 }
@@ -334,7 +331,7 @@ impl Sac {
     /// the target update when due. The loss is the critics'.
     pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
         let dims = (self.obs_dim, self.goal_dim, self.action_dim);
-        let bt = BatchTensors::new("sac", batch, dims, self.cfg.apply_is_weights)?;
+        let bt = BatchTensors::new("sac", batch, dims)?;
         let (b, a) = (bt.size, self.action_dim);
         self.updates += 1;
 

@@ -61,8 +61,6 @@ pub struct Td3Config {
     pub net_arch: Vec<usize>,
     pub n_critics: usize,
     pub adam_eps: f64,
-    /// Multiply the squared TD errors by the batch's importance-sampling weights (PER).
-    pub apply_is_weights: bool,
 }
 
 impl Default for Td3Config {
@@ -82,7 +80,6 @@ impl Default for Td3Config {
             net_arch: vec![400, 300],
             n_critics: 2,
             adam_eps: 1e-8,
-            apply_is_weights: true,
         }
     }
 }
@@ -265,7 +262,7 @@ impl Td3 {
     /// moves the targets. The loss is the critics' (summed over critics).
     pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
         let dims = (self.obs_dim, self.goal_dim, self.action_dim);
-        let bt = BatchTensors::new("td3", batch, dims, self.cfg.apply_is_weights)?;
+        let bt = BatchTensors::new("td3", batch, dims)?;
         self.updates += 1;
         let a_next = self.target_actions(&bt.x_next);
         let y = tch::no_grad(|| {

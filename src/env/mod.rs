@@ -75,7 +75,8 @@ pub struct EnvConfig {
     pub eps: Option<f64>,
 }
 
-fn default_max_steps() -> usize {
+/// Steps per episode when a config does not say.
+pub fn default_max_steps() -> usize {
     200
 }
 

@@ -60,10 +60,9 @@ impl Default for SaveEpisodesSpec {
     }
 }
 
-fn default_max_steps() -> usize {
-    200
-}
-fn default_checkpoint_every() -> u64 {
+use crate::env::default_max_steps;
+
+pub(crate) fn default_checkpoint_every() -> u64 {
     50
 }
 fn default_hyperparameters() -> serde_yaml::Value {

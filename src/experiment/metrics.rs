@@ -77,8 +77,10 @@ impl CsvLog {
     pub fn append(&mut self, fields: &[String]) -> io::Result<()> {
         let mut line = fields.join(",");
         line.push('\n');
-        self.file.write_all(line.as_bytes())?;
-        self.file.flush()
+        self.file
+            .write_all(line.as_bytes())
+            .and_then(|()| self.file.flush())
+            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", self.path.display())))
     }
 
     /// Current size in bytes (recorded in checkpoints).
@@ -92,10 +94,6 @@ impl CsvLog {
 
     pub fn sync(&self) -> io::Result<()> {
         self.file.sync_data()
-    }
-
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 }
 

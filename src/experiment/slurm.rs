@@ -752,8 +752,8 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
     let stderr = String::from_utf8_lossy(&res.stderr);
     if !res.status.success() {
         bail!(
-            "sbatch rejected {} ({}): {}\nnothing was submitted; the run folders are unchanged \
-             (fix the options and run the same command again)",
+            "sbatch rejected {} ({}): {}\nnothing was submitted and no run has trained (new run folders hold only \
+             their run.yaml); fix the options and run the same command again",
             sd.script().display(),
             res.status,
             stderr.trim()
@@ -938,7 +938,6 @@ fn prepare_folder(run: &GridRun) -> Result<()> {
         .with_context(|| format!("cannot write {}", p.display()))
 }
 
-/// "slurm task 12_3 (job 15), pid 4242 on node1" (or without the Slurm part outside Slurm).
 /// `runner sweep status` for a sweep folder: per-run state from the run folders, joined with
 /// the scheduler's view of the runs' latest array tasks when Slurm submissions are recorded and
 /// squeue answers. A task the scheduler no longer knows is shown as `gone` (it has ended).

@@ -36,12 +36,8 @@ pub enum Seeds {
     List(Vec<u64>),
 }
 
-fn default_max_steps() -> usize {
-    200
-}
-fn default_checkpoint_every() -> u64 {
-    50
-}
+use super::config::default_checkpoint_every;
+use crate::env::default_max_steps;
 
 /// The sweep file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
