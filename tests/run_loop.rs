@@ -203,6 +203,11 @@ fn a_second_trainer_of_the_same_folder_is_refused() {
 
 /// A copy of the MJCF folder with a comment added to point_reach.xml (same physics, new hash).
 fn changed_mjcf_copy(name: &str) -> std::path::PathBuf {
+    mjcf_copy(name, |t| format!("{t}\n<!-- edited -->\n"))
+}
+
+/// A copy of the MJCF folder with point_reach.xml passed through `edit`.
+fn mjcf_copy(name: &str, edit: impl Fn(&str) -> String) -> std::path::PathBuf {
     let dir = scratch(name);
     for e in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf")).unwrap() {
         let e = e.unwrap();
@@ -210,7 +215,7 @@ fn changed_mjcf_copy(name: &str) -> std::path::PathBuf {
     }
     let p = dir.join("point_reach.xml");
     let text = std::fs::read_to_string(&p).unwrap();
-    std::fs::write(&p, format!("{text}\n<!-- edited -->\n")).unwrap();
+    std::fs::write(&p, edit(&text)).unwrap();
     dir
 }
 
@@ -263,4 +268,23 @@ fn changed_mjcf_is_refused_by_resume_and_by_replay_unless_forced() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("episodes identical"));
+
+    // Other physics (weaker velocity servos): every saved episode diverges at its first step.
+    let weaker = mjcf_copy("changed_physics_files", |t| {
+        assert!(t.contains(r#"kv="20""#));
+        t.replace(r#"kv="20""#, r#"kv="15""#)
+    });
+    let out = runner()
+        .args(["replay", "--force"])
+        .arg(&d)
+        .env("PANDA_RL_MJCF_DIR", &weaker)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    let lines: Vec<&str> = stdout.lines().filter(|l| l.starts_with('#')).collect();
+    assert!(!lines.is_empty(), "{stdout}");
+    for l in lines {
+        assert!(l.contains("DIVERGED at step 1:"), "{l}");
+    }
 }

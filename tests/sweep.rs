@@ -619,3 +619,144 @@ fn ctrl_c_stops_every_run_with_a_checkpoint_and_the_rerun_completes_identically(
         }
     }
 }
+
+/// The report's numbers against a hand computation on chosen evaluation curves: smoothing,
+/// seed intervals (Student-t, 2 degrees of freedom), episodes to threshold with censoring,
+/// the ratio to the baseline only when every seed of both reached, steps/s and hours.
+#[test]
+fn report_matches_a_hand_computation_on_chosen_curves() {
+    let d = scratch("report_by_hand");
+    let f = sweep_file(
+        &d,
+        "name: byhand\nout: OUT\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\nseeds: 3\nepisodes: 40\nmax_steps: 10\neval: {every: 10, episodes: 1}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
+    );
+    assert!(runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .status()
+        .unwrap()
+        .success());
+    let out = d.join("out");
+    let curves: [(&str, [[f64; 4]; 3]); 3] = [
+        (
+            "a",
+            [
+                [0.0, 0.6, 0.8, 1.0],
+                [0.2, 1.0, 1.0, 1.0],
+                [0.0, 0.0, 0.6, 1.0],
+            ],
+        ),
+        (
+            "b",
+            [
+                [0.0, 0.2, 0.6, 0.6],
+                [0.4, 0.8, 0.8, 0.8],
+                [0.0, 0.0, 0.0, 0.0],
+            ],
+        ),
+        ("c", [[1.0; 4], [1.0; 4], [1.0; 4]]),
+    ];
+    for (v, seeds) in &curves {
+        for (s, xs) in seeds.iter().enumerate() {
+            let mut text = String::from(
+                "episode,env_steps,success_rate,mean_return,mean_length,wall_seconds\n",
+            );
+            for (i, x) in xs.iter().enumerate() {
+                text.push_str(&format!("{},0,{x},0,10,0\n", 10 * (i + 1)));
+            }
+            write(
+                &out.join(format!("point_reach/{v}/seed{s}/eval.csv")),
+                &text,
+            );
+        }
+    }
+    let rep = runner().arg("report").arg(&out).output().unwrap();
+    assert!(
+        rep.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
+
+    // Smoothed by hand (trailing mean over 2): a = [0, .3, .7, .9], [.2, .6, 1, 1],
+    // [0, 0, .3, .8]; first reaches of 0.5: a 30, 20, 40; b 40, 20, never (censored at 40);
+    // c 10, 10, 10.
+    const T2: f64 = 4.302_652_729_749_464;
+    let ci = |xs: &[f64]| -> (f64, f64, f64) {
+        let n = xs.len() as f64;
+        let m = xs.iter().sum::<f64>() / n;
+        let sd = (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        (m, m - T2 * sd / n.sqrt(), m + T2 * sd / n.sqrt())
+    };
+    let close = |got: &str, want: f64, what: &str| {
+        let g: f64 = got.parse().unwrap_or_else(|_| panic!("{what}: '{got}'"));
+        assert!(
+            (g - want).abs() <= 1e-4 * want.abs().max(1.0),
+            "{what}: {g} vs {want}"
+        );
+    };
+    let (h, summary) = read_csv(&out.join("report/summary.csv")).unwrap();
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let want: [(&str, [f64; 3], [f64; 3], usize, Option<f64>); 3] = [
+        ("a", [0.9, 1.0, 0.8], [30.0, 20.0, 40.0], 3, Some(1.0)),
+        ("b", [0.6, 0.8, 0.0], [40.0, 20.0, 40.0], 2, None),
+        (
+            "c",
+            [1.0, 1.0, 1.0],
+            [10.0, 10.0, 10.0],
+            3,
+            Some(10.0 / 30.0),
+        ),
+    ];
+    for (v, finals, reach, reached, ratio) in want {
+        let row = summary.iter().find(|r| r[1] == v).unwrap();
+        let (m, lo, hi) = ci(&finals);
+        close(&row[col("final_success")], m, "final");
+        if hi > lo {
+            close(&row[col("final_ci_low")], lo, "final lo");
+            close(&row[col("final_ci_high")], hi, "final hi");
+        }
+        let (m, lo, hi) = ci(&reach);
+        close(&row[col("episodes_to_threshold")], m, "to threshold");
+        close(&row[col("threshold_ci_low")], lo, "to threshold lo");
+        close(&row[col("threshold_ci_high")], hi, "to threshold hi");
+        assert_eq!(row[col("seeds_reached")], reached.to_string(), "{v}");
+        match ratio {
+            Some(r) => close(&row[col("ratio_to_baseline")], r, "ratio"),
+            None => assert_eq!(row[col("ratio_to_baseline")], "", "{v}: ratio of censored"),
+        }
+        // Steps/s and hours from each seed's last train.csv row.
+        let last: Vec<(f64, f64)> = (0..3)
+            .map(|s| {
+                let (_, rows) =
+                    read_csv(&out.join(format!("point_reach/{v}/seed{s}/train.csv"))).unwrap();
+                let r = rows.last().unwrap();
+                (r[1].parse().unwrap(), r[8].parse().unwrap())
+            })
+            .collect();
+        let sps = last.iter().map(|(n, w)| n / w).sum::<f64>() / 3.0;
+        let hours = last.iter().map(|(_, w)| w).sum::<f64>() / 3.0 / 3600.0;
+        close(&row[col("steps_per_second")], sps, "steps/s");
+        let got: f64 = row[col("wall_hours")].parse().unwrap();
+        assert!(
+            (got - hours).abs() <= 1e-9 + 1e-9 * hours,
+            "hours {got} vs {hours}"
+        );
+    }
+    // The curve of `a` at each evaluation: mean and interval of the smoothed seeds.
+    let (_, rows) = read_csv(&out.join("report/curves.csv")).unwrap();
+    let smoothed_a = [
+        [0.0, 0.3, 0.7, 0.9],
+        [0.2, 0.6, 1.0, 1.0],
+        [0.0, 0.0, 0.3, 0.8],
+    ];
+    let a_rows: Vec<_> = rows.iter().filter(|r| r[1] == "a").collect();
+    assert_eq!(a_rows.len(), 4);
+    for (i, r) in a_rows.iter().enumerate() {
+        assert_eq!(r[2], (10 * (i + 1)).to_string());
+        assert_eq!(r[3], "3");
+        let (m, lo, hi) = ci(&[smoothed_a[0][i], smoothed_a[1][i], smoothed_a[2][i]]);
+        close(&r[4], m, "curve mean");
+        close(&r[5], lo, "curve lo");
+        close(&r[6], hi, "curve hi");
+    }
+}
