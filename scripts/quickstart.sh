@@ -5,6 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+export PATH="$HOME/.cargo/bin:$PATH"  # where setup puts rustup's toolchain
 cargo build --release
 sweep="${1:-configs/quickstart.yaml}"
 shift || true

@@ -6,6 +6,7 @@ set -euo pipefail
 
 packages=(
   build-essential pkg-config git
+  curl ca-certificates         # rustup, when no Rust toolchain is installed
   libclang-dev                 # bindgen (MuJoCo FFI)
   libmujoco-dev                # MuJoCo 2.2.2
   libtorch-dev                 # LibTorch 1.13.1 for tch 0.10.3
@@ -27,14 +28,39 @@ done
 if ((${#missing[@]})); then
   echo "setup: installing ${missing[*]}"
   sudo=""
-  if [[ $(id -u) -ne 0 ]]; then sudo="sudo"; fi
+  if [[ $(id -u) -ne 0 ]]; then
+    if ! command -v sudo >/dev/null 2>&1; then
+      echo "setup: installing packages needs root: run this as root, or install sudo" >&2
+      exit 1
+    fi
+    sudo="sudo"
+  fi
   $sudo apt-get update -q
   DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
 else
   echo "setup: system packages present"
 fi
 
+# Rust: Debian's rustc is too old for the dependencies; rustup installs a current stable
+# toolchain for this user (with rustfmt and clippy, which .ci/run uses).
+if ! command -v cargo >/dev/null 2>&1 && [[ -x "$HOME/.cargo/bin/cargo" ]]; then
+  export PATH="$HOME/.cargo/bin:$PATH"
+fi
 if ! command -v cargo >/dev/null 2>&1; then
-  echo "setup: cargo not found: install a current Rust toolchain with rustup (https://rustup.rs), then rerun" >&2
-  exit 1
+  echo "setup: installing a stable Rust toolchain with rustup into ~/.cargo"
+  installer=$(mktemp)
+  if ! curl --proto '=https' --tlsv1.2 -sSf https://sh.rustup.rs -o "$installer"; then
+    echo "setup: cannot download rustup from https://sh.rustup.rs: install a Rust toolchain" \
+      "(https://rustup.rs) and rerun" >&2
+    exit 1
+  fi
+  sh "$installer" -y --profile minimal --component rustfmt,clippy
+  rm -f "$installer"
+  export PATH="$HOME/.cargo/bin:$PATH"
+elif command -v rustup >/dev/null 2>&1; then
+  for c in rustfmt clippy; do
+    if ! rustup component list --installed 2>/dev/null | grep -q "^$c"; then
+      rustup component add "$c"
+    fi
+  done
 fi

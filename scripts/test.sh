@@ -5,6 +5,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --slurm
+export PATH="$HOME/.cargo/bin:$PATH"  # where setup puts rustup's toolchain
 if ! scripts/slurm-local.sh status >/dev/null 2>&1; then
   trap 'scripts/slurm-local.sh down' EXIT
   scripts/slurm-local.sh up

@@ -6,7 +6,8 @@
 //! `Data` started from the same state, writing the recorded controls and calling `mj_step`. Both
 //! run the same physics (the env's only addition is one `mj_kinematics` per action, which
 //! renormalises quaternions in place; an untimed replay with it ends in the env's state bit for
-//! bit), so the ratio of their times is the env's overhead. Resets are not timed.
+//! bit), so the ratio of their times is the env's overhead. Resets (which include the pre-grasp of
+//! open_drawer and pick_and_lift) are not timed: they are not agent steps.
 
 use crate::env::{Env, EnvConfig, EnvError};
 use crate::mujoco::Data;
@@ -21,8 +22,10 @@ pub struct EnvBench {
     pub substeps: usize,
     pub env_steps_per_second: f64,
     pub raw_substeps_per_second: f64,
-    /// Median over steps of (env step time / time of the same raw substeps) - 1.
+    /// Env time over the time of the same raw substeps, minus 1 (the two rates' ratio).
     pub overhead: f64,
+    /// Median over steps of the same ratio (robust to preemption spikes).
+    pub median_step_overhead: f64,
     pub rounds: usize,
     /// Whether every env replay, and an untimed raw replay with one `mj_kinematics` per action
     /// (what `Env::step` adds to the physics), ended in the same state, bit for bit.
@@ -103,7 +106,8 @@ pub fn bench_task(task: &str, seconds: f64, steps: usize, seed: u64) -> Result<E
         substeps,
         env_steps_per_second: (rounds * steps) as f64 / env_time,
         raw_substeps_per_second: (rounds * steps * substeps) as f64 / raw_time,
-        overhead: ratios[ratios.len() / 2] - 1.0,
+        overhead: env_time / raw_time - 1.0,
+        median_step_overhead: ratios[ratios.len() / 2] - 1.0,
         rounds,
         same_trajectory,
     })
@@ -112,19 +116,20 @@ pub fn bench_task(task: &str, seconds: f64, steps: usize, seed: u64) -> Result<E
 /// Runs [`bench_task`] for each task and prints a table; returns the rows.
 pub fn run(tasks: &[String], seconds: f64, seed: u64) -> Result<Vec<EnvBench>, EnvError> {
     println!(
-        "{:<18} {:>12} {:>16} {:>9} {:>10} {:>7}  same trajectory",
-        "task", "env steps/s", "raw substeps/s", "substeps", "overhead", "rounds"
+        "{:<18} {:>12} {:>16} {:>9} {:>10} {:>12} {:>7}  same trajectory",
+        "task", "env steps/s", "raw substeps/s", "substeps", "overhead", "median/step", "rounds"
     );
     let mut rows = Vec::new();
     for task in tasks {
         let b = bench_task(task, seconds, 200, seed)?;
         println!(
-            "{:<18} {:>12.1} {:>16.0} {:>9} {:>9.2}% {:>7}  {}  {}",
+            "{:<18} {:>12.1} {:>16.0} {:>9} {:>9.2}% {:>11.2}% {:>7}  {}  {}",
             b.task,
             b.env_steps_per_second,
             b.raw_substeps_per_second,
             b.substeps,
             100.0 * b.overhead,
+            100.0 * b.median_step_overhead,
             b.rounds,
             if b.same_trajectory { "yes" } else { "NO" },
             if b.overhead <= MAX_OVERHEAD {
@@ -134,6 +139,12 @@ pub fn run(tasks: &[String], seconds: f64, seed: u64) -> Result<Vec<EnvBench>, E
             }
         );
         rows.push(b);
+    }
+    if let Some(b) = rows.iter().find(|b| !b.same_trajectory) {
+        return Err(EnvError::Invalid(format!(
+            "bench env: {}: the env's trajectory differs from its own physics substeps",
+            b.task
+        )));
     }
     Ok(rows)
 }
