@@ -696,7 +696,9 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
     };
     let (h, summary) = read_csv(&out.join("report/summary.csv")).unwrap();
     let col = |name: &str| h.iter().position(|c| c == name).unwrap();
-    let want: [(&str, [f64; 3], [f64; 3], usize, Option<f64>); 3] = [
+    // (variant, final success per seed, episodes to threshold per seed, seeds reached, ratio)
+    type Expected<'a> = (&'a str, [f64; 3], [f64; 3], usize, Option<f64>);
+    let want: [Expected; 3] = [
         ("a", [0.9, 1.0, 0.8], [30.0, 20.0, 40.0], 3, Some(1.0)),
         ("b", [0.6, 0.8, 0.0], [40.0, 20.0, 40.0], 2, None),
         (
