@@ -304,8 +304,8 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{max_grad_norm: 0}", "hyperparameters.max_grad_norm"),
         ("{vf_net: [0]}", "hyperparameters.vf_net"),
         ("{normalize: {clip: -1}}", "hyperparameters.normalize.clip"),
-        ("{buffer: {capacity: 10}}", "hyperparameters"),
-        ("{activation: sigmoid}", "hyperparameters"),
+        ("{buffer: {capacity: 10}}", "hyperparameters.buffer"),
+        ("{activation: sigmoid}", "hyperparameters.activation"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
         let e = resolve_hyperparameters("ppo", &v, run(10)).unwrap_err();

@@ -196,7 +196,7 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ),
         ("{batch_size: 0}", "hyperparameters.batch_size"),
         ("{tau: 0}", "hyperparameters.tau"),
-        ("{ent_coef: automatic}", "hyperparameters"),
+        ("{ent_coef: automatic}", "hyperparameters.ent_coef"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
         let e = resolve_hyperparameters("sac", &v, run(100)).unwrap_err();

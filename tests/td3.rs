@@ -279,7 +279,7 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{train_freq: 0}", "hyperparameters.train_freq"),
         ("{buffer: {capacity: 0}}", "hyperparameters.buffer.capacity"),
         ("{normalize: {clip: 0}}", "hyperparameters.normalize.clip"),
-        ("{polcy_delay: 2}", "hyperparameters"),
+        ("{polcy_delay: 2}", "hyperparameters.polcy_delay"),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
         let e = resolve_hyperparameters("td3", &v, run(100)).unwrap_err();
