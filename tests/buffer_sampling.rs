@@ -299,6 +299,7 @@ fn her_final_goal_is_the_last_achieved_goal() {
 #[test]
 fn her_episode_goals_come_from_the_same_episode() {
     her_run(HerStrategy::Episode, false, 0.8);
+    her_run(HerStrategy::Episode, true, 0.8);
 }
 
 #[test]
