@@ -133,26 +133,7 @@ fn corrupt_or_truncated_checkpoint_is_refused_and_files_untouched() {
             err.contains("checkpoint.bin is corrupt or truncated"),
             "{label}: {err}"
         );
-        let status = Status::read(&d.join("status.json")).unwrap();
-        assert_eq!(status.state, RunState::Failed, "{label}");
-        assert_eq!(status.episode, 5, "{label}");
-        assert!(
-            status
-                .reason
-                .as_deref()
-                .unwrap_or("")
-                .contains("corrupt or truncated"),
-            "{label}: {status:?}"
-        );
-        // Everything but the advisory status is as it was.
-        let without_status = |v: Vec<(String, Vec<u8>)>| -> Vec<(String, Vec<u8>)> {
-            v.into_iter().filter(|(n, _)| n != "status.json").collect()
-        };
-        assert_eq!(
-            without_status(before),
-            without_status(snapshot(&d)),
-            "{label}: files changed"
-        );
+        assert_eq!(before, snapshot(&d), "{label}: files changed");
     }
 }
 

@@ -762,3 +762,60 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
         close(&r[6], hi, "curve hi");
     }
 }
+
+/// A run that cannot open (here: a corrupt checkpoint) fails with its reason in the sweep's
+/// summary, keeps its files as they were, and does not stop the other runs.
+#[test]
+fn a_run_that_cannot_resume_is_reported_with_its_reason() {
+    let d = scratch("sweep_corrupt_run");
+    let text = "name: x\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {algorithm: random}\nseeds: 2\nepisodes: 10\nmax_steps: 20\n";
+    // The spec the sweep writes for seed 0, trained halfway by hand in the sweep's folder.
+    std::fs::create_dir_all(d.join("probe")).unwrap();
+    let probe = sweep_file(&d.join("probe"), text);
+    assert!(runner()
+        .args(["sweep", "--quiet"])
+        .arg(&probe)
+        .status()
+        .unwrap()
+        .success());
+    let f = sweep_file(&d, text);
+    let run0 = d.join("out/point_reach/r/seed0");
+    std::fs::create_dir_all(&run0).unwrap();
+    std::fs::copy(
+        d.join("probe/out/point_reach/r/seed0/run.yaml"),
+        run0.join("run.yaml"),
+    )
+    .unwrap();
+    let out = runner()
+        .args(["train", "--quiet", "--until", "5"])
+        .arg(&run0)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    std::fs::write(run0.join("checkpoint.bin"), b"garbage").unwrap();
+    let csv = std::fs::read(run0.join("train.csv")).unwrap();
+    let status = std::fs::read(run0.join("status.json")).unwrap();
+
+    let out = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{stdout}");
+    let failed = stdout
+        .lines()
+        .position(|l| l.contains("FAILED") && l.ends_with("seed0"))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    let reason = stdout.lines().nth(failed + 1).unwrap();
+    assert!(
+        reason.contains("reason: checkpoint") && reason.contains("is corrupt or truncated"),
+        "{stdout}"
+    );
+    assert_eq!(csv, std::fs::read(run0.join("train.csv")).unwrap());
+    assert_eq!(status, std::fs::read(run0.join("status.json")).unwrap());
+    assert_eq!(
+        csv_without_wall_clock(&d.join("out/point_reach/r/seed1/train.csv")),
+        csv_without_wall_clock(&d.join("probe/out/point_reach/r/seed1/train.csv"))
+    );
+}

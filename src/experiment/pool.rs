@@ -1,6 +1,6 @@
 //! The local backend: runs of a sweep as child processes, `jobs` at a time.
 
-use super::run::{RunDir, Status};
+use super::run::{RunDir, RunState, Status};
 use super::sweep::{GridRun, Sweep};
 use anyhow::{Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -83,6 +83,22 @@ fn spawn(opts: &PoolOptions, run: &GridRun) -> Result<Child> {
         .stderr(log)
         .spawn()
         .with_context(|| format!("cannot start {}", opts.runner.display()))
+}
+
+/// Why the child `pid` failed: the reason it wrote to status.json, else the last error line
+/// of its log (a run that could not even open leaves status.json as it was).
+fn failure_reason(rd: &RunDir, pid: u32) -> Option<String> {
+    if let Some(s) = Status::read(&rd.status()) {
+        if s.state == RunState::Failed && s.pid == pid && s.reason.is_some() {
+            return s.reason;
+        }
+    }
+    let log = std::fs::read(rd.log()).ok()?;
+    let tail = &log[log.len().saturating_sub(64 * 1024)..];
+    String::from_utf8_lossy(tail)
+        .lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("error: ").map(str::to_string))
 }
 
 fn describe(s: &Option<Status>, total: u64) -> String {
@@ -213,16 +229,16 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
         while i < active.len() {
             if let Some(exit) = active[i].child.try_wait()? {
                 let a = active.swap_remove(i);
-                let status = Status::read(&RunDir::new(&a.run.dir).status());
+                let rd = RunDir::new(&a.run.dir);
                 let outcome = match exit.code() {
                     Some(0) => RunOutcome::Done,
                     Some(3) => RunOutcome::Stopped,
                     code => RunOutcome::Failed {
-                        reason: status.and_then(|s| s.reason).unwrap_or_else(|| match code {
+                        reason: failure_reason(&rd, a.child.id()).unwrap_or_else(|| match code {
                             Some(c) => format!("exit code {c}"),
                             None => "killed by a signal".into(),
                         }),
-                        log: RunDir::new(&a.run.dir).log(),
+                        log: rd.log(),
                     },
                 };
                 match &outcome {

@@ -320,31 +320,9 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
     let mut lock = lock_run(&rd)?;
-    let status_file = rd.status();
-    let episodes = spec.episodes;
-    let mut run = match open(spec, rd) {
-        Ok(run) => run,
-        Err(e) => {
-            // The folder is ours (locked): say why it cannot train, keeping its progress.
-            let mut status = Status::read(&status_file).unwrap_or(Status {
-                state: RunState::Failed,
-                episode: 0,
-                episodes,
-                env_steps: 0,
-                recent_success: 0.0,
-                steps_per_second: 0.0,
-                eta_seconds: 0.0,
-                wall_seconds: 0.0,
-                reason: None,
-                pid: 0,
-            });
-            status.state = RunState::Failed;
-            status.reason = Some(format!("{e:#}"));
-            status.pid = std::process::id();
-            let _ = write_status(&RunDir::new(dir), &status);
-            return Err(e);
-        }
-    };
+    // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
+    // was, status.json included: the error goes to stderr (train.log under a sweep).
+    let mut run = open(spec, rd)?;
     claim(&mut lock)?;
     let result = run.train_loop(opts);
     if let Err(e) = &result {
