@@ -164,35 +164,9 @@ impl BatchTensors {
         b: &Batch,
         dims: (usize, usize, usize),
     ) -> Result<BatchTensors, BatchError> {
-        let err = |reason: String| Err(BatchError { learner, reason });
-        if b.size == 0 {
-            return err("empty batch".into());
-        }
-        if (b.obs_dim, b.goal_dim, b.action_dim) != dims {
-            return err(format!(
-                "batch dims (obs, goal, action) = {:?} do not match the learner's {dims:?}",
-                (b.obs_dim, b.goal_dim, b.action_dim)
-            ));
-        }
+        b.check_shape(dims)
+            .map_err(|reason| BatchError { learner, reason })?;
         let n = b.size;
-        for (name, len, want) in [
-            ("obs", b.obs.len(), n * b.obs_dim),
-            ("next_obs", b.next_obs.len(), n * b.obs_dim),
-            ("desired_goal", b.desired_goal.len(), n * b.goal_dim),
-            ("action", b.action.len(), n * b.action_dim),
-            ("reward", b.reward.len(), n),
-            ("done", b.done.len(), n),
-        ] {
-            if len != want {
-                return err(format!("batch.{name} has {len} values, expected {want}"));
-            }
-        }
-        if !b.weights.is_empty() && b.weights.len() != n {
-            return err(format!(
-                "batch.weights has {} values, expected {n} (or none)",
-                b.weights.len()
-            ));
-        }
         let (o, g, a) = dims;
         let weighted = b.weights.iter().any(|&w| w != 1.0);
         Ok(BatchTensors {

@@ -8,7 +8,7 @@
 //! head, Polyak target updates after every step, dropout on the location head in training only.
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
-use super::actor_critic::{bad, InvalidConfig};
+use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
 use super::nets::{polyak_update, to_vec, Init, Mlp};
 use super::optim::{ParamGroup, RmsProp};
@@ -450,51 +450,6 @@ impl RbfDqn {
             .collect()
     }
 
-    fn check_batch(&self, b: &Batch) -> Result<(), BatchError> {
-        let err = |m: String| Err(BatchError(m));
-        if b.size == 0 {
-            return err("empty batch".into());
-        }
-        if (b.obs_dim, b.goal_dim, b.action_dim) != (self.obs_dim, self.goal_dim, self.action_dim) {
-            return err(format!(
-                "batch dims (obs {}, goal {}, action {}) do not match the learner's \
-                 (obs {}, goal {}, action {})",
-                b.obs_dim, b.goal_dim, b.action_dim, self.obs_dim, self.goal_dim, self.action_dim
-            ));
-        }
-        let n = b.size;
-        for (name, len, want) in [
-            ("obs", b.obs.len(), n * b.obs_dim),
-            ("next_obs", b.next_obs.len(), n * b.obs_dim),
-            ("desired_goal", b.desired_goal.len(), n * b.goal_dim),
-            ("action", b.action.len(), n * b.action_dim),
-            ("reward", b.reward.len(), n),
-            ("done", b.done.len(), n),
-        ] {
-            if len != want {
-                return err(format!("batch.{name} has {len} values, expected {want}"));
-            }
-        }
-        if !b.weights.is_empty() && b.weights.len() != n {
-            return err(format!(
-                "batch.weights has {} values, expected {n} (or none)",
-                b.weights.len()
-            ));
-        }
-        Ok(())
-    }
-
-    /// Rows of observation ++ desired goal.
-    fn inputs(&self, obs: &[f32], goal: &[f32], batch: usize) -> Tensor {
-        let (o, g) = (self.obs_dim, self.goal_dim);
-        let mut x = Vec::with_capacity(batch * (o + g));
-        for i in 0..batch {
-            x.extend_from_slice(&obs[i * o..(i + 1) * o]);
-            x.extend_from_slice(&goal[i * g..(i + 1) * g]);
-        }
-        Tensor::of_slice(&x).reshape(&[batch as i64, (o + g) as i64])
-    }
-
     /// max_j Q_target(s', a_j) per transition (or the double-Q estimate).
     fn next_values(&self, x_next: &Tensor, batch: usize) -> Vec<f32> {
         let (n, a) = (self.cfg.num_centroids, self.action_dim);
@@ -519,10 +474,13 @@ impl RbfDqn {
 
     /// One gradient step on `batch`, then the Polyak target update.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateOutput, BatchError> {
-        self.check_batch(batch)?;
+        batch
+            .check_shape((self.obs_dim, self.goal_dim, self.action_dim))
+            .map_err(BatchError)?;
         let bsz = batch.size;
-        let x = self.inputs(&batch.obs, &batch.desired_goal, bsz);
-        let x_next = self.inputs(&batch.next_obs, &batch.desired_goal, bsz);
+        let (o, g) = (self.obs_dim, self.goal_dim);
+        let x = input_rows(&batch.obs, &batch.desired_goal, bsz, o, g);
+        let x_next = input_rows(&batch.next_obs, &batch.desired_goal, bsz, o, g);
 
         let q_next = self.next_values(&x_next, bsz);
         let gamma = self.cfg.gamma as f32;

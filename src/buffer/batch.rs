@@ -27,3 +27,41 @@ pub struct Batch {
     /// B; whether the goal was relabelled by HER.
     pub relabelled: Vec<bool>,
 }
+
+impl Batch {
+    /// Checks that the batch is non-empty, has the learner's (obs, goal, action) dims, and that
+    /// every array has B rows of them (weights may be absent).
+    pub fn check_shape(&self, dims: (usize, usize, usize)) -> Result<(), String> {
+        if self.size == 0 {
+            return Err("empty batch".into());
+        }
+        let own = (self.obs_dim, self.goal_dim, self.action_dim);
+        if own != dims {
+            return Err(format!(
+                "batch dims (obs {}, goal {}, action {}) do not match the learner's \
+                 (obs {}, goal {}, action {})",
+                own.0, own.1, own.2, dims.0, dims.1, dims.2
+            ));
+        }
+        let n = self.size;
+        for (name, len, want) in [
+            ("obs", self.obs.len(), n * self.obs_dim),
+            ("next_obs", self.next_obs.len(), n * self.obs_dim),
+            ("desired_goal", self.desired_goal.len(), n * self.goal_dim),
+            ("action", self.action.len(), n * self.action_dim),
+            ("reward", self.reward.len(), n),
+            ("done", self.done.len(), n),
+        ] {
+            if len != want {
+                return Err(format!("batch.{name} has {len} values, expected {want}"));
+            }
+        }
+        if !self.weights.is_empty() && self.weights.len() != n {
+            return Err(format!(
+                "batch.weights has {} values, expected {n} (or none)",
+                self.weights.len()
+            ));
+        }
+        Ok(())
+    }
+}
