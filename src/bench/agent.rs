@@ -6,7 +6,7 @@
 //! `/proc/thread-self/schedstat`); ratios use CPU time when available, so that other processes
 //! on a shared machine distort them less.
 
-use super::time_it;
+use super::{matmul_rate, measure, try_measure};
 use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use crate::agent::rbf_kernel::{centroid_q_values, centroid_q_values_tensor};
 use crate::buffer::Batch;
@@ -28,54 +28,6 @@ pub struct AgentBenchOptions {
 impl Default for AgentBenchOptions {
     fn default() -> Self {
         AgentBenchOptions { seconds: 3.0 }
-    }
-}
-
-/// Seconds this thread has spent on a CPU, if the kernel reports it.
-fn thread_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns as f64 * 1e-9)
-}
-
-/// Mean wall and CPU seconds per call.
-#[derive(Debug, Clone, Copy)]
-struct Timing {
-    iters: u64,
-    wall: f64,
-    cpu: Option<f64>,
-}
-
-impl Timing {
-    /// CPU time when measured, else wall time.
-    fn best(&self) -> f64 {
-        self.cpu.unwrap_or(self.wall)
-    }
-
-    fn show_ms(&self) -> String {
-        match self.cpu {
-            Some(c) => format!(
-                "{:.2} ms wall, {:.2} ms CPU ({} runs)",
-                1e3 * self.wall,
-                1e3 * c,
-                self.iters
-            ),
-            None => format!("{:.2} ms wall ({} runs)", 1e3 * self.wall, self.iters),
-        }
-    }
-}
-
-fn measure(min_seconds: f64, min_iters: u64, f: impl FnMut()) -> Timing {
-    let cpu0 = thread_cpu_seconds();
-    let (iters, wall) = time_it(min_seconds, min_iters, f);
-    let cpu = match (cpu0, thread_cpu_seconds()) {
-        (Some(a), Some(b)) if b > a => Some((b - a) / iters as f64),
-        _ => None,
-    };
-    Timing {
-        iters,
-        wall: wall / iters as f64,
-        cpu,
     }
 }
 
@@ -106,25 +58,8 @@ pub fn run(learner: &str, opts: &AgentBenchOptions, out: &mut dyn Write) -> Resu
     }
 }
 
-/// The machine's f32 matmul rate (FLOP/s) on a 256 x 512 x 4000 product, one thread.
-fn matmul_rate(seconds: f64) -> (f64, Timing) {
-    let mut rng = stream(0, "bench/matmul", 0);
-    let a = random_tensor(&mut rng, &[256, 512], 1.0);
-    let b = random_tensor(&mut rng, &[512, 4000], 1.0);
-    let _ = a.mm(&b);
-    let t = measure(seconds, 3, || {
-        let _ = a.mm(&b);
-    });
-    (2.0 * 256.0 * 512.0 * 4000.0 / t.best(), t)
-}
-
 fn random_vec(rng: &mut Rng, n: usize, bound: f32) -> Vec<f32> {
     (0..n).map(|_| rng.gen_range(-bound..bound)).collect()
-}
-
-fn random_tensor(rng: &mut Rng, shape: &[i64], bound: f32) -> Tensor {
-    let n: i64 = shape.iter().product();
-    Tensor::of_slice(&random_vec(rng, n as usize, bound)).reshape(shape)
 }
 
 fn random_batch(rng: &mut Rng, size: usize, obs: usize, goal: usize, act: usize) -> Batch {
@@ -161,7 +96,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         simd_level()
     )?;
 
-    let (rate, mm) = matmul_rate(secs);
+    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
     writeln!(
         out,
         "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
@@ -227,16 +162,10 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             .collect();
         learner.update(&batches[0])?;
         let mut i = 0;
-        let mut failed = None;
-        let step = measure(secs, 3, || {
-            if let Err(e) = learner.update(&batches[i % batches.len()]) {
-                failed = Some(e);
-            }
+        let step = try_measure(secs, 3, || {
             i += 1;
-        });
-        if let Some(e) = failed {
-            return Err(e.into());
-        }
+            learner.update(&batches[(i - 1) % batches.len()])
+        })?;
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
         writeln!(

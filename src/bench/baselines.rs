@@ -6,7 +6,7 @@
 //! kernel reports it); rates and ratios use CPU time when available, so other processes on a
 //! shared machine distort them less.
 
-use super::time_it;
+use super::{matmul_rate, measure, try_measure, uniform_vec, Timing};
 use crate::agent::gaussian::normal_vec;
 use crate::agent::ppo::{Ppo, PpoConfig, Rollout};
 use crate::agent::sac::{Sac, SacConfig};
@@ -18,7 +18,6 @@ use crate::rng::{stream, Rng};
 use anyhow::{anyhow, bail, Result};
 use rand::Rng as _;
 use std::io::Write;
-use tch::Tensor;
 
 /// Learners this bench knows.
 pub const LEARNERS: &[&str] = &["td3", "sac", "ppo"];
@@ -40,87 +39,17 @@ impl Default for BaselineBenchOptions {
     }
 }
 
-/// Seconds this thread has spent on a CPU, if the kernel says.
-fn thread_cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: u64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns as f64 * 1e-9)
-}
-
-/// Seconds per call, wall and CPU.
-#[derive(Debug, Clone, Copy)]
-pub struct Timing {
-    pub iters: u64,
-    pub wall: f64,
-    pub cpu: Option<f64>,
-}
-
-impl Timing {
-    /// CPU time when measured, else wall time.
-    pub fn best(&self) -> f64 {
-        self.cpu.unwrap_or(self.wall)
-    }
-
-    fn show(&self) -> String {
-        let us = |s: f64| {
-            if s >= 1e-3 {
-                format!("{:.3} ms", 1e3 * s)
-            } else {
-                format!("{:.1} us", 1e6 * s)
-            }
-        };
-        match self.cpu {
-            Some(c) => format!(
-                "{} wall, {} CPU ({} runs)",
-                us(self.wall),
-                us(c),
-                self.iters
-            ),
-            None => format!("{} wall ({} runs)", us(self.wall), self.iters),
-        }
-    }
-}
-
-pub fn measure(min_seconds: f64, min_iters: u64, f: impl FnMut()) -> Timing {
-    let cpu0 = thread_cpu_seconds();
-    let (iters, wall) = time_it(min_seconds, min_iters, f);
-    let cpu = match (cpu0, thread_cpu_seconds()) {
-        (Some(a), Some(b)) if b > a => Some((b - a) / iters as f64),
-        _ => None,
-    };
-    Timing {
-        iters,
-        wall: wall / iters as f64,
-        cpu,
-    }
-}
-
-fn random_vec(rng: &mut Rng, n: usize) -> Vec<f32> {
-    (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
-}
-
-/// f32 FLOP/s of an (m x k) @ (k x n) product.
-fn matmul_rate(rng: &mut Rng, m: usize, k: usize, n: usize, seconds: f64) -> (f64, Timing) {
-    let a = Tensor::of_slice(&random_vec(rng, m * k)).reshape(&[m as i64, k as i64]);
-    let b = Tensor::of_slice(&random_vec(rng, k * n)).reshape(&[k as i64, n as i64]);
-    let _ = a.mm(&b);
-    let t = measure(seconds, 5, || {
-        let _ = a.mm(&b);
-    });
-    (2.0 * (m * k * n) as f64 / t.best(), t)
-}
-
 fn random_batch(rng: &mut Rng, size: usize, d: Dims) -> Batch {
     Batch {
         size,
         obs_dim: d.obs,
         goal_dim: d.goal,
         action_dim: d.action,
-        obs: random_vec(rng, size * d.obs),
-        action: random_vec(rng, size * d.action),
+        obs: uniform_vec(rng, size * d.obs),
+        action: uniform_vec(rng, size * d.action),
         reward: (0..size).map(|_| f32::from(rng.gen_bool(0.1))).collect(),
-        next_obs: random_vec(rng, size * d.obs),
-        desired_goal: random_vec(rng, size * d.goal),
+        next_obs: uniform_vec(rng, size * d.obs),
+        desired_goal: uniform_vec(rng, size * d.goal),
         done: (0..size).map(|_| f32::from(rng.gen_bool(0.05))).collect(),
         weights: vec![1.0; size],
         indices: (0..size).collect(),
@@ -157,7 +86,7 @@ pub fn run(learner: &str, opts: &BaselineBenchOptions, out: &mut dyn Write) -> R
         dims.action,
         tch::get_num_threads()
     )?;
-    let (rate, mm) = matmul_rate(&mut rng, 512, 512, 512, secs);
+    let (rate, mm) = matmul_rate(&mut rng, (512, 512, 512), secs, 5);
     writeln!(
         out,
         "machine matmul 512x512 @ 512x512 (f32): {}, {:.2} GFLOP/s",
@@ -204,7 +133,7 @@ fn layer_rate(
     rate: f64,
     secs: f64,
 ) -> Result<()> {
-    let (r, t) = matmul_rate(rng, batch, input, output, secs.min(1.0));
+    let (r, t) = matmul_rate(rng, (batch, input, output), secs.min(1.0), 5);
     writeln!(
         out,
         "  largest layer alone, {batch}x{input} @ {input}x{output}: {}, {:.2} GFLOP/s = {:.1}% \
@@ -227,18 +156,12 @@ fn bench_td3(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     let mut learner = Td3::new(cfg.clone(), dims.obs, dims.goal, dims.action, 0)
         .map_err(|e| anyhow!("td3: {e}"))?;
     let batches: Vec<Batch> = (0..4).map(|_| random_batch(rng, b, dims)).collect();
-    let mut failed = None;
     let mut i = 0;
     learner.update(&batches[0])?;
-    let step = measure(secs, 4, || {
-        if let Err(e) = learner.update(&batches[i % batches.len()]) {
-            failed = Some(e);
-        }
+    let step = try_measure(secs, 4, || {
         i += 1;
-    });
-    if let Some(e) = failed {
-        return Err(e.into());
-    }
+        learner.update(&batches[(i - 1) % batches.len()])
+    })?;
     report_step(
         out,
         "gradient step (mean over actor-delay cycles)",
@@ -249,7 +172,7 @@ fn bench_td3(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     )?;
     let w = cfg.net_arch.iter().copied().max().unwrap_or(1);
     layer_rate(out, rng, b, w, w, rate, secs)?;
-    let input = random_vec(rng, dims.obs + dims.goal);
+    let input = uniform_vec(rng, dims.obs + dims.goal);
     let greedy = measure(secs.min(1.0), 20, || {
         let _ = learner.act(&input, false, u64::MAX);
     });
@@ -276,18 +199,12 @@ fn bench_sac(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     let mut learner = Sac::new(cfg.clone(), dims.obs, dims.goal, dims.action, 0)
         .map_err(|e| anyhow!("sac: {e}"))?;
     let batches: Vec<Batch> = (0..4).map(|_| random_batch(rng, b, dims)).collect();
-    let mut failed = None;
     let mut i = 0;
     learner.update(&batches[0])?;
-    let step = measure(secs, 4, || {
-        if let Err(e) = learner.update(&batches[i % batches.len()]) {
-            failed = Some(e);
-        }
+    let step = try_measure(secs, 4, || {
         i += 1;
-    });
-    if let Some(e) = failed {
-        return Err(e.into());
-    }
+        learner.update(&batches[(i - 1) % batches.len()])
+    })?;
     report_step(
         out,
         "gradient step",
@@ -298,7 +215,7 @@ fn bench_sac(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     )?;
     let w = cfg.net_arch.iter().copied().max().unwrap_or(1);
     layer_rate(out, rng, b, w, w, rate, secs)?;
-    let input = random_vec(rng, dims.obs + dims.goal);
+    let input = uniform_vec(rng, dims.obs + dims.goal);
     let greedy = measure(secs.min(1.0), 20, || {
         let _ = learner.act(&input, false, u64::MAX);
     });
@@ -317,12 +234,12 @@ fn bench_sac(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
 fn synthetic_rollout(rng: &mut Rng, n: usize, dims: Dims) -> Rollout {
     let d = dims.obs + dims.goal;
     Rollout {
-        inputs: random_vec(rng, n * d),
+        inputs: uniform_vec(rng, n * d),
         actions: normal_vec(rng, n * dims.action),
         log_probs: (0..n).map(|_| rng.gen_range(-4.0f32..-1.0)).collect(),
-        values: random_vec(rng, n),
+        values: uniform_vec(rng, n),
         rewards: (0..n).map(|_| f32::from(rng.gen_bool(0.05))).collect(),
-        next_values: random_vec(rng, n),
+        next_values: uniform_vec(rng, n),
         episode_ends: (0..n).map(|i| i % 200 == 199).collect(),
     }
 }
@@ -338,18 +255,10 @@ fn bench_ppo(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     )?;
     let mut ppo = Ppo::new(cfg.clone(), dims, 0).map_err(|e| anyhow!("ppo: {e}"))?;
     let rollout = synthetic_rollout(rng, cfg.n_steps, dims);
-    let mut failed = None;
-    let update = measure(secs, 2, || {
-        if let Err(e) = ppo
-            .set_rollout(rollout.clone())
+    let update = try_measure(secs, 2, || {
+        ppo.set_rollout(rollout.clone())
             .and_then(|()| ppo.train_rollout())
-        {
-            failed = Some(e);
-        }
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
+    })?;
     let per_step = Timing {
         iters: update.iters * per_rollout as u64,
         wall: update.wall / per_rollout as f64,
@@ -367,9 +276,9 @@ fn bench_ppo(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     let w = cfg.pi_net.iter().copied().max().unwrap_or(1);
     layer_rate(out, rng, cfg.batch_size, w, w, rate, secs)?;
     let obs = GoalObs {
-        observation: random_vec(rng, dims.obs),
-        achieved_goal: random_vec(rng, dims.goal),
-        desired_goal: random_vec(rng, dims.goal),
+        observation: uniform_vec(rng, dims.obs),
+        achieved_goal: uniform_vec(rng, dims.goal),
+        desired_goal: uniform_vec(rng, dims.goal),
     };
     let greedy = measure(secs.min(1.0), 20, || {
         let _ = ppo.act(&obs, false);
@@ -383,8 +292,7 @@ fn bench_ppo(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
         0,
     )
     .map_err(|e| anyhow!("ppo: {e}"))?;
-    let mut failed = None;
-    let collect = measure(secs.min(1.0), 20, || {
+    let collect = try_measure(secs.min(1.0), 20, || {
         let a = fresh.act(&obs, true);
         let t = crate::agent::Transition {
             obs: &obs,
@@ -394,13 +302,8 @@ fn bench_ppo(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
             terminated: false,
             truncated: false,
         };
-        if let Err(e) = fresh.observe(&t) {
-            failed = Some(e);
-        }
-    });
-    if let Some(e) = failed {
-        return Err(e);
-    }
+        fresh.observe(&t)
+    })?;
     writeln!(
         out,
         "act (one input): greedy {}; exploring act + observe (rollout step) {}",
