@@ -2,10 +2,13 @@
 //! the update when a rollout is full, evaluation that leaves the rollout alone, checkpoints in
 //! the middle of a rollout, orthogonal init, hyperparameter checks.
 
+mod baselines_support;
+mod common;
+
+use baselines_support::run;
+
 use panda_rl::agent::ppo::{Ppo, PpoConfig};
-use panda_rl::agent::{
-    build, resolve_hyperparameters, Agent, BuildContext, Dims, RunLength, Transition,
-};
+use panda_rl::agent::{build, resolve_hyperparameters, Agent, BuildContext, Dims, Transition};
 use panda_rl::env::{GoalObs, GoalSpace};
 use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::{stream, Rng};
@@ -326,11 +329,4 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     let mut rng = stream(0, "b", 0);
     let a = agent.act(&obs(&mut rng), true);
     assert!(a.iter().all(|x| x.abs() <= 1.0));
-}
-
-fn run(episodes: u64) -> RunLength {
-    RunLength {
-        episodes,
-        max_steps: 100,
-    }
 }

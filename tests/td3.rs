@@ -1,12 +1,15 @@
 //! TD3's pieces: target policy smoothing, exploration, delayed actor and target updates,
 //! checkpoints, hyperparameter checks.
 
+mod baselines_support;
+mod common;
+
+use baselines_support::run;
+
 use panda_rl::agent::td3::{Td3, Td3Config};
-use panda_rl::agent::{resolve_hyperparameters, RunLength, ALGORITHMS};
+use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::buffer::Batch;
 use panda_rl::experiment::checkpoint::Checkpoint;
-use panda_rl::rng::stream;
-use rand::Rng as _;
 use std::collections::HashMap;
 use tch::Tensor;
 
@@ -23,27 +26,7 @@ fn small() -> Td3Config {
 }
 
 fn batch(seed: u64, n: usize) -> Batch {
-    let mut rng = stream(seed, "td3-test-batch", 0);
-    let mut v = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.gen_range(-1.0f32..1.0)).collect() };
-    let obs = v(n * OBS);
-    let next_obs = v(n * OBS);
-    let goal = v(n * GOAL);
-    let action = v(n * ACT);
-    Batch {
-        size: n,
-        obs_dim: OBS,
-        goal_dim: GOAL,
-        action_dim: ACT,
-        obs,
-        action,
-        reward: (0..n).map(|i| (i % 3 == 0) as u8 as f32).collect(),
-        next_obs,
-        desired_goal: goal,
-        done: (0..n).map(|i| (i % 5 == 0) as u8 as f32).collect(),
-        weights: vec![1.0; n],
-        indices: (0..n).collect(),
-        relabelled: vec![false; n],
-    }
+    baselines_support::uniform_batch("td3-test-batch", seed, n, (OBS, GOAL, ACT))
 }
 
 fn params(l: &Td3) -> HashMap<String, Vec<f32>> {
@@ -292,11 +275,4 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         "{}",
         e.message()
     );
-}
-
-fn run(episodes: u64) -> RunLength {
-    RunLength {
-        episodes,
-        max_steps: 100,
-    }
 }

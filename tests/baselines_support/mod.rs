@@ -2,7 +2,11 @@
 #![allow(dead_code)]
 
 use crate::common::*;
+use panda_rl::agent::RunLength;
+use panda_rl::buffer::Batch;
 use panda_rl::experiment::metrics::read_csv;
+use panda_rl::rng::stream;
+use rand::Rng as _;
 use std::path::Path;
 
 /// A point_reach run spec with 50-step episodes.
@@ -77,4 +81,38 @@ pub fn assert_same_seed_same_run(name: &str, text: &str) {
         rows.iter().any(|r| !r[6].is_empty()),
         "{name}: no losses were logged"
     );
+}
+
+/// The run length hyperparameters are checked against: `episodes` of 100 steps.
+pub fn run(episodes: u64) -> RunLength {
+    RunLength {
+        episodes,
+        max_steps: 100,
+    }
+}
+
+/// A batch of `n` uniform transitions of dims (obs, goal, action) from the stream `name`:
+/// every third rewarded, every fifth done, unit weights.
+pub fn uniform_batch(name: &str, seed: u64, n: usize, (o, g, a): (usize, usize, usize)) -> Batch {
+    let mut rng = stream(seed, name, 0);
+    let mut v = |k: usize| -> Vec<f32> { (0..k).map(|_| rng.gen_range(-1.0f32..1.0)).collect() };
+    let obs = v(n * o);
+    let next_obs = v(n * o);
+    let goal = v(n * g);
+    let action = v(n * a);
+    Batch {
+        size: n,
+        obs_dim: o,
+        goal_dim: g,
+        action_dim: a,
+        obs,
+        action,
+        reward: (0..n).map(|i| (i % 3 == 0) as u8 as f32).collect(),
+        next_obs,
+        desired_goal: goal,
+        done: (0..n).map(|i| (i % 5 == 0) as u8 as f32).collect(),
+        weights: vec![1.0; n],
+        indices: (0..n).collect(),
+        relabelled: vec![false; n],
+    }
 }
