@@ -126,6 +126,23 @@ fn fused_kernel_is_bitwise_reproducible() {
     assert_eq!(&q1[n..2 * n], &q_one[..]);
 }
 
+/// sum_i softmax_i(-beta sqrt(||a - c_i||^2 + 1e-7)) v_i in f64, sharing no code with the kernel.
+fn f64_rbf_q(v: &[f32], c: &[f32], a: &[f32], beta: f64) -> f64 {
+    let act = a.len();
+    let logits: Vec<f64> = (0..v.len())
+        .map(|i| {
+            let d2: f64 = (0..act)
+                .map(|k| (f64::from(a[k]) - f64::from(c[i * act + k])).powi(2))
+                .sum();
+            -beta * (d2 + 1e-7).sqrt()
+        })
+        .collect();
+    let top = logits.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
+    let w: Vec<f64> = logits.iter().map(|l| (l - top).exp()).collect();
+    let total: f64 = w.iter().sum();
+    w.iter().zip(v).map(|(w, &v)| w / total * f64::from(v)).sum()
+}
+
 /// Bound tested, for the centroid k with the largest value v_k: every Q(s, a) is a convex
 /// combination of the v_i, so max_a Q(s, a) <= v_k, and
 ///   v_k - Q(s, a_k) = sum_{i != k} w_ki (v_k - v_i) <= (v_max - v_min) sum_{i != k} e^{-beta (d_ki - d_kk)}
@@ -180,6 +197,17 @@ fn centroid_maximum_is_within_the_exp_beta_bound_of_a_grid_search() {
                 })
                 .sum();
             let bound = (vmax - vmin) * tail;
+            // The other side: the kernel's maximum is the f64 maximum of the formula over the
+            // centroids, so an overestimating kernel (which "gap <= bound" would let through)
+            // fails here.
+            let f64_max = (0..12)
+                .map(|j| f64_rbf_q(&v, &c, &c[j * 2..j * 2 + 2], beta))
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                (f64::from(best.q[0]) - f64_max).abs() <= 1e-5 * (vmax.abs() + 1.0),
+                "beta {beta}: kernel max {} vs f64 max over centroids {f64_max}",
+                best.q[0]
+            );
             let gap = f64::from(grid_max) - f64::from(best.q[0]);
             // f32 slack for the grid evaluation.
             assert!(
