@@ -313,6 +313,57 @@ fn her_final_plus_future_relabels_five_sixths() {
     );
 }
 
+/// The `final_future` split itself: a sampled transition at step t of an episode of L steps
+/// keeps its real goal with probability 1/(k+2), gets the final goal with 1/(k+2) and a
+/// future goal ag'_j, j uniform in [t, L-1], with k/(k+2) (k = 4: 1/6, 1/6, 4/6). A future
+/// draw can land on the final goal too, so the observed categories (real, final, earlier
+/// future goal) have per-row probabilities 1/(k+2), 1/(k+2) + k/(k+2)/(L-t) and
+/// k/(k+2) (L-t-1)/(L-t); the counts must pass a chi-square test against their sums.
+#[test]
+fn her_final_future_splits_final_and_future_goals_as_one_to_k() {
+    // Chi-square critical value for 2 degrees of freedom at significance 0.001.
+    const CHI2_2_P001: f64 = 13.816;
+    for (k, with_per) in [(4u32, false), (4, true), (2, false)] {
+        let cfg = BufferConfig {
+            capacity: 2000,
+            per: with_per.then(PerConfig::default),
+            her: her(HerStrategy::FinalFuture, k),
+        };
+        let (mut buf, log) = filled(cfg, 23);
+        let share = 1.0 / (f64::from(k) + 2.0);
+        let future = f64::from(k) * share;
+        let mut counts = [0u64; 3];
+        let mut expected = [0f64; 3];
+        for _ in 0..300 {
+            for row in rows(&buf.sample(256).unwrap()) {
+                let len = log.len[row.episode as usize];
+                let left = (len - row.step) as f64;
+                expected[0] += share;
+                expected[1] += share + future / left;
+                expected[2] += future * (left - 1.0) / left;
+                let category = if !row.relabelled {
+                    0
+                } else if row.goal[1] as u64 == len {
+                    1
+                } else {
+                    2
+                };
+                counts[category] += 1;
+            }
+        }
+        let chi2: f64 = (0..3)
+            .map(|c| (counts[c] as f64 - expected[c]).powi(2) / expected[c])
+            .sum();
+        eprintln!(
+            "k {k} (PER {with_per}): counts {counts:?}, expected {expected:.0?}, chi2 {chi2:.2}"
+        );
+        assert!(
+            chi2 < CHI2_2_P001,
+            "k {k} (PER {with_per}): counts {counts:?} against {expected:?}: chi-square {chi2}"
+        );
+    }
+}
+
 #[test]
 fn no_her_never_relabels() {
     let (mut buf, log) = filled(BufferConfig::default(), 22);

@@ -66,7 +66,10 @@ fn td3_update_equals_the_f64_formulas_and_steps_along_their_gradients() {
             Net::read(&p0, "critic_target0", Act::Relu),
             Net::read(&p0, "critic_target1", Act::Relu),
         ];
-        assert_ne!(actor.theta, actor_t.theta, "targets must differ from online nets");
+        assert_ne!(
+            actor.theta, actor_t.theta,
+            "targets must differ from online nets"
+        );
 
         // The learner's smoothing noise: its own stream, N(0, 1) draws times 0.3, clipped.
         let noise = normal_vec(&mut stream(SEED, "td3/target_noise", 0), b.size * ACT);
@@ -78,20 +81,21 @@ fn td3_update_equals_the_f64_formulas_and_steps_along_their_gradients() {
             .map(|i| input(&b.next_obs, &b.desired_goal, i, OBS, GOAL))
             .collect();
         let acts: Vec<Vec<f64>> = (0..n).map(|i| f64s(&b.action[i * ACT..][..ACT])).collect();
-        let y: Vec<f64> = (0..n)
-            .map(|i| {
-                let pi_t = actor_t.forward(&xs_next[i]);
-                let a_next: Vec<f64> = (0..ACT)
-                    .map(|j| {
-                        let eps = (f64::from(noise[i * ACT + j]) * 0.3).clamp(-0.4, 0.4);
-                        (pi_t[j].tanh() + eps).clamp(-1.0, 1.0)
-                    })
-                    .collect();
-                let q_next = q(&critics_t[0], &critics_t[0].theta, &xs_next[i], &a_next)
-                    .min(q(&critics_t[1], &critics_t[1].theta, &xs_next[i], &a_next));
-                f64::from(b.reward[i]) + GAMMA * (1.0 - f64::from(b.done[i])) * q_next
-            })
-            .collect();
+        let y: Vec<f64> =
+            (0..n)
+                .map(|i| {
+                    let pi_t = actor_t.forward(&xs_next[i]);
+                    let a_next: Vec<f64> = (0..ACT)
+                        .map(|j| {
+                            let eps = (f64::from(noise[i * ACT + j]) * 0.3).clamp(-0.4, 0.4);
+                            (pi_t[j].tanh() + eps).clamp(-1.0, 1.0)
+                        })
+                        .collect();
+                    let q_next = q(&critics_t[0], &critics_t[0].theta, &xs_next[i], &a_next)
+                        .min(q(&critics_t[1], &critics_t[1].theta, &xs_next[i], &a_next));
+                    f64::from(b.reward[i]) + GAMMA * (1.0 - f64::from(b.done[i])) * q_next
+                })
+                .collect();
         let split = critics[0].theta.len();
         let critic_loss = |theta: &[f64]| -> f64 {
             (0..2)
@@ -327,7 +331,12 @@ fn sac_update_equals_the_f64_formulas_and_steps_along_their_gradients() {
                 .sum::<f64>()
                 / n as f64
         };
-        assert_close("actor loss", info.actor_loss, actor_loss(&actor.theta), 1e-5);
+        assert_close(
+            "actor loss",
+            info.actor_loss,
+            actor_loss(&actor.theta),
+            1e-5,
+        );
         let actor1 = Net::read(&p1, "actor", Act::Relu);
         assert_sgd_step(
             "actor",

@@ -140,7 +140,10 @@ fn f64_rbf_q(v: &[f32], c: &[f32], a: &[f32], beta: f64) -> f64 {
     let top = logits.iter().fold(f64::NEG_INFINITY, |m, &x| m.max(x));
     let w: Vec<f64> = logits.iter().map(|l| (l - top).exp()).collect();
     let total: f64 = w.iter().sum();
-    w.iter().zip(v).map(|(w, &v)| w / total * f64::from(v)).sum()
+    w.iter()
+        .zip(v)
+        .map(|(w, &v)| w / total * f64::from(v))
+        .sum()
 }
 
 /// Bound tested, for the centroid k with the largest value v_k: every Q(s, a) is a convex

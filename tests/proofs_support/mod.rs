@@ -113,7 +113,10 @@ pub fn assert_sgd_step(what: &str, before: &[f64], after: &[f64], grad: &[f64], 
     assert_eq!(before.len(), grad.len(), "{what}: sizes");
     assert_eq!(after.len(), grad.len(), "{what}: sizes");
     let scale = grad.iter().fold(0f64, |m, g| m.max((rate * g).abs()));
-    assert!(scale > 1e-5, "{what}: gradient too small to test ({scale:e})");
+    assert!(
+        scale > 1e-5,
+        "{what}: gradient too small to test ({scale:e})"
+    );
     for k in 0..grad.len() {
         let step = after[k] - before[k];
         let want = -rate * grad[k];
@@ -151,10 +154,12 @@ pub fn hand_batch(weighted: bool) -> Batch {
         -0.1, 0.2,
     ];
     let next_obs = vec![
-        0.2, -0.3, 0.6, 0.8, 0.1, -0.2, -0.5, 0.6, 0.15, 0.4, 0.2, -0.7, -0.3, -0.8, 0.5, 0.5,
-        0.0, 0.3,
+        0.2, -0.3, 0.6, 0.8, 0.1, -0.2, -0.5, 0.6, 0.15, 0.4, 0.2, -0.7, -0.3, -0.8, 0.5, 0.5, 0.0,
+        0.3,
     ];
-    let desired_goal = vec![0.5, -0.5, 0.1, 0.9, -0.7, 0.3, 0.0, 0.0, 0.8, 0.8, -0.4, -0.6];
+    let desired_goal = vec![
+        0.5, -0.5, 0.1, 0.9, -0.7, 0.3, 0.0, 0.0, 0.8, 0.8, -0.4, -0.6,
+    ];
     let action = vec![
         0.3, -0.7, 0.9, 0.1, -0.2, -0.95, 0.0, 0.5, -0.6, 0.6, 0.75, -0.25,
     ];
