@@ -201,6 +201,41 @@ fn beta_schedules() {
         close(stepped.beta(progress), 0.4 + 0.06 * f64::from(k));
     }
     close(stepped.beta(u64::MAX), 1.0);
+    // The authors' buffer: numpy's linspace(0.4, 1.0, 10)[k] for the k-th tenth of training,
+    // 1.0 from 90% on; values written out, not computed by the same formula.
+    let linspace = [
+        0.4,
+        0.466_666_666_666_666_7,
+        0.533_333_333_333_333_3,
+        0.6,
+        0.666_666_666_666_666_7,
+        0.733_333_333_333_333_3,
+        0.8,
+        0.866_666_666_666_666_7,
+        0.933_333_333_333_333_3,
+        1.0,
+    ];
+    let authors = pc(BetaSchedule::AuthorsLinspace);
+    for (progress, k) in [
+        (0, 0),
+        (299, 0),
+        (300, 1),
+        (1650, 5),
+        (2699, 8),
+        (2700, 9),
+        (2999, 9),
+        (3000, 9),
+    ] {
+        close(authors.beta(progress), linspace[k]);
+    }
+    close(authors.beta(u64::MAX), 1.0);
+    let one = PerConfig {
+        beta_steps: 1,
+        ..authors.clone()
+    };
+    assert_eq!(one.beta(2999), 0.4);
+    let yaml: PerConfig = serde_yaml::from_str("beta_schedule: authors_linspace").unwrap();
+    assert_eq!(yaml.beta_schedule, BetaSchedule::AuthorsLinspace);
     assert_eq!(pc(BetaSchedule::Constant).beta(5000), 0.4);
 }
 

@@ -176,3 +176,101 @@ fn q_at_arbitrary_actions_equals_the_f64_formula() {
         assert_close("Q(s, greedy)", rbf_q(&v, &c, &greedy, BETA), best, 1e-5);
     }
 }
+
+/// `optimizer: rmsprop | adam`. From zero state the first step of each is known in closed
+/// form: RMSprop lr g / (sqrt(1 - alpha) |g| + eps), i.e. lr / 0.1 = 10 lr per coordinate for
+/// alpha 0.99; Adam lr g / (|g| + eps), i.e. lr. Both against the sign of the f64 gradient,
+/// each head with its own rate. A checkpoint of one optimizer does not load into the other.
+#[test]
+fn optimizer_option_selects_rmsprop_or_adam() {
+    use panda_rl::agent::rbf_dqn::OptimizerKind;
+    let b = hand_batch(false);
+    let mut saved = Vec::new();
+    for (kind, factor) in [(OptimizerKind::Rmsprop, 10.0), (OptimizerKind::Adam, 1.0)] {
+        let cfg = RbfDqnConfig {
+            optimizer: kind,
+            lr: 1e-3,
+            lr_location: 4e-4,
+            rmsprop_eps: 1e-8,
+            ..config()
+        };
+        let mut l = RbfDqn::new(cfg, OBS, GOAL, ACT, 3).unwrap();
+        let p0 = params(l.parameter_values());
+        let online = Heads::read(&p0, "online");
+        let target = Heads::read(&p0, "target");
+        let y: Vec<f64> = (0..b.size)
+            .map(|i| {
+                let x_next = input(&b.next_obs, &b.desired_goal, i, OBS, GOAL);
+                let (v, c) = target.outputs(&target.value.theta, &target.location.theta, &x_next);
+                f64::from(b.reward[i])
+                    + GAMMA * (1.0 - f64::from(b.done[i])) * max_over_centroids(&v, &c, ACT, BETA)
+            })
+            .collect();
+        let split = online.value.theta.len();
+        let loss = |theta: &[f64]| -> f64 {
+            let e: Vec<f64> = (0..b.size)
+                .map(|i| {
+                    let x = input(&b.obs, &b.desired_goal, i, OBS, GOAL);
+                    let (v, c) = online.outputs(&theta[..split], &theta[split..], &x);
+                    rbf_q(&v, &c, &f64s(&b.action[i * ACT..][..ACT]), BETA) - y[i]
+                })
+                .collect();
+            weighted_mse(&e, &b.weights)
+        };
+        let theta: Vec<f64> = [online.value.theta.clone(), online.location.theta.clone()].concat();
+        let grad = fd_grad(loss, &theta);
+        l.update(&b).unwrap();
+        let p1 = params(l.parameter_values());
+        let after = Heads::read(&p1, "online");
+        let moved: Vec<f64> = [after.value.theta.clone(), after.location.theta.clone()].concat();
+        let mut checked = 0;
+        for k in 0..theta.len() {
+            if grad[k].abs() < 1e-4 {
+                continue;
+            }
+            let lr = if k < split { 1e-3 } else { 4e-4 };
+            let want = -factor * lr * grad[k].signum();
+            let step = moved[k] - theta[k];
+            assert!(
+                (step - want).abs() <= 0.01 * lr * factor + 4e-7,
+                "{kind:?}: parameter {k} moved by {step:e}, expected {want:e}"
+            );
+            checked += 1;
+        }
+        assert!(
+            checked > theta.len() / 2,
+            "{kind:?}: only {checked} checked"
+        );
+        let mut ck = Checkpoint::new();
+        l.save(&mut ck, "p");
+        saved.push(ck);
+    }
+    let mut adam = RbfDqn::new(
+        RbfDqnConfig {
+            optimizer: OptimizerKind::Adam,
+            ..config()
+        },
+        OBS,
+        GOAL,
+        ACT,
+        3,
+    )
+    .unwrap();
+    let before = adam.parameter_values();
+    assert!(
+        adam.load(&saved[0], "p").is_err(),
+        "RMSprop state into Adam"
+    );
+    assert_eq!(
+        adam.parameter_values(),
+        before,
+        "a failed load changes nothing"
+    );
+    adam.load(&saved[1], "p").unwrap();
+    let parsed: RbfDqnConfig = serde_yaml::from_str("optimizer: adam").unwrap();
+    assert_eq!(parsed.optimizer, OptimizerKind::Adam);
+    let e = serde_yaml::from_str::<RbfDqnConfig>("optimizer: sgd")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("rmsprop") && e.contains("adam"), "{e}");
+}

@@ -11,7 +11,7 @@
 use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
 use super::nets::{polyak_update, to_vec, Init, Mlp};
-use super::optim::{ParamGroup, RmsProp};
+use super::optim::{Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -30,7 +30,20 @@ pub enum Exploration {
     Gaussian,
 }
 
-/// RBF-DQN hyperparameters. Defaults: the seed paper's co-authors' RLBench settings.
+/// The optimizer of both heads (each head keeps its own learning rate).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OptimizerKind {
+    /// RMSprop (alpha `rmsprop_alpha`, eps `rmsprop_eps`), as Asadi et al.'s first code.
+    Rmsprop,
+    /// Adam (betas 0.9, 0.999, eps `adam_eps`), as the later hyperparameter files of the
+    /// authors' code (`optimizer,Adam` in SreehariRamMohan/rainbow_RBFDQN
+    /// `rbf_hyper_parameters/Drawer.hyper`).
+    Adam,
+}
+
+/// RBF-DQN hyperparameters. Defaults: see README ("Learners") and `configs/ablation.yaml` for
+/// where each comes from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RbfDqnConfig {
@@ -42,8 +55,10 @@ pub struct RbfDqnConfig {
     pub lr: f64,
     /// Learning rate of the location head.
     pub lr_location: f64,
+    pub optimizer: OptimizerKind,
     pub rmsprop_alpha: f64,
     pub rmsprop_eps: f64,
+    pub adam_eps: f64,
     pub gamma: f64,
     /// Polyak coefficient of the target update after every gradient step.
     pub tau: f64,
@@ -78,8 +93,10 @@ impl Default for RbfDqnConfig {
             beta: 0.05,
             lr: 1e-5,
             lr_location: 5e-6,
+            optimizer: OptimizerKind::Rmsprop,
             rmsprop_alpha: 0.99,
             rmsprop_eps: 1e-8,
+            adam_eps: 1e-8,
             gamma: 0.99,
             tau: 0.005,
             dropout: 0.4,
@@ -121,6 +138,7 @@ impl RbfDqnConfig {
             ));
         }
         positive("rmsprop_eps", self.rmsprop_eps)?;
+        positive("adam_eps", self.adam_eps)?;
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(bad(
                 "gamma",
@@ -176,6 +194,53 @@ pub struct UpdateOutput {
 #[error("rbf_dqn update: {0}")]
 pub struct BatchError(pub String);
 
+/// RMSprop or Adam over both heads.
+#[derive(Debug)]
+enum Optimizer {
+    Rmsprop(RmsProp),
+    Adam(Adam),
+}
+
+impl Optimizer {
+    fn new(cfg: &RbfDqnConfig, groups: Vec<ParamGroup>) -> Optimizer {
+        match cfg.optimizer {
+            OptimizerKind::Rmsprop => {
+                Optimizer::Rmsprop(RmsProp::new(groups, cfg.rmsprop_alpha, cfg.rmsprop_eps))
+            }
+            OptimizerKind::Adam => Optimizer::Adam(Adam::new(groups, 0.9, 0.999, cfg.adam_eps)),
+        }
+    }
+
+    fn zero_grad(&mut self) {
+        match self {
+            Optimizer::Rmsprop(o) => o.zero_grad(),
+            Optimizer::Adam(o) => o.zero_grad(),
+        }
+    }
+
+    fn step(&mut self) {
+        match self {
+            Optimizer::Rmsprop(o) => o.step(),
+            Optimizer::Adam(o) => o.step(),
+        }
+    }
+
+    fn save(&self, ck: &mut Checkpoint, name: &str) {
+        match self {
+            Optimizer::Rmsprop(o) => o.save(ck, name),
+            Optimizer::Adam(o) => o.save(ck, name),
+        }
+    }
+
+    /// Fails (changing nothing) when the checkpoint holds the other optimizer.
+    fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        match self {
+            Optimizer::Rmsprop(o) => o.load(ck, name),
+            Optimizer::Adam(o) => o.load(ck, name),
+        }
+    }
+}
+
 /// One set of heads (online or target).
 #[derive(Debug)]
 struct Heads {
@@ -215,7 +280,7 @@ pub struct RbfDqn {
     action_dim: usize,
     online: Heads,
     target: Heads,
-    optimizer: RmsProp,
+    optimizer: Optimizer,
     dropout_rng: Rng,
     explore_rng: Rng,
     gradient_steps: u64,
@@ -279,13 +344,12 @@ impl RbfDqn {
             value: online.value.frozen_copy(),
             location: online.location.frozen_copy(),
         };
-        let optimizer = RmsProp::new(
+        let optimizer = Optimizer::new(
+            &cfg,
             vec![
                 ParamGroup::new(online.value.parameters(), cfg.lr),
                 ParamGroup::new(online.location.parameters(), cfg.lr_location),
             ],
-            cfg.rmsprop_alpha,
-            cfg.rmsprop_eps,
         );
         Ok(RbfDqn {
             obs_dim,

@@ -55,7 +55,8 @@ pub struct PerConfig {
     /// Progress (in the caller's units, e.g. episodes) at which beta reaches 1.
     #[serde(default = "default_beta_horizon")]
     pub beta_horizon: u64,
-    /// Number of equal increments of the `stepped` schedule.
+    /// Number of equal increments of the `stepped` schedule; number of values of the
+    /// `authors_linspace` one.
     #[serde(default = "default_beta_steps")]
     pub beta_steps: u64,
     /// p_i = |td error| + eps.
@@ -111,6 +112,12 @@ pub enum BetaSchedule {
     /// by (1 - beta0) / steps after each 1/steps of the horizon and is 1 from the horizon on
     /// (the seed paper's authors: 0.4 to 1 in 10 steps over training).
     Stepped,
+    /// The seed paper's authors' buffer (SreehariRamMohan/rainbow_RBFDQN,
+    /// `common/buffer_class.py`): beta steps through `linspace(beta0, 1, steps)`, moving to the
+    /// next value after each 1/steps of the horizon, so it is 1 from (steps - 1)/steps of the
+    /// horizon on (90% for 10 steps): beta0 + (1 - beta0) * min(steps - 1,
+    /// floor(steps * progress / horizon)) / (steps - 1). One step is beta0 throughout.
+    AuthorsLinspace,
     /// beta0 throughout.
     Constant,
 }
@@ -126,6 +133,16 @@ impl PerConfig {
                 let done = (u128::from(progress) * u128::from(steps) / u128::from(h))
                     .min(u128::from(steps)) as f64;
                 done / steps as f64
+            }
+            BetaSchedule::AuthorsLinspace => {
+                let steps = self.beta_steps.max(1);
+                if steps == 1 {
+                    0.0
+                } else {
+                    let index = (u128::from(progress) * u128::from(steps) / u128::from(h))
+                        .min(u128::from(steps - 1)) as f64;
+                    index / (steps - 1) as f64
+                }
             }
             BetaSchedule::Constant => 0.0,
         };
