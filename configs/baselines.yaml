@@ -1,9 +1,15 @@
 # The paper's comparison: RBF-DQN against TD3, SAC and PPO on the five tasks, same protocol as
-# configs/ablation.yaml (3 seeds, 3000 episodes of at most 200 steps, greedy evaluation every
-# 10 episodes). RBF-DQN with the seed paper's co-authors' settings (the rbf_dqn defaults); the
-# baselines with stable-baselines3's defaults (TD3 adds N(0, 0.1) exploration noise, as in the
-# TD3 paper). Paper scale: see README ("Configs") for the measured cost, and run it on a
-# cluster: runner sweep configs/baselines.yaml --backend slurm ...
+# configs/ablation.yaml. Where every setting comes from:
+# - 3 seeds, 3000 episodes of at most 200 steps: the paper's protocol (README, "Configs").
+# - eval every 10 episodes, 10 greedy episodes; checkpoints every 10: our choice, as in
+#   configs/ablation.yaml.
+# - rbf_dqn: its defaults, sourced one by one in configs/ablation.yaml.
+# - td3, sac, ppo: stable-baselines3's defaults (README "Learners" lists them: TD3 lr 1e-3,
+#   net [400, 300], learning_starts 100; SAC lr 3e-4, net [256, 256], learned entropy
+#   coefficient; PPO lr 3e-4, n_steps 2048, batch 64, 10 epochs), except TD3's N(0, 0.1)
+#   exploration noise, the TD3 paper's (SB3 adds none by default).
+# Paper scale: see README ("Configs") for the measured cost, and run it on a cluster:
+# runner sweep configs/baselines.yaml --backend slurm ...
 name: baselines
 out: runs/baselines
 tasks: [reach_target, push_button, toilet_seat_down, open_drawer, pick_and_lift]
