@@ -729,6 +729,7 @@ mod tests {
             (|c| c.rmsprop_alpha = 1.0, "rmsprop_alpha"),
             (|c| c.batch_size = 0, "batch_size"),
             (|c| c.noise_std = -0.1, "noise_std"),
+            (|c| c.adam_eps = 0.0, "adam_eps"),
         ];
         for (set, key) in cases {
             let mut c = RbfDqnConfig::default();
