@@ -8,8 +8,10 @@ use baselines_support::*;
 use common::kill_inspect_and_resume_matches;
 
 /// SB3's PPO with shorter rollouts (512 steps), lr 1e-3, gamma 0.95 and observation
-/// normalisation: about 12k-17k env steps (500 episodes of at most 50 steps) solve point_reach.
-const PPO: &str = "{n_steps: 512, lr: 1.0e-3, gamma: 0.95, normalize: {enabled: true}}";
+/// normalisation clipped at 5: about 12k-17k env steps (500 episodes of at most 50 steps)
+/// solve point_reach. With VecNormalize's clip 10 seed 1 reached only 0.27 after 500 episodes
+/// and 0.4 after 700 (measured): the early, barely-informed statistics send inputs to the clip.
+const PPO: &str = "{n_steps: 512, lr: 1.0e-3, gamma: 0.95, normalize: {enabled: true, clip: 5}}";
 
 /// Rollouts of 300 steps: episode ends (at most 50 steps, fewer on success) rarely line up
 /// with rollout ends, so checkpoints fall inside rollouts.

@@ -17,9 +17,11 @@ const SMALL_TD3: &str = "{net_arch: [32, 32], batch_size: 64, learning_starts: 2
     buffer: {capacity: 5000, per: {alpha: 0.6}, her: {strategy: final_future, k: 4}}, \
     normalize: {enabled: true}}";
 
+/// 120 episodes: with VecNormalize's statistics (desired goals only, no achieved goals) seed 1
+/// averaged 0.87 over its last three evaluations at 100 episodes (measured).
 #[test]
 fn td3_her_solves_point_reach_for_three_seeds() {
-    assert_solves_point_reach("td3", 100, 10, HER_TD3);
+    assert_solves_point_reach("td3", 120, 10, HER_TD3);
 }
 
 #[test]

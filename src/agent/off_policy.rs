@@ -16,8 +16,9 @@ use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
-/// Running mean/std normalisation of observations and goals (off by default, as in the
-/// reference implementations).
+/// Running mean/std normalisation of observations and goals as stable-baselines3's
+/// `VecNormalize` (off by default, as in the reference implementations; clip 10 = SB3's
+/// `clip_obs`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NormalizeConfig {
@@ -29,7 +30,7 @@ pub struct NormalizeConfig {
 }
 
 fn default_clip() -> f64 {
-    5.0
+    10.0
 }
 
 impl Default for NormalizeConfig {
@@ -268,6 +269,14 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
 
 impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
     fn act(&mut self, obs: &GoalObs, explore: bool) -> Vec<f32> {
+        // VecNormalize's order: a new training observation joins the statistics before it is
+        // normalised (observation and desired goal, each with its own statistics).
+        if explore {
+            if let (Some(on), Some(gn)) = (&mut self.obs_norm, &mut self.goal_norm) {
+                on.update(&obs.observation);
+                gn.update(&obs.desired_goal);
+            }
+        }
         self.input.clear();
         self.input.extend_from_slice(&obs.observation);
         let split = self.input.len();
@@ -289,11 +298,6 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
         self.buffer
             .push(t)
             .with_context(|| format!("{}: storing a transition", self.name))?;
-        if let (Some(on), Some(gn)) = (&mut self.obs_norm, &mut self.goal_norm) {
-            on.update(&t.obs.observation);
-            gn.update(&t.obs.desired_goal);
-            gn.update(&t.next_obs.achieved_goal);
-        }
         self.env_steps += 1;
         let mut stats = UpdateStats::default();
         let f = self.schedule.train_freq;

@@ -72,7 +72,8 @@ pub struct PpoConfig {
     /// Initial value of the state-independent log std.
     pub log_std_init: f64,
     pub adam_eps: f64,
-    /// Running mean/std normalisation of observation ++ desired goal.
+    /// Running mean/std normalisation of observation ++ desired goal (VecNormalize's rules,
+    /// see [`super::normalizer`]).
     pub normalize: NormalizeConfig,
 }
 
@@ -281,6 +282,8 @@ struct SavedState {
     sample_rng: Rng,
     shuffle_rng: Rng,
     pending: Option<Pending>,
+    #[serde(default)]
+    counted: Option<Vec<f32>>,
 }
 
 /// The PPO agent.
@@ -299,6 +302,9 @@ pub struct Ppo {
     /// V of the last non-terminal next observation, reused when the next act sees the same
     /// input (the same network and normaliser give the same bits).
     next_value_cache: Option<(Vec<f32>, f32)>,
+    /// The raw input (observation ++ goal) of a continuing episode's next observation, already
+    /// added to the normaliser by `observe`, so that the following `act` does not add it again.
+    counted: Option<Vec<f32>>,
     env_steps: u64,
     rollouts: u64,
     gradient_steps: u64,
@@ -364,6 +370,7 @@ impl Ppo {
             rollout: Rollout::default(),
             pending: None,
             next_value_cache: None,
+            counted: None,
             env_steps: 0,
             rollouts: 0,
             gradient_steps: 0,
@@ -396,6 +403,14 @@ impl Ppo {
 
     pub fn gradient_steps(&self) -> u64 {
         self.gradient_steps
+    }
+
+    /// Observation ++ desired goal, raw.
+    fn raw_input(obs: &GoalObs) -> Vec<f32> {
+        let mut x = Vec::with_capacity(obs.observation.len() + obs.desired_goal.len());
+        x.extend_from_slice(&obs.observation);
+        x.extend_from_slice(&obs.desired_goal);
+        x
     }
 
     /// Observation ++ desired goal, normalised with the current statistics.
@@ -553,6 +568,16 @@ const PREFIX: &str = "agent.ppo";
 
 impl Agent for Ppo {
     fn act(&mut self, obs: &GoalObs, explore: bool) -> Vec<f32> {
+        if explore {
+            // VecNormalize's order: a new training observation joins the statistics before it
+            // is normalised (unless `observe` already added it as the next observation).
+            let raw = Self::raw_input(obs);
+            if let Some(n) = &mut self.norm {
+                if self.counted.take().as_ref() != Some(&raw) {
+                    n.update(&raw);
+                }
+            }
+        }
         let input = self.input_of(obs);
         let mean = self.mean_of_input(&input);
         if !explore {
@@ -591,10 +616,17 @@ impl Agent for Ppo {
                 self.dims.action
             );
         }
-        if let Some(n) = &mut self.norm {
-            let mut raw = t.obs.observation.clone();
-            raw.extend_from_slice(&t.obs.desired_goal);
-            n.update(&raw);
+        // The next observation of a continuing episode is the next one acted on: it joins the
+        // statistics now (as VecNormalize adds each new observation before normalising it),
+        // so V(s_{t+1}) here equals the V(s_{t+1}) the next step records. A truncated
+        // episode's last observation is never acted on and is normalised without joining.
+        self.counted = None;
+        if !t.terminated && !t.truncated {
+            if let Some(n) = &mut self.norm {
+                let raw = Self::raw_input(t.next_obs);
+                n.update(&raw);
+                self.counted = Some(raw);
+            }
         }
         let next_value = if t.terminated {
             self.next_value_cache = None;
@@ -643,6 +675,7 @@ impl Agent for Ppo {
                 sample_rng: self.sample_rng.clone(),
                 shuffle_rng: self.shuffle_rng.clone(),
                 pending: self.pending.clone(),
+                counted: self.counted.clone(),
             },
         );
         ck.put(&format!("{PREFIX}/rollout"), self.rollout.encode());
@@ -686,6 +719,7 @@ impl Agent for Ppo {
         self.norm = norm;
         self.rollout = rollout;
         self.pending = saved.pending;
+        self.counted = saved.counted;
         self.next_value_cache = None;
         self.env_steps = saved.env_steps;
         self.rollouts = saved.rollouts;
