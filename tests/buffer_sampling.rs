@@ -466,6 +466,80 @@ fn overwritten_episodes_are_never_sampled() {
 }
 
 /// An open episode is never sampled, whatever the ring has overwritten.
+/// Without HER and PER the episode being collected is sampled too (stable-baselines3's plain
+/// replay buffer): every transition pushed so far, finished or not, uniformly, with its real
+/// goal, reward and done flag; with HER or PER only completed episodes are.
+#[test]
+fn plain_buffer_samples_the_open_episode_uniformly() {
+    let mut buf = buffer(
+        BufferConfig {
+            capacity: 200,
+            ..BufferConfig::default()
+        },
+        42,
+    );
+    assert!(buf.samples_open_episode());
+    assert!(buf.sample(1).is_err(), "nothing pushed yet");
+    let mut log = Log::default();
+    log.push_episode(&mut buf, 6, true);
+    // Episode 1 (10 steps, to end successfully) is open after 4 of them.
+    for s in 0..4 {
+        buffer_support::push_step(&mut buf, 1, s, 10, true);
+    }
+    assert_eq!(buf.len(), 10);
+    let mut counts = [0u64; 10];
+    for _ in 0..200 {
+        for r in rows(&buf.sample(64).unwrap()) {
+            assert!(!r.relabelled);
+            let (len, success) = if r.episode == 0 {
+                (6, true)
+            } else {
+                (10, true)
+            };
+            assert_eq!(r.goal, desired(r.episode, len, success));
+            let next_achieved = [r.episode as f32, (r.step + 1) as f32];
+            assert_eq!(r.reward, GOAL_SPACE.compute_reward(&next_achieved, &r.goal));
+            assert_eq!(
+                r.done,
+                if r.episode == 0 && r.step == 5 {
+                    1.0
+                } else {
+                    0.0
+                }
+            );
+            counts[if r.episode == 0 { r.step } else { 6 + r.step } as usize] += 1;
+        }
+    }
+    let chi2 = chi_square(&counts, &[0.1; 10]);
+    // Chi-square critical value for 9 degrees of freedom at significance 0.001.
+    assert!(
+        chi2 < 27.877,
+        "not uniform over the 10 transitions: {counts:?}, chi2 {chi2}"
+    );
+    // An open episode alone is sampleable too.
+    let mut fresh = buffer(BufferConfig::default(), 43);
+    buffer_support::push_step(&mut fresh, 0, 0, 5, false);
+    assert_eq!(fresh.len(), 1);
+    assert_eq!(rows(&fresh.sample(3).unwrap())[0].step, 0);
+    // HER or PER: completed episodes only.
+    for cfg in [
+        BufferConfig {
+            her: her(HerStrategy::Future, 4),
+            ..BufferConfig::default()
+        },
+        BufferConfig {
+            per: Some(PerConfig::default()),
+            ..BufferConfig::default()
+        },
+    ] {
+        let mut b = buffer(cfg, 44);
+        assert!(!b.samples_open_episode());
+        buffer_support::push_step(&mut b, 0, 0, 5, false);
+        assert_eq!(b.len(), 0);
+        assert!(b.sample(1).is_err());
+    }
+}
+
 #[test]
 fn open_episode_is_not_sampled() {
     let mut buf = buffer(

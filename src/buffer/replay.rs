@@ -187,11 +187,43 @@ impl ReplayBuffer {
         self.cap
     }
 
-    /// Sampleable transitions (those of live completed episodes).
+    /// Sampleable transitions: those of live completed episodes, plus the open episode's
+    /// when it is sampleable (see [`ReplayBuffer::samples_open_episode`]).
     pub fn len(&self) -> usize {
+        let open = if self.samples_open_episode() {
+            self.open_steps()
+        } else {
+            0
+        };
+        self.completed_len() + open
+    }
+
+    /// Transitions of live completed episodes.
+    fn completed_len(&self) -> usize {
         match (self.episodes.front(), self.episodes.back()) {
             (Some(first), Some(last)) => (last.before + last.len - first.before) as usize,
             _ => 0,
+        }
+    }
+
+    /// Whether the episode being collected is sampled too: for a plain uniform buffer (no HER,
+    /// no PER), as stable-baselines3's `ReplayBuffer`, so that off-policy learners train on the
+    /// current episode once the step count passes `learning_starts`. HER needs the episode's
+    /// end for its goals and PER gives priorities when an episode ends, so both sample
+    /// completed episodes only.
+    pub fn samples_open_episode(&self) -> bool {
+        self.cfg.her.strategy == HerStrategy::None && self.per.is_none()
+    }
+
+    /// (start row, transitions, terminated) of live episode `e`; `e == episodes()` is the
+    /// open episode.
+    fn episode_view(&self, e: usize) -> (u64, u64, bool) {
+        match self.episodes.get(e) {
+            Some(ep) => (ep.start, ep.len, ep.terminated),
+            None => {
+                let o = self.open.as_ref().expect("a draw from the open episode");
+                (o.start, o.len, o.terminated)
+            }
         }
     }
 
@@ -263,6 +295,13 @@ impl ReplayBuffer {
     }
 
     fn desired_of(&self, episode: usize) -> &[f32] {
+        if episode == self.episodes.len() {
+            return &self
+                .open
+                .as_ref()
+                .expect("a draw from the open episode")
+                .desired;
+        }
         let g = self.dims.goal;
         let (a, b) = self.desired.as_slices();
         let s = episode * g;
@@ -500,9 +539,11 @@ impl ReplayBuffer {
         }
         let len = self.len();
         if len == 0 {
-            return Err(BufferError::Sample(
-                "the buffer holds no completed episode yet".into(),
-            ));
+            return Err(BufferError::Sample(if self.samples_open_episode() {
+                "the buffer holds no transition yet".into()
+            } else {
+                "the buffer holds no completed episode yet".into()
+            }));
         }
         if let Some(b) = beta {
             if !(0.0..=1.0).contains(&b) {
@@ -551,24 +592,24 @@ impl ReplayBuffer {
         let choices: Vec<GoalChoice> = draws
             .iter()
             .map(|&(episode, abs, _)| {
-                let ep = &self.episodes[episode];
-                let step = abs - ep.start;
-                debug_assert!(step < ep.len, "sampled a row that is not a transition");
-                choose_goal(&mut self.rng, strategy, &mix, step, ep.len)
+                let (start, len, _) = self.episode_view(episode);
+                let step = abs - start;
+                debug_assert!(step < len, "sampled a row that is not a transition");
+                choose_goal(&mut self.rng, strategy, &mix, step, len)
             })
             .collect();
         for (&(episode, abs, weight), &choice) in draws.iter().zip(&choices) {
-            let ep = &self.episodes[episode];
-            let step = abs - ep.start;
+            let (start, len, terminated) = self.episode_view(episode);
+            let step = abs - start;
             let next_achieved = self.achieved_row(abs + 1);
             let (goal, reward, done) = match choice {
                 GoalChoice::Real => {
                     let goal = self.desired_of(episode);
                     let reward = self.goal_space.compute_reward(next_achieved, goal);
-                    (goal, reward, ep.terminated && step + 1 == ep.len)
+                    (goal, reward, terminated && step + 1 == len)
                 }
                 GoalChoice::Relabel(j) => {
-                    let goal = self.achieved_row(ep.start + j + 1);
+                    let goal = self.achieved_row(start + j + 1);
                     let reward = self.goal_space.compute_reward(next_achieved, goal);
                     (goal, reward, reward == 1.0)
                 }
@@ -625,9 +666,18 @@ impl ReplayBuffer {
         }
     }
 
-    /// A uniformly drawn live transition: (episode index, absolute row).
+    /// A uniformly drawn live transition: (episode index, absolute row); the index
+    /// `episodes()` is the open episode (when it is sampleable).
     fn uniform_draw(&mut self, len: usize) -> (usize, u64) {
         let j = self.rng.gen_range(0..len as u64);
+        let completed = self.completed_len() as u64;
+        if j >= completed {
+            let o = self
+                .open
+                .as_ref()
+                .expect("draws beyond completed episodes are open ones");
+            return (self.episodes.len(), o.start + (j - completed));
+        }
         let target = self.episodes[0].before + j;
         let e = self.episodes.partition_point(|ep| ep.before <= target) - 1;
         let ep = &self.episodes[e];
