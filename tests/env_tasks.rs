@@ -304,7 +304,7 @@ mod push_button {
     }
 
     fn depth(env: &Env) -> f32 {
-        env.observe().observation[25]
+        env.observe().observation[22]
     }
 
     /// Resting the closed fingers on the cap puts the TCP within 1 cm of the press point, yet
@@ -350,7 +350,9 @@ mod push_button {
     fn desired_goal_is_the_press_point_with_the_flag_set() {
         let mut env = env("push_button");
         let o = env.reset(9).unwrap();
-        let cap = &o.observation[22..25];
+        let base = env.model().id(ObjType::Body, "button_base").unwrap();
+        let b = env.data().body_pos(base);
+        let cap = [b[0] as f32, b[1] as f32, (b[2] + 0.05) as f32];
         assert_eq!(o.desired_goal[..2], cap[..2]);
         let h = (o.desired_goal[2] - cap[2]) as f64;
         assert!((h - (PRESS_POINT_HEIGHT - 0.05)).abs() < 1e-6, "{h}");
@@ -577,7 +579,7 @@ mod pick_and_lift {
             let o = env.reset(seed).unwrap();
             assert_eq!(env.steps(), 0);
             assert_eq!(env.data().time(), 0.0);
-            assert_eq!(o.observation[32], 1.0, "seed {seed}: block not held");
+            assert_eq!(o.observation[29], 1.0, "seed {seed}: block not held");
             assert!(pads_touch(&env, "block"));
             assert!(
                 norm(offset(&o)) < 0.01,
@@ -599,7 +601,7 @@ mod pick_and_lift {
             let start = offset(&env.reset(seed).unwrap());
             loop {
                 let s = env.step(&oracle.act(&env)).unwrap();
-                assert_eq!(s.obs.observation[32], 1.0, "seed {seed}: dropped the block");
+                assert_eq!(s.obs.observation[29], 1.0, "seed {seed}: dropped the block");
                 let o = offset(&s.obs);
                 worst = worst.max(norm(std::array::from_fn(|i| o[i] - start[i])));
                 if s.terminated || s.truncated {
@@ -635,7 +637,7 @@ mod pick_and_lift {
                 let v: [f32; 3] =
                     std::array::from_fn(|i| (s.obs.observation[15 + i] - before[i]) / 0.05);
                 peak_speed = peak_speed.max(norm(v));
-                assert_eq!(s.obs.observation[32], 1.0, "the block fell out");
+                assert_eq!(s.obs.observation[29], 1.0, "the block fell out");
                 let off = offset(&s.obs);
                 worst = worst.max(norm(std::array::from_fn(|i| off[i] - start[i])));
             }
@@ -667,7 +669,12 @@ mod pick_and_lift {
     fn goal_is_the_sphere_with_the_held_flag() {
         let mut env = env("pick_and_lift");
         let o = env.reset(2).unwrap();
-        assert_eq!(&o.desired_goal[..3], &o.observation[29..32]);
+        let sphere = env
+            .model()
+            .id(panda_rl::mujoco::ObjType::Body, "success")
+            .unwrap();
+        let centre = env.data().body_pos(sphere).map(|v| v as f32);
+        assert_eq!(&o.desired_goal[..3], &centre[..]);
         assert_eq!(o.desired_goal[3], 1.0);
         assert_eq!(env.info().eps, 0.04);
         let sphere_height = o.desired_goal[2];

@@ -120,8 +120,15 @@ pub trait Task: Send {
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError>;
     /// Writes controls for a clipped action in [-1, 1]^A.
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError>;
-    /// Observation, achieved goal phi(s) and desired goal g of the current state.
+    /// Observation, achieved goal phi(s) and desired goal g of the current state. The
+    /// observation holds no copy of g (as in gymnasium-robotics' goal envs): g reaches the
+    /// learner once, through `desired_goal`, so a HER-relabelled goal never contradicts it.
     fn observe(&self, data: &Data) -> GoalObs;
+    /// Makes `goal` the desired goal of the current state until the next reset, changing nothing
+    /// the observation depends on: moves the goal's marker (target, sphere, button) to the
+    /// goal's position and keeps the remaining dims (flags, set points) as the task's goal.
+    /// With it a test builds "this state, with that goal", the input HER claims to produce.
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError>;
     /// The task's own success detector, computed from the physical state (RLBench's condition,
     /// e.g. "button travel > 3 mm"), independent of the goal space. Tasks choose phi, g and eps
     /// so that it agrees with the goal-space reward; the default is the goal-space test.
@@ -255,6 +262,22 @@ impl Env {
 
     pub fn observe(&self) -> GoalObs {
         self.task.observe(&self.data)
+    }
+
+    /// The current state with `goal` as its desired goal (see [`Task::set_goal`]).
+    pub fn set_goal(&mut self, goal: &[f32]) -> Result<GoalObs, EnvError> {
+        if self.seed.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        if goal.len() != self.info.goal_dim || goal.iter().any(|g| !g.is_finite()) {
+            return Err(EnvError::Invalid(format!(
+                "{}: a goal needs {} finite values, got {goal:?}",
+                self.info.name, self.info.goal_dim
+            )));
+        }
+        self.task.set_goal(&mut self.data, goal)?;
+        self.data.forward()?;
+        Ok(self.task.observe(&self.data))
     }
 
     pub fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {

@@ -63,6 +63,8 @@ pub struct OpenDrawer {
     drawer_dof: [usize; 3],
     handle_site: usize,
     handle_geom: usize,
+    /// The desired slide position: [`OPEN`] from every reset; [`Task::set_goal`] changes it.
+    goal_slide: f32,
 }
 
 impl OpenDrawer {
@@ -83,6 +85,7 @@ impl OpenDrawer {
             drawer_dof,
             handle_site: model.id(ObjType::Site, "drawer_bottom_handle")?,
             handle_geom: model.id(ObjType::Geom, "drawer_bottom_handle")?,
+            goal_slide: OPEN as f32,
             model,
         })
     }
@@ -140,6 +143,7 @@ impl Task for OpenDrawer {
         let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
         let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
         super::set_mocap(data, self.cabinet_mocap, [x, y, 0.0], yaw);
+        self.goal_slide = OPEN as f32;
         for (&a, &d) in self.drawer_qpos.iter().zip(&self.drawer_dof) {
             data.qpos_mut()[a] = 0.0;
             data.qvel_mut()[d] = 0.0;
@@ -191,8 +195,13 @@ impl Task for OpenDrawer {
         GoalObs {
             observation,
             achieved_goal: vec![self.bottom(data) as f32],
-            desired_goal: vec![OPEN as f32],
+            desired_goal: vec![self.goal_slide],
         }
+    }
+
+    fn set_goal(&mut self, _data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        self.goal_slide = goal[0];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

@@ -12,8 +12,8 @@
 //!
 //! Action: `a[7]` is ignored; the gripper target stays closed (about 50 N of squeeze).
 //!
-//! Observation (33): the robot part (22), block_pos 3, block_quat 4 (w, x, y, z), sphere_pos 3,
-//! held 1 (both pads touch the block).
+//! Observation (30): the robot part (22), block_pos 3, block_quat 4 (w, x, y, z), held 1 (both
+//! pads touch the block). The sphere is the desired goal and reaches the learner only there.
 //!
 //! Goal space (4 dims): phi(s) = [p, held] with p = the block centre while held (the TCP is 5 mm
 //! above it, plus any slip) and the TCP xyz otherwise; g = [sphere centre, 1]; eps = the sphere
@@ -48,6 +48,8 @@ pub struct PickAndLift {
     block_geom: usize,
     sphere_mocap: usize,
     eps: f64,
+    /// The desired goal's held dim: 1 from every reset; [`Task::set_goal`] changes it.
+    goal_held: f32,
 }
 
 /// The grasp yaw for a block at `yaw`: a face-normal direction, folded into [-pi/4, pi/4].
@@ -75,6 +77,7 @@ impl PickAndLift {
             sphere_mocap: super::mocap_of(&model, "success")?,
             model,
             eps,
+            goal_held: 1.0,
         })
     }
 
@@ -100,17 +103,12 @@ impl PickAndLift {
 impl Task for PickAndLift {
     fn info(&self) -> TaskInfo {
         let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([
-            ("block_pos", 3),
-            ("block_quat_wxyz", 4),
-            ("sphere_pos", 3),
-            ("held", 1),
-        ]);
+        layout.extend([("block_pos", 3), ("block_quat_wxyz", 4), ("held", 1)]);
         TaskInfo {
             name: "pick_and_lift",
             summary: "lift a block, grasped at the start with the gripper locked closed, into \
                       a success sphere above the table",
-            obs_dim: ROBOT_OBS_DIM + 11,
+            obs_dim: ROBOT_OBS_DIM + 8,
             goal_dim: 4,
             action_dim: ACTION_DIM,
             observation_layout: layout,
@@ -155,6 +153,7 @@ impl Task for PickAndLift {
         ];
         let m = self.sphere_mocap;
         data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
+        self.goal_held = 1.0;
 
         // The block at rest on the table.
         let quat = super::yaw_quat(yaw);
@@ -194,13 +193,12 @@ impl Task for PickAndLift {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 11);
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 8);
         self.panda.observe_into(data, &mut observation);
         let block = self.block_pos(data);
         observation.extend(super::f32s(&block));
         observation.extend(super::f32s(&self.block_quat(data)));
         let sphere = super::f32s(&self.sphere(data));
-        observation.extend(sphere);
         let held = self.held(data);
         observation.push(f32::from(u8::from(held)));
         let p = if held {
@@ -212,8 +210,17 @@ impl Task for PickAndLift {
         GoalObs {
             observation,
             achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(held))],
-            desired_goal: vec![sphere[0], sphere[1], sphere[2], 1.0],
+            desired_goal: vec![sphere[0], sphere[1], sphere[2], self.goal_held],
         }
+    }
+
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.sphere_mocap;
+        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 3].iter_mut().zip(goal) {
+            *dst = f64::from(g);
+        }
+        self.goal_held = goal[3];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

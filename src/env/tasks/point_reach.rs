@@ -97,6 +97,14 @@ impl Task for PointReach {
         Ok(())
     }
 
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.target_mocap;
+        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 2].iter_mut().zip(goal) {
+            *dst = f64::from(g);
+        }
+        Ok(())
+    }
+
     fn observe(&self, data: &Data) -> GoalObs {
         let p = data.site_pos(self.site);
         let v = data.qvel();

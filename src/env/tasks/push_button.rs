@@ -3,9 +3,10 @@
 //! Reset: the arm at home with the gripper open; the button housing (a mocap body) uniform in
 //! x in [0.35, 0.6], y in [-0.25, 0.25] m on the table, yaw uniform in [-pi, pi] (RLBench).
 //!
-//! Observation (26): the robot part (22), button_pos 3 (centre of the cap top at rest) and
-//! button_depth 1 (slide travel, m). The paper's pruned 17 (joint positions, tip pose, button
-//! position) are contained in it.
+//! Observation (23): the robot part (22) and button_depth 1 (slide travel, m). The button's
+//! position reaches the learner once, as the desired goal's press point (7 mm above the cap
+//! top at rest; the cap is round, so its yaw does not matter): the paper's pruned 17 (joint
+//! positions, tip pose, button position) are observation + goal.
 //!
 //! Success (RLBench): the button joint moved more than [`PRESS_DEPTH`] = 3 mm.
 //!
@@ -51,6 +52,8 @@ pub struct PushButton {
     base_mocap: usize,
     button_qpos: usize,
     eps: f64,
+    /// The desired goal's flag: [`PRESSED_FLAG`] from every reset; [`Task::set_goal`] changes it.
+    goal_flag: f32,
 }
 
 impl PushButton {
@@ -71,6 +74,7 @@ impl PushButton {
             button_qpos: model.jnt_qposadr(button),
             model,
             eps,
+            goal_flag: PRESSED_FLAG,
         })
     }
 
@@ -97,12 +101,12 @@ impl PushButton {
 impl Task for PushButton {
     fn info(&self) -> TaskInfo {
         let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([("button_pos", 3), ("button_depth", 1)]);
+        layout.push(("button_depth", 1));
         TaskInfo {
             name: "push_button",
             summary: "press a spring-loaded button whose housing is placed on the table with \
                       random position and yaw",
-            obs_dim: ROBOT_OBS_DIM + 4,
+            obs_dim: ROBOT_OBS_DIM + 1,
             goal_dim: 4,
             action_dim: ACTION_DIM,
             observation_layout: layout,
@@ -140,6 +144,7 @@ impl Task for PushButton {
         let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
         let yaw = rng.gen_range(-PI..PI);
         super::set_mocap(data, self.base_mocap, [x, y, 0.0], yaw);
+        self.goal_flag = PRESSED_FLAG;
         self.panda.compensate_gravity(data)?;
         data.forward()?;
         Ok(())
@@ -150,9 +155,8 @@ impl Task for PushButton {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 4);
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 1);
         self.panda.observe_into(data, &mut observation);
-        observation.extend(super::f32s(&Self::cap_top(data, self.base_mocap)));
         observation.push(self.depth(data) as f32);
         let pressed = self.pressed(data);
         let press_point = super::f32s(&self.press_point(data));
@@ -164,8 +168,24 @@ impl Task for PushButton {
         GoalObs {
             observation,
             achieved_goal: vec![p[0], p[1], p[2], if pressed { PRESSED_FLAG } else { 0.0 }],
-            desired_goal: vec![press_point[0], press_point[1], press_point[2], PRESSED_FLAG],
+            desired_goal: vec![
+                press_point[0],
+                press_point[1],
+                press_point[2],
+                self.goal_flag,
+            ],
         }
+    }
+
+    /// Moves the housing so that its press point is `goal[..3]` (same yaw).
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.base_mocap;
+        let base = &mut data.mocap_pos_mut()[3 * m..3 * m + 3];
+        base[0] = f64::from(goal[0]);
+        base[1] = f64::from(goal[1]);
+        base[2] = f64::from(goal[2]) - PRESS_POINT_HEIGHT;
+        self.goal_flag = goal[3];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

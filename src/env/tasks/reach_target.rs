@@ -4,10 +4,10 @@
 //! the box x in [0.25, 0.6], y in [-0.3, 0.3], z in [0.05, 0.45] m (base frame, table top at
 //! z = 0), redrawn until it is at least 0.1 m from the start TCP.
 //!
-//! Observation (25): the robot part (joint_pos 7, joint_vel 7, finger_opening 1, tcp_pos 3,
-//! tcp_quat 4) and target_pos 3. The paper's pruned state (joint positions, tip pose, target)
-//! is contained in it; joint velocities and the finger opening are added because the servos
-//! make them part of the Markov state.
+//! Observation (22): the robot part (joint_pos 7, joint_vel 7, finger_opening 1, tcp_pos 3,
+//! tcp_quat 4). The target is the desired goal and reaches the learner only there (the paper's
+//! pruned state, joint positions, tip pose and target, is observation + goal); joint velocities
+//! and the finger opening are added because the servos make them part of the Markov state.
 //!
 //! Goal: phi(s) = TCP xyz, g = target centre; success when ||phi(s) - g|| <= eps, eps = 0.01 m
 //! (the paper's; RLBench's detection sphere has r = 0.025 m). `EnvConfig.eps` changes it, and
@@ -52,13 +52,12 @@ impl ReachTarget {
 
 impl Task for ReachTarget {
     fn info(&self) -> TaskInfo {
-        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.push(("target_pos", 3));
+        let layout = ROBOT_OBS_LAYOUT.to_vec();
         TaskInfo {
             name: "reach_target",
             summary: "move the tool centre point to a target sphere placed uniformly in a box \
                       in front of the robot",
-            obs_dim: ROBOT_OBS_DIM + 3,
+            obs_dim: ROBOT_OBS_DIM,
             goal_dim: 3,
             action_dim: ACTION_DIM,
             observation_layout: layout,
@@ -109,15 +108,22 @@ impl Task for ReachTarget {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 3);
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM);
         self.panda.observe_into(data, &mut observation);
         let target = super::f32s(&self.target(data));
-        observation.extend_from_slice(&target);
         GoalObs {
             observation,
             achieved_goal: super::f32s(&self.panda.tcp_pos(data)).to_vec(),
             desired_goal: target.to_vec(),
         }
+    }
+
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.target_mocap;
+        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 3].iter_mut().zip(goal) {
+            *dst = f64::from(g);
+        }
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

@@ -46,6 +46,8 @@ pub struct ToiletSeatDown {
     lid_qpos: usize,
     lid_dof: usize,
     eps: f64,
+    /// The desired lid angle: 0 (closed) from every reset; [`Task::set_goal`] changes it.
+    goal_angle: f32,
 }
 
 impl ToiletSeatDown {
@@ -60,6 +62,7 @@ impl ToiletSeatDown {
             lid_dof: model.jnt_dofadr(lid),
             model,
             eps: cfg.eps.unwrap_or(EPS),
+            goal_angle: 0.0,
         })
     }
 
@@ -119,6 +122,7 @@ impl Task for ToiletSeatDown {
         super::set_mocap(data, self.toilet_mocap, [x, y, 0.0], yaw);
         data.qpos_mut()[self.lid_qpos] = LID_UP;
         data.qvel_mut()[self.lid_dof] = 0.0;
+        self.goal_angle = 0.0;
         self.panda.compensate_gravity(data)?;
         data.forward()?;
         Ok(())
@@ -144,8 +148,13 @@ impl Task for ToiletSeatDown {
         GoalObs {
             observation,
             achieved_goal: vec![angle],
-            desired_goal: vec![0.0],
+            desired_goal: vec![self.goal_angle],
         }
+    }
+
+    fn set_goal(&mut self, _data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        self.goal_angle = goal[0];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {
