@@ -10,6 +10,9 @@ tasks: [reach_target, push_button, toilet_seat_down, open_drawer, pick_and_lift]
 seeds: 3
 episodes: 3000
 max_steps: 200
+# RLBench's discrete gripper action, as in the paper's stack: (a[7] + 1) / 2 >= 0.5 opens fully,
+# below it closes (pick_and_lift keeps the gripper locked closed).
+gripper: discrete
 eval: {every: 10, episodes: 10}
 checkpoint_every: 10
 save_episodes: {train_every: 100, eval: true}

@@ -245,6 +245,9 @@ enum BenchTarget {
         /// Seed of the episode and its random actions.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Instead: N resets per task over consecutive seeds from --seed (resets/s, retries).
+        #[arg(long, value_name = "N")]
+        resets: Option<u64>,
     },
     /// Replay buffer: bytes per transition of every task's layout, and microseconds per
     /// sampled batch from a full buffer (uniform, PER, PER + HER).
@@ -534,9 +537,16 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
             task,
         } => bench_agent(&learner, seconds, task).map(|()| ExitCode::SUCCESS),
         BenchTarget::Env {
+            resets: Some(n),
+            tasks,
+            seed,
+            ..
+        } => bench_resets(tasks, n, seed).map(|()| ExitCode::SUCCESS),
+        BenchTarget::Env {
             tasks,
             seconds,
             seed,
+            resets: None,
         } => bench_env(tasks, seconds, seed).map(|()| ExitCode::SUCCESS),
         BenchTarget::Buffer {
             task,
@@ -621,11 +631,25 @@ fn list_tasks() -> anyhow::Result<()> {
     emit(&text)
 }
 
+fn bench_resets(tasks: Vec<String>, n: u64, seed: u64) -> anyhow::Result<()> {
+    if n == 0 {
+        anyhow::bail!("--resets must be at least 1");
+    }
+    bench::env::run_resets(&study_or(tasks)?, n, seed)?;
+    Ok(())
+}
+
 fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<()> {
     if !(seconds.is_finite() && seconds >= 0.0) {
         anyhow::bail!("--seconds must be a non-negative number, got {seconds}");
     }
-    let tasks = if tasks.is_empty() {
+    bench::env::run(&study_or(tasks)?, seconds, seed)?;
+    Ok(())
+}
+
+/// The given tasks, or every study task.
+fn study_or(tasks: Vec<String>) -> anyhow::Result<Vec<String>> {
+    Ok(if tasks.is_empty() {
         let mut study = Vec::new();
         for name in env::tasks::NAMES {
             if !env::tasks::info(name)?.debug {
@@ -635,7 +659,5 @@ fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<()> 
         study
     } else {
         tasks
-    };
-    bench::env::run(&tasks, seconds, seed)?;
-    Ok(())
+    })
 }

@@ -280,6 +280,44 @@ fn gripper_action_maps_to_finger_opening() {
     }
 }
 
+/// RLBench's discrete gripper: the value (a[7] + 1) / 2 at or above 0.5 opens fully, below it
+/// closes; the continuous mode (same inputs) gives the proportional opening.
+#[test]
+fn discrete_gripper_opens_fully_or_closes() {
+    use panda_rl::env::Gripper;
+    for (mode, cases) in [
+        (
+            Gripper::Discrete,
+            [(-1.0, 0.0), (-0.02, 0.0), (0.0, 0.04), (0.3, 0.04), (1.0, 0.04)],
+        ),
+        (
+            Gripper::Continuous,
+            [(-1.0, 0.0), (-0.5, 0.01), (0.0, 0.02), (0.3, 0.026), (1.0, 0.04)],
+        ),
+    ] {
+        let (model, panda, mut data) = robot();
+        let mut panda = panda.with_gripper(mode);
+        let gripper = model.id(ObjType::Actuator, "gripper").unwrap();
+        for (a, opening) in cases {
+            panda.set_home(&mut data);
+            data.forward().unwrap();
+            let mut action = [0.0; 8];
+            action[7] = a;
+            act(&mut panda, &mut data, &action);
+            assert!(
+                (data.ctrl()[gripper] - opening).abs() < 1e-12,
+                "{mode:?}, a7 = {a}: target {}",
+                data.ctrl()[gripper]
+            );
+            for _ in 0..20 {
+                act(&mut panda, &mut data, &action);
+            }
+            let got = panda.finger_opening(&data);
+            assert!((got - opening).abs() < 1e-3, "{mode:?}, a7 = {a}: opening {got}");
+        }
+    }
+}
+
 #[test]
 fn a_scene_with_another_timestep_is_refused() {
     let xml = std::fs::read_to_string(mjcf_dir().join("panda.xml")).unwrap();

@@ -453,6 +453,43 @@ mod toilet_seat_down {
 
 mod open_drawer {
     use super::*;
+    use panda_rl::env::tasks::open_drawer::OPEN_TRAVEL;
+
+    /// The oracle's pull with `a[7]` replaced by `gripper` (continuous: finger opening
+    /// (a7 + 1) / 2 * 4 cm): the largest bottom-drawer travel over a 200-step episode.
+    fn pull_with(seed: u64, gripper: f32) -> f32 {
+        let mut env = env("open_drawer");
+        let mut oracle = Oracle::for_task("open_drawer").unwrap();
+        env.reset(seed).unwrap();
+        let mut most = 0.0f32;
+        loop {
+            let mut a = oracle.act(&env);
+            a[7] = gripper;
+            let s = env.step(&a).unwrap();
+            most = most.max(s.obs.achieved_goal[0]);
+            if s.terminated || s.truncated {
+                return most;
+            }
+        }
+    }
+
+    /// Only a held handle opens the drawer: the oracle's pull with the fingers commanded open
+    /// (several openings, from barely open to fully open) stays below RLBench's 0.15 m, with
+    /// them closed it succeeds.
+    #[test]
+    fn open_fingers_do_not_open_the_drawer() {
+        for seed in 0..6 {
+            for a7 in [-0.6f32, -0.3, 0.0, 0.5, 1.0] {
+                let travel = pull_with(seed, a7);
+                assert!(
+                    f64::from(travel) < OPEN_TRAVEL,
+                    "seed {seed}: fingers at {} mm opened the drawer {travel} m",
+                    20.0 * (a7 + 1.0)
+                );
+            }
+            assert!(f64::from(pull_with(seed, -1.0)) > OPEN_TRAVEL, "seed {seed}");
+        }
+    }
 
     #[test]
     fn the_pre_grasp_holds_the_handle_on_every_reset() {
@@ -663,6 +700,50 @@ mod pick_and_lift {
             let sb = b.step(&act).unwrap();
             assert_eq!(bits(&sa.obs), bits(&sb.obs));
         }
+    }
+
+    /// The sphere comes from its own boundary, not from around the block (RLBench): over 400
+    /// seeds the sphere's x and y are uncorrelated with the block's (they were 0.71 when the
+    /// sphere was placed at block xy +- 0.1 m) and often far from it.
+    #[test]
+    fn the_sphere_is_sampled_independently_of_the_block() {
+        use panda_rl::env::tasks::pick_and_lift::{SPHERE_HIGH, SPHERE_LOW};
+        let mut env = env("pick_and_lift");
+        let (mut block, mut sphere) = (Vec::new(), Vec::new());
+        for seed in 0..400 {
+            let o = env.reset(seed).unwrap();
+            let b = [f64::from(o.observation[22]), f64::from(o.observation[23])];
+            let g: Vec<f64> = o.desired_goal[..3].iter().map(|&v| f64::from(v)).collect();
+            for i in 0..3 {
+                assert!(
+                    (SPHERE_LOW[i] as f32..SPHERE_HIGH[i] as f32).contains(&o.desired_goal[i]),
+                    "seed {seed}: {g:?}"
+                );
+            }
+            block.push(b);
+            sphere.push([g[0], g[1]]);
+        }
+        for axis in 0..2 {
+            let xs: Vec<f64> = block.iter().map(|b| b[axis]).collect();
+            let ys: Vec<f64> = sphere.iter().map(|s| s[axis]).collect();
+            let r = correlation(&xs, &ys);
+            assert!(r.abs() < 0.2, "axis {axis}: correlation {r}");
+        }
+        let far = block
+            .iter()
+            .zip(&sphere)
+            .filter(|(b, s)| (b[0] - s[0]).hypot(b[1] - s[1]) > 0.15)
+            .count();
+        assert!(far > 100, "only {far} of 400 spheres more than 0.15 m from the block");
+    }
+
+    fn correlation(x: &[f64], y: &[f64]) -> f64 {
+        let n = x.len() as f64;
+        let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+        let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+        let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+        let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
+        cov / (vx * vy).sqrt()
     }
 
     #[test]

@@ -8,10 +8,14 @@
 //! renormalises quaternions in place; an untimed replay with it ends in the env's state bit for
 //! bit), so the ratio of their times is the env's overhead. Resets (which include the pre-grasp of
 //! open_drawer and pick_and_lift) are not timed: they are not agent steps.
+//!
+//! `--resets N` times resets instead: N resets per task over consecutive seeds, with the
+//! placement retries they needed ([`Env::reset`] retries a failed placement with derived seeds).
 
 use crate::env::{Env, EnvConfig, EnvError};
 use crate::mujoco::Data;
 use crate::rng;
+use indicatif::{ProgressBar, ProgressStyle};
 use rand::Rng as _;
 use std::time::Instant;
 
@@ -145,6 +149,88 @@ pub fn run(tasks: &[String], seconds: f64, seed: u64) -> Result<Vec<EnvBench>, E
             "bench env: {}: the env's trajectory differs from its own physics substeps",
             b.task
         )));
+    }
+    Ok(rows)
+}
+
+/// Resets of one task over consecutive seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResetBench {
+    pub task: String,
+    pub resets: u64,
+    pub resets_per_second: f64,
+    /// Retries of all resets together.
+    pub retries: u64,
+    /// Seeds that needed at least one retry.
+    pub seeds_retried: u64,
+    /// The most retries one reset needed, and its seed.
+    pub max_retries: (u32, u64),
+}
+
+/// `n` resets of `task` with the seeds `first_seed..first_seed + n`; the first error ends it.
+/// `bar` (if any) advances once per reset.
+pub fn bench_resets(
+    task: &str,
+    n: u64,
+    first_seed: u64,
+    bar: Option<&ProgressBar>,
+) -> Result<ResetBench, EnvError> {
+    let mut env = Env::new(&EnvConfig::new(task))?;
+    let (mut seeds_retried, mut max_retries) = (0, (0, first_seed));
+    let began = Instant::now();
+    for seed in first_seed..first_seed + n {
+        env.reset(seed)?;
+        let r = env.last_reset_retries();
+        if r > 0 {
+            seeds_retried += 1;
+        }
+        if r > max_retries.0 {
+            max_retries = (r, seed);
+        }
+        if let Some(bar) = bar {
+            bar.inc(1);
+        }
+    }
+    let seconds = began.elapsed().as_secs_f64();
+    Ok(ResetBench {
+        task: task.to_string(),
+        resets: n,
+        resets_per_second: n as f64 / seconds,
+        retries: env.total_reset_retries(),
+        seeds_retried,
+        max_retries,
+    })
+}
+
+/// Runs [`bench_resets`] for each task with a progress bar per task and prints a table.
+pub fn run_resets(tasks: &[String], n: u64, first_seed: u64) -> Result<Vec<ResetBench>, EnvError> {
+    println!(
+        "{:<18} {:>8} {:>10} {:>8} {:>13} {:>12}  seeds",
+        "task", "resets", "resets/s", "retries", "seeds retried", "max retries"
+    );
+    let mut rows = Vec::new();
+    for task in tasks {
+        let bar = ProgressBar::new(n).with_style(
+            ProgressStyle::with_template("{msg:<18} {bar:40} {pos}/{len} resets, ETA {eta}")
+                .expect("valid template"),
+        );
+        bar.set_message(task.clone());
+        let b = bench_resets(task, n, first_seed, Some(&bar));
+        bar.finish_and_clear();
+        let b = b?;
+        println!(
+            "{:<18} {:>8} {:>10.1} {:>8} {:>13} {:>12}  {}..{} (max at {})",
+            b.task,
+            b.resets,
+            b.resets_per_second,
+            b.retries,
+            b.seeds_retried,
+            b.max_retries.0,
+            first_seed,
+            first_seed + n - 1,
+            b.max_retries.1
+        );
+        rows.push(b);
     }
     Ok(rows)
 }

@@ -73,6 +73,23 @@ pub struct EnvConfig {
     /// Success threshold in goal space; `None` means the task's default.
     #[serde(default)]
     pub eps: Option<f64>,
+    /// How `a[7]` commands the gripper (tasks that lock the gripper ignore it).
+    #[serde(default)]
+    pub gripper: Gripper,
+}
+
+/// How the gripper action `a[7]` in [-1, 1] becomes a finger target. Both read it as RLBench's
+/// gripper value `(a[7] + 1) / 2` in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Gripper {
+    /// The opening of each finger is `(a[7] + 1) / 2 * 0.04` m (the default, and what runs
+    /// made before this setting existed used).
+    #[default]
+    Continuous,
+    /// RLBench's discrete gripper action (the paper's stack): at or above 0.5 (`a[7] >= 0`) the
+    /// gripper opens fully, below it closes.
+    Discrete,
 }
 
 /// Steps per episode when a config does not say.
@@ -86,6 +103,7 @@ impl EnvConfig {
             task: task.to_string(),
             max_steps: default_max_steps(),
             eps: None,
+            gripper: Gripper::default(),
         }
     }
 }
@@ -106,6 +124,21 @@ pub enum EnvError {
     NotReset,
     #[error("{0}")]
     Invalid(String),
+    /// A reset could not place the scene (pre-grasp IK did not converge, the object is not
+    /// held): [`Env::reset`] retries with a derived seed.
+    #[error("{0}")]
+    Placement(String),
+    #[error(
+        "{task}: reset with seed {seed} failed {attempts} times (the seed, then {retries} \
+         derived retry seeds); last: {last}",
+        retries = attempts - 1
+    )]
+    ResetFailed {
+        task: String,
+        seed: u64,
+        attempts: u32,
+        last: String,
+    },
     #[error(transparent)]
     MuJoCo(#[from] MjError),
 }
@@ -117,6 +150,7 @@ pub trait Task: Send {
     fn goal_space(&self) -> GoalSpace;
     /// Puts `data` into a randomised initial state drawn from `rng` (the task's own generator,
     /// seeded from the reset seed), including any pre-grasp. Leaves `data` forward-computed.
+    /// A placement that fails (IK, grasp) returns [`EnvError::Placement`], and the env retries.
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError>;
     /// Writes controls for a clipped action in [-1, 1]^A.
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError>;
@@ -157,6 +191,24 @@ pub struct Env {
     seed: Option<u64>,
     rng: Rng,
     action: Vec<f64>,
+    last_retries: u32,
+    total_retries: u64,
+}
+
+/// Attempts of one [`Env::reset`]: the seed itself, then derived seeds (RLBench retries a
+/// failed placement too). 16 attempts make a failure practically impossible unless a
+/// task's placement is broken (10,000 consecutive seeds per task needed at most 2; see the
+/// README).
+pub const RESET_ATTEMPTS: u32 = 16;
+
+/// The task generator's seed of attempt `attempt` of a reset with `seed`: the seed itself first,
+/// then seeds derived from it alone (same seed, same retries, same bytes).
+pub fn reset_attempt_seed(seed: u64, attempt: u32) -> u64 {
+    if attempt == 0 {
+        seed
+    } else {
+        crate::rng::derive_seed(seed, "reset_retry", u64::from(attempt))
+    }
 }
 
 impl Env {
@@ -189,6 +241,8 @@ impl Env {
             steps: 0,
             seed: None,
             rng: Rng::seed_from_u64(0),
+            last_retries: 0,
+            total_retries: 0,
         })
     }
 
@@ -226,14 +280,43 @@ impl Env {
         self.goal.compute_reward(achieved_goal, desired_goal)
     }
 
-    /// Starts an episode; the task's generator is seeded from `seed` alone.
+    /// Starts an episode; the task's generator is seeded from `seed` alone. A failed placement
+    /// is retried with [`reset_attempt_seed`]s, at most [`RESET_ATTEMPTS`] attempts in all,
+    /// then [`EnvError::ResetFailed`] names the task and the seed.
     pub fn reset(&mut self, seed: u64) -> Result<GoalObs, EnvError> {
-        self.rng = Rng::seed_from_u64(seed);
-        self.data.reset();
-        self.task.reset(&mut self.data, &mut self.rng)?;
-        self.steps = 0;
-        self.seed = Some(seed);
-        Ok(self.task.observe(&self.data))
+        self.seed = None;
+        let mut last = String::new();
+        for attempt in 0..RESET_ATTEMPTS {
+            self.rng = Rng::seed_from_u64(reset_attempt_seed(seed, attempt));
+            self.data.reset();
+            match self.task.reset(&mut self.data, &mut self.rng) {
+                Ok(()) => {
+                    self.steps = 0;
+                    self.seed = Some(seed);
+                    self.last_retries = attempt;
+                    self.total_retries += u64::from(attempt);
+                    return Ok(self.task.observe(&self.data));
+                }
+                Err(EnvError::Placement(why)) => last = why,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(EnvError::ResetFailed {
+            task: self.info.name.to_string(),
+            seed,
+            attempts: RESET_ATTEMPTS,
+            last,
+        })
+    }
+
+    /// Retries the last successful reset needed (0: the seed itself placed the scene).
+    pub fn last_reset_retries(&self) -> u32 {
+        self.last_retries
+    }
+
+    /// Retries of every reset of this env so far.
+    pub fn total_reset_retries(&self) -> u64 {
+        self.total_retries
     }
 
     /// The full simulator state (for saved episodes).

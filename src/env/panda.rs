@@ -6,15 +6,17 @@
 //!   tracked by MuJoCo velocity servos whose force is limited by the published torques. Near a
 //!   limit the target is capped at (distance to the limit) / [`LIMIT_HORIZON`], so a joint slows
 //!   down and stops at its limit (the MuJoCo limit constraint is only the backstop).
-//! - `a[7]`: gripper opening per finger, `(a[7] + 1) / 2 * 0.04` m (-1 closed, 1 fully open),
-//!   a position servo limited to 70 N.
+//! - `a[7]`: the gripper, read as RLBench's gripper value `(a[7] + 1) / 2` in [0, 1]:
+//!   [`Gripper::Continuous`] makes it the opening of each finger, `value * 0.04` m;
+//!   [`Gripper::Discrete`] (RLBench's, the paper's) opens fully at or above 0.5 and closes below.
+//!   A position servo limited to 70 N tracks the target.
 //!
 //! One action lasts [`CONTROL_PERIOD`] = 0.05 s = [`SUBSTEPS`] physics steps of 2 ms (20 Hz).
 //! Once per action, `qfrc_applied` of the robot's dofs is set to the gravity torques of the robot's
 //! own links (MuJoCo 2.2 has no gravcomp attribute); it is part of the saved `State`, so
 //! determinism and snapshots hold. Payloads are not compensated: the servos carry them.
 
-use crate::env::EnvError;
+use crate::env::{EnvError, Gripper};
 use crate::mujoco::{Data, Model, ObjType};
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, UnitQuaternion, Vector3, Vector6};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4};
@@ -89,6 +91,7 @@ pub struct Panda {
     gravity: [f64; 3],
     jacp: Vec<f64>,
     jacr: Vec<f64>,
+    gripper_mode: Gripper,
 }
 
 const LINKS: [&str; 10] = [
@@ -162,7 +165,24 @@ impl Panda {
             gravity: model.gravity(),
             jacp: vec![0.0; 3 * nv],
             jacr: vec![0.0; 3 * nv],
+            gripper_mode: Gripper::Continuous,
         })
+    }
+
+    /// How `a[7]` commands the gripper.
+    pub fn with_gripper(mut self, mode: Gripper) -> Panda {
+        self.gripper_mode = mode;
+        self
+    }
+
+    /// The finger target (m) `a[7]` commands in the gripper mode.
+    pub fn gripper_target(&self, a7: f64) -> f64 {
+        let value = 0.5 * (a7 + 1.0);
+        match self.gripper_mode {
+            Gripper::Continuous => value * FINGER_MAX,
+            Gripper::Discrete if value >= 0.5 => FINGER_MAX,
+            Gripper::Discrete => 0.0,
+        }
     }
 
     pub fn tcp_site(&self) -> usize {
@@ -269,8 +289,9 @@ impl Panda {
             ctrl[self.arm_actuators[i]] =
                 v.clamp((lo - q[i]) / LIMIT_HORIZON, (hi - q[i]) / LIMIT_HORIZON);
         }
-        ctrl[self.gripper_actuator] =
-            gripper.unwrap_or_else(|| 0.5 * (action[7] + 1.0) * FINGER_MAX);
+        let target = gripper.unwrap_or_else(|| self.gripper_target(action[7]));
+        let ctrl = data.ctrl_mut();
+        ctrl[self.gripper_actuator] = target;
         self.compensate_gravity(data)
     }
 

@@ -88,6 +88,9 @@ pub struct RunSpec {
     /// Success threshold in goal space (`null`: the task's default).
     #[serde(default)]
     pub eps: Option<f64>,
+    /// How `a[7]` commands the gripper: continuous (the default) or discrete (RLBench's).
+    #[serde(default)]
+    pub gripper: crate::env::Gripper,
     #[serde(default)]
     pub eval: EvalSpec,
     /// Checkpoint after every C training episodes (and at the end, and on a stop signal).
@@ -116,6 +119,7 @@ impl RunSpec {
             task: self.task.clone(),
             max_steps: self.max_steps,
             eps: self.eps,
+            gripper: self.gripper,
         }
     }
 

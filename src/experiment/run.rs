@@ -147,6 +147,9 @@ pub struct Status {
     #[serde(default)]
     pub reason: Option<String>,
     pub pid: u32,
+    /// Placement retries the resets of this run needed (training and evaluation envs).
+    #[serde(default)]
+    pub reset_retries: u64,
 }
 
 impl Status {
@@ -180,6 +183,9 @@ struct LoopState {
     /// short; its row is written once the learner has finished them.
     #[serde(default)]
     unfinished: Option<ActedEpisode>,
+    /// Placement retries of every reset so far (see `Env::reset`).
+    #[serde(default)]
+    reset_retries: u64,
 }
 
 /// What the row of a training episode needs from its acting phase.
@@ -417,6 +423,7 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
             episodes_len: 0,
             spec_yaml,
             unfinished: None,
+            reset_retries: 0,
         }
     };
     let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
@@ -538,6 +545,7 @@ impl Run {
             wall_seconds: s.wall_seconds,
             reason,
             pid: std::process::id(),
+            reset_retries: s.reset_retries,
         }
     }
 
@@ -567,6 +575,7 @@ impl Run {
                     .eval
                     .then_some((EpisodeKind::Eval, self.state.episode, i));
             let r = run_episode(&mut self.eval_env, self.agent.as_mut(), seed, false, record)?;
+            self.state.reset_retries += u64::from(self.eval_env.last_reset_retries());
             successes += r.success as u64;
             ret += r.ret;
             len += r.length as u64;
@@ -706,6 +715,7 @@ impl Run {
             ));
             let exploration = self.agent.exploration();
             let r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
+            self.state.reset_retries += u64::from(self.env.last_reset_retries());
             if let Some(s) = &r.saved {
                 self.episode_log.append(s)?;
             }

@@ -26,6 +26,8 @@ pub struct TaskSettings {
     pub eps: Option<f64>,
     #[serde(default)]
     pub episodes: Option<u64>,
+    #[serde(default)]
+    pub gripper: Option<crate::env::Gripper>,
 }
 
 /// Seeds as a list, or a count meaning 0..count.
@@ -56,6 +58,9 @@ pub struct SweepSpec {
     pub max_steps: usize,
     #[serde(default)]
     pub eps: Option<f64>,
+    /// Gripper action mode for every task (task_settings may override it).
+    #[serde(default)]
+    pub gripper: Option<crate::env::Gripper>,
     #[serde(default)]
     pub eval: EvalSpec,
     #[serde(default = "default_checkpoint_every")]
@@ -251,6 +256,7 @@ impl Sweep {
                         episodes: ts.episodes.unwrap_or(spec.episodes),
                         max_steps: ts.max_steps.unwrap_or(spec.max_steps),
                         eps: ts.eps.or(spec.eps),
+                        gripper: ts.gripper.or(spec.gripper).unwrap_or_default(),
                         eval: spec.eval.clone(),
                         checkpoint_every: spec.checkpoint_every,
                         save_episodes: spec.save_episodes.clone(),
@@ -418,8 +424,8 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
 /// What `runner sweep status` prints: per-run state from the run folders.
 pub fn status_table(sweep: &Sweep) -> String {
     let mut out = format!(
-        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}\n",
-        "#", "task", "variant", "seed", "state", "episode", "success"
+        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
+        "#", "task", "variant", "seed", "state", "episode", "success", "reset retries"
     );
     let mut counts = std::collections::BTreeMap::new();
     for r in &sweep.runs {
@@ -430,7 +436,7 @@ pub fn status_table(sweep: &Sweep) -> String {
             .unwrap_or_else(|| "new".into());
         *counts.entry(state.clone()).or_insert(0usize) += 1;
         out.push_str(&format!(
-            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}\n",
+            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
             r.index,
             r.spec.task,
             r.spec.variant,
@@ -443,7 +449,9 @@ pub fn status_table(sweep: &Sweep) -> String {
             ),
             s.as_ref()
                 .map(|s| format!("{:.0}%", 100.0 * s.recent_success))
-                .unwrap_or_else(|| "-".into())
+                .unwrap_or_else(|| "-".into()),
+            s.as_ref()
+                .map_or_else(|| "-".into(), |s| s.reset_retries.to_string())
         ));
     }
     let summary: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();

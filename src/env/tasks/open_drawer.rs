@@ -9,7 +9,8 @@
 //! fingers just open around it, closes the gripper and lets the scene settle for
 //! 0.3 s. Pulling, the fingers bear on the knob. (A horizontal hand at the bottom drawer's height,
 //! 9 cm above the table, is out of the Panda's range: the wrist would hit the table or joint 5/6
-//! limits.) The reset fails loudly if the handle is not held. The agent then has
+//! limits.) A placement whose IK does not converge or whose handle is not held is an
+//! [`EnvError::Placement`]: `Env::reset` retries it with a derived seed. The agent then has
 //! all 8 action dims, `a[7]` included: it can let go.
 //!
 //! Observation (38): the robot part (22), cabinet_pos 3, cabinet_quat 4 (w, x, y, z),
@@ -68,9 +69,9 @@ pub struct OpenDrawer {
 }
 
 impl OpenDrawer {
-    pub fn new(_cfg: &EnvConfig) -> Result<Self, EnvError> {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let mut drawer_qpos = [0; 3];
         let mut drawer_dof = [0; 3];
         for (i, name) in DRAWERS.iter().enumerate() {
@@ -155,7 +156,7 @@ impl Task for OpenDrawer {
             .panda
             .solve_ik(data, handle, grasp_orientation(yaw), 100)?;
         if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "open_drawer: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) for a \
                  cabinet at ({x}, {y}), yaw {yaw}"
             )));
@@ -167,7 +168,7 @@ impl Task for OpenDrawer {
         self.panda.settle(data, SETTLE_ACTIONS)?;
         data.set_time(0.0);
         if !self.panda.pads_touch(data, self.handle_geom) {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "open_drawer: pre-grasp failed, the handle of a cabinet at ({x}, {y}), yaw {yaw} \
                  is not held"
             )));

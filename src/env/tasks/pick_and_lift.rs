@@ -3,12 +3,15 @@
 //! Reset (as in the paper, the block starts grasped and the gripper is locked closed):
 //! - the block (5 cm, 0.1 kg) on the table uniform in x in [0.4, 0.6], y in [-0.2, 0.2] m, yaw
 //!   uniform in [-pi, pi] (RLBench);
-//! - the success sphere (r 0.04 m) above it: centre = block xy + uniform [-0.1, 0.1]^2 m, height
-//!   uniform in [0.15, 0.3] m above the table;
+//! - the success sphere (r 0.04 m) uniform in its own boundary, independently of the block (as
+//!   RLBench samples it): x in [0.3, 0.7], y in [-0.3, 0.3], height in [0.15, 0.3] m above the
+//!   table;
 //! - deterministic pre-grasp, not counted as agent steps: IK puts the TCP 5 mm above the block
 //!   centre with the gripper pointing down and its closing axis normal to a pair of block faces
 //!   (the grasp yaw nearest to the home yaw), the fingers just open around the block; the gripper
-//!   then closes and the scene settles for 0.3 s. The reset fails loudly if the block is not held.
+//!   then closes and the scene settles for 0.3 s. A placement whose
+//!   IK does not converge or whose block is not held is an [`EnvError::Placement`]: `Env::reset`
+//!   retries it with a derived seed.
 //!
 //! Action: `a[7]` is ignored; the gripper target stays closed (about 50 N of squeeze).
 //!
@@ -33,8 +36,10 @@ pub const EPS: f64 = 0.04;
 pub const BLOCK_HALF: f64 = 0.025;
 pub const BLOCK_LOW: [f64; 2] = [0.4, -0.2];
 pub const BLOCK_HIGH: [f64; 2] = [0.6, 0.2];
-pub const SPHERE_OFFSET: f64 = 0.1;
-pub const SPHERE_HEIGHT: [f64; 2] = [0.15, 0.3];
+/// The success sphere's boundary (RLBench samples it in its own boundary, independently of the
+/// block): a box over the block's area widened by 0.1 m on every side.
+pub const SPHERE_LOW: [f64; 3] = [0.3, -0.3, 0.15];
+pub const SPHERE_HIGH: [f64; 3] = [0.7, 0.3, 0.3];
 /// Height of the TCP above the block centre in the pre-grasp.
 pub const GRASP_HEIGHT: f64 = 0.005;
 /// Settling after the pre-grasp, in control periods (0.3 s).
@@ -61,7 +66,7 @@ pub fn grasp_yaw(yaw: f64) -> f64 {
 impl PickAndLift {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let joint = model.id(ObjType::Joint, "block")?;
         let eps = cfg.eps.unwrap_or(EPS);
         if eps >= 1.0 {
@@ -119,8 +124,8 @@ impl Task for PickAndLift {
                            (gripper locked closed)"
                 .into(),
             randomisation: "block uniform in x 0.4..0.6, y -0.2..0.2 m on the table, yaw \
-                            -pi..pi; sphere centre = block xy + uniform -0.1..0.1 m, height \
-                            0.15..0.3 m; pre-grasp: IK to 5 mm above the block centre, gripper \
+                            -pi..pi; sphere centre uniform in x 0.3..0.7, y -0.3..0.3, height \
+                            0.15..0.3 m, independent of the block (RLBench's boundary); pre-grasp: IK to 5 mm above the block centre, gripper \
                             down and normal to a face pair, closed, 0.3 s settling"
                 .into(),
             eps: self.eps,
@@ -146,11 +151,7 @@ impl Task for PickAndLift {
         let x = rng.gen_range(BLOCK_LOW[0]..BLOCK_HIGH[0]);
         let y = rng.gen_range(BLOCK_LOW[1]..BLOCK_HIGH[1]);
         let yaw = rng.gen_range(-PI..PI);
-        let sphere = [
-            x + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
-            y + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
-            rng.gen_range(SPHERE_HEIGHT[0]..SPHERE_HEIGHT[1]),
-        ];
+        let sphere: [f64; 3] = std::array::from_fn(|i| rng.gen_range(SPHERE_LOW[i]..SPHERE_HIGH[i]));
         let m = self.sphere_mocap;
         data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
         self.goal_held = 1.0;
@@ -169,7 +170,7 @@ impl Task for PickAndLift {
         let rot = panda::down_orientation(grasp_yaw(yaw));
         let (pos_err, rot_err) = self.panda.solve_ik(data, target, rot, 100)?;
         if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "pick_and_lift: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) \
                  for a block at ({x}, {y}), yaw {yaw}"
             )));
@@ -181,7 +182,7 @@ impl Task for PickAndLift {
         self.panda.settle(data, SETTLE_ACTIONS)?;
         data.set_time(0.0);
         if !self.held(data) {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "pick_and_lift: pre-grasp failed, the block at ({x}, {y}), yaw {yaw} is not held"
             )));
         }

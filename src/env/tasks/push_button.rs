@@ -59,7 +59,7 @@ pub struct PushButton {
 impl PushButton {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let base_mocap = super::mocap_of(&model, "button_base")?;
         let button = model.id(ObjType::Joint, "button")?;
         let eps = cfg.eps.unwrap_or(EPS);

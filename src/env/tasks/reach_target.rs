@@ -35,7 +35,7 @@ pub struct ReachTarget {
 impl ReachTarget {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let target_mocap = super::mocap_of(&model, "target")?;
         Ok(ReachTarget {
             panda,

@@ -53,7 +53,7 @@ pub struct ToiletSeatDown {
 impl ToiletSeatDown {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let lid = model.id(ObjType::Joint, "lid")?;
         Ok(ToiletSeatDown {
             panda,

@@ -1,0 +1,79 @@
+//! The shipped configs and the gripper setting: the configs that claim the paper's protocol use
+//! RLBench's discrete gripper; a task setting overrides the sweep's; bad values are refused
+//! with the key named.
+
+use panda_rl::env::{Env, EnvConfig, Gripper};
+use panda_rl::experiment::sweep::Sweep;
+use std::path::Path;
+
+fn config(name: &str) -> Sweep {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+    Sweep::load(&path, None).unwrap()
+}
+
+#[test]
+fn paper_protocol_configs_use_the_discrete_gripper() {
+    for (file, mode) in [
+        ("ablation.yaml", Gripper::Discrete),
+        ("baselines.yaml", Gripper::Discrete),
+        ("cpu_study.yaml", Gripper::Continuous),
+        ("quickstart.yaml", Gripper::Continuous),
+    ] {
+        let sweep = config(file);
+        assert!(!sweep.runs.is_empty());
+        for r in &sweep.runs {
+            assert_eq!(r.spec.gripper, mode, "{file}: {}", r.dir.display());
+            assert_eq!(r.spec.env_config().gripper, mode);
+            assert!(r.spec.to_yaml().contains("gripper:"), "{file}");
+        }
+    }
+}
+
+fn parse(extra: &str) -> anyhow::Result<Sweep> {
+    let text = format!(
+        "name: g\nout: /tmp/unused-gripper-sweep\ntasks: [reach_target, push_button]\nseeds: 1\n\
+         episodes: 2\nvariants:\n  random: {{algorithm: random}}\n{extra}"
+    );
+    Sweep::parse(&text, "g.yaml", Path::new("g.yaml"), None)
+}
+
+#[test]
+fn task_settings_override_the_sweep_gripper_and_bad_values_are_refused() {
+    let s = parse("gripper: discrete\ntask_settings:\n  push_button: {gripper: continuous}\n")
+        .unwrap();
+    let modes: Vec<(String, Gripper)> = s
+        .runs
+        .iter()
+        .map(|r| (r.spec.task.clone(), r.spec.gripper))
+        .collect();
+    assert_eq!(
+        modes,
+        [
+            ("reach_target".to_string(), Gripper::Discrete),
+            ("push_button".to_string(), Gripper::Continuous)
+        ]
+    );
+    assert!(parse("").unwrap().runs.iter().all(|r| r.spec.gripper == Gripper::Continuous));
+    let e = format!("{:#}", parse("gripper: binary\n").err().unwrap());
+    assert!(e.contains("g.yaml") && e.contains("gripper") && e.contains("discrete"), "{e}");
+}
+
+/// Through the env: a[7] = 0.2 opens a discrete gripper fully, a continuous one to 0.024 m.
+#[test]
+fn the_env_applies_its_gripper_mode() {
+    for (mode, target) in [(Gripper::Discrete, 0.04), (Gripper::Continuous, 0.024)] {
+        let mut cfg = EnvConfig::new("open_drawer");
+        cfg.gripper = mode;
+        let mut env = Env::new(&cfg).unwrap();
+        env.reset(0).unwrap();
+        let mut a = [0.0f32; 8];
+        a[7] = 0.2;
+        env.step(&a).unwrap();
+        let id = env
+            .model()
+            .id(panda_rl::mujoco::ObjType::Actuator, "gripper")
+            .unwrap();
+        let got = env.data().ctrl()[id];
+        assert!((got - target).abs() < 1e-7, "{mode:?}: {got}");
+    }
+}
