@@ -1,6 +1,7 @@
 <!-- open_drawer: the Panda and a cabinet (30 x 30 x 53 cm) with three drawers on slide joints,
-     each with a knob handle: a 6 cm round stem (12 mm) out of the panel ending in a 4 x 4 cm knob,
-     so that a gripper pointing down and closed on the stem pulls against the knob. The cabinet is a mocap body placed
+     each with a bar handle: a smooth round bar (12 mm, rounded end) 5.4 cm out of the panel,
+     along the pull direction and without a knob, so that only fingers squeezing it pull the
+     drawer (by friction) and open fingers slide off its end, like RLBench's bar handle. The cabinet is a mocap body placed
      per reset; in its frame the drawers open towards -x. Slides: 0 closed .. 0.2 m out, damped
      and with friction loss so that a drawer stays where it is left.
      RLBench: success when the bottom drawer moved more than 0.15 m. See src/env/tasks/open_drawer.rs. -->
@@ -36,7 +37,6 @@
         <geom name="drawer_bottom_front" pos="0.01 0 0" size="0.01 0.135 0.075" mass="0.4"/>
         <geom class="tray" pos="0.14 0 -0.065" size="0.12 0.13 0.005"/>
         <geom class="handle" name="drawer_bottom_handle" type="capsule" fromto="-0.006 0 0 -0.054 0 0" size="0.006"/>
-        <geom class="handle" name="drawer_bottom_knob" pos="-0.065 0 0" size="0.005 0.02 0.02"/>
         <site name="drawer_bottom_handle" pos="-0.045 0 0" size="0.004"/>
       </body>
       <body name="drawer_middle" pos="-0.15 0 0.28" childclass="drawer">
@@ -44,14 +44,12 @@
         <geom name="drawer_middle_front" pos="0.01 0 0" size="0.01 0.135 0.075" mass="0.4"/>
         <geom class="tray" pos="0.14 0 -0.065" size="0.12 0.13 0.005"/>
         <geom class="handle" name="drawer_middle_handle" type="capsule" fromto="-0.006 0 0 -0.054 0 0" size="0.006"/>
-        <geom class="handle" name="drawer_middle_knob" pos="-0.065 0 0" size="0.005 0.02 0.02"/>
       </body>
       <body name="drawer_top" pos="-0.15 0 0.44" childclass="drawer">
         <joint name="drawer_top"/>
         <geom name="drawer_top_front" pos="0.01 0 0" size="0.01 0.135 0.075" mass="0.4"/>
         <geom class="tray" pos="0.14 0 -0.065" size="0.12 0.13 0.005"/>
         <geom class="handle" name="drawer_top_handle" type="capsule" fromto="-0.006 0 0 -0.054 0 0" size="0.006"/>
-        <geom class="handle" name="drawer_top_knob" pos="-0.065 0 0" size="0.005 0.02 0.02"/>
       </body>
     </body>
   </worldbody>

@@ -1,9 +1,13 @@
 <!-- pick_and_lift: the Panda, a 5 cm block (0.1 kg) on the table and a success sphere
      (r 0.04 m, a mocap body without collision). RLBench: success when the block is grasped and
-     inside the sphere. See src/env/tasks/pick_and_lift.rs. -->
+     inside the sphere. See src/env/tasks/pick_and_lift.rs.
+     MuJoCo's soft friction lets a squeezed block creep down through the pads (about 2 mm/s
+     under its own weight); the noslip solver (2 iterations; 1 drops the block) removes the creep, so a held block stays where
+     the fingers hold it. -->
 <mujoco model="pick_and_lift">
   <include file="scene.xml"/>
   <include file="panda.xml"/>
+  <option noslip_iterations="2"/>
   <worldbody>
     <body name="block" pos="0.5 0 0.025">
       <freejoint name="block"/>

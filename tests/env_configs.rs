@@ -7,7 +7,9 @@ use panda_rl::experiment::sweep::Sweep;
 use std::path::Path;
 
 fn config(name: &str) -> Sweep {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name);
     Sweep::load(&path, None).unwrap()
 }
 
@@ -39,8 +41,8 @@ fn parse(extra: &str) -> anyhow::Result<Sweep> {
 
 #[test]
 fn task_settings_override_the_sweep_gripper_and_bad_values_are_refused() {
-    let s = parse("gripper: discrete\ntask_settings:\n  push_button: {gripper: continuous}\n")
-        .unwrap();
+    let s =
+        parse("gripper: discrete\ntask_settings:\n  push_button: {gripper: continuous}\n").unwrap();
     let modes: Vec<(String, Gripper)> = s
         .runs
         .iter()
@@ -53,9 +55,16 @@ fn task_settings_override_the_sweep_gripper_and_bad_values_are_refused() {
             ("push_button".to_string(), Gripper::Continuous)
         ]
     );
-    assert!(parse("").unwrap().runs.iter().all(|r| r.spec.gripper == Gripper::Continuous));
+    assert!(parse("")
+        .unwrap()
+        .runs
+        .iter()
+        .all(|r| r.spec.gripper == Gripper::Continuous));
     let e = format!("{:#}", parse("gripper: binary\n").err().unwrap());
-    assert!(e.contains("g.yaml") && e.contains("gripper") && e.contains("discrete"), "{e}");
+    assert!(
+        e.contains("g.yaml") && e.contains("gripper") && e.contains("discrete"),
+        "{e}"
+    );
 }
 
 /// Through the env: a[7] = 0.2 opens a discrete gripper fully, a continuous one to 0.024 m.

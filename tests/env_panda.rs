@@ -288,11 +288,23 @@ fn discrete_gripper_opens_fully_or_closes() {
     for (mode, cases) in [
         (
             Gripper::Discrete,
-            [(-1.0, 0.0), (-0.02, 0.0), (0.0, 0.04), (0.3, 0.04), (1.0, 0.04)],
+            [
+                (-1.0, 0.0),
+                (-0.02, 0.0),
+                (0.0, 0.04),
+                (0.3, 0.04),
+                (1.0, 0.04),
+            ],
         ),
         (
             Gripper::Continuous,
-            [(-1.0, 0.0), (-0.5, 0.01), (0.0, 0.02), (0.3, 0.026), (1.0, 0.04)],
+            [
+                (-1.0, 0.0),
+                (-0.5, 0.01),
+                (0.0, 0.02),
+                (0.3, 0.026),
+                (1.0, 0.04),
+            ],
         ),
     ] {
         let (model, panda, mut data) = robot();
@@ -313,7 +325,10 @@ fn discrete_gripper_opens_fully_or_closes() {
                 act(&mut panda, &mut data, &action);
             }
             let got = panda.finger_opening(&data);
-            assert!((got - opening).abs() < 1e-3, "{mode:?}, a7 = {a}: opening {got}");
+            assert!(
+                (got - opening).abs() < 1e-3,
+                "{mode:?}, a7 = {a}: opening {got}"
+            );
         }
     }
 }

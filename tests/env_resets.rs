@@ -91,8 +91,9 @@ fn failed_placements_are_retried_deterministically() {
     assert!((8..=22).contains(&retried), "{retried} of 30 seeds retried");
     // Attempt seeds are the seed itself, then distinct derived seeds.
     assert_eq!(reset_attempt_seed(7, 0), 7);
-    let derived: std::collections::BTreeSet<u64> =
-        (0..RESET_ATTEMPTS).map(|k| reset_attempt_seed(7, k)).collect();
+    let derived: std::collections::BTreeSet<u64> = (0..RESET_ATTEMPTS)
+        .map(|k| reset_attempt_seed(7, k))
+        .collect();
     assert_eq!(derived.len(), RESET_ATTEMPTS as usize);
 }
 
@@ -101,7 +102,10 @@ fn retries_are_bounded_and_the_error_names_task_and_seed() {
     let (mut env, calls) = flaky("reach_target", 1.0, false);
     let err = env.reset(1234).unwrap_err();
     assert_eq!(calls.load(Ordering::SeqCst), RESET_ATTEMPTS);
-    assert!(matches!(err, EnvError::ResetFailed { seed: 1234, .. }), "{err}");
+    assert!(
+        matches!(err, EnvError::ResetFailed { seed: 1234, .. }),
+        "{err}"
+    );
     let msg = err.to_string();
     assert!(
         msg.contains("reach_target") && msg.contains("seed 1234") && msg.contains("slipped"),

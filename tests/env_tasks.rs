@@ -487,7 +487,10 @@ mod open_drawer {
                     20.0 * (a7 + 1.0)
                 );
             }
-            assert!(f64::from(pull_with(seed, -1.0)) > OPEN_TRAVEL, "seed {seed}");
+            assert!(
+                f64::from(pull_with(seed, -1.0)) > OPEN_TRAVEL,
+                "seed {seed}"
+            );
         }
     }
 
@@ -628,6 +631,38 @@ mod pick_and_lift {
         }
     }
 
+    /// No sag under the payload: with a zero velocity command the held block's height changes by
+    /// at most 1 mm over 200 steps (10 s), from many grasp poses. Velocity servos alone drift at
+    /// about torque / kv under the block's weight; the env compensates the held payload.
+    #[test]
+    fn a_held_block_does_not_sag_under_zero_velocity_commands() {
+        let mut env = env("pick_and_lift");
+        let mut worst = 0.0f32;
+        for seed in 0..10 {
+            // Lift the block 15 cm and stop there.
+            env.reset(seed).unwrap();
+            let mut ctl = TcpController::new(env.model()).unwrap();
+            let rot = ctl.panda().tcp_mat(env.data());
+            let p = ctl.panda().tcp_pos(env.data());
+            let above = [p[0], p[1], p[2] + 0.15];
+            for k in 0..60 {
+                let speed = if k < 40 { 0.2 } else { 0.0 };
+                let a = ctl.move_tcp(env.data(), above, rot, speed, -1.0).unwrap();
+                env.step(&a).unwrap();
+            }
+            let z0 = env.observe().observation[24];
+            let mut a = vec![0.0f32; 8];
+            a[7] = -1.0;
+            for _ in 0..200 {
+                let s = env.step(&a).unwrap();
+                assert_eq!(s.obs.observation[29], 1.0, "seed {seed}: dropped the block");
+                worst = worst.max((s.obs.observation[24] - z0).abs());
+            }
+        }
+        println!("largest height change of the held block: {worst:.5} m");
+        assert!(worst <= 0.001, "the held block sagged {worst} m");
+    }
+
     /// During oracle episodes the block stays held and does not slip in the fingers.
     #[test]
     fn the_grasp_holds_under_the_oracle() {
@@ -734,7 +769,10 @@ mod pick_and_lift {
             .zip(&sphere)
             .filter(|(b, s)| (b[0] - s[0]).hypot(b[1] - s[1]) > 0.15)
             .count();
-        assert!(far > 100, "only {far} of 400 spheres more than 0.15 m from the block");
+        assert!(
+            far > 100,
+            "only {far} of 400 spheres more than 0.15 m from the block"
+        );
     }
 
     fn correlation(x: &[f64], y: &[f64]) -> f64 {

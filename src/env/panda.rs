@@ -14,7 +14,9 @@
 //! One action lasts [`CONTROL_PERIOD`] = 0.05 s = [`SUBSTEPS`] physics steps of 2 ms (20 Hz).
 //! Once per action, `qfrc_applied` of the robot's dofs is set to the gravity torques of the robot's
 //! own links (MuJoCo 2.2 has no gravcomp attribute); it is part of the saved `State`, so
-//! determinism and snapshots hold. Payloads are not compensated: the servos carry them.
+//! determinism and snapshots hold. A task whose hand holds an object adds the object's weight
+//! ([`Panda::compensate_payload`]), so that a held block does not make the arm sag (velocity
+//! servos alone drift at about torque / kv under a load).
 
 use crate::env::{EnvError, Gripper};
 use crate::mujoco::{Data, Model, ObjType};
@@ -311,6 +313,32 @@ impl Panda {
         let applied = data.qfrc_applied_mut();
         for (k, &dof) in self.dof_adr.iter().chain(&self.finger_dof).enumerate() {
             applied[dof] = torque[k];
+        }
+        Ok(())
+    }
+
+    /// Adds to `qfrc_applied` of the arm's dofs the torques that carry a payload of `mass` kg
+    /// whose centre of mass is at `com` (world) and which the hand holds, as a robot told its
+    /// load does (Franka's end-effector load setting): J(com)^T m g, with the Jacobian of the
+    /// point moving with the hand. Call after [`Panda::compensate_gravity`], which it adds to.
+    pub fn compensate_payload(
+        &mut self,
+        data: &mut Data,
+        com: [f64; 3],
+        mass: f64,
+    ) -> Result<(), EnvError> {
+        let nv = self.nv;
+        data.jac_point_into(self.hand, com, &mut self.jacp, &mut self.jacr)?;
+        let mut torque = [0.0; 7];
+        for (k, &dof) in self.dof_adr.iter().enumerate() {
+            let jtg: f64 = (0..3)
+                .map(|r| self.jacp[r * nv + dof] * self.gravity[r])
+                .sum();
+            torque[k] = -mass * jtg;
+        }
+        let applied = data.qfrc_applied_mut();
+        for (k, &dof) in self.dof_adr.iter().enumerate() {
+            applied[dof] += torque[k];
         }
         Ok(())
     }

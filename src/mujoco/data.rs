@@ -255,6 +255,28 @@ impl Data {
         self.call(|m, d| unsafe { ffi::mj_jacSite(m, d, jp, jr, site as i32) })
     }
 
+    /// Translational and rotational Jacobians of the world point `point` moving with `body`,
+    /// each 3 x nv row-major (`mj_jac`).
+    pub fn jac_point_into(
+        &mut self,
+        body: usize,
+        point: [f64; 3],
+        jacp: &mut [f64],
+        jacr: &mut [f64],
+    ) -> Result<(), MjError> {
+        self.model.check(ObjType::Body, body)?;
+        let n = 3 * self.model.nv();
+        if jacp.len() != n || jacr.len() != n {
+            return Err(MjError::OutOfRange {
+                what: "jacobian buffer length",
+                index: jacp.len().min(jacr.len()),
+                count: n,
+            });
+        }
+        let (jp, jr, pt) = (jacp.as_mut_ptr(), jacr.as_mut_ptr(), point.as_ptr());
+        self.call(|m, d| unsafe { ffi::mj_jac(m, d, jp, jr, pt, body as i32) })
+    }
+
     /// Like [`Data::jac_site_into`], allocating.
     pub fn jac_site(&mut self, site: usize) -> Result<(Vec<f64>, Vec<f64>), MjError> {
         let n = 3 * self.model.nv();

@@ -51,6 +51,7 @@ pub struct PickAndLift {
     block_qpos: usize,
     block_dof: usize,
     block_geom: usize,
+    block_mass: f64,
     sphere_mocap: usize,
     eps: f64,
     /// The desired goal's held dim: 1 from every reset; [`Task::set_goal`] changes it.
@@ -79,6 +80,7 @@ impl PickAndLift {
             block_qpos: model.jnt_qposadr(joint),
             block_dof: model.jnt_dofadr(joint),
             block_geom: model.id(ObjType::Geom, "block")?,
+            block_mass: model.body_mass(model.id(ObjType::Body, "block")?),
             sphere_mocap: super::mocap_of(&model, "success")?,
             model,
             eps,
@@ -151,7 +153,8 @@ impl Task for PickAndLift {
         let x = rng.gen_range(BLOCK_LOW[0]..BLOCK_HIGH[0]);
         let y = rng.gen_range(BLOCK_LOW[1]..BLOCK_HIGH[1]);
         let yaw = rng.gen_range(-PI..PI);
-        let sphere: [f64; 3] = std::array::from_fn(|i| rng.gen_range(SPHERE_LOW[i]..SPHERE_HIGH[i]));
+        let sphere: [f64; 3] =
+            std::array::from_fn(|i| rng.gen_range(SPHERE_LOW[i]..SPHERE_HIGH[i]));
         let m = self.sphere_mocap;
         data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
         self.goal_held = 1.0;
@@ -189,8 +192,15 @@ impl Task for PickAndLift {
         Ok(())
     }
 
+    /// The gripper stays locked closed; while the block is held its weight is compensated
+    /// like the arm's own (no sag under the payload).
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
-        self.panda.apply_action(data, action, Some(0.0))
+        self.panda.apply_action(data, action, Some(0.0))?;
+        if self.held(data) {
+            let com = self.block_pos(data);
+            self.panda.compensate_payload(data, com, self.block_mass)?;
+        }
+        Ok(())
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
