@@ -612,8 +612,26 @@ fn list_tasks() -> anyhow::Result<()> {
             .iter()
             .map(|(f, n)| format!("{f} {n}"))
             .collect();
+        let paper = match i.paper_state {
+            Some((n, what)) => format!(
+                "\n  state: ours {} (observation {} + goal {}), the paper's {n}: {what}",
+                i.obs_dim + i.goal_dim,
+                i.obs_dim,
+                i.goal_dim
+            ),
+            None => String::new(),
+        };
+        let (rlbench, differs) = i.rlbench_success;
+        let rlbench = if i.debug {
+            String::new()
+        } else {
+            format!(
+                "\n  RLBench's success: {rlbench}{}",
+                differs.map_or_else(|| " (exactly ours)".to_string(), |d| format!("; {d}"))
+            )
+        };
         text += &format!(
-            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}\n  reset: {}\n  {}\n  eps = {}, {} substeps of {} s per action\n\n",
+            "{}{}\n  {}\n  observation {} ({}), goal {}, action {}{paper}\n  reset: {}\n  {}{rlbench}\n  eps = {} (the success test and HER's relabelling tolerance: one goal test), {} substeps of {} s per action\n\n",
             i.name,
             if i.debug { " (debug task)" } else { "" },
             i.summary,

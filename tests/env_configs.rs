@@ -2,6 +2,8 @@
 //! RLBench's discrete gripper; a task setting overrides the sweep's; bad values are refused
 //! with the key named.
 
+mod common;
+
 use panda_rl::env::{Env, EnvConfig, Gripper};
 use panda_rl::experiment::sweep::Sweep;
 use std::path::Path;
@@ -85,4 +87,40 @@ fn the_env_applies_its_gripper_mode() {
         let got = env.data().ctrl()[id];
         assert!((got - target).abs() < 1e-7, "{mode:?}: {got}");
     }
+}
+
+/// `runner tasks` says, per study task, the paper's state size beside ours, RLBench's success
+/// condition and how ours differs, and the eps HER relabels with.
+#[test]
+fn runner_tasks_lists_paper_sizes_rlbench_conditions_and_her_eps() {
+    let out = common::runner().arg("tasks").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let block = |task: &str| -> String {
+        let start = text
+            .find(&format!("{task}\n"))
+            .unwrap_or_else(|| panic!("{text}"));
+        text[start..].split("\n\n").next().unwrap().to_string()
+    };
+    for (task, ours, paper, eps) in [
+        ("reach_target", 25, 17, "0.01"),
+        ("push_button", 27, 17, "0.01"),
+        ("toilet_seat_down", 32, 101, "0.1"),
+        ("open_drawer", 39, 45, "0.05"),
+        ("pick_and_lift", 34, 51, "0.04"),
+    ] {
+        let b = block(task);
+        assert!(b.contains(&format!("state: ours {ours} ")), "{b}");
+        assert!(b.contains(&format!("the paper's {paper}: ")), "{b}");
+        assert!(b.contains("RLBench's success: "), "{b}");
+        assert!(
+            b.contains(&format!(
+                "eps = {eps} (the success test and HER's relabelling"
+            )),
+            "{b}"
+        );
+    }
+    let reach = block("reach_target");
+    assert!(reach.contains("0.025 m radius") && reach.contains("ours: within eps = 0.01 m"));
+    assert!(block("open_drawer").contains("moved more than 0.15 m (exactly ours)"));
 }

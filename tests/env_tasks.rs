@@ -103,12 +103,19 @@ fn oracle_solves_pick_and_lift() {
     assert_oracle_solves("pick_and_lift");
 }
 
-/// Uniform random actions succeed rarely; the rate is printed. Every step is checked against the
-/// reward contract, so this also covers the detector on random trajectories.
-fn assert_random_policy_rarely_succeeds(task: &str) {
+/// Seeds of the random-policy ceilings: enough that an over-easy task shows (Pick and Lift's
+/// earlier sphere placement, lifted by a random policy in 7 of 50 episodes, 14%, would exceed
+/// its ceiling of 8 in 100 with probability about 0.94).
+const RANDOM_SEEDS: u64 = 100;
+
+/// Uniform random actions succeed at most `ceiling` times in [`RANDOM_SEEDS`] 200-step
+/// episodes (the ceilings are the measured counts, 0, 0, 8, 0 and 7 in the paper's task order,
+/// plus one or two); the count is printed. Every step is checked against the reward contract, so this also covers
+/// the detector on random trajectories.
+fn assert_random_policy_rarely_succeeds(task: &str, ceiling: u64) {
     let mut env = env(task);
     let mut wins = 0;
-    for seed in 0..SEEDS {
+    for seed in 0..RANDOM_SEEDS {
         let mut r = rng::stream(seed, "random_policy", 0);
         let (ok, _) = episode(&mut env, seed, |e| {
             (0..e.action_dim())
@@ -117,37 +124,40 @@ fn assert_random_policy_rarely_succeeds(task: &str) {
         });
         wins += u64::from(ok);
     }
-    println!("{task}: random policy succeeded on {wins}/{SEEDS} resets");
+    println!("{task}: random policy succeeded on {wins}/{RANDOM_SEEDS} resets");
     assert!(
-        wins * 5 <= SEEDS,
-        "{task}: random policy too successful ({wins}/{SEEDS})"
+        wins <= ceiling,
+        "{task}: random policy too successful ({wins}/{RANDOM_SEEDS}, ceiling {ceiling})"
     );
 }
 
 #[test]
 fn random_policy_rarely_solves_reach_target() {
-    assert_random_policy_rarely_succeeds("reach_target");
+    assert_random_policy_rarely_succeeds("reach_target", CEILING[0]);
 }
 
 #[test]
 fn random_policy_rarely_solves_push_button() {
-    assert_random_policy_rarely_succeeds("push_button");
+    assert_random_policy_rarely_succeeds("push_button", CEILING[1]);
 }
 
 #[test]
 fn random_policy_rarely_solves_toilet_seat_down() {
-    assert_random_policy_rarely_succeeds("toilet_seat_down");
+    assert_random_policy_rarely_succeeds("toilet_seat_down", CEILING[2]);
 }
 
 #[test]
 fn random_policy_rarely_solves_open_drawer() {
-    assert_random_policy_rarely_succeeds("open_drawer");
+    assert_random_policy_rarely_succeeds("open_drawer", CEILING[3]);
 }
 
 #[test]
 fn random_policy_rarely_solves_pick_and_lift() {
-    assert_random_policy_rarely_succeeds("pick_and_lift");
+    assert_random_policy_rarely_succeeds("pick_and_lift", CEILING[4]);
 }
+
+/// Random-policy success ceilings per study task, of [`RANDOM_SEEDS`] episodes.
+const CEILING: [u64; 5] = [2, 2, 10, 2, 8];
 
 fn bits(o: &GoalObs) -> Vec<u32> {
     o.observation
@@ -205,6 +215,9 @@ fn task_descriptions_match_what_the_env_produces() {
             assert_eq!(info.action_dim, 8, "{name}");
             assert_eq!(info.substeps as f64 * info.timestep, 0.05, "{name}");
             assert_eq!(info.observation_layout[0], ("joint_pos", 7), "{name}");
+            let (paper, what) = info.paper_state.expect("the paper's state size");
+            assert!(paper >= 17 && !what.is_empty(), "{name}");
+            assert!(!info.rlbench_success.0.is_empty(), "{name}");
         }
         // A fresh episode is not already solved.
         assert!(!env.detect_success(), "{name}: success at reset");

@@ -60,6 +60,11 @@ pub struct TaskInfo {
     pub debug: bool,
     /// The scene file, relative to the MJCF directory.
     pub scene: &'static str,
+    /// The paper's state size for the task (observation and goal together), with what ours has
+    /// and what differs; `None` for debug tasks.
+    pub paper_state: Option<(usize, &'static str)>,
+    /// RLBench's success condition, and how ours differs from it (`None`: it is exactly ours).
+    pub rlbench_success: (&'static str, Option<&'static str>),
 }
 
 /// Env settings that belong to a run spec.

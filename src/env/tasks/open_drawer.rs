@@ -3,11 +3,13 @@
 //! Reset: the cabinet (a mocap body, drawers closed) uniform in x in [0.7, 0.75], y in
 //! [-0.1, 0.1] m with its base yaw uniform in [-pi/4, pi/4] (RLBench), drawers facing the robot.
 //! As in the paper, the episode starts with the gripper grasping the bottom drawer's handle (a
-//! knob on a 6 cm stem): a deterministic pre-grasp, not counted as agent steps, solves IK for the
+//! smooth 12 mm bar sticking 5.4 cm out of the panel along the pull direction, no knob): a
+//! deterministic pre-grasp, not counted as agent steps, solves IK for the
 //! TCP on the stem 4.5 cm out of the panel with the gripper pointing down, closing across the
 //! stem and rolled 34 degrees about it (so that the wrist clears the handles above), puts the
 //! fingers just open around it, closes the gripper and lets the scene settle for
-//! 0.3 s. Pulling, the fingers bear on the knob. (A horizontal hand at the bottom drawer's height,
+//! 0.3 s. Pulling, only the squeezing fingers' friction moves the drawer: open fingers slide off
+//! the bar's end, as they slide off RLBench's bar handle. (A horizontal hand at the bottom drawer's height,
 //! 9 cm above the table, is out of the Panda's range: the wrist would hit the table or joint 5/6
 //! limits.) A placement whose IK does not converge or whose handle is not held is an
 //! [`EnvError::Placement`]: `Env::reset` retries it with a derived seed. The agent then has
@@ -128,6 +130,8 @@ impl Task for OpenDrawer {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((45, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the cabinet's pose, the three slides, their velocities and the bottom handle's position, and drops joint forces and touch forces")),
+            rlbench_success: ("the bottom drawer moved more than 0.15 m", None),
         }
     }
 

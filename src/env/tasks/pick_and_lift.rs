@@ -135,6 +135,8 @@ impl Task for PickAndLift {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((51, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the block's pose and the held flag, holds the sphere only in the goal, and drops joint forces, touch forces and the distractor blocks (our scene has none)")),
+            rlbench_success: ("the block grasped and inside the success sphere (r 0.04 m)", None),
         }
     }
 

@@ -60,6 +60,8 @@ impl Task for PointReach {
             timestep: self.model.timestep(),
             debug: true,
             scene: SCENE,
+            paper_state: None,
+            rlbench_success: ("- (debug task)", None),
         }
     }
 

@@ -124,6 +124,8 @@ impl Task for PushButton {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((17, "joint positions 7, tip pose 7 and button position 3; ours adds joint velocities, the finger opening and the button travel, and holds the button position (as the press point) only in the goal, with the pressed flag")),
+            rlbench_success: ("the button's joint moved more than 3 mm", None),
         }
     }
 

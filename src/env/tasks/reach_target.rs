@@ -72,6 +72,8 @@ impl Task for ReachTarget {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((17, "joint positions 7, tip pose 7 and target 3; ours adds joint velocities 7 and the finger opening 1 (servo state) and holds the target only in the goal")),
+            rlbench_success: ("the tip inside the target's proximity sensor (a sphere of about 0.025 m radius)", Some("ours: within eps = 0.01 m, the paper's threshold")),
         }
     }
 

@@ -100,6 +100,8 @@ impl Task for ToiletSeatDown {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((101, "RLBench's full low-dimensional state; ours keeps the robot, the toilet's pose and the lid's angle and velocity, and drops joint forces, touch forces and the scene's other objects")),
+            rlbench_success: ("the seat hinge moved more than 1.7 rad from its start", None),
         }
     }
 
