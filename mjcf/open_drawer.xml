@@ -25,6 +25,9 @@
   </default>
   <worldbody>
     <body name="cabinet" mocap="true" pos="0.72 0 0" childclass="cabinet">
+      <!-- `task`, the default render camera: the drawer fronts, the bottom handle and the hand
+           from the robot's side, moving with the cabinet. -->
+      <camera name="task" pos="-0.75 0.75 0.4" xyaxes="-0.8321 -0.5547 0 0.1646 -0.2468 0.9550"/>
       <geom name="cabinet_left" pos="0 0.145 0.265" size="0.15 0.005 0.265"/>
       <geom name="cabinet_right" pos="0 -0.145 0.265" size="0.15 0.005 0.265"/>
       <geom name="cabinet_back" pos="0.145 0 0.265" size="0.005 0.14 0.265"/>

@@ -9,6 +9,8 @@
   <include file="panda.xml"/>
   <option noslip_iterations="2"/>
   <worldbody>
+    <!-- `task`, the default render camera: the block's area and the sphere's boundary. -->
+    <camera name="task" pos="1.25 -0.85 0.6" xyaxes="0.7498 0.6616 0 -0.2441 0.2767 0.9294"/>
     <body name="block" pos="0.5 0 0.025">
       <freejoint name="block"/>
       <geom name="block" type="box" size="0.025 0.025 0.025" mass="0.1" condim="4" friction="1 0.01 0.0002" rgba="0.2 0.45 0.85 1"/>

@@ -7,6 +7,8 @@
   <include file="scene.xml"/>
   <include file="panda.xml"/>
   <worldbody>
+    <!-- `task`, the default render camera: fixed beside the table, turned to the button. -->
+    <camera name="task" pos="0.85 -0.6 0.45" mode="targetbody" target="button_base"/>
     <body name="button_base" mocap="true" pos="0.45 0 0">
       <geom name="housing" type="box" pos="0 0 0.02" size="0.04 0.04 0.02" rgba="0.35 0.35 0.38 1"/>
       <body name="button" pos="0 0 0.04">

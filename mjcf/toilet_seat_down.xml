@@ -13,6 +13,9 @@
     </default>
   </default>
   <worldbody>
+    <!-- `task`, the default render camera: from the table's far side, turned to the toilet,
+         with the arm behind it. -->
+    <camera name="task" pos="1.05 -0.45 0.6" mode="targetbody" target="toilet"/>
     <body name="toilet" mocap="true" pos="0.5 0 0" childclass="toilet">
       <geom name="pedestal" pos="0 0 0.05" size="0.06 0.05 0.05"/>
       <geom name="bowl" pos="0 0 0.12" size="0.1 0.08 0.02"/>

@@ -71,7 +71,8 @@ enum Command {
         /// Also write each rendered frame as PNG into this folder.
         #[arg(long, requires = "render")]
         frames: Option<PathBuf>,
-        /// Camera to render from (default: the scene's first camera).
+        /// Camera to render from (default: the scene's `task` camera, framing the task; others:
+        /// `overview`).
         #[arg(long, requires = "render")]
         camera: Option<String>,
         /// Replay even if the MJCF files changed since the run.

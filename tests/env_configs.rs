@@ -124,3 +124,20 @@ fn runner_tasks_lists_paper_sizes_rlbench_conditions_and_her_eps() {
     assert!(reach.contains("0.025 m radius") && reach.contains("ours: within eps = 0.01 m"));
     assert!(block("open_drawer").contains("moved more than 0.15 m (exactly ours)"));
 }
+
+/// Every study scene has a `task` camera framing its action, and rendering uses it by default;
+/// a scene without one falls back to its first camera.
+#[test]
+fn every_study_scene_renders_from_its_task_camera_by_default() {
+    use panda_rl::experiment::replay::{default_camera, TASK_CAMERA};
+    use panda_rl::mujoco::ObjType;
+    for task in &panda_rl::env::tasks::NAMES[..5] {
+        let env = Env::new(&EnvConfig::new(task)).unwrap();
+        let m = env.model();
+        assert!(m.id(ObjType::Camera, TASK_CAMERA).is_ok(), "{task}");
+        assert!(m.id(ObjType::Camera, "overview").is_ok(), "{task}");
+        assert_eq!(default_camera(m).as_deref(), Some(TASK_CAMERA), "{task}");
+    }
+    let env = Env::new(&EnvConfig::new("point_reach")).unwrap();
+    assert_eq!(default_camera(env.model()).as_deref(), Some("top"));
+}

@@ -189,9 +189,22 @@ pub struct RenderTarget {
     pub gif: std::path::PathBuf,
     /// Also write every frame as PNG here.
     pub frames: Option<std::path::PathBuf>,
-    /// Camera name; default: the model's first camera.
+    /// Camera name; default: [`default_camera`].
     pub camera: Option<String>,
 }
+
+/// The camera a render uses by default: the scene's [`TASK_CAMERA`] (framing the task's action),
+/// else its first camera.
+pub fn default_camera(model: &crate::mujoco::Model) -> Option<String> {
+    use crate::mujoco::ObjType;
+    match model.id(ObjType::Camera, TASK_CAMERA) {
+        Ok(_) => Some(TASK_CAMERA.to_string()),
+        Err(_) => model.name(ObjType::Camera, 0),
+    }
+}
+
+/// The camera every Panda scene defines to frame its task.
+pub const TASK_CAMERA: &str = "task";
 
 /// Replays one episode while rendering a frame after the reset and after every step; returns
 /// the verdict and the number of frames written.
@@ -207,7 +220,7 @@ pub fn render_episode(
             env.model().id(ObjType::Camera, c)?;
             Some(c.clone())
         }
-        None => env.model().name(ObjType::Camera, 0),
+        None => default_camera(env.model()),
     };
     let (w, h) = renderer.size();
     if let Some(dir) = &target.frames {
