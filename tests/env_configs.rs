@@ -141,3 +141,41 @@ fn every_study_scene_renders_from_its_task_camera_by_default() {
     let env = Env::new(&EnvConfig::new("point_reach")).unwrap();
     assert_eq!(default_camera(env.model()).as_deref(), Some("top"));
 }
+
+/// A run's folder records the placement retries its resets needed (`status.json`), and `runner
+/// sweep status` shows them.
+#[test]
+fn runs_record_their_reset_retries() {
+    let d = common::scratch("reset_retries");
+    let file = d.join("s.yaml");
+    common::write(
+        &file,
+        &format!(
+            "name: r\nout: {}\ntasks: [pick_and_lift]\nseeds: 1\nepisodes: 2\nmax_steps: 5\n\
+             eval: {{every: 1, episodes: 1}}\nvariants:\n  random: {{algorithm: random}}\n",
+            d.join("out").display()
+        ),
+    );
+    let out = common::runner()
+        .args(["sweep", file.to_str().unwrap(), "--jobs", "1"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let status =
+        std::fs::read_to_string(d.join("out/pick_and_lift/random/seed0/status.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&status).unwrap();
+    assert_eq!(v["reset_retries"].as_u64(), Some(0), "{status}");
+    let out = common::runner()
+        .args(["sweep", "status", d.join("out").to_str().unwrap()])
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&out.stdout);
+    let header = table.lines().next().unwrap();
+    assert!(header.trim_end().ends_with("reset retries"), "{table}");
+    let row = table.lines().nth(1).unwrap();
+    assert!(row.trim_end().ends_with(" 0"), "{table}");
+}
