@@ -44,3 +44,36 @@ fn bench_env_covers_the_study_tasks_with_consistent_numbers() {
     }
     assert!(!stdout.contains("point_reach"), "{stdout}");
 }
+
+/// `runner bench env --resets N`: one row per task with N resets and its retry counts.
+#[test]
+fn bench_env_resets_reports_rates_and_retries() {
+    let out = runner()
+        .args(["bench", "env", "--resets", "30", "--task", "reach_target"])
+        .args(["--task", "pick_and_lift"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(
+        stdout.lines().next().unwrap().contains("resets/s"),
+        "{stdout}"
+    );
+    for task in ["reach_target", "pick_and_lift"] {
+        let row = stdout
+            .lines()
+            .find(|l| l.starts_with(task))
+            .unwrap_or_else(|| panic!("no row for {task}: {stdout}"));
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cols[1], "30", "{row}");
+        assert!(cols[2].parse::<f64>().unwrap() > 0.0, "{row}");
+        assert_eq!(cols[3], "0", "{row}");
+        assert!(row.contains("0..29"), "{row}");
+    }
+    let bad = runner()
+        .args(["bench", "env", "--resets", "0"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--resets must be at least 1"));
+}
