@@ -103,12 +103,19 @@ fn oracle_solves_pick_and_lift() {
     assert_oracle_solves("pick_and_lift");
 }
 
-/// Uniform random actions succeed rarely; the rate is printed. Every step is checked against the
-/// reward contract, so this also covers the detector on random trajectories.
-fn assert_random_policy_rarely_succeeds(task: &str) {
+/// Seeds of the random-policy ceilings: enough that an over-easy task shows (Pick and Lift's
+/// earlier sphere placement, lifted by a random policy in 7 of 50 episodes, 14%, would exceed
+/// its ceiling of 8 in 100 with probability about 0.94).
+const RANDOM_SEEDS: u64 = 100;
+
+/// Uniform random actions succeed at most `ceiling` times in [`RANDOM_SEEDS`] 200-step
+/// episodes (the ceilings are the measured counts, 0, 0, 8, 0 and 7 in the paper's task order,
+/// plus one or two); the count is printed. Every step is checked against the reward contract, so this also covers
+/// the detector on random trajectories.
+fn assert_random_policy_rarely_succeeds(task: &str, ceiling: u64) {
     let mut env = env(task);
     let mut wins = 0;
-    for seed in 0..SEEDS {
+    for seed in 0..RANDOM_SEEDS {
         let mut r = rng::stream(seed, "random_policy", 0);
         let (ok, _) = episode(&mut env, seed, |e| {
             (0..e.action_dim())
@@ -117,37 +124,40 @@ fn assert_random_policy_rarely_succeeds(task: &str) {
         });
         wins += u64::from(ok);
     }
-    println!("{task}: random policy succeeded on {wins}/{SEEDS} resets");
+    println!("{task}: random policy succeeded on {wins}/{RANDOM_SEEDS} resets");
     assert!(
-        wins * 5 <= SEEDS,
-        "{task}: random policy too successful ({wins}/{SEEDS})"
+        wins <= ceiling,
+        "{task}: random policy too successful ({wins}/{RANDOM_SEEDS}, ceiling {ceiling})"
     );
 }
 
 #[test]
 fn random_policy_rarely_solves_reach_target() {
-    assert_random_policy_rarely_succeeds("reach_target");
+    assert_random_policy_rarely_succeeds("reach_target", CEILING[0]);
 }
 
 #[test]
 fn random_policy_rarely_solves_push_button() {
-    assert_random_policy_rarely_succeeds("push_button");
+    assert_random_policy_rarely_succeeds("push_button", CEILING[1]);
 }
 
 #[test]
 fn random_policy_rarely_solves_toilet_seat_down() {
-    assert_random_policy_rarely_succeeds("toilet_seat_down");
+    assert_random_policy_rarely_succeeds("toilet_seat_down", CEILING[2]);
 }
 
 #[test]
 fn random_policy_rarely_solves_open_drawer() {
-    assert_random_policy_rarely_succeeds("open_drawer");
+    assert_random_policy_rarely_succeeds("open_drawer", CEILING[3]);
 }
 
 #[test]
 fn random_policy_rarely_solves_pick_and_lift() {
-    assert_random_policy_rarely_succeeds("pick_and_lift");
+    assert_random_policy_rarely_succeeds("pick_and_lift", CEILING[4]);
 }
+
+/// Random-policy success ceilings per study task, of [`RANDOM_SEEDS`] episodes.
+const CEILING: [u64; 5] = [2, 2, 10, 2, 8];
 
 fn bits(o: &GoalObs) -> Vec<u32> {
     o.observation
@@ -205,6 +215,9 @@ fn task_descriptions_match_what_the_env_produces() {
             assert_eq!(info.action_dim, 8, "{name}");
             assert_eq!(info.substeps as f64 * info.timestep, 0.05, "{name}");
             assert_eq!(info.observation_layout[0], ("joint_pos", 7), "{name}");
+            let (paper, what) = info.paper_state.expect("the paper's state size");
+            assert!(paper >= 17 && !what.is_empty(), "{name}");
+            assert!(!info.rlbench_success.0.is_empty(), "{name}");
         }
         // A fresh episode is not already solved.
         assert!(!env.detect_success(), "{name}: success at reset");
@@ -304,7 +317,7 @@ mod push_button {
     }
 
     fn depth(env: &Env) -> f32 {
-        env.observe().observation[25]
+        env.observe().observation[22]
     }
 
     /// Resting the closed fingers on the cap puts the TCP within 1 cm of the press point, yet
@@ -350,7 +363,9 @@ mod push_button {
     fn desired_goal_is_the_press_point_with_the_flag_set() {
         let mut env = env("push_button");
         let o = env.reset(9).unwrap();
-        let cap = &o.observation[22..25];
+        let base = env.model().id(ObjType::Body, "button_base").unwrap();
+        let b = env.data().body_pos(base);
+        let cap = [b[0] as f32, b[1] as f32, (b[2] + 0.05) as f32];
         assert_eq!(o.desired_goal[..2], cap[..2]);
         let h = (o.desired_goal[2] - cap[2]) as f64;
         assert!((h - (PRESS_POINT_HEIGHT - 0.05)).abs() < 1e-6, "{h}");
@@ -451,6 +466,46 @@ mod toilet_seat_down {
 
 mod open_drawer {
     use super::*;
+    use panda_rl::env::tasks::open_drawer::OPEN_TRAVEL;
+
+    /// The oracle's pull with `a[7]` replaced by `gripper` (continuous: finger opening
+    /// (a7 + 1) / 2 * 4 cm): the largest bottom-drawer travel over a 200-step episode.
+    fn pull_with(seed: u64, gripper: f32) -> f32 {
+        let mut env = env("open_drawer");
+        let mut oracle = Oracle::for_task("open_drawer").unwrap();
+        env.reset(seed).unwrap();
+        let mut most = 0.0f32;
+        loop {
+            let mut a = oracle.act(&env);
+            a[7] = gripper;
+            let s = env.step(&a).unwrap();
+            most = most.max(s.obs.achieved_goal[0]);
+            if s.terminated || s.truncated {
+                return most;
+            }
+        }
+    }
+
+    /// Only a held handle opens the drawer: the oracle's pull with the fingers commanded open
+    /// (several openings, from barely open to fully open) stays below RLBench's 0.15 m, with
+    /// them closed it succeeds.
+    #[test]
+    fn open_fingers_do_not_open_the_drawer() {
+        for seed in 0..6 {
+            for a7 in [-0.6f32, -0.3, 0.0, 0.5, 1.0] {
+                let travel = pull_with(seed, a7);
+                assert!(
+                    f64::from(travel) < OPEN_TRAVEL,
+                    "seed {seed}: fingers at {} mm opened the drawer {travel} m",
+                    20.0 * (a7 + 1.0)
+                );
+            }
+            assert!(
+                f64::from(pull_with(seed, -1.0)) > OPEN_TRAVEL,
+                "seed {seed}"
+            );
+        }
+    }
 
     #[test]
     fn the_pre_grasp_holds_the_handle_on_every_reset() {
@@ -577,7 +632,7 @@ mod pick_and_lift {
             let o = env.reset(seed).unwrap();
             assert_eq!(env.steps(), 0);
             assert_eq!(env.data().time(), 0.0);
-            assert_eq!(o.observation[32], 1.0, "seed {seed}: block not held");
+            assert_eq!(o.observation[29], 1.0, "seed {seed}: block not held");
             assert!(pads_touch(&env, "block"));
             assert!(
                 norm(offset(&o)) < 0.01,
@@ -587,6 +642,38 @@ mod pick_and_lift {
             assert_eq!(o.achieved_goal[3], 1.0);
             assert_eq!(&o.achieved_goal[..3], &o.observation[22..25]);
         }
+    }
+
+    /// No sag under the payload: with a zero velocity command the held block's height changes by
+    /// at most 1 mm over 200 steps (10 s), from many grasp poses. Velocity servos alone drift at
+    /// about torque / kv under the block's weight; the env compensates the held payload.
+    #[test]
+    fn a_held_block_does_not_sag_under_zero_velocity_commands() {
+        let mut env = env("pick_and_lift");
+        let mut worst = 0.0f32;
+        for seed in 0..10 {
+            // Lift the block 15 cm and stop there.
+            env.reset(seed).unwrap();
+            let mut ctl = TcpController::new(env.model()).unwrap();
+            let rot = ctl.panda().tcp_mat(env.data());
+            let p = ctl.panda().tcp_pos(env.data());
+            let above = [p[0], p[1], p[2] + 0.15];
+            for k in 0..60 {
+                let speed = if k < 40 { 0.2 } else { 0.0 };
+                let a = ctl.move_tcp(env.data(), above, rot, speed, -1.0).unwrap();
+                env.step(&a).unwrap();
+            }
+            let z0 = env.observe().observation[24];
+            let mut a = vec![0.0f32; 8];
+            a[7] = -1.0;
+            for _ in 0..200 {
+                let s = env.step(&a).unwrap();
+                assert_eq!(s.obs.observation[29], 1.0, "seed {seed}: dropped the block");
+                worst = worst.max((s.obs.observation[24] - z0).abs());
+            }
+        }
+        println!("largest height change of the held block: {worst:.5} m");
+        assert!(worst <= 0.001, "the held block sagged {worst} m");
     }
 
     /// During oracle episodes the block stays held and does not slip in the fingers.
@@ -599,7 +686,7 @@ mod pick_and_lift {
             let start = offset(&env.reset(seed).unwrap());
             loop {
                 let s = env.step(&oracle.act(&env)).unwrap();
-                assert_eq!(s.obs.observation[32], 1.0, "seed {seed}: dropped the block");
+                assert_eq!(s.obs.observation[29], 1.0, "seed {seed}: dropped the block");
                 let o = offset(&s.obs);
                 worst = worst.max(norm(std::array::from_fn(|i| o[i] - start[i])));
                 if s.terminated || s.truncated {
@@ -635,7 +722,7 @@ mod pick_and_lift {
                 let v: [f32; 3] =
                     std::array::from_fn(|i| (s.obs.observation[15 + i] - before[i]) / 0.05);
                 peak_speed = peak_speed.max(norm(v));
-                assert_eq!(s.obs.observation[32], 1.0, "the block fell out");
+                assert_eq!(s.obs.observation[29], 1.0, "the block fell out");
                 let off = offset(&s.obs);
                 worst = worst.max(norm(std::array::from_fn(|i| off[i] - start[i])));
             }
@@ -663,11 +750,63 @@ mod pick_and_lift {
         }
     }
 
+    /// The sphere comes from its own boundary, not from around the block (RLBench): over 400
+    /// seeds the sphere's x and y are uncorrelated with the block's (they were 0.71 when the
+    /// sphere was placed at block xy +- 0.1 m) and often far from it.
+    #[test]
+    fn the_sphere_is_sampled_independently_of_the_block() {
+        use panda_rl::env::tasks::pick_and_lift::{SPHERE_HIGH, SPHERE_LOW};
+        let mut env = env("pick_and_lift");
+        let (mut block, mut sphere) = (Vec::new(), Vec::new());
+        for seed in 0..400 {
+            let o = env.reset(seed).unwrap();
+            let b = [f64::from(o.observation[22]), f64::from(o.observation[23])];
+            let g: Vec<f64> = o.desired_goal[..3].iter().map(|&v| f64::from(v)).collect();
+            for i in 0..3 {
+                assert!(
+                    (SPHERE_LOW[i] as f32..SPHERE_HIGH[i] as f32).contains(&o.desired_goal[i]),
+                    "seed {seed}: {g:?}"
+                );
+            }
+            block.push(b);
+            sphere.push([g[0], g[1]]);
+        }
+        for axis in 0..2 {
+            let xs: Vec<f64> = block.iter().map(|b| b[axis]).collect();
+            let ys: Vec<f64> = sphere.iter().map(|s| s[axis]).collect();
+            let r = correlation(&xs, &ys);
+            assert!(r.abs() < 0.2, "axis {axis}: correlation {r}");
+        }
+        let far = block
+            .iter()
+            .zip(&sphere)
+            .filter(|(b, s)| (b[0] - s[0]).hypot(b[1] - s[1]) > 0.15)
+            .count();
+        assert!(
+            far > 100,
+            "only {far} of 400 spheres more than 0.15 m from the block"
+        );
+    }
+
+    fn correlation(x: &[f64], y: &[f64]) -> f64 {
+        let n = x.len() as f64;
+        let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+        let cov: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+        let vx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+        let vy: f64 = y.iter().map(|b| (b - my).powi(2)).sum();
+        cov / (vx * vy).sqrt()
+    }
+
     #[test]
     fn goal_is_the_sphere_with_the_held_flag() {
         let mut env = env("pick_and_lift");
         let o = env.reset(2).unwrap();
-        assert_eq!(&o.desired_goal[..3], &o.observation[29..32]);
+        let sphere = env
+            .model()
+            .id(panda_rl::mujoco::ObjType::Body, "success")
+            .unwrap();
+        let centre = env.data().body_pos(sphere).map(|v| v as f32);
+        assert_eq!(&o.desired_goal[..3], &centre[..]);
         assert_eq!(o.desired_goal[3], 1.0);
         assert_eq!(env.info().eps, 0.04);
         let sphere_height = o.desired_goal[2];

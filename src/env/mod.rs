@@ -60,6 +60,11 @@ pub struct TaskInfo {
     pub debug: bool,
     /// The scene file, relative to the MJCF directory.
     pub scene: &'static str,
+    /// The paper's state size for the task (observation and goal together), with what ours has
+    /// and what differs; `None` for debug tasks.
+    pub paper_state: Option<(usize, &'static str)>,
+    /// RLBench's success condition, and how ours differs from it (`None`: it is exactly ours).
+    pub rlbench_success: (&'static str, Option<&'static str>),
 }
 
 /// Env settings that belong to a run spec.
@@ -73,6 +78,23 @@ pub struct EnvConfig {
     /// Success threshold in goal space; `None` means the task's default.
     #[serde(default)]
     pub eps: Option<f64>,
+    /// How `a[7]` commands the gripper (tasks that lock the gripper ignore it).
+    #[serde(default)]
+    pub gripper: Gripper,
+}
+
+/// How the gripper action `a[7]` in [-1, 1] becomes a finger target. Both read it as RLBench's
+/// gripper value `(a[7] + 1) / 2` in [0, 1].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Gripper {
+    /// The opening of each finger is `(a[7] + 1) / 2 * 0.04` m (the default, and what runs
+    /// made before this setting existed used).
+    #[default]
+    Continuous,
+    /// RLBench's discrete gripper action (the paper's stack): at or above 0.5 (`a[7] >= 0`) the
+    /// gripper opens fully, below it closes.
+    Discrete,
 }
 
 /// Steps per episode when a config does not say.
@@ -86,6 +108,7 @@ impl EnvConfig {
             task: task.to_string(),
             max_steps: default_max_steps(),
             eps: None,
+            gripper: Gripper::default(),
         }
     }
 }
@@ -106,6 +129,21 @@ pub enum EnvError {
     NotReset,
     #[error("{0}")]
     Invalid(String),
+    /// A reset could not place the scene (pre-grasp IK did not converge, the object is not
+    /// held): [`Env::reset`] retries with a derived seed.
+    #[error("{0}")]
+    Placement(String),
+    #[error(
+        "{task}: reset with seed {seed} failed {attempts} times (the seed, then {retries} \
+         derived retry seeds); last: {last}",
+        retries = attempts - 1
+    )]
+    ResetFailed {
+        task: String,
+        seed: u64,
+        attempts: u32,
+        last: String,
+    },
     #[error(transparent)]
     MuJoCo(#[from] MjError),
 }
@@ -117,11 +155,19 @@ pub trait Task: Send {
     fn goal_space(&self) -> GoalSpace;
     /// Puts `data` into a randomised initial state drawn from `rng` (the task's own generator,
     /// seeded from the reset seed), including any pre-grasp. Leaves `data` forward-computed.
+    /// A placement that fails (IK, grasp) returns [`EnvError::Placement`], and the env retries.
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError>;
     /// Writes controls for a clipped action in [-1, 1]^A.
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError>;
-    /// Observation, achieved goal phi(s) and desired goal g of the current state.
+    /// Observation, achieved goal phi(s) and desired goal g of the current state. The
+    /// observation holds no copy of g (as in gymnasium-robotics' goal envs): g reaches the
+    /// learner once, through `desired_goal`, so a HER-relabelled goal never contradicts it.
     fn observe(&self, data: &Data) -> GoalObs;
+    /// Makes `goal` the desired goal of the current state until the next reset, changing nothing
+    /// the observation depends on: moves the goal's marker (target, sphere, button) to the
+    /// goal's position and keeps the remaining dims (flags, set points) as the task's goal.
+    /// With it a test builds "this state, with that goal", the input HER claims to produce.
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError>;
     /// The task's own success detector, computed from the physical state (RLBench's condition,
     /// e.g. "button travel > 3 mm"), independent of the goal space. Tasks choose phi, g and eps
     /// so that it agrees with the goal-space reward; the default is the goal-space test.
@@ -150,6 +196,24 @@ pub struct Env {
     seed: Option<u64>,
     rng: Rng,
     action: Vec<f64>,
+    last_retries: u32,
+    total_retries: u64,
+}
+
+/// Attempts of one [`Env::reset`]: the seed itself, then derived seeds (RLBench retries a
+/// failed placement too). 16 attempts make a failure practically impossible unless a
+/// task's placement is broken (10,000 consecutive seeds per task needed at most 2; see the
+/// README).
+pub const RESET_ATTEMPTS: u32 = 16;
+
+/// The task generator's seed of attempt `attempt` of a reset with `seed`: the seed itself first,
+/// then seeds derived from it alone (same seed, same retries, same bytes).
+pub fn reset_attempt_seed(seed: u64, attempt: u32) -> u64 {
+    if attempt == 0 {
+        seed
+    } else {
+        crate::rng::derive_seed(seed, "reset_retry", u64::from(attempt))
+    }
 }
 
 impl Env {
@@ -182,6 +246,8 @@ impl Env {
             steps: 0,
             seed: None,
             rng: Rng::seed_from_u64(0),
+            last_retries: 0,
+            total_retries: 0,
         })
     }
 
@@ -219,14 +285,43 @@ impl Env {
         self.goal.compute_reward(achieved_goal, desired_goal)
     }
 
-    /// Starts an episode; the task's generator is seeded from `seed` alone.
+    /// Starts an episode; the task's generator is seeded from `seed` alone. A failed placement
+    /// is retried with [`reset_attempt_seed`]s, at most [`RESET_ATTEMPTS`] attempts in all,
+    /// then [`EnvError::ResetFailed`] names the task and the seed.
     pub fn reset(&mut self, seed: u64) -> Result<GoalObs, EnvError> {
-        self.rng = Rng::seed_from_u64(seed);
-        self.data.reset();
-        self.task.reset(&mut self.data, &mut self.rng)?;
-        self.steps = 0;
-        self.seed = Some(seed);
-        Ok(self.task.observe(&self.data))
+        self.seed = None;
+        let mut last = String::new();
+        for attempt in 0..RESET_ATTEMPTS {
+            self.rng = Rng::seed_from_u64(reset_attempt_seed(seed, attempt));
+            self.data.reset();
+            match self.task.reset(&mut self.data, &mut self.rng) {
+                Ok(()) => {
+                    self.steps = 0;
+                    self.seed = Some(seed);
+                    self.last_retries = attempt;
+                    self.total_retries += u64::from(attempt);
+                    return Ok(self.task.observe(&self.data));
+                }
+                Err(EnvError::Placement(why)) => last = why,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(EnvError::ResetFailed {
+            task: self.info.name.to_string(),
+            seed,
+            attempts: RESET_ATTEMPTS,
+            last,
+        })
+    }
+
+    /// Retries the last successful reset needed (0: the seed itself placed the scene).
+    pub fn last_reset_retries(&self) -> u32 {
+        self.last_retries
+    }
+
+    /// Retries of every reset of this env so far.
+    pub fn total_reset_retries(&self) -> u64 {
+        self.total_retries
     }
 
     /// The full simulator state (for saved episodes).
@@ -255,6 +350,22 @@ impl Env {
 
     pub fn observe(&self) -> GoalObs {
         self.task.observe(&self.data)
+    }
+
+    /// The current state with `goal` as its desired goal (see [`Task::set_goal`]).
+    pub fn set_goal(&mut self, goal: &[f32]) -> Result<GoalObs, EnvError> {
+        if self.seed.is_none() {
+            return Err(EnvError::NotReset);
+        }
+        if goal.len() != self.info.goal_dim || goal.iter().any(|g| !g.is_finite()) {
+            return Err(EnvError::Invalid(format!(
+                "{}: a goal needs {} finite values, got {goal:?}",
+                self.info.name, self.info.goal_dim
+            )));
+        }
+        self.task.set_goal(&mut self.data, goal)?;
+        self.data.forward()?;
+        Ok(self.task.observe(&self.data))
     }
 
     pub fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {

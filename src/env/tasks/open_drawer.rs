@@ -3,13 +3,16 @@
 //! Reset: the cabinet (a mocap body, drawers closed) uniform in x in [0.7, 0.75], y in
 //! [-0.1, 0.1] m with its base yaw uniform in [-pi/4, pi/4] (RLBench), drawers facing the robot.
 //! As in the paper, the episode starts with the gripper grasping the bottom drawer's handle (a
-//! knob on a 6 cm stem): a deterministic pre-grasp, not counted as agent steps, solves IK for the
+//! smooth 12 mm bar sticking 5.4 cm out of the panel along the pull direction, no knob): a
+//! deterministic pre-grasp, not counted as agent steps, solves IK for the
 //! TCP on the stem 4.5 cm out of the panel with the gripper pointing down, closing across the
 //! stem and rolled 34 degrees about it (so that the wrist clears the handles above), puts the
 //! fingers just open around it, closes the gripper and lets the scene settle for
-//! 0.3 s. Pulling, the fingers bear on the knob. (A horizontal hand at the bottom drawer's height,
+//! 0.3 s. Pulling, only the squeezing fingers' friction moves the drawer: open fingers slide off
+//! the bar's end, as they slide off RLBench's bar handle. (A horizontal hand at the bottom drawer's height,
 //! 9 cm above the table, is out of the Panda's range: the wrist would hit the table or joint 5/6
-//! limits.) The reset fails loudly if the handle is not held. The agent then has
+//! limits.) A placement whose IK does not converge or whose handle is not held is an
+//! [`EnvError::Placement`]: `Env::reset` retries it with a derived seed. The agent then has
 //! all 8 action dims, `a[7]` included: it can let go.
 //!
 //! Observation (38): the robot part (22), cabinet_pos 3, cabinet_quat 4 (w, x, y, z),
@@ -63,12 +66,14 @@ pub struct OpenDrawer {
     drawer_dof: [usize; 3],
     handle_site: usize,
     handle_geom: usize,
+    /// The desired slide position: [`OPEN`] from every reset; [`Task::set_goal`] changes it.
+    goal_slide: f32,
 }
 
 impl OpenDrawer {
-    pub fn new(_cfg: &EnvConfig) -> Result<Self, EnvError> {
+    pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let mut drawer_qpos = [0; 3];
         let mut drawer_dof = [0; 3];
         for (i, name) in DRAWERS.iter().enumerate() {
@@ -83,6 +88,7 @@ impl OpenDrawer {
             drawer_dof,
             handle_site: model.id(ObjType::Site, "drawer_bottom_handle")?,
             handle_geom: model.id(ObjType::Geom, "drawer_bottom_handle")?,
+            goal_slide: OPEN as f32,
             model,
         })
     }
@@ -124,6 +130,8 @@ impl Task for OpenDrawer {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((45, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the cabinet's pose, the three slides, their velocities and the bottom handle's position, and drops joint forces and touch forces")),
+            rlbench_success: ("the bottom drawer moved more than 0.15 m", None),
         }
     }
 
@@ -140,6 +148,7 @@ impl Task for OpenDrawer {
         let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
         let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
         super::set_mocap(data, self.cabinet_mocap, [x, y, 0.0], yaw);
+        self.goal_slide = OPEN as f32;
         for (&a, &d) in self.drawer_qpos.iter().zip(&self.drawer_dof) {
             data.qpos_mut()[a] = 0.0;
             data.qvel_mut()[d] = 0.0;
@@ -151,7 +160,7 @@ impl Task for OpenDrawer {
             .panda
             .solve_ik(data, handle, grasp_orientation(yaw), 100)?;
         if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "open_drawer: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) for a \
                  cabinet at ({x}, {y}), yaw {yaw}"
             )));
@@ -163,7 +172,7 @@ impl Task for OpenDrawer {
         self.panda.settle(data, SETTLE_ACTIONS)?;
         data.set_time(0.0);
         if !self.panda.pads_touch(data, self.handle_geom) {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "open_drawer: pre-grasp failed, the handle of a cabinet at ({x}, {y}), yaw {yaw} \
                  is not held"
             )));
@@ -191,8 +200,13 @@ impl Task for OpenDrawer {
         GoalObs {
             observation,
             achieved_goal: vec![self.bottom(data) as f32],
-            desired_goal: vec![OPEN as f32],
+            desired_goal: vec![self.goal_slide],
         }
+    }
+
+    fn set_goal(&mut self, _data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        self.goal_slide = goal[0];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

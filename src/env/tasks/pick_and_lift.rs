@@ -3,17 +3,20 @@
 //! Reset (as in the paper, the block starts grasped and the gripper is locked closed):
 //! - the block (5 cm, 0.1 kg) on the table uniform in x in [0.4, 0.6], y in [-0.2, 0.2] m, yaw
 //!   uniform in [-pi, pi] (RLBench);
-//! - the success sphere (r 0.04 m) above it: centre = block xy + uniform [-0.1, 0.1]^2 m, height
-//!   uniform in [0.15, 0.3] m above the table;
+//! - the success sphere (r 0.04 m) uniform in its own boundary, independently of the block (as
+//!   RLBench samples it): x in [0.3, 0.7], y in [-0.3, 0.3], height in [0.15, 0.3] m above the
+//!   table;
 //! - deterministic pre-grasp, not counted as agent steps: IK puts the TCP 5 mm above the block
 //!   centre with the gripper pointing down and its closing axis normal to a pair of block faces
 //!   (the grasp yaw nearest to the home yaw), the fingers just open around the block; the gripper
-//!   then closes and the scene settles for 0.3 s. The reset fails loudly if the block is not held.
+//!   then closes and the scene settles for 0.3 s. A placement whose
+//!   IK does not converge or whose block is not held is an [`EnvError::Placement`]: `Env::reset`
+//!   retries it with a derived seed.
 //!
 //! Action: `a[7]` is ignored; the gripper target stays closed (about 50 N of squeeze).
 //!
-//! Observation (33): the robot part (22), block_pos 3, block_quat 4 (w, x, y, z), sphere_pos 3,
-//! held 1 (both pads touch the block).
+//! Observation (30): the robot part (22), block_pos 3, block_quat 4 (w, x, y, z), held 1 (both
+//! pads touch the block). The sphere is the desired goal and reaches the learner only there.
 //!
 //! Goal space (4 dims): phi(s) = [p, held] with p = the block centre while held (the TCP is 5 mm
 //! above it, plus any slip) and the TCP xyz otherwise; g = [sphere centre, 1]; eps = the sphere
@@ -33,8 +36,10 @@ pub const EPS: f64 = 0.04;
 pub const BLOCK_HALF: f64 = 0.025;
 pub const BLOCK_LOW: [f64; 2] = [0.4, -0.2];
 pub const BLOCK_HIGH: [f64; 2] = [0.6, 0.2];
-pub const SPHERE_OFFSET: f64 = 0.1;
-pub const SPHERE_HEIGHT: [f64; 2] = [0.15, 0.3];
+/// The success sphere's boundary (RLBench samples it in its own boundary, independently of the
+/// block): a box over the block's area widened by 0.1 m on every side.
+pub const SPHERE_LOW: [f64; 3] = [0.3, -0.3, 0.15];
+pub const SPHERE_HIGH: [f64; 3] = [0.7, 0.3, 0.3];
 /// Height of the TCP above the block centre in the pre-grasp.
 pub const GRASP_HEIGHT: f64 = 0.005;
 /// Settling after the pre-grasp, in control periods (0.3 s).
@@ -46,8 +51,11 @@ pub struct PickAndLift {
     block_qpos: usize,
     block_dof: usize,
     block_geom: usize,
+    block_mass: f64,
     sphere_mocap: usize,
     eps: f64,
+    /// The desired goal's held dim: 1 from every reset; [`Task::set_goal`] changes it.
+    goal_held: f32,
 }
 
 /// The grasp yaw for a block at `yaw`: a face-normal direction, folded into [-pi/4, pi/4].
@@ -59,7 +67,7 @@ pub fn grasp_yaw(yaw: f64) -> f64 {
 impl PickAndLift {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let joint = model.id(ObjType::Joint, "block")?;
         let eps = cfg.eps.unwrap_or(EPS);
         if eps >= 1.0 {
@@ -72,9 +80,11 @@ impl PickAndLift {
             block_qpos: model.jnt_qposadr(joint),
             block_dof: model.jnt_dofadr(joint),
             block_geom: model.id(ObjType::Geom, "block")?,
+            block_mass: model.body_mass(model.id(ObjType::Body, "block")?),
             sphere_mocap: super::mocap_of(&model, "success")?,
             model,
             eps,
+            goal_held: 1.0,
         })
     }
 
@@ -100,17 +110,12 @@ impl PickAndLift {
 impl Task for PickAndLift {
     fn info(&self) -> TaskInfo {
         let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([
-            ("block_pos", 3),
-            ("block_quat_wxyz", 4),
-            ("sphere_pos", 3),
-            ("held", 1),
-        ]);
+        layout.extend([("block_pos", 3), ("block_quat_wxyz", 4), ("held", 1)]);
         TaskInfo {
             name: "pick_and_lift",
             summary: "lift a block, grasped at the start with the gripper locked closed, into \
                       a success sphere above the table",
-            obs_dim: ROBOT_OBS_DIM + 11,
+            obs_dim: ROBOT_OBS_DIM + 8,
             goal_dim: 4,
             action_dim: ACTION_DIM,
             observation_layout: layout,
@@ -121,8 +126,8 @@ impl Task for PickAndLift {
                            (gripper locked closed)"
                 .into(),
             randomisation: "block uniform in x 0.4..0.6, y -0.2..0.2 m on the table, yaw \
-                            -pi..pi; sphere centre = block xy + uniform -0.1..0.1 m, height \
-                            0.15..0.3 m; pre-grasp: IK to 5 mm above the block centre, gripper \
+                            -pi..pi; sphere centre uniform in x 0.3..0.7, y -0.3..0.3, height \
+                            0.15..0.3 m, independent of the block (RLBench's boundary); pre-grasp: IK to 5 mm above the block centre, gripper \
                             down and normal to a face pair, closed, 0.3 s settling"
                 .into(),
             eps: self.eps,
@@ -130,6 +135,8 @@ impl Task for PickAndLift {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((51, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the block's pose and the held flag, holds the sphere only in the goal, and drops joint forces, touch forces and the distractor blocks (our scene has none)")),
+            rlbench_success: ("the block grasped and inside the success sphere (r 0.04 m)", None),
         }
     }
 
@@ -148,13 +155,11 @@ impl Task for PickAndLift {
         let x = rng.gen_range(BLOCK_LOW[0]..BLOCK_HIGH[0]);
         let y = rng.gen_range(BLOCK_LOW[1]..BLOCK_HIGH[1]);
         let yaw = rng.gen_range(-PI..PI);
-        let sphere = [
-            x + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
-            y + rng.gen_range(-SPHERE_OFFSET..SPHERE_OFFSET),
-            rng.gen_range(SPHERE_HEIGHT[0]..SPHERE_HEIGHT[1]),
-        ];
+        let sphere: [f64; 3] =
+            std::array::from_fn(|i| rng.gen_range(SPHERE_LOW[i]..SPHERE_HIGH[i]));
         let m = self.sphere_mocap;
         data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
+        self.goal_held = 1.0;
 
         // The block at rest on the table.
         let quat = super::yaw_quat(yaw);
@@ -170,7 +175,7 @@ impl Task for PickAndLift {
         let rot = panda::down_orientation(grasp_yaw(yaw));
         let (pos_err, rot_err) = self.panda.solve_ik(data, target, rot, 100)?;
         if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "pick_and_lift: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) \
                  for a block at ({x}, {y}), yaw {yaw}"
             )));
@@ -182,25 +187,31 @@ impl Task for PickAndLift {
         self.panda.settle(data, SETTLE_ACTIONS)?;
         data.set_time(0.0);
         if !self.held(data) {
-            return Err(EnvError::Invalid(format!(
+            return Err(EnvError::Placement(format!(
                 "pick_and_lift: pre-grasp failed, the block at ({x}, {y}), yaw {yaw} is not held"
             )));
         }
         Ok(())
     }
 
+    /// The gripper stays locked closed; while the block is held its weight is compensated
+    /// like the arm's own (no sag under the payload).
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
-        self.panda.apply_action(data, action, Some(0.0))
+        self.panda.apply_action(data, action, Some(0.0))?;
+        if self.held(data) {
+            let com = self.block_pos(data);
+            self.panda.compensate_payload(data, com, self.block_mass)?;
+        }
+        Ok(())
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 11);
+        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 8);
         self.panda.observe_into(data, &mut observation);
         let block = self.block_pos(data);
         observation.extend(super::f32s(&block));
         observation.extend(super::f32s(&self.block_quat(data)));
         let sphere = super::f32s(&self.sphere(data));
-        observation.extend(sphere);
         let held = self.held(data);
         observation.push(f32::from(u8::from(held)));
         let p = if held {
@@ -212,8 +223,17 @@ impl Task for PickAndLift {
         GoalObs {
             observation,
             achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(held))],
-            desired_goal: vec![sphere[0], sphere[1], sphere[2], 1.0],
+            desired_goal: vec![sphere[0], sphere[1], sphere[2], self.goal_held],
         }
+    }
+
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.sphere_mocap;
+        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 3].iter_mut().zip(goal) {
+            *dst = f64::from(g);
+        }
+        self.goal_held = goal[3];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {

@@ -60,6 +60,8 @@ impl Task for PointReach {
             timestep: self.model.timestep(),
             debug: true,
             scene: SCENE,
+            paper_state: None,
+            rlbench_success: ("- (debug task)", None),
         }
     }
 
@@ -94,6 +96,14 @@ impl Task for PointReach {
 
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
         data.ctrl_mut().copy_from_slice(action);
+        Ok(())
+    }
+
+    fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        let m = self.target_mocap;
+        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 2].iter_mut().zip(goal) {
+            *dst = f64::from(g);
+        }
         Ok(())
     }
 

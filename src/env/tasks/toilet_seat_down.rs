@@ -46,12 +46,14 @@ pub struct ToiletSeatDown {
     lid_qpos: usize,
     lid_dof: usize,
     eps: f64,
+    /// The desired lid angle: 0 (closed) from every reset; [`Task::set_goal`] changes it.
+    goal_angle: f32,
 }
 
 impl ToiletSeatDown {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
-        let panda = Panda::new(&model)?;
+        let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let lid = model.id(ObjType::Joint, "lid")?;
         Ok(ToiletSeatDown {
             panda,
@@ -60,6 +62,7 @@ impl ToiletSeatDown {
             lid_dof: model.jnt_dofadr(lid),
             model,
             eps: cfg.eps.unwrap_or(EPS),
+            goal_angle: 0.0,
         })
     }
 
@@ -97,6 +100,8 @@ impl Task for ToiletSeatDown {
             timestep: self.model.timestep(),
             debug: false,
             scene: SCENE,
+            paper_state: Some((101, "RLBench's full low-dimensional state; ours keeps the robot, the toilet's pose and the lid's angle and velocity, and drops joint forces, touch forces and the scene's other objects")),
+            rlbench_success: ("the seat hinge moved more than 1.7 rad from its start", None),
         }
     }
 
@@ -119,6 +124,7 @@ impl Task for ToiletSeatDown {
         super::set_mocap(data, self.toilet_mocap, [x, y, 0.0], yaw);
         data.qpos_mut()[self.lid_qpos] = LID_UP;
         data.qvel_mut()[self.lid_dof] = 0.0;
+        self.goal_angle = 0.0;
         self.panda.compensate_gravity(data)?;
         data.forward()?;
         Ok(())
@@ -144,8 +150,13 @@ impl Task for ToiletSeatDown {
         GoalObs {
             observation,
             achieved_goal: vec![angle],
-            desired_goal: vec![0.0],
+            desired_goal: vec![self.goal_angle],
         }
+    }
+
+    fn set_goal(&mut self, _data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
+        self.goal_angle = goal[0];
+        Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {
