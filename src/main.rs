@@ -46,6 +46,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Start over at episode 0 when the folder holds logs but no checkpoint (deletes them).
+        #[arg(long)]
+        restart: bool,
     },
     /// Run a study: expand a sweep file into run folders <out>/<task>/<variant>/seed<k>/ and
     /// train them here or as a Slurm job array (--backend slurm); rerunning resumes (finished
@@ -288,7 +291,8 @@ fn main() -> ExitCode {
             until,
             threads,
             quiet,
-        } => train(&path, out.as_deref(), until, threads, quiet),
+            restart,
+        } => train(&path, out.as_deref(), until, threads, quiet, restart),
         Command::Sweep(args) => run_sweep(args),
         Command::Replay {
             run,
@@ -326,6 +330,7 @@ fn train(
     until: Option<u64>,
     threads: Option<usize>,
     quiet: bool,
+    restart: bool,
 ) -> anyhow::Result<ExitCode> {
     system::configure_torch_threads(threads);
     let dir = run::prepare(path, out)?;
@@ -334,6 +339,7 @@ fn train(
         progress: !quiet,
         until,
         stop: Some(stop),
+        restart,
     };
     match run::train(&dir, &opts)? {
         run::Outcome::Done => {

@@ -44,13 +44,12 @@ impl CsvLog {
     /// Creates the file with its header, or opens an existing one after checking the header.
     pub fn open(path: &Path, columns: &[&str]) -> io::Result<CsvLog> {
         let header = format!("{}\n", columns.join(","));
-        let exists = path.exists();
         let mut file = OpenOptions::new()
             .read(true)
             .append(true)
             .create(true)
             .open(path)?;
-        if exists && file.metadata()?.len() > 0 {
+        if file.metadata()?.len() > 0 {
             let mut first = vec![0u8; header.len()];
             file.seek(SeekFrom::Start(0))?;
             let ok = file.read_exact(&mut first).is_ok() && first == header.as_bytes();

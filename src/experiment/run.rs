@@ -203,6 +203,8 @@ pub struct TrainOptions {
     pub until: Option<u64>,
     /// Set by a signal handler: checkpoint at the end of the current episode and stop.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Start over when logs exist without a checkpoint (they are deleted).
+    pub restart: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -228,7 +230,7 @@ pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let target = RunDir::new(&dir).spec();
     let same_file = target.canonicalize().ok() == spec_file.canonicalize().ok();
-    if target.exists() && !same_file && RunSpec::load(&target)? != spec {
+    if present(&target)? && !same_file && RunSpec::load(&target)? != spec {
         bail!(
             "{} already holds a different run spec than {}; refusing to overwrite it \
              (use another folder, or delete the old run)",
@@ -237,10 +239,31 @@ pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
         );
     }
     let yaml = spec.to_yaml();
-    if std::fs::read_to_string(&target).ok().as_deref() != Some(yaml.as_str()) {
+    let current = match std::fs::read_to_string(&target) {
+        Ok(t) => Some(t),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", target.display())),
+    };
+    if current.as_deref() != Some(yaml.as_str()) {
         write_atomic(&target, yaml.as_bytes())?;
     }
     Ok(dir)
+}
+
+/// Whether `path` exists. Only NotFound means absent: any other error (EIO, ESTALE on a soft
+/// NFS mount, a Lustre eviction) fails with its reason, so that nothing is decided from it.
+pub fn present(path: &Path) -> Result<bool> {
+    match std::fs::metadata(path) {
+        Ok(_) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e).with_context(|| {
+            format!(
+                "cannot tell whether {} exists; refusing to change the run folder until it \
+                 reads again",
+                path.display()
+            )
+        }),
+    }
 }
 
 fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
@@ -322,7 +345,7 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let mut lock = lock_run(&rd)?;
     // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
     // was, status.json included: the error goes to stderr (train.log under a sweep).
-    let mut run = open(spec, rd)?;
+    let mut run = open(spec, rd, opts.restart)?;
     claim(&mut lock)?;
     let result = run.train_loop(opts);
     if let Err(e) = &result {
@@ -332,7 +355,7 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     result
 }
 
-fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
+fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
     let env = Env::new(&spec.env_config()).with_context(|| format!("task {}", spec.task))?;
     let eval_env = Env::new(&spec.env_config())?;
     let ctx = BuildContext {
@@ -354,10 +377,13 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
     let mut sessions: Vec<Session> = match std::fs::read(rd.versions()) {
         Ok(bytes) => serde_json::from_slice(&bytes)
             .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
-        Err(_) => Vec::new(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => {
+            return Err(e).with_context(|| format!("cannot read {}", rd.versions().display()))
+        }
     };
 
-    let state = if rd.checkpoint().exists() {
+    let state = if present(&rd.checkpoint())? {
         if let Some(last) = sessions.last() {
             if last.mjcf != mjcf {
                 bail!(
@@ -396,14 +422,36 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
         })?;
         truncate_file(&rd.train_csv(), state.train_csv_len)?;
         truncate_file(&rd.eval_csv(), state.eval_csv_len)?;
-        if rd.episodes().exists() {
+        if state.episodes_len > 0 || present(&rd.episodes())? {
             truncate_file(&rd.episodes(), state.episodes_len)?;
         }
         state
     } else {
-        for p in [rd.train_csv(), rd.eval_csv(), rd.episodes()] {
-            if p.exists() {
-                std::fs::remove_file(&p)?;
+        let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
+        let mut found = Vec::new();
+        for p in &logs {
+            if present(p)? {
+                found.push(
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned(),
+                );
+            }
+        }
+        if !found.is_empty() && !restart {
+            bail!(
+                "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
+                 restore the checkpoint, or pass --restart to delete them and start at episode 0",
+                rd.root.display(),
+                found.join(", ")
+            );
+        }
+        for p in &logs {
+            match std::fs::remove_file(p) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(e).with_context(|| format!("cannot delete {}", p.display())),
             }
         }
         LoopState {

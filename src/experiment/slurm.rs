@@ -895,6 +895,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
         progress: false,
         until: None,
         stop: Some(stop),
+        restart: false,
     };
     let result = run::train(&run.dir, &opts);
     if let Some(busy) = result
@@ -922,7 +923,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
 /// Writes a missing `run.yaml`; refuses a folder that holds another spec.
 fn prepare_folder(run: &GridRun) -> Result<()> {
     let p = RunDir::new(&run.dir).spec();
-    if p.exists() {
+    if run::present(&p)? {
         let existing = RunSpec::load(&p)?;
         if existing != run.spec {
             bail!(

@@ -300,7 +300,7 @@ impl Sweep {
     pub fn check_existing(&self) -> Result<()> {
         for r in &self.runs {
             let p = RunDir::new(&r.dir).spec();
-            if !p.exists() {
+            if !super::run::present(&p)? {
                 continue;
             }
             let existing = RunSpec::load(&p).with_context(|| {
@@ -329,7 +329,7 @@ impl Sweep {
         for r in &self.runs {
             std::fs::create_dir_all(&r.dir)?;
             let p = RunDir::new(&r.dir).spec();
-            if !p.exists() {
+            if !super::run::present(&p)? {
                 super::checkpoint::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
             }
         }
