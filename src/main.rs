@@ -319,6 +319,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
+            if panda_rl::experiment::lock::is_busy(&e) {
+                // Another process holds the run: distinct from a failure and from "done".
+                return ExitCode::from(panda_rl::experiment::lock::BUSY_EXIT_CODE);
+            }
             ExitCode::FAILURE
         }
     }
@@ -417,7 +421,9 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         .filter(|r| {
             matches!(
                 r.outcome,
-                pool::RunOutcome::Stopped | pool::RunOutcome::NotStarted
+                pool::RunOutcome::Stopped
+                    | pool::RunOutcome::NotStarted
+                    | pool::RunOutcome::Busy { .. }
             )
         })
         .count();
@@ -443,11 +449,16 @@ fn sweep_task(
     let outcome = slurm::run_task(sweep_file, index, digest)?;
     match &outcome {
         slurm::TaskOutcome::AlreadyFinished => {
-            eprintln!("run {index} of {} is finished already", sweep_file.display())
+            eprintln!(
+                "run {index} of {} is finished already",
+                sweep_file.display()
+            )
         }
         slurm::TaskOutcome::Busy(holder) => eprintln!(
-            "run {index} of {} is being trained by another process ({holder}); leaving it to that one",
-            sweep_file.display()
+            "run {index} of {} is being trained by another process ({holder}); leaving it to \
+             that one (exit code {})",
+            sweep_file.display(),
+            panda_rl::experiment::lock::BUSY_EXIT_CODE
         ),
         _ => {}
     }

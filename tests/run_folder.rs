@@ -116,3 +116,226 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
         std::fs::read(d.join("episodes.bin")).unwrap()
     );
 }
+
+fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .unwrap()
+        .trim()
+        .to_string()
+}
+
+fn lock_json(host: &str, boot: &str, pid: u32, heartbeat: u64) -> String {
+    format!(
+        r#"{{"host":"{host}","boot_id":"{boot}","pid":{pid},"start_ticks":null,"slurm_job":null,"slurm_task":null,"slurm_restart":null,"token":"t-{pid}","heartbeat":{heartbeat},"stale_seconds":600.0}}"#
+    )
+}
+
+fn now() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs()
+}
+
+#[test]
+fn a_lock_from_a_dead_or_silent_owner_is_broken_a_live_one_is_not() {
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").unwrap();
+    let boot = boot.trim();
+    let mut dead = std::process::Command::new("true").spawn().unwrap();
+    let dead_pid = dead.id();
+    dead.wait().unwrap();
+    let host = hostname();
+    for (label, lock, broken_because) in [
+        (
+            "dead pid here",
+            lock_json(&host, boot, dead_pid, now()),
+            Some(format!("pid {dead_pid} no longer runs on {host}")),
+        ),
+        (
+            "stale heartbeat elsewhere",
+            lock_json("other-node", "x", 1234, now() - 3600),
+            Some("its heartbeat is ".to_string()),
+        ),
+        (
+            "live elsewhere",
+            lock_json("other-node", "x", 1234, now()),
+            None,
+        ),
+    ] {
+        let d = scratch(&format!("lock_{}", label.replace(' ', "_")));
+        write(&d.join("run.yaml"), &spec(10));
+        write(&d.join("train.lock"), &lock);
+        let before = snapshot(&d);
+        let (code, err) = train_err(&d);
+        // run.yaml is rewritten resolved before the lock is taken; nothing else may change.
+        let others = |v: Vec<(String, Vec<u8>)>| -> Vec<(String, Vec<u8>)> {
+            v.into_iter().filter(|(n, _)| n != "run.yaml").collect()
+        };
+        match broken_because {
+            Some(why) => {
+                assert_eq!(code, Some(0), "{label}: {err}");
+                assert!(
+                    err.contains("broke the lock") && err.contains(&why),
+                    "{label}: {err}"
+                );
+                assert!(!d.join("train.lock").exists(), "{label}: lock left behind");
+            }
+            None => {
+                assert_eq!(code, Some(4), "{label}: {err}");
+                assert!(
+                    err.contains("is being trained by pid 1234 on other-node, heartbeat "),
+                    "{label}: {err}"
+                );
+                assert_eq!(
+                    others(before),
+                    others(snapshot(&d)),
+                    "{label}: the folder changed"
+                );
+            }
+        }
+    }
+}
+
+fn signal(pid: u32, sig: &str) {
+    let ok = std::process::Command::new("kill")
+        .args([sig, &pid.to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "kill {sig} {pid}");
+}
+
+/// Polls `cond` every 5 ms for at most `secs` seconds.
+fn wait_for(secs: u64, what: &str, mut cond: impl FnMut() -> bool) {
+    let end = std::time::Instant::now() + std::time::Duration::from_secs(secs);
+    while !cond() {
+        assert!(
+            std::time::Instant::now() < end,
+            "timed out waiting for {what}"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
+fn checkpointed_past(d: &Path, episode: u64) -> bool {
+    panda_rl::experiment::run::Status::read(&d.join("status.json"))
+        .is_some_and(|s| s.episode > episode)
+        && d.join("checkpoint.bin").exists()
+}
+
+fn same_as(full: &Path, d: &Path) {
+    for f in ["train.csv", "eval.csv"] {
+        assert_eq!(
+            csv_without_wall_clock(&full.join(f)),
+            csv_without_wall_clock(&d.join(f)),
+            "{f} differs from the uninterrupted run"
+        );
+    }
+    assert_eq!(
+        std::fs::read(full.join("episodes.bin")).unwrap(),
+        std::fs::read(d.join("episodes.bin")).unwrap(),
+        "episodes.bin differs from the uninterrupted run"
+    );
+}
+
+/// A holder frozen past the stale timeout (SIGSTOP) loses the lock to a second process, which
+/// finishes the run; woken up, the first notices before writing anything and leaves (exit 4).
+#[test]
+fn a_lock_whose_heartbeat_stops_is_broken_and_the_old_holder_leaves() {
+    let text = spec(3000);
+    let full = scratch("heartbeat_full");
+    write(&full.join("run.yaml"), &text);
+    train(&full);
+    let d = scratch("heartbeat_shared");
+    write(&d.join("run.yaml"), &text);
+    let mut first = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .env("PANDA_RL_LOCK_STALE_SECONDS", "2")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(120, "a checkpoint", || {
+        assert!(first.try_wait().unwrap().is_none(), "finished too early");
+        checkpointed_past(&d, 40)
+    });
+    signal(first.id(), "-STOP");
+    let mut busy = 0;
+    let second = loop {
+        let out = runner()
+            .args(["train", "--quiet"])
+            .arg(&d)
+            .env("PANDA_RL_LOCK_STALE_SECONDS", "2")
+            .output()
+            .unwrap();
+        if out.status.code() != Some(4) {
+            break out;
+        }
+        busy += 1;
+        assert!(busy < 200, "the stale lock was never broken");
+    };
+    let err = String::from_utf8_lossy(&second.stderr);
+    assert!(second.status.success(), "{err}");
+    assert!(
+        err.contains(&format!(
+            "broke the lock of {} held by pid {}",
+            d.display(),
+            first.id()
+        )) && err.contains("heartbeat is"),
+        "{err}"
+    );
+    signal(first.id(), "-CONT");
+    let out = first.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(4), "{err}");
+    assert!(err.contains("lost the lock of"), "{err}");
+    same_as(&full, &d);
+}
+
+/// SIGKILL a trainer, then start two at once on its folder: exactly one resumes and finishes
+/// the run exactly, the other leaves (exit 4) naming the one that trains.
+#[test]
+fn kill_then_two_competing_resumers_one_trains_the_other_leaves() {
+    let text = spec(3000);
+    let full = scratch("compete_full");
+    write(&full.join("run.yaml"), &text);
+    train(&full);
+    let d = scratch("compete_shared");
+    write(&d.join("run.yaml"), &text);
+    let mut first = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(120, "a checkpoint", || {
+        assert!(first.try_wait().unwrap().is_none(), "finished too early");
+        checkpointed_past(&d, 40)
+    });
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let start = || {
+        runner()
+            .args(["train", "--quiet"])
+            .arg(&d)
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let (b, c) = (start(), start());
+    let pids = [b.id(), c.id()];
+    let outs = [b.wait_with_output().unwrap(), c.wait_with_output().unwrap()];
+    let codes: Vec<Option<i32>> = outs.iter().map(|o| o.status.code()).collect();
+    let winner = codes
+        .iter()
+        .position(|c| *c == Some(0))
+        .expect("one trains");
+    let loser = 1 - winner;
+    let err = String::from_utf8_lossy(&outs[loser].stderr);
+    assert_eq!(codes[loser], Some(4), "{err}");
+    assert!(
+        err.contains(&format!("is being trained by pid {} on ", pids[winner])),
+        "{err}"
+    );
+    same_as(&full, &d);
+}

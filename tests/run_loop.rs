@@ -178,8 +178,12 @@ fn a_second_trainer_of_the_same_folder_is_refused() {
     let err = String::from_utf8_lossy(&out.stderr);
     first.kill().unwrap();
     first.wait().unwrap();
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("is being trained by pid"), "{err}");
+    // Busy is neither a failure (1) nor done (0).
+    assert_eq!(out.status.code(), Some(4), "{err}");
+    assert!(
+        err.contains(&format!("is being trained by pid {} on ", first.id())),
+        "{err}"
+    );
 }
 
 /// A copy of the MJCF folder with a comment added to point_reach.xml (same physics, new hash).

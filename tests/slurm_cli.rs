@@ -96,19 +96,37 @@ fn emit_only_lists_unfinished_runs_and_tasks_map_indices_to_runs() {
     assert!(text(&o.stderr).contains("is finished already"));
     assert_eq!(before, std::fs::read(run1.join("train.csv")).unwrap());
 
-    // A run folder locked by another process is left to it.
+    // A run folder locked by another process (a live task on another node) is left to it
+    // with exit code 4 (Slurm then shows FAILED, not COMPLETED), naming the holder; `sweep
+    // status` shows who holds it.
     let run2 = d.join("out/point_reach/b/seed3");
-    let lock = std::fs::File::create(run2.join("train.lock")).unwrap();
-    lock.lock().unwrap();
+    let now = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs();
+    let lock = format!(
+        r#"{{"host":"node7","boot_id":"b","pid":1234,"start_ticks":null,"slurm_job":"78","slurm_task":"77_2","slurm_restart":0,"token":"t","heartbeat":{now},"stale_seconds":600.0}}"#
+    );
+    write(&run2.join("train.lock"), &lock);
     let o = run_in(&d, &["sweep-task", sweep_copy, "--index", "2"]);
-    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert_eq!(o.status.code(), Some(4), "{}", text(&o.stderr));
     assert!(
-        text(&o.stderr).contains("is being trained by another process"),
+        text(&o.stderr).contains(
+            "is being trained by another process (slurm task 77_2 (job 78), pid 1234 on node7, heartbeat "
+        ),
         "{}",
         text(&o.stderr)
     );
     assert!(!run2.join("status.json").exists());
-    drop(lock);
+    let o = run_in(&d, &["sweep", "status", "out"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout)
+            .contains("#2 busy: held by slurm task 77_2 (job 78), pid 1234 on node7, heartbeat "),
+        "{}",
+        text(&o.stdout)
+    );
+    std::fs::remove_file(run2.join("train.lock")).unwrap();
 
     // Indices outside the grid and a changed sweep file are refused before any work.
     let o = run_in(&d, &["sweep-task", sweep_copy, "--index", "4"]);

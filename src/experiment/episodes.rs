@@ -7,7 +7,7 @@
 use crate::codec::{hash_bytes, Dec, Enc};
 use crate::mujoco::State;
 use std::fs::{File, OpenOptions};
-use std::io::{self, Write};
+use std::io;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"PRLEPIS1";
@@ -113,21 +113,34 @@ impl SavedEpisode {
 /// Appends episodes to a file, flushing each.
 pub struct EpisodeLog {
     file: File,
+    path: std::path::PathBuf,
+    /// Its length at open plus what this process appended.
+    expected: u64,
 }
 
 impl EpisodeLog {
     pub fn open(path: &Path) -> io::Result<EpisodeLog> {
         let file = OpenOptions::new().append(true).create(true).open(path)?;
-        Ok(EpisodeLog { file })
+        let expected = file.metadata()?.len();
+        Ok(EpisodeLog {
+            file,
+            path: path.to_path_buf(),
+            expected,
+        })
     }
 
+    /// Appends a record; one that could not be written whole is cut off again.
     pub fn append(&mut self, ep: &SavedEpisode) -> io::Result<()> {
         let payload = ep.encode();
         let mut e = Enc::new();
         e.buf.extend_from_slice(MAGIC);
         e.bytes(&payload).u64(hash_bytes(&payload));
-        self.file.write_all(&e.buf)?;
-        self.file.flush()
+        super::metrics::append_whole(&mut self.file, &self.path, &e.buf, &mut self.expected)
+    }
+
+    /// Fails if the file's length is not what this process wrote (another process writes it).
+    pub fn check_untouched(&self) -> io::Result<()> {
+        super::metrics::check_length(&self.file, &self.path, self.expected)
     }
 
     pub fn len(&self) -> io::Result<u64> {

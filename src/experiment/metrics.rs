@@ -29,6 +29,8 @@ pub const EVAL_COLUMNS: &[&str] = &[
 pub struct CsvLog {
     file: File,
     path: PathBuf,
+    /// Bytes the file should have: its length at open plus what this process appended.
+    expected: u64,
 }
 
 /// A number as written to CSV: shortest round-trip form; NaN as an empty field.
@@ -67,19 +69,29 @@ impl CsvLog {
             file.write_all(header.as_bytes())?;
             file.sync_data()?;
         }
+        let expected = file.metadata()?.len();
         Ok(CsvLog {
             file,
             path: path.to_path_buf(),
+            expected,
         })
     }
 
+    /// Appends a row; a row that could not be written whole is cut off again.
     pub fn append(&mut self, fields: &[String]) -> io::Result<()> {
         let mut line = fields.join(",");
         line.push('\n');
-        self.file
-            .write_all(line.as_bytes())
-            .and_then(|()| self.file.flush())
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", self.path.display())))
+        append_whole(
+            &mut self.file,
+            &self.path,
+            line.as_bytes(),
+            &mut self.expected,
+        )
+    }
+
+    /// Fails if the file's length is not what this process wrote (another process writes it).
+    pub fn check_untouched(&self) -> io::Result<()> {
+        check_length(&self.file, &self.path, self.expected)
     }
 
     /// Current size in bytes (recorded in checkpoints).
@@ -94,6 +106,39 @@ impl CsvLog {
     pub fn sync(&self) -> io::Result<()> {
         self.file.sync_data()
     }
+}
+
+/// Appends `bytes` at the end of `file` (opened for append), whose length should be
+/// `expected`; on failure (a full disk) cuts it back to `expected`, so no torn record stays.
+pub fn append_whole(
+    file: &mut File,
+    path: &Path,
+    bytes: &[u8],
+    expected: &mut u64,
+) -> io::Result<()> {
+    match file.write_all(bytes).and_then(|()| file.flush()) {
+        Ok(()) => {
+            *expected += bytes.len() as u64;
+            Ok(())
+        }
+        Err(e) => {
+            let _ = file.set_len(*expected);
+            Err(io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+        }
+    }
+}
+
+/// Fails unless `file` has `expected` bytes.
+pub fn check_length(file: &File, path: &Path, expected: u64) -> io::Result<()> {
+    let now = file.metadata()?.len();
+    if now != expected {
+        return Err(io::Error::other(format!(
+            "{} has {now} bytes but this process wrote {expected}: another process is writing \
+             this run folder",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Cuts a file back to `len` bytes (resume drops rows written after the checkpoint).

@@ -24,6 +24,10 @@ pub enum RunOutcome {
     },
     /// Never started because the sweep was stopped.
     NotStarted,
+    /// Another process holds the run folder's lock (who, from the child's last error line).
+    Busy {
+        holder: String,
+    },
 }
 
 #[derive(Debug, Clone)]
@@ -233,6 +237,10 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 let outcome = match exit.code() {
                     Some(0) => RunOutcome::Done,
                     Some(3) => RunOutcome::Stopped,
+                    Some(c) if c == i32::from(super::lock::BUSY_EXIT_CODE) => RunOutcome::Busy {
+                        holder: failure_reason(&rd, u32::MAX)
+                            .unwrap_or_else(|| "another process".into()),
+                    },
                     code => RunOutcome::Failed {
                         reason: failure_reason(&rd, a.child.id()).unwrap_or_else(|| match code {
                             Some(c) => format!("exit code {c}"),
@@ -298,6 +306,7 @@ pub fn summary_table(reports: &[RunReport]) -> String {
             RunOutcome::Stopped => "stopped",
             RunOutcome::Failed { .. } => "FAILED",
             RunOutcome::NotStarted => "pending",
+            RunOutcome::Busy { .. } => "busy",
         };
         out.push_str(&format!(
             "{:<18} {:<22} {:>5}  {:<9} {:>12}  {}\n",
@@ -308,6 +317,9 @@ pub fn summary_table(reports: &[RunReport]) -> String {
             last_eval,
             r.dir.display()
         ));
+        if let RunOutcome::Busy { holder } = &r.outcome {
+            out.push_str(&format!("    {holder}\n"));
+        }
         if let RunOutcome::Failed { reason, log } = &r.outcome {
             out.push_str(&format!(
                 "    reason: {reason}\n    log: {}\n",

@@ -64,13 +64,7 @@ impl RunDir {
     }
 }
 
-/// Another process is training this run folder (it holds `train.lock`).
-#[derive(Debug, thiserror::Error)]
-#[error("{dir} is being trained by {holder} (it holds {dir}/train.lock)")]
-pub struct RunBusy {
-    pub dir: String,
-    pub holder: String,
-}
+pub use super::lock::{LockLost, RunBusy};
 
 /// Who holds a lock: the Slurm task if any, the pid and the host.
 pub fn holder_description() -> String {
@@ -86,41 +80,6 @@ pub fn holder_description() -> String {
         ),
         _ => format!("pid {pid} on {host}"),
     }
-}
-
-/// Takes the run folder's lock (released when the file is dropped, or when the process dies).
-/// The holder is written into it by [`claim`] once the run's files checked out.
-fn lock_run(rd: &RunDir) -> Result<std::fs::File> {
-    let path = rd.lock();
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .read(true)
-        .write(true)
-        .open(&path)
-        .with_context(|| format!("cannot open {}", path.display()))?;
-    match f.try_lock() {
-        Ok(()) => {}
-        Err(std::fs::TryLockError::WouldBlock) => {
-            let holder = std::fs::read_to_string(&path).unwrap_or_default();
-            return Err(RunBusy {
-                dir: rd.root.display().to_string(),
-                holder: holder.trim().to_string(),
-            }
-            .into());
-        }
-        Err(std::fs::TryLockError::Error(e)) => {
-            return Err(e).with_context(|| format!("cannot lock {}", path.display()))
-        }
-    }
-    Ok(f)
-}
-
-fn claim(lock: &mut std::fs::File) -> Result<()> {
-    use std::io::Write;
-    lock.set_len(0)?;
-    lock.write_all(holder_description().as_bytes())?;
-    Ok(())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -270,10 +229,28 @@ fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
     let mut bytes = serde_json::to_vec_pretty(status)?;
     bytes.push(b'\n');
     // Status is advisory and rewritten every episode: rename for atomicity, skip the fsync.
-    let tmp = rd.root.join("status.json.tmp");
-    std::fs::write(&tmp, &bytes)?;
-    std::fs::rename(&tmp, rd.status())?;
+    let tmp = rd
+        .root
+        .join(format!("status.json.{}.tmp", super::lock::process_suffix()));
+    let res = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, rd.status()));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        // On a full disk (or quota) rewriting the existing file in place needs no new blocks.
+        if !super::checkpoint::is_out_of_space(&e) || !rewrite_in_place(&rd.status(), &bytes) {
+            return Err(e).with_context(|| format!("cannot write {}", rd.status().display()));
+        }
+    }
     Ok(())
+}
+
+fn rewrite_in_place(path: &Path, bytes: &[u8]) -> bool {
+    use std::os::unix::fs::FileExt;
+    let Ok(f) = std::fs::OpenOptions::new().write(true).open(path) else {
+        return false;
+    };
+    f.write_all_at(bytes, 0)
+        .and_then(|()| f.set_len(bytes.len() as u64))
+        .is_ok()
 }
 
 /// Hashes of the MJCF files a scene uses (the scene and everything it includes).
@@ -335,6 +312,7 @@ struct Run {
     train_log: CsvLog,
     eval_log: CsvLog,
     episode_log: EpisodeLog,
+    lock: Option<super::lock::RunLock>,
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
@@ -342,15 +320,23 @@ struct Run {
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
-    let mut lock = lock_run(&rd)?;
+    let lock = super::lock::RunLock::acquire(&rd.root, &rd.lock())?;
     // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
     // was, status.json included: the error goes to stderr (train.log under a sweep).
     let mut run = open(spec, rd, opts.restart)?;
-    claim(&mut lock)?;
+    run.lock = Some(lock);
     let result = run.train_loop(opts);
     if let Err(e) = &result {
-        let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
-        let _ = write_status(&run.rd, &status);
+        // A process that lost the lock leaves status.json to the new holder.
+        if e.downcast_ref::<LockLost>().is_none() {
+            let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
+            if let Err(w) = write_status(&run.rd, &status) {
+                eprintln!(
+                    "error: cannot record the failure in {} ({w:#}): {e:#}",
+                    run.rd.status().display()
+                );
+            }
+        }
     }
     result
 }
@@ -488,6 +474,7 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         train_log,
         eval_log,
         episode_log,
+        lock: None,
     })
 }
 
@@ -589,7 +576,16 @@ impl Run {
         }
     }
 
+    /// Fails unless this process still holds the run folder's lock.
+    fn guard(&self) -> Result<()> {
+        self.lock.as_ref().map_or(Ok(()), |l| l.check())
+    }
+
     fn checkpoint(&mut self) -> Result<()> {
+        self.guard()?;
+        self.train_log.check_untouched()?;
+        self.eval_log.check_untouched()?;
+        self.episode_log.check_untouched()?;
         self.train_log.sync()?;
         self.eval_log.sync()?;
         self.episode_log.sync()?;
@@ -643,6 +639,7 @@ impl Run {
         extra_seconds: f64,
         bar: &ProgressBar,
     ) -> Result<()> {
+        self.guard()?;
         let episode = acted.episode;
         let mut stats = UpdateStats {
             gradient_steps: acted.acting.0,
@@ -715,6 +712,7 @@ impl Run {
             self.spec.task, self.spec.variant, self.spec.seed
         ));
         bar.set_position(self.state.episode);
+        self.guard()?;
         write_status(&self.rd, &self.status(RunState::Running, 0.0, None))?;
 
         let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
@@ -754,6 +752,7 @@ impl Run {
             ));
             let exploration = self.agent.exploration();
             let r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
+            self.guard()?;
             if let Some(s) = &r.saved {
                 self.episode_log.append(s)?;
             }

@@ -808,10 +808,12 @@ pub enum TaskOutcome {
 }
 
 impl TaskOutcome {
-    /// 0: nothing left to do here, 3: stopped with a checkpoint.
+    /// 0: nothing left to do here, 3: stopped with a checkpoint, 4: another process holds
+    /// the run (Slurm shows the task FAILED, not COMPLETED, while the run is unfinished).
     pub fn exit_code(&self) -> u8 {
         match self {
             TaskOutcome::Stopped { .. } => 3,
+            TaskOutcome::Busy(_) => super::lock::BUSY_EXIT_CODE,
             _ => 0,
         }
     }
@@ -898,12 +900,24 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
         restart: false,
     };
     let result = run::train(&run.dir, &opts);
-    if let Some(busy) = result
-        .as_ref()
-        .err()
-        .and_then(|e| e.downcast_ref::<run::RunBusy>())
-    {
-        return Ok(TaskOutcome::Busy(busy.holder.clone()));
+    if let Some(e) = result.as_ref().err() {
+        let holder = if let Some(busy) = e.downcast_ref::<run::RunBusy>() {
+            Some(busy.holder.clone())
+        } else {
+            e.downcast_ref::<run::LockLost>()
+                .map(|l| format!("lost the lock: train.lock {}", l.now))
+        };
+        if let Some(holder) = holder {
+            log_line(
+                &run.dir,
+                &format!(
+                    "{me}: left the run to {holder} (exit code {})",
+                    super::lock::BUSY_EXIT_CODE
+                ),
+                false,
+            );
+            return Ok(TaskOutcome::Busy(holder));
+        }
     }
     let line = match &result {
         Ok(run::Outcome::Done) => format!("{me}: done: {}", run.dir.display()),
@@ -1027,7 +1041,10 @@ pub fn status_table_with(
             let key = sched.split(' ').next().unwrap_or_default().to_lowercase();
             *scheduler_counts.entry(key).or_insert(0) += 1;
         }
-        if !finished && !active {
+        // A run whose lock a live process holds is being trained (perhaps by a task the
+        // ledger does not know).
+        let held = super::sweep::lock_holder(r).is_some_and(|(_, gone)| gone.is_none());
+        if !finished && !active && !held {
             orphans.push(r.index);
         }
         let episode = format!(
@@ -1083,7 +1100,7 @@ pub fn status_table_with(
             array_spec(&orphans, None)
         ));
     }
-    out
+    out + &super::sweep::run_notes(sweep)
 }
 
 #[cfg(test)]

@@ -452,5 +452,39 @@ pub fn status_table(sweep: &Sweep) -> String {
         sweep.runs.len(),
         summary.join(", ")
     ));
+    out + &run_notes(sweep)
+}
+
+/// The holder of a run's `train.lock`, if any, and why it is gone if it provably is.
+pub fn lock_holder(r: &GridRun) -> Option<(super::lock::LockInfo, Option<String>)> {
+    let info = super::lock::read(&RunDir::new(&r.dir).lock()).ok()??;
+    let gone = super::lock::gone(&info, super::lock::Timing::from_env());
+    Some((info, gone))
+}
+
+/// Lines for `sweep status`: who holds each locked run, and each failed run's reason.
+pub fn run_notes(sweep: &Sweep) -> String {
+    let mut out = String::new();
+    for r in &sweep.runs {
+        if let Some((info, gone)) = lock_holder(r) {
+            out.push_str(&format!(
+                "#{} busy: held by {}, heartbeat {} s ago{}\n",
+                r.index,
+                info.describe(),
+                info.age(),
+                gone.map(|g| format!(
+                    " (its holder is gone: {g}; the next trainer breaks the lock)"
+                ))
+                .unwrap_or_default()
+            ));
+        }
+        if let Some(s) = Sweep::run_state(r).filter(|s| s.state == RunState::Failed) {
+            out.push_str(&format!(
+                "#{} failed: {}\n",
+                r.index,
+                s.reason.as_deref().unwrap_or("no reason recorded")
+            ));
+        }
+    }
     out
 }
