@@ -540,6 +540,9 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
     }
     let sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
     let r = report::build(&sw)?;
+    for note in r.runs.iter().flat_map(|x| &x.notes) {
+        eprintln!("note: {note}");
+    }
     report::write(&r, folder)
 }
 

@@ -171,6 +171,31 @@ pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
 /// or the error names the file and the line.
 pub fn read_csv(path: &Path) -> io::Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path)?;
+    parse_csv(path, &text)
+}
+
+/// As [`read_csv`], but a last row cut short (no final newline: a crash or a full disk while
+/// it was written) is left out and described in the third value.
+pub type WholeRows = (Vec<String>, Vec<Vec<String>>, Option<String>);
+pub fn read_csv_whole_rows(path: &Path) -> io::Result<WholeRows> {
+    let text = std::fs::read_to_string(path)?;
+    let (whole, torn) = match text.rfind('\n') {
+        Some(i) if i + 1 < text.len() => (&text[..=i], Some(text.len() - i - 1)),
+        None if !text.is_empty() => ("", Some(text.len())),
+        _ => (text.as_str(), None),
+    };
+    let (h, rows) = parse_csv(path, whole)?;
+    let note = torn.map(|n| {
+        format!(
+            "{}: the last row is torn ({n} bytes without a newline); reported up to its last \
+             whole row",
+            path.display()
+        )
+    });
+    Ok((h, rows, note))
+}
+
+fn parse_csv(path: &Path, text: &str) -> io::Result<(Vec<String>, Vec<Vec<String>>)> {
     let mut lines = text.lines();
     let header: Vec<String> = lines
         .next()

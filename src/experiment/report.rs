@@ -4,7 +4,7 @@
 //! rolling mean, then seeds are aggregated on the common evaluation grid (mean and 95%
 //! Student-t interval). Partial sweeps report what they have.
 
-use super::metrics::{fmt_num, read_csv};
+use super::metrics::{fmt_num, read_csv_whole_rows};
 use super::run::RunDir;
 use super::stats::{mean_ci, rolling_mean, MeanCi};
 use super::sweep::Sweep;
@@ -24,6 +24,8 @@ pub struct RunData {
     pub episodes_done: u64,
     pub env_steps: u64,
     pub wall_seconds: f64,
+    /// What the report had to leave out of this run (torn rows, unreadable files).
+    pub notes: Vec<String>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -80,9 +82,11 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
         episodes_done: 0,
         env_steps: 0,
         wall_seconds: 0.0,
+        notes: Vec::new(),
     };
-    if rd.eval_csv().exists() {
-        let (h, rows) = read_csv(&rd.eval_csv())?;
+    if super::run::present(&rd.eval_csv())? {
+        let (h, rows, torn) = read_csv_whole_rows(&rd.eval_csv())?;
+        data.notes.extend(torn);
         let col = |name: &str| h.iter().position(|c| c == name);
         let (Some(ep), Some(sr)) = (col("episode"), col("success_rate")) else {
             anyhow::bail!(
@@ -97,8 +101,9 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
             data.evals.push((e, parse_f(&r[sr])));
         }
     }
-    if rd.train_csv().exists() {
-        let (h, rows) = read_csv(&rd.train_csv())?;
+    if super::run::present(&rd.train_csv())? {
+        let (h, rows, torn) = read_csv_whole_rows(&rd.train_csv())?;
+        data.notes.extend(torn);
         if let Some(last) = rows.last() {
             let col = |name: &str| h.iter().position(|c| c == name).map(|i| last[i].as_str());
             data.episodes_done = col("episode").and_then(|s| s.parse().ok()).unwrap_or(0);
@@ -132,13 +137,26 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
         .unwrap_or_else(|| sweep.variants[0].clone());
     let mut runs = Vec::new();
     for r in &sweep.runs {
-        runs.push(read_run(
+        // A run that cannot be read is left out with its reason; the others are reported.
+        let data = read_run(
             &r.dir,
             &r.spec.task,
             &r.spec.variant,
             r.spec.seed,
             r.spec.episodes,
-        )?);
+        )
+        .unwrap_or_else(|e| RunData {
+            task: r.spec.task.clone(),
+            variant: r.spec.variant.clone(),
+            seed: r.spec.seed,
+            budget: r.spec.episodes,
+            evals: Vec::new(),
+            episodes_done: 0,
+            env_steps: 0,
+            wall_seconds: 0.0,
+            notes: vec![format!("{}: left out: {e:#}", r.dir.display())],
+        });
+        runs.push(data);
     }
     let mut curves = BTreeMap::new();
     let mut summaries = Vec::new();
@@ -368,6 +386,13 @@ fn summary_md(r: &Report) -> String {
             ));
         }
         s.push('\n');
+    }
+    let notes: Vec<&String> = r.runs.iter().flat_map(|x| &x.notes).collect();
+    if !notes.is_empty() {
+        s.push_str("## Notes\n\n");
+        for n in notes {
+            s.push_str(&format!("- {n}\n"));
+        }
     }
     s
 }
