@@ -405,6 +405,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         progress: !args.quiet,
         stop,
         runner: std::env::current_exe()?,
+        grace: pool::stop_grace_from_env(),
     };
     let reports = pool::run_local(&sw, &opts)?;
     emit(&pool::summary_table(&reports))?;
@@ -424,6 +425,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
                 pool::RunOutcome::Stopped
                     | pool::RunOutcome::NotStarted
                     | pool::RunOutcome::Busy { .. }
+                    | pool::RunOutcome::Killed { .. }
             )
         })
         .count();

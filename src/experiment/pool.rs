@@ -24,6 +24,11 @@ pub enum RunOutcome {
     },
     /// Never started because the sweep was stopped.
     NotStarted,
+    /// Did not exit within the grace period after SIGTERM and was killed (SIGKILL); its last
+    /// checkpoint stands.
+    Killed {
+        grace: Duration,
+    },
     /// Another process holds the run folder's lock (who, from the child's last error line).
     Busy {
         holder: String,
@@ -46,13 +51,30 @@ pub struct PoolOptions {
     pub stop: Arc<AtomicBool>,
     /// The `runner` binary to start children with.
     pub runner: PathBuf,
+    /// How long a child asked to stop (SIGTERM) may take to checkpoint and exit before it is
+    /// killed (SIGKILL to its process group).
+    pub grace: Duration,
+}
+
+/// Default of [`PoolOptions::grace`]; `PANDA_RL_STOP_GRACE_SECONDS` overrides it.
+pub const DEFAULT_STOP_GRACE: Duration = Duration::from_secs(120);
+
+/// The grace period from `PANDA_RL_STOP_GRACE_SECONDS`, else [`DEFAULT_STOP_GRACE`].
+pub fn stop_grace_from_env() -> Duration {
+    std::env::var("PANDA_RL_STOP_GRACE_SECONDS")
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .map_or(DEFAULT_STOP_GRACE, Duration::from_secs_f64)
 }
 
 struct Active {
     run: GridRun,
     child: Child,
     bar: ProgressBar,
-    signalled: bool,
+    /// When SIGTERM was sent, and whether SIGKILL followed.
+    signalled: Option<Instant>,
+    killed: bool,
 }
 
 fn report(run: &GridRun, outcome: RunOutcome) -> RunReport {
@@ -138,6 +160,13 @@ fn request_stop(child: &Child) -> Result<()> {
         .with_context(|| format!("cannot signal run process {}", child.id()))
 }
 
+/// Kills a child and everything in its process group.
+fn kill_group(child: &Child) {
+    use nix::sys::signal::{killpg, Signal};
+    use nix::unistd::Pid;
+    let _ = killpg(Pid::from_raw(child.id() as i32), Signal::SIGKILL);
+}
+
 /// Runs every unfinished run of the sweep; returns one report per grid run, in grid order.
 pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
     let draw = if opts.progress {
@@ -214,16 +243,29 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 run,
                 child,
                 bar,
-                signalled: false,
+                signalled: None,
+                killed: false,
             });
         }
         if stopping {
-            for a in active.iter_mut().filter(|a| !a.signalled) {
+            for a in active.iter_mut().filter(|a| a.signalled.is_none()) {
                 if let Err(e) = request_stop(&a.child) {
                     // It may have just exited; it is collected below either way.
                     say(format!("warning: {e:#}"));
                 }
-                a.signalled = true;
+                a.signalled = Some(Instant::now());
+            }
+            for a in active.iter_mut() {
+                let overdue = a.signalled.is_some_and(|t| t.elapsed() >= opts.grace);
+                if overdue && !a.killed {
+                    say(format!(
+                        "{} did not stop within {} s of SIGTERM: killing it (its last checkpoint stands)",
+                        a.run.dir.display(),
+                        opts.grace.as_secs_f64()
+                    ));
+                    kill_group(&a.child);
+                    a.killed = true;
+                }
             }
         }
         if active.is_empty() && (queue.is_empty() || stopping) {
@@ -235,6 +277,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 let a = active.swap_remove(i);
                 let rd = RunDir::new(&a.run.dir);
                 let outcome = match exit.code() {
+                    None if a.killed => RunOutcome::Killed { grace: opts.grace },
                     Some(0) => RunOutcome::Done,
                     Some(3) => RunOutcome::Stopped,
                     Some(c) if c == i32::from(super::lock::BUSY_EXIT_CODE) => RunOutcome::Busy {
@@ -307,6 +350,7 @@ pub fn summary_table(reports: &[RunReport]) -> String {
             RunOutcome::Failed { .. } => "FAILED",
             RunOutcome::NotStarted => "pending",
             RunOutcome::Busy { .. } => "busy",
+            RunOutcome::Killed { .. } => "killed",
         };
         out.push_str(&format!(
             "{:<18} {:<22} {:>5}  {:<9} {:>12}  {}\n",
@@ -317,6 +361,12 @@ pub fn summary_table(reports: &[RunReport]) -> String {
             last_eval,
             r.dir.display()
         ));
+        if let RunOutcome::Killed { grace } = &r.outcome {
+            out.push_str(&format!(
+                "    did not stop within {} s of SIGTERM and was killed; it resumes from its last checkpoint\n",
+                grace.as_secs_f64()
+            ));
+        }
         if let RunOutcome::Busy { holder } = &r.outcome {
             out.push_str(&format!("    {holder}\n"));
         }

@@ -657,9 +657,7 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
     let out = std::path::absolute(&sweep.out)
         .with_context(|| format!("cannot resolve {}", sweep.out.display()))?;
     check_sbatch_path(&out)?;
-    let source = std::fs::read(&sweep.source)
-        .with_context(|| format!("cannot read {}", sweep.source.display()))?;
-    let digest = sweep_digest(&source);
+    let digest = sweep_digest(sweep.text.as_bytes());
     let mut warnings = Vec::new();
 
     // Earlier tasks still queued or running keep their runs; the sweep file must not change
@@ -967,7 +965,7 @@ pub fn status_table(sweep: &Sweep) -> String {
         }
     };
     // Indices of submissions made for another version of the sweep file name other runs.
-    let digest = std::fs::read(&sweep.source).map(|b| sweep_digest(&b)).ok();
+    let digest = Some(sweep_digest(sweep.text.as_bytes()));
     let all = subs.len();
     let subs: Vec<Submission> = subs
         .into_iter()

@@ -115,6 +115,8 @@ pub struct GridRun {
 pub struct Sweep {
     pub spec: SweepSpec,
     pub source: PathBuf,
+    /// The sweep file's bytes as read (once): the grid, the digest and the copy come from them.
+    pub text: String,
     pub out: PathBuf,
     pub variants: Vec<String>,
     pub runs: Vec<GridRun>,
@@ -290,6 +292,7 @@ impl Sweep {
         Ok(Sweep {
             spec,
             source: source.to_path_buf(),
+            text: text.to_string(),
             out,
             variants: variants.into_iter().map(|(n, _)| n).collect(),
             runs,
@@ -333,8 +336,7 @@ impl Sweep {
                 super::checkpoint::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
             }
         }
-        let text = std::fs::read(&self.source)?;
-        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), &text)?;
+        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), self.text.as_bytes())?;
         Ok(())
     }
 
