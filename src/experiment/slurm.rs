@@ -213,8 +213,46 @@ const MANAGED: &[(&str, &str, &str)] = &[
     ("partition", "p", "use --partition"),
     ("mem", "", "use --mem"),
     ("parsable", "", "runner reads the job id itself"),
+    (
+        "comment",
+        "",
+        "runner tags the job with its submission token",
+    ),
     ("wrap", "", "the script is the job"),
 ];
+
+/// sbatch's short options that take no argument (they may be bundled: `-vt60` is `-v -t60`).
+const SHORT_FLAGS: &str = "HhkOQsuvVW";
+
+/// Why `token` (`--name[=v]`, `-x[v]`) names an option the script sets, if it does. A long
+/// name counts if it is a managed name or an abbreviation of one (sbatch takes unambiguous
+/// prefixes); short ones are read as getopt does, bundled flags first.
+fn managed_option(token: &str) -> Option<&'static str> {
+    if let Some(long) = token.strip_prefix("--") {
+        let name = long.split('=').next().unwrap_or_default();
+        if name.is_empty() {
+            return None;
+        }
+        return MANAGED
+            .iter()
+            .find(|(l, _, _)| l.starts_with(name))
+            .map(|(_, _, why)| *why);
+    }
+    let bundle = token.strip_prefix('-')?;
+    for c in bundle.chars() {
+        if let Some((_, _, why)) = MANAGED
+            .iter()
+            .find(|(_, s, _)| s.len() == 1 && s.starts_with(c))
+        {
+            return Some(why);
+        }
+        if !SHORT_FLAGS.contains(c) {
+            // The rest of the token is this option's argument.
+            return None;
+        }
+    }
+    None
+}
 
 /// An extra line as it goes into the script (`#SBATCH --x=y`), or why it cannot.
 fn sbatch_line(line: &str) -> Result<String> {
@@ -227,14 +265,9 @@ fn sbatch_line(line: &str) -> Result<String> {
     if !body.starts_with('-') || body.len() < 2 {
         return Err(bad("give an sbatch option such as --account=NAME"));
     }
-    let name = body
-        .trim_start_matches('-')
-        .split(|c: char| c == '=' || c.is_whitespace())
-        .next()
-        .unwrap_or_default();
-    let long = body.starts_with("--");
-    for (l, s, why) in MANAGED {
-        if (long && name == *l) || (!long && !s.is_empty() && name == *s) {
+    // sbatch reads every option of an #SBATCH line; check each one.
+    for token in body.split_whitespace().filter(|t| t.starts_with('-')) {
+        if let Some(why) = managed_option(token) {
             return Err(bad(&format!("runner sets this option itself ({why})")));
         }
     }
@@ -289,16 +322,181 @@ impl SlurmDir {
     pub fn submissions(&self) -> PathBuf {
         self.root.join("submissions.jsonl")
     }
+    pub fn intents(&self) -> PathBuf {
+        self.root.join("intents.jsonl")
+    }
+    /// The script of the array whose task 0 is grid index `offset`.
+    pub fn script_at(&self, offset: usize) -> PathBuf {
+        if offset == 0 {
+            self.script()
+        } else {
+            self.root.join(format!("array_{offset}.sbatch"))
+        }
+    }
 }
 
 /// One accepted submission, a line of `submissions.jsonl`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Submission {
     pub job_id: String,
+    /// Grid indices of the array's runs.
     pub indices: Vec<usize>,
     pub sweep_digest: String,
     /// Seconds since the Unix epoch.
     pub submitted: u64,
+    /// The tag in the job's `--comment` (`panda-rl:<token>`); empty in older records.
+    #[serde(default)]
+    pub token: String,
+    /// Grid index of array task 0: a grid larger than MaxArraySize is split into arrays.
+    #[serde(default)]
+    pub offset: usize,
+}
+
+impl Submission {
+    /// (array job id, array task id) of grid index `i` in this submission.
+    pub fn task_key(&self, i: usize) -> (String, usize) {
+        (self.job_id.clone(), i - self.offset.min(i))
+    }
+}
+
+/// A submission about to be made, recorded (and synced) before sbatch runs, so that a job
+/// queued by an sbatch that then failed, or whose record could not be written, is found again
+/// (through its `--comment`) instead of submitted twice.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Intent {
+    pub token: String,
+    pub indices: Vec<usize>,
+    pub offset: usize,
+    pub sweep_digest: String,
+    pub created: u64,
+    /// Written by a later line of the same token once squeue showed no job with its tag.
+    #[serde(default)]
+    pub resolved: Option<String>,
+}
+
+/// The `--comment` an array is tagged with.
+pub fn comment_tag(token: &str) -> String {
+    format!("panda-rl:{token}")
+}
+
+/// The intents (the latest line per token, in order of first appearance).
+pub fn read_intents(out: &Path) -> Result<Vec<Intent>> {
+    let path = SlurmDir::new(out).intents();
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+    };
+    let mut v: Vec<Intent> = Vec::new();
+    for (i, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        let it: Intent = serde_json::from_str(l).with_context(|| {
+            format!(
+                "{}: line {}: not a submission intent",
+                path.display(),
+                i + 1
+            )
+        })?;
+        match v.iter_mut().find(|x| x.token == it.token) {
+            Some(x) => *x = it,
+            None => v.push(it),
+        }
+    }
+    Ok(v)
+}
+
+fn append_line(path: &Path, value: &impl Serialize) -> Result<()> {
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("cannot open {}", path.display()))?;
+    let mut line = serde_json::to_string(value)?;
+    line.push('\n');
+    f.write_all(line.as_bytes())
+        .and_then(|()| f.sync_all())
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// Array job ids by the `panda-rl:` tag in their comment, from `squeue --me`.
+fn jobs_by_tag() -> Result<BTreeMap<String, String>> {
+    let squeue = find_program("squeue", "cannot look up the sweep's jobs")?;
+    let out = Command::new(&squeue)
+        .args(["-h", "--me", "-t", "all", "-o", "%F|%k"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .with_context(|| format!("cannot run {}", squeue.display()))?;
+    if !out.status.success() {
+        bail!(
+            "squeue failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let mut m = BTreeMap::new();
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        if let Some((job, comment)) = line.trim().split_once('|') {
+            if let Some(token) = comment.strip_prefix("panda-rl:") {
+                m.insert(token.to_string(), job.to_string());
+            }
+        }
+    }
+    Ok(m)
+}
+
+/// Records the jobs of intents that have none yet, found in squeue by their tag; an intent
+/// whose tag squeue does not show is closed (its sbatch queued nothing, or its job ended).
+/// Returns a warning per job found this way, or why intents stay open.
+pub fn reconcile(out: &Path, subs: &mut Vec<Submission>) -> Result<Vec<String>> {
+    let open: Vec<Intent> = read_intents(out)?
+        .into_iter()
+        .filter(|i| i.resolved.is_none() && !subs.iter().any(|s| s.token == i.token))
+        .collect();
+    if open.is_empty() {
+        return Ok(Vec::new());
+    }
+    let tags = match jobs_by_tag() {
+        Ok(t) => t,
+        Err(e) => {
+            return Ok(vec![format!(
+                "cannot tell whether {} earlier submission(s) were queued ({e:#}); \
+                 their jobs, if any, are not shown",
+                open.len()
+            )])
+        }
+    };
+    let mut warnings = Vec::new();
+    for i in open {
+        match tags.get(&i.token) {
+            Some(job) => {
+                let s = Submission {
+                    job_id: job.clone(),
+                    indices: i.indices.clone(),
+                    sweep_digest: i.sweep_digest.clone(),
+                    submitted: i.created,
+                    token: i.token.clone(),
+                    offset: i.offset,
+                };
+                record_submission(out, &s)?;
+                warnings.push(format!(
+                    "array job {job} (comment {}) was queued by an earlier submission that did not \
+                     record it; recorded it now",
+                    comment_tag(&i.token)
+                ));
+                subs.push(s);
+            }
+            None => append_line(
+                &SlurmDir::new(out).intents(),
+                &Intent {
+                    resolved: Some("squeue shows no job with its tag".into()),
+                    ..i
+                },
+            )?,
+        }
+    }
+    Ok(warnings)
 }
 
 pub fn read_submissions(out: &Path) -> Result<Vec<Submission>> {
@@ -324,17 +522,55 @@ pub fn read_submissions(out: &Path) -> Result<Vec<Submission>> {
 }
 
 fn record_submission(out: &Path, s: &Submission) -> Result<()> {
-    let path = SlurmDir::new(out).submissions();
-    let mut f = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&path)
-        .with_context(|| format!("cannot open {}", path.display()))?;
-    let mut line = serde_json::to_string(s)?;
-    line.push('\n');
-    f.write_all(line.as_bytes())?;
-    f.sync_all()?;
-    Ok(())
+    append_line(&SlurmDir::new(out).submissions(), s)
+}
+
+/// Slurm's default MaxArraySize (array task ids are below it).
+pub const DEFAULT_MAX_ARRAY_SIZE: usize = 1001;
+
+/// The cluster's MaxArraySize: `PANDA_RL_MAX_ARRAY_SIZE`, else `scontrol show config`, else
+/// Slurm's default.
+pub fn max_array_size() -> usize {
+    if let Some(n) = std::env::var("PANDA_RL_MAX_ARRAY_SIZE")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|n| *n > 0)
+    {
+        return n;
+    }
+    Command::new("scontrol")
+        .args(["show", "config"])
+        .stdin(std::process::Stdio::null())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .and_then(|o| parse_max_array_size(&String::from_utf8_lossy(&o.stdout)))
+        .unwrap_or(DEFAULT_MAX_ARRAY_SIZE)
+}
+
+/// `MaxArraySize = N` from `scontrol show config` output.
+pub fn parse_max_array_size(config: &str) -> Option<usize> {
+    config.lines().find_map(|l| {
+        let (k, v) = l.split_once('=')?;
+        (k.trim() == "MaxArraySize")
+            .then(|| v.trim().parse().ok())
+            .flatten()
+            .filter(|n: &usize| *n > 0)
+    })
+}
+
+/// Splits grid indices into arrays whose task ids (index - offset) stay below `max`:
+/// (offset, grid indices) per array.
+pub fn split_arrays(indices: &[usize], max: usize) -> Vec<(usize, Vec<usize>)> {
+    let sorted: BTreeSet<usize> = indices.iter().copied().collect();
+    let mut out: Vec<(usize, Vec<usize>)> = Vec::new();
+    for i in sorted {
+        match out.last_mut() {
+            Some((offset, v)) if i - *offset < max => v.push(i),
+            _ => out.push((i, vec![i])),
+        }
+    }
+    out
 }
 
 /// A program on PATH, or an error naming it and what it is for.
@@ -360,7 +596,16 @@ pub struct TaskView {
 }
 
 impl TaskView {
-    /// Queued, running or on its way out; a task in a final state (or gone) is not.
+    /// Held: it will not run until someone releases it (`scontrol release`), and it must not
+    /// be submitted again either.
+    pub fn is_held(&self) -> bool {
+        matches!(self.state.as_str(), "REQUEUE_HOLD" | "SPECIAL_EXIT")
+            || (self.state == "PENDING"
+                && matches!(self.reason.as_str(), "JobHeldAdmin" | "JobHeldUser"))
+    }
+
+    /// Queued, running or on its way out; a task in a final state (or gone) is not. A held
+    /// task counts as queued.
     pub fn is_active(&self) -> bool {
         !matches!(
             self.state.as_str(),
@@ -374,11 +619,17 @@ impl TaskView {
                 | "BOOT_FAIL"
                 | "DEADLINE"
                 | "REVOKED"
-                | "SPECIAL_EXIT"
         )
     }
 
     fn describe(&self) -> String {
+        if self.is_held() {
+            return if self.state == "PENDING" {
+                format!("HELD ({})", self.reason)
+            } else {
+                format!("HELD ({})", self.state)
+            };
+        }
         if self.reason.is_empty() || self.reason == "None" || self.state != "PENDING" {
             self.state.clone()
         } else {
@@ -438,12 +689,12 @@ pub fn query_scheduler(job_ids: &[String]) -> Result<SchedulerView> {
     Ok(parse_squeue(&String::from_utf8_lossy(&out.stdout)))
 }
 
-/// The latest submission of each grid index: index -> array job id.
-fn latest_jobs(subs: &[Submission]) -> BTreeMap<usize, String> {
+/// The latest submission of each grid index: index -> (array job id, array task id).
+fn latest_jobs(subs: &[Submission]) -> BTreeMap<usize, (String, usize)> {
     let mut m = BTreeMap::new();
     for s in subs {
         for &i in &s.indices {
-            m.insert(i, s.job_id.clone());
+            m.insert(i, s.task_key(i));
         }
     }
     m
@@ -484,6 +735,8 @@ pub struct ScriptPlan<'a> {
     /// The sweep folder, absolute.
     pub out: &'a Path,
     pub indices: &'a [usize],
+    /// Grid index of array task 0 (see [`split_arrays`]).
+    pub offset: usize,
     pub digest: &'a str,
     pub opts: &'a SlurmOptions,
 }
@@ -510,10 +763,8 @@ pub fn render_script(plan: &ScriptPlan) -> String {
     ));
     let mut line = |l: String| s.push_str(&format!("#SBATCH {l}\n"));
     line(format!("--job-name={name}"));
-    line(format!(
-        "--array={}",
-        array_spec(plan.indices, o.array_limit)
-    ));
+    let tasks: Vec<usize> = plan.indices.iter().map(|i| i - plan.offset).collect();
+    line(format!("--array={}", array_spec(&tasks, o.array_limit)));
     line(format!("--output={}/%x_%A_%a.out", sd.logs().display()));
     line("--open-mode=append".into());
     line("--ntasks=1".into());
@@ -554,7 +805,7 @@ pid=""
 warned=0
 trap 'warned=1; [ -n "$pid" ] && kill -USR1 "$pid" 2>/dev/null' USR1
 trap '[ -n "$pid" ] && kill -USR1 "$pid" 2>/dev/null' TERM
-"$runner" sweep-task "$sweep" --index "$SLURM_ARRAY_TASK_ID" --digest {digest} &
+"$runner" sweep-task "$sweep" --index {index} --digest {digest} &
 pid=$!
 while :; do
   wait "$pid"
@@ -572,6 +823,11 @@ exit "$rc"
         runner = sh_quote(&o.runner.display().to_string()),
         sweep = sh_quote(&plan.out.join("sweep.yaml").display().to_string()),
         digest = plan.digest,
+        index = if plan.offset == 0 {
+            "\"$SLURM_ARRAY_TASK_ID\"".to_string()
+        } else {
+            format!("\"$((SLURM_ARRAY_TASK_ID + {}))\"", plan.offset)
+        },
     ));
     s
 }
@@ -581,23 +837,22 @@ exit "$rc"
 pub enum SubmitOutcome {
     /// Every run is finished or has a queued or running task: nothing submitted.
     NothingToDo,
-    /// `--emit-only`: the script is written, not submitted.
-    Emitted {
-        script: PathBuf,
-    },
-    Submitted {
-        job_id: String,
-        script: PathBuf,
-    },
+    /// `--emit-only`: the scripts are written, not submitted.
+    Emitted { scripts: Vec<PathBuf> },
+    /// (array job id, script) per array.
+    Submitted { jobs: Vec<(String, PathBuf)> },
 }
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SubmitReport {
     pub outcome: SubmitOutcome,
-    /// Grid indices in the array.
+    /// Grid indices submitted (or emitted).
     pub indices: Vec<usize>,
+    /// How many arrays they were split into (MaxArraySize).
+    pub arrays: usize,
     pub finished: usize,
-    /// Unfinished runs left out because an earlier task of theirs is still queued or running.
+    /// Unfinished runs left out because an earlier task of theirs is still queued, running or
+    /// held.
     pub queued: Vec<usize>,
     pub warnings: Vec<String>,
 }
@@ -617,32 +872,70 @@ impl SubmitReport {
             self.queued.len(),
             self.indices.len()
         ));
-        if !self.indices.is_empty() {
+        if self.arrays > 1 {
+            s.push_str(&format!(
+                " (grid indices {}, split into {} arrays below the cluster's MaxArraySize)",
+                array_spec(&self.indices, None),
+                self.arrays
+            ));
+        } else if !self.indices.is_empty() {
             s.push_str(&format!(" (--array={})", array_spec(&self.indices, None)));
         }
         s.push('\n');
         match &self.outcome {
             SubmitOutcome::NothingToDo => s.push_str("nothing to submit\n"),
-            SubmitOutcome::Emitted { script } => s.push_str(&format!(
-                "wrote {} (not submitted: `sbatch {}` submits it, unrecorded, so \
-                 `runner sweep status` will not show its tasks)\n",
-                script.display(),
-                script.display()
-            )),
-            SubmitOutcome::Submitted { job_id, script } => s.push_str(&format!(
-                "submitted array job {job_id} ({})\nlogs: {}\nstatus: runner sweep status {}\n",
-                script.display(),
-                SlurmDir::new(&sweep.out).logs().display(),
-                sweep.out.display()
-            )),
+            SubmitOutcome::Emitted { scripts } => {
+                for script in scripts {
+                    s.push_str(&format!(
+                        "wrote {} (not submitted: `sbatch {}` submits it, unrecorded, so \
+                         `runner sweep status` will not show its tasks)\n",
+                        script.display(),
+                        script.display()
+                    ));
+                }
+            }
+            SubmitOutcome::Submitted { jobs } => {
+                for (job_id, script) in jobs {
+                    s.push_str(&format!(
+                        "submitted array job {job_id} ({})\n",
+                        script.display()
+                    ));
+                }
+                s.push_str(&format!(
+                    "logs: {}\nstatus: runner sweep status {}\n",
+                    SlurmDir::new(&sweep.out).logs().display(),
+                    sweep.out.display()
+                ));
+            }
         }
         s
     }
 }
 
-/// Writes the array script for the sweep's unfinished runs and submits it with sbatch
+fn unix_seconds() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs())
+}
+
+/// A token no other submission uses: the sweep digest's head, the time and the pid.
+fn new_token(digest: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    format!(
+        "{}-{nanos:x}-{}",
+        &digest[..digest.len().min(8)],
+        std::process::id()
+    )
+}
+
+/// Writes the array scripts for the sweep's unfinished runs and submits them with sbatch
 /// (unless `emit_only`). Run folders are checked (`Sweep::check_existing`) by the caller.
-/// Nothing is written when sbatch is missing; a rejected submission records no job.
+/// Nothing is written when sbatch is missing. Each array is recorded as an intent before
+/// sbatch runs and tagged `--comment=panda-rl:<token>`; earlier intents without a recorded job
+/// are first looked up in squeue by that tag, so a job is never submitted twice because an
+/// sbatch timed out after queueing it or its record could not be written.
 pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<SubmitReport> {
     opts.validate()?;
     let sbatch = if emit_only {
@@ -658,25 +951,39 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
         .with_context(|| format!("cannot resolve {}", sweep.out.display()))?;
     check_sbatch_path(&out)?;
     let digest = sweep_digest(sweep.text.as_bytes());
-    let mut warnings = Vec::new();
+    let mut subs = read_submissions(&out)?;
+    let mut warnings = if emit_only {
+        Vec::new()
+    } else {
+        reconcile(&out, &mut subs)?
+    };
 
-    // Earlier tasks still queued or running keep their runs; the sweep file must not change
-    // under them, since they map their index to a run through it.
-    let subs = read_submissions(&out)?;
+    // Earlier tasks still queued, running or held keep their runs; the sweep file must not
+    // change under them, since they map their index to a run through it.
     let mut active: BTreeSet<usize> = BTreeSet::new();
     if !subs.is_empty() {
         match query_scheduler(&unique_jobs(&subs)) {
             Ok(view) => {
                 for s in &subs {
-                    let live: Vec<usize> = s
-                        .indices
-                        .iter()
-                        .copied()
-                        .filter(|&i| {
-                            view.get(&(s.job_id.clone(), i))
-                                .is_some_and(TaskView::is_active)
-                        })
-                        .collect();
+                    let mut live = Vec::new();
+                    for &i in &s.indices {
+                        let key = s.task_key(i);
+                        let Some(t) = view.get(&key).filter(|t| t.is_active()) else {
+                            continue;
+                        };
+                        if t.is_held() {
+                            warnings.push(format!(
+                                "run {i}: task {}_{} is {}; it is not submitted again: \
+                                 `scontrol release {}_{}` lets it run",
+                                key.0,
+                                key.1,
+                                t.describe(),
+                                key.0,
+                                key.1
+                            ));
+                        }
+                        live.push(i);
+                    }
                     if !live.is_empty() && s.sweep_digest != digest {
                         bail!(
                             "array job {} of this sweep still has tasks queued or running ({}) that \
@@ -709,53 +1016,141 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
             indices.push(r.index);
         }
     }
-    let report = |outcome| SubmitReport {
+    let arrays = split_arrays(&indices, max_array_size());
+    let report = |outcome, warnings: &Vec<String>| SubmitReport {
         outcome,
         indices: indices.clone(),
+        arrays: arrays.len(),
         finished,
         queued: queued.clone(),
         warnings: warnings.clone(),
     };
     if indices.is_empty() {
-        return Ok(report(SubmitOutcome::NothingToDo));
+        return Ok(report(SubmitOutcome::NothingToDo, &warnings));
     }
 
     sweep.materialise()?;
     let sd = SlurmDir::new(&out);
     std::fs::create_dir_all(sd.logs())
         .with_context(|| format!("cannot create {}", sd.logs().display()))?;
-    let script = render_script(&ScriptPlan {
-        sweep_name: &sweep.spec.name,
-        out: &out,
-        indices: &indices,
-        digest: &digest,
-        opts,
-    });
-    super::checkpoint::write_atomic(&sd.script(), script.as_bytes())
-        .with_context(|| format!("cannot write {}", sd.script().display()))?;
+    let mut scripts = Vec::new();
+    for (offset, part) in &arrays {
+        let script = render_script(&ScriptPlan {
+            sweep_name: &sweep.spec.name,
+            out: &out,
+            indices: part,
+            offset: *offset,
+            digest: &digest,
+            opts,
+        });
+        let path = sd.script_at(*offset);
+        super::checkpoint::write_atomic(&path, script.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        scripts.push(path);
+    }
     let Some(sbatch) = sbatch else {
-        return Ok(report(SubmitOutcome::Emitted {
-            script: sd.script(),
-        }));
+        return Ok(report(SubmitOutcome::Emitted { scripts }, &warnings));
     };
 
-    let res = Command::new(&sbatch)
+    let mut jobs = Vec::new();
+    for ((offset, part), script) in arrays.iter().zip(&scripts) {
+        let intent = Intent {
+            token: new_token(&digest),
+            indices: part.clone(),
+            offset: *offset,
+            sweep_digest: digest.clone(),
+            created: unix_seconds(),
+            resolved: None,
+        };
+        append_line(&sd.intents(), &intent).context("nothing was submitted")?;
+        let job_id = sbatch_one(&sbatch, script, &out, &intent, &mut warnings).map_err(|e| {
+            if jobs.is_empty() {
+                e
+            } else {
+                e.context(format!(
+                    "array job(s) {} of this sweep were submitted and recorded before this one",
+                    jobs.iter()
+                        .map(|(j, _): &(String, PathBuf)| j.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            }
+        })?;
+        let record = Submission {
+            job_id: job_id.clone(),
+            indices: part.clone(),
+            sweep_digest: digest.clone(),
+            submitted: unix_seconds(),
+            token: intent.token.clone(),
+            offset: *offset,
+        };
+        if let Err(e) = record_submission(&out, &record) {
+            println!("submitted array job {job_id} ({})", script.display());
+            bail!(
+                "sbatch queued array job {job_id}, but recording it in {} failed: {e:#}\n\
+                 the job runs; `scancel {job_id}` cancels it. Left alone, the next \
+                 `runner sweep --backend slurm` finds it by its comment {} and records it \
+                 instead of submitting its runs again",
+                sd.submissions().display(),
+                comment_tag(&intent.token)
+            );
+        }
+        jobs.push((job_id, script.clone()));
+    }
+    Ok(report(SubmitOutcome::Submitted { jobs }, &warnings))
+}
+
+/// Runs sbatch for one array tagged with the intent's token; returns its job id. When sbatch
+/// fails, squeue is asked for the tag: a job it queued anyway (a timeout after queueing) is
+/// taken, and otherwise the error says that nothing was submitted.
+fn sbatch_one(
+    sbatch: &Path,
+    script: &Path,
+    out: &Path,
+    intent: &Intent,
+    warnings: &mut Vec<String>,
+) -> Result<String> {
+    let tag = comment_tag(&intent.token);
+    let res = Command::new(sbatch)
         .arg("--parsable")
-        .arg(sd.script())
-        .current_dir(&out)
+        .arg(format!("--comment={tag}"))
+        .arg(script)
+        .current_dir(out)
         .stdin(std::process::Stdio::null())
         .output()
         .with_context(|| format!("cannot run {}", sbatch.display()))?;
     let stdout = String::from_utf8_lossy(&res.stdout);
     let stderr = String::from_utf8_lossy(&res.stderr);
     if !res.status.success() {
-        bail!(
-            "sbatch rejected {} ({}): {}\nnothing was submitted and no run has trained (new run folders hold only \
-             their run.yaml); fix the options and run the same command again",
-            sd.script().display(),
-            res.status,
-            stderr.trim()
-        );
+        return match jobs_by_tag() {
+            Ok(tags) => match tags.get(&intent.token) {
+                Some(job) => {
+                    warnings.push(format!(
+                        "sbatch failed ({}: {}) but queued array job {job} (comment {tag}) anyway; \
+                         recorded it",
+                        res.status,
+                        stderr.trim()
+                    ));
+                    Ok(job.clone())
+                }
+                None => bail!(
+                    "sbatch rejected {} ({}): {}\nsqueue shows no job with comment {tag}: nothing \
+                     was submitted and no run has trained (new run folders hold only their run.yaml); \
+                     fix the options and run the same command again",
+                    script.display(),
+                    res.status,
+                    stderr.trim()
+                ),
+            },
+            Err(e) => bail!(
+                "sbatch failed for {} ({}): {}\ncannot tell whether it queued the array anyway \
+                 ({e:#}); `squeue --me -o '%F %k'` shows a job with comment {tag} if it did. \
+                 Running the same command again looks for it first and does not submit it twice",
+                script.display(),
+                res.status,
+                stderr.trim()
+            ),
+        };
     }
     // `--parsable` prints "<job id>" or "<job id>;<cluster>".
     let job_id = stdout
@@ -767,28 +1162,13 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
     if job_id.is_empty() || !job_id.chars().all(|c| c.is_ascii_digit()) {
         bail!(
             "sbatch accepted {} but printed no job id (stdout: '{}', stderr: '{}'); \
-             check `squeue` before submitting again",
-            sd.script().display(),
+             the next `runner sweep --backend slurm` looks for its comment {tag} in squeue",
+            script.display(),
             stdout.trim(),
             stderr.trim()
         );
     }
-    let submitted = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    record_submission(
-        &out,
-        &Submission {
-            job_id: job_id.clone(),
-            indices: indices.clone(),
-            sweep_digest: digest,
-            submitted,
-        },
-    )?;
-    Ok(report(SubmitOutcome::Submitted {
-        job_id,
-        script: sd.script(),
-    }))
+    Ok(job_id)
 }
 
 /// What one array task did.
@@ -991,7 +1371,7 @@ pub fn status_table(sweep: &Sweep) -> String {
 /// [`status_table`] with the scheduler's answer given (for tests).
 pub fn status_table_with(
     sweep: &Sweep,
-    latest: &BTreeMap<usize, String>,
+    latest: &BTreeMap<usize, (String, usize)>,
     view: std::result::Result<&SchedulerView, String>,
 ) -> String {
     let row = |c: [&str; 9]| {
@@ -1014,6 +1394,7 @@ pub fn status_table_with(
     let mut folder_counts: BTreeMap<String, usize> = BTreeMap::new();
     let mut scheduler_counts: BTreeMap<String, usize> = BTreeMap::new();
     let mut orphans = Vec::new();
+    let mut held = Vec::new();
     for r in &sweep.runs {
         let s: Option<Status> = Sweep::run_state(r);
         let finished = Sweep::is_finished(r);
@@ -1025,18 +1406,30 @@ pub fn status_table_with(
         let job = latest.get(&r.index);
         let (task_id, sched, active) = match (job, &view) {
             (None, _) => ("-".to_string(), "-".to_string(), false),
-            (Some(j), Err(_)) => (format!("{j}_{}", r.index), "?".to_string(), true),
-            (Some(j), Ok(v)) => {
-                let t = v.get(&(j.clone(), r.index));
+            (Some((j, t)), Err(_)) => (format!("{j}_{t}"), "?".to_string(), true),
+            (Some((j, t)), Ok(v)) => {
+                let task = v.get(&(j.clone(), *t));
+                if let Some(view) = task.filter(|x| x.is_held()) {
+                    held.push(format!(
+                        "#{} held: task {j}_{t} is {}: `scontrol release {j}_{t}` lets it run \
+                         (or `scancel {j}_{t}`, then submit again)",
+                        r.index,
+                        view.describe()
+                    ));
+                }
                 (
-                    format!("{j}_{}", r.index),
-                    t.map_or_else(|| "gone".to_string(), TaskView::describe),
-                    t.is_some_and(TaskView::is_active),
+                    format!("{j}_{t}"),
+                    task.map_or_else(|| "gone".to_string(), TaskView::describe),
+                    task.is_some_and(TaskView::is_active),
                 )
             }
         };
         if job.is_some() {
-            let key = sched.split(' ').next().unwrap_or_default().to_lowercase();
+            let key = if sched.starts_with("HELD") {
+                "held".to_string()
+            } else {
+                sched.split(' ').next().unwrap_or_default().to_lowercase()
+            };
             *scheduler_counts.entry(key).or_insert(0) += 1;
         }
         // A run whose lock a live process holds is being trained (perhaps by a task the
@@ -1097,6 +1490,10 @@ pub fn status_table_with(
             orphans.len(),
             array_spec(&orphans, None)
         ));
+    }
+    for h in held {
+        out.push_str(&h);
+        out.push('\n');
     }
     out + &super::sweep::run_notes(sweep)
 }
@@ -1221,6 +1618,7 @@ mod tests {
             sweep_name: "ablation v2",
             out: &out,
             indices: &[0, 3, 5, 6, 7],
+            offset: 0,
             digest: "00ff00ff00ff00ff",
             opts: &o,
         });
@@ -1256,6 +1654,7 @@ mod tests {
             sweep_name: "x\nrm -rf /",
             out: &out,
             indices: &[0],
+            offset: 0,
             digest: "00ff00ff00ff00ff",
             opts: &opts(),
         });
@@ -1287,11 +1686,13 @@ mod tests {
             indices,
             sweep_digest: "d".into(),
             submitted: 0,
+            token: String::new(),
+            offset: 0,
         };
         let subs = vec![sub("5", vec![0, 1, 2]), sub("9", vec![2])];
         let m = latest_jobs(&subs);
-        assert_eq!(m[&0], "5");
-        assert_eq!(m[&2], "9");
+        assert_eq!(m[&0], ("5".to_string(), 0));
+        assert_eq!(m[&2], ("9".to_string(), 2));
         assert_eq!(unique_jobs(&subs), vec!["5".to_string(), "9".to_string()]);
     }
 
@@ -1300,7 +1701,8 @@ mod tests {
         let text = "name: s\nout: /nonexistent/panda-rl-status\ntasks: [point_reach]\n\
                     variants: {r: {algorithm: random}}\nseeds: 3\nepisodes: 5\n";
         let sweep = Sweep::parse(text, "s.yaml", Path::new("s.yaml"), None).unwrap();
-        let latest: BTreeMap<usize, String> = [(0, "5".to_string()), (1, "5".to_string())].into();
+        let latest: BTreeMap<usize, (String, usize)> =
+            [(0, ("5".to_string(), 0)), (1, ("5".to_string(), 1))].into();
         let view = parse_squeue("5|0|PENDING|Priority\n");
         let table = status_table_with(&sweep, &latest, Ok(&view));
         let rows: Vec<&str> = table.lines().collect();
@@ -1346,5 +1748,105 @@ mod tests {
                 .to_string()
                 .contains("an #SBATCH line cannot carry"));
         }
+    }
+
+    #[test]
+    fn short_bundled_and_abbreviated_managed_options_are_refused() {
+        for line in [
+            "-t60",
+            "-o/x",
+            "-a0-3",
+            "-Jx",
+            "-vt60",
+            "-Hp gpu",
+            "--tim=10",
+            "--out=/x",
+            "--account=rl --time=5",
+            "#SBATCH -A rl -c4",
+            "--comment=mine",
+        ] {
+            let e = sbatch_line(line).unwrap_err().to_string();
+            assert!(e.contains("runner sets this option itself"), "{line}: {e}");
+        }
+        for line in [
+            "-Arl",
+            "-A rl",
+            "--acc=rl",
+            "--mem-per-cpu=2G",
+            "--time-min=10",
+            "-H",
+            "--qos=x",
+        ] {
+            assert!(sbatch_line(line).is_ok(), "{line}");
+        }
+    }
+
+    #[test]
+    fn grids_beyond_max_array_size_are_split_with_offsets() {
+        assert_eq!(
+            split_arrays(&[0, 1, 2, 3], 1001),
+            vec![(0, vec![0, 1, 2, 3])]
+        );
+        assert_eq!(
+            split_arrays(&[5, 0, 1, 2, 3, 4, 9], 3),
+            vec![(0, vec![0, 1, 2]), (3, vec![3, 4, 5]), (9, vec![9])]
+        );
+        assert_eq!(
+            split_arrays(&[1500, 2], 1001),
+            vec![(2, vec![2]), (1500, vec![1500])]
+        );
+        let cfg = "Configuration data as of 2026-01-01T00:00:00\nMaxArraySize            = 1001\nMaxJobCount = 10000\n";
+        assert_eq!(parse_max_array_size(cfg), Some(1001));
+        assert_eq!(parse_max_array_size("MaxJobCount = 3\n"), None);
+        let s = render_script(&ScriptPlan {
+            sweep_name: "s",
+            out: Path::new("/data/s"),
+            indices: &[1001, 1002, 1005],
+            offset: 1001,
+            digest: "00ff00ff00ff00ff",
+            opts: &opts(),
+        });
+        assert!(s.contains("#SBATCH --array=0-1,4\n"), "{s}");
+        assert!(
+            s.contains("--index \"$((SLURM_ARRAY_TASK_ID + 1001))\" --digest"),
+            "{s}"
+        );
+        let sub = Submission {
+            job_id: "7".into(),
+            indices: vec![1001, 1005],
+            sweep_digest: "d".into(),
+            submitted: 0,
+            token: "t".into(),
+            offset: 1001,
+        };
+        assert_eq!(latest_jobs(&[sub])[&1005], ("7".to_string(), 4));
+    }
+
+    #[test]
+    fn held_tasks_are_shown_with_the_release_command_and_count_as_queued() {
+        let v = parse_squeue(
+            "5|0|PENDING|JobHeldAdmin\n5|1|REQUEUE_HOLD|None\n5|2|SPECIAL_EXIT|None\n5|3|PENDING|Priority\n",
+        );
+        for i in 0..3 {
+            let t = &v[&("5".to_string(), i)];
+            assert!(t.is_held() && t.is_active(), "{t:?}");
+        }
+        assert!(!v[&("5".to_string(), 3)].is_held());
+        assert_eq!(v[&("5".to_string(), 0)].describe(), "HELD (JobHeldAdmin)");
+        assert_eq!(v[&("5".to_string(), 2)].describe(), "HELD (SPECIAL_EXIT)");
+        let text = "name: s\nout: /nonexistent/panda-rl-held\ntasks: [point_reach]\n\
+                    variants: {r: {algorithm: random}}\nseeds: 4\nepisodes: 5\n";
+        let sweep = Sweep::parse(text, "s.yaml", Path::new("s.yaml"), None).unwrap();
+        let latest: BTreeMap<usize, (String, usize)> =
+            (0..4).map(|i| (i, ("5".to_string(), i))).collect();
+        let table = status_table_with(&sweep, &latest, Ok(&v));
+        assert!(table.contains("scheduler: 3 held, 1 pending"), "{table}");
+        assert!(
+            table.contains(
+                "#1 held: task 5_1 is HELD (REQUEUE_HOLD): `scontrol release 5_1` lets it run"
+            ),
+            "{table}"
+        );
+        assert!(!table.contains("without a queued"), "{table}");
     }
 }
