@@ -187,11 +187,9 @@ fn no_active_task(out: &Path) -> bool {
     let jobs: Vec<String> = subs.iter().map(|s| s.job_id.clone()).collect();
     let view = scheduler(&jobs);
     subs.iter().all(|s| {
-        s.indices.iter().all(|&i| {
-            !view
-                .get(&(s.job_id.clone(), i))
-                .is_some_and(|t| t.is_active())
-        })
+        s.indices
+            .iter()
+            .all(|&i| !view.get(&s.task_key(i)).is_some_and(|t| t.is_active()))
     })
 }
 
@@ -418,4 +416,217 @@ fn rejected_submission_records_no_job_and_leaves_folders_consistent() {
     // The same command with a valid partition would submit both runs.
     let stdout = submit(&d, "rej", &["--partition", "debug", "--emit-only"]);
     assert!(stdout.contains("2 in this array (--array=0-1)"), "{stdout}");
+}
+
+/// The runner with the cluster's SLURM_CONF in `dir`, `PATH` starting with `first` if given.
+fn runner_with_path(dir: &Path, first: Option<&Path>) -> Command {
+    let mut c = runner_in(dir);
+    if let Some(f) = first {
+        let path = std::env::var("PATH").unwrap_or_default();
+        c.env("PATH", format!("{}:{path}", f.display()));
+    }
+    c
+}
+
+fn out_text(o: &std::process::Output) -> (String, String) {
+    (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+fn wait_finished(out: &Path, runs: &[PathBuf], episodes: u64) {
+    poll(
+        "every run to finish",
+        Duration::from_secs(300),
+        || diagnose(out, runs),
+        || runs.iter().all(|r| finished(r, episodes)) && no_active_task(out),
+    );
+}
+
+#[test]
+fn a_grid_beyond_max_array_size_runs_as_several_arrays() {
+    let d = scratch("slurm_split");
+    write(
+        &d.join("sweep.yaml"),
+        &sweep_yaml("split", &["a", "b"], "2", 10, 5),
+    );
+    let o = runner_in(&d)
+        .args([
+            "sweep",
+            "sweep.yaml",
+            "--backend",
+            "slurm",
+            "--out",
+            "split",
+        ])
+        .env("PANDA_RL_MAX_ARRAY_SIZE", "3")
+        .output()
+        .unwrap();
+    let (stdout, stderr) = out_text(&o);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stdout.contains("4 in this array (grid indices 0-3, split into 2 arrays"),
+        "{stdout}"
+    );
+    let out = d.join("split");
+    let subs = submissions(&out);
+    assert_eq!(subs.len(), 2, "{stdout}");
+    assert_eq!(
+        (subs[0].offset, subs[0].indices.clone()),
+        (0, vec![0, 1, 2])
+    );
+    assert_eq!((subs[1].offset, subs[1].indices.clone()), (3, vec![3]));
+    let script = std::fs::read_to_string(out.join("slurm/array_3.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0\n"), "{script}");
+    let runs = run_dirs(&out, &["a", "b"], &[0, 1]);
+    wait_finished(&out, &runs, 10);
+    // Array task 0 of the second array trained grid index 3 (variant b, seed 1).
+    let log =
+        std::fs::read_to_string(out.join(format!("slurm/logs/split_{}_0.out", subs[1].job_id)))
+            .unwrap();
+    assert!(
+        log.contains("array index 3 -> point_reach b seed 1"),
+        "{log}"
+    );
+    let o = runner_in(&d)
+        .args(["sweep", "status", "split"])
+        .output()
+        .unwrap();
+    let (table, _) = out_text(&o);
+    let row3 = table
+        .lines()
+        .find(|l| l.trim_start().starts_with("3 "))
+        .unwrap();
+    assert!(row3.contains(&format!("{}_0", subs[1].job_id)), "{table}");
+}
+
+/// A stand-in for sbatch that really submits, then fails the way a busy controller or a full
+/// disk would: `timeout` reports an error after queueing, `ledger` makes the submissions file
+/// unwritable.
+fn fake_sbatch(dir: &Path, mode: &str, ledger: &Path) -> PathBuf {
+    let bin = dir.join(format!("fake_{mode}"));
+    std::fs::create_dir_all(&bin).unwrap();
+    let action = match mode {
+        "timeout" => "echo 'sbatch: error: Batch job submission failed: Socket timed out on send/recv operation' >&2\nexit 1".to_string(),
+        _ => format!("mkdir '{}'\necho \"$out\"", ledger.display()),
+    };
+    let real = String::from_utf8(
+        Command::new("sh")
+            .args(["-c", "command -v sbatch"])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    let script = format!(
+        "#!/bin/sh\nout=$('{}' \"$@\") || exit $?\n{action}\n",
+        real.trim()
+    );
+    let p = bin.join("sbatch");
+    write(&p, &script);
+    std::fs::set_permissions(&p, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    bin
+}
+
+#[test]
+fn a_submission_whose_sbatch_or_record_fails_after_queueing_is_never_duplicated() {
+    let d = scratch("slurm_ledger");
+    write(
+        &d.join("sweep.yaml"),
+        &sweep_yaml("led", &["a"], "2", 10, 5),
+    );
+
+    // sbatch queues the array, then reports a timeout: the job is found by its comment.
+    let out = d.join("t");
+    let bin = fake_sbatch(&d, "timeout", &out.join("slurm/submissions.jsonl"));
+    let o = runner_with_path(&d, Some(&bin))
+        .args(["sweep", "sweep.yaml", "--backend", "slurm", "--out", "t"])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = out_text(&o);
+    assert!(o.status.success(), "{stdout}{stderr}");
+    let subs = submissions(&out);
+    assert_eq!(subs.len(), 1, "{stdout}");
+    assert!(
+        stdout.contains(&format!(
+            "sbatch failed (exit status: 1: sbatch: error: Batch job submission failed: Socket timed out on send/recv operation) but queued array job {} (comment panda-rl:{}) anyway",
+            subs[0].job_id, subs[0].token
+        )),
+        "{stdout}"
+    );
+    let again = submit(&d, "t", &[]);
+    assert!(
+        again.contains("nothing to submit") && submissions(&out).len() == 1,
+        "{again}"
+    );
+    wait_finished(&out, &run_dirs(&out, &["a"], &[0, 1]), 10);
+
+    // sbatch succeeds but the ledger cannot be written: the job id and scancel are printed,
+    // and the next submission records the job instead of submitting its runs again.
+    let out = d.join("l");
+    let ledger = out.join("slurm/submissions.jsonl");
+    let bin = fake_sbatch(&d, "ledger", &ledger);
+    let o = runner_with_path(&d, Some(&bin))
+        .args(["sweep", "sweep.yaml", "--backend", "slurm", "--out", "l"])
+        .output()
+        .unwrap();
+    let (stdout, stderr) = out_text(&o);
+    assert_eq!(o.status.code(), Some(1), "{stdout}{stderr}");
+    let job = stdout
+        .strip_prefix("submitted array job ")
+        .and_then(|r| r.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no job id printed: {stdout}"))
+        .to_string();
+    assert!(
+        stderr.contains(&format!(
+            "sbatch queued array job {job}, but recording it in"
+        )) && stderr.contains(&format!("`scancel {job}` cancels it")),
+        "{stderr}"
+    );
+    std::fs::remove_dir(&ledger).unwrap();
+    let again = submit(&d, "l", &[]);
+    assert!(
+        again.contains(&format!("warning: array job {job} (comment panda-rl:"))
+            && again.contains("recorded it now"),
+        "{again}"
+    );
+    let subs = submissions(&out);
+    assert_eq!(subs.len(), 1, "{again}");
+    assert_eq!(subs[0].job_id, job);
+    assert_eq!(subs[0].indices, vec![0, 1]);
+    wait_finished(&out, &run_dirs(&out, &["a"], &[0, 1]), 10);
+}
+
+#[test]
+fn held_tasks_are_shown_with_the_release_command_and_not_submitted_again() {
+    let d = scratch("slurm_held");
+    write(
+        &d.join("sweep.yaml"),
+        &sweep_yaml("held", &["a"], "2", 10, 5),
+    );
+    let stdout = submit(&d, "h", &["--sbatch-line=--hold"]);
+    let out = d.join("h");
+    let job = submissions(&out)[0].job_id.clone();
+    let o = runner_in(&d)
+        .args(["sweep", "status", "h"])
+        .output()
+        .unwrap();
+    let (table, _) = out_text(&o);
+    assert!(
+        table.contains(&format!("#0 held: task {job}_0 is HELD (JobHeld"))
+            && table.contains(&format!("`scontrol release {job}_0` lets it run")),
+        "{stdout}\n{table}"
+    );
+    assert!(table.contains("scheduler: 2 held"), "{table}");
+    assert!(!table.contains("without a queued"), "{table}");
+    let again = submit(&d, "h", &[]);
+    assert!(
+        again.contains("nothing to submit")
+            && again.contains(&format!("`scontrol release {job}_1` lets it run")),
+        "{again}"
+    );
+    assert_eq!(submissions(&out).len(), 1);
+    slurm_ok("scontrol", &["release", &job]);
+    wait_finished(&out, &run_dirs(&out, &["a"], &[0, 1]), 10);
 }

@@ -560,14 +560,16 @@ pub fn parse_max_array_size(config: &str) -> Option<usize> {
 }
 
 /// Splits grid indices into arrays whose task ids (index - offset) stay below `max`:
-/// (offset, grid indices) per array.
+/// (offset, grid indices) per array. Offsets are multiples of `max`, so below it the array
+/// task id is the grid index.
 pub fn split_arrays(indices: &[usize], max: usize) -> Vec<(usize, Vec<usize>)> {
     let sorted: BTreeSet<usize> = indices.iter().copied().collect();
     let mut out: Vec<(usize, Vec<usize>)> = Vec::new();
     for i in sorted {
+        let offset = i - i % max.max(1);
         match out.last_mut() {
-            Some((offset, v)) if i - *offset < max => v.push(i),
-            _ => out.push((i, vec![i])),
+            Some((o, v)) if *o == offset => v.push(i),
+            _ => out.push((offset, vec![i])),
         }
     }
     out
@@ -1793,7 +1795,7 @@ mod tests {
         );
         assert_eq!(
             split_arrays(&[1500, 2], 1001),
-            vec![(2, vec![2]), (1500, vec![1500])]
+            vec![(0, vec![2]), (1001, vec![1500])]
         );
         let cfg = "Configuration data as of 2026-01-01T00:00:00\nMaxArraySize            = 1001\nMaxJobCount = 10000\n";
         assert_eq!(parse_max_array_size(cfg), Some(1001));
