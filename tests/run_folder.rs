@@ -339,3 +339,32 @@ fn kill_then_two_competing_resumers_one_trains_the_other_leaves() {
     );
     same_as(&full, &d);
 }
+
+/// The `train.lock` an older runner left (a `flock` file holding "pid N on host") is broken
+/// once it is older than the stale timeout, and respected while it is fresh.
+#[test]
+fn an_old_format_lock_is_judged_by_its_age() {
+    for (label, age, breaks) in [("old", 3600, true), ("fresh", 0, false)] {
+        let d = scratch(&format!("legacy_lock_{label}"));
+        write(&d.join("run.yaml"), &spec(10));
+        write(&d.join("train.lock"), "pid 99 on oldhost");
+        let f = std::fs::File::options()
+            .write(true)
+            .open(d.join("train.lock"))
+            .unwrap();
+        f.set_modified(std::time::SystemTime::now() - std::time::Duration::from_secs(age))
+            .unwrap();
+        drop(f);
+        let (code, err) = train_err(&d);
+        if breaks {
+            assert_eq!(code, Some(0), "{label}: {err}");
+            assert!(err.contains("past the 600 s timeout"), "{label}: {err}");
+        } else {
+            assert_eq!(code, Some(4), "{label}: {err}");
+            assert!(
+                err.contains("is being trained by an unknown process (train.lock is not a lock"),
+                "{label}: {err}"
+            );
+        }
+    }
+}

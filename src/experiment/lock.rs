@@ -68,11 +68,17 @@ pub struct LockInfo {
     pub heartbeat: u64,
     /// The stale timeout the holder runs with (seconds).
     pub stale_seconds: f64,
+    /// Set (never written) for a file that is not a lock of this format: why.
+    #[serde(skip)]
+    pub unreadable: Option<String>,
 }
 
 impl LockInfo {
     /// "slurm task 12_3 (job 15), pid 7 on node1" or "pid 7 on node1".
     pub fn describe(&self) -> String {
+        if let Some(why) = &self.unreadable {
+            return format!("an unknown process (train.lock is not a lock of this runner: {why})");
+        }
         let who = format!("pid {} on {}", self.pid, self.host);
         match (&self.slurm_task, &self.slurm_job) {
             (Some(t), Some(j)) => format!("slurm task {t} (job {j}), {who}"),
@@ -84,6 +90,11 @@ impl LockInfo {
     /// Seconds since the heartbeat, by this machine's clock (0 if it lies in the future).
     pub fn age(&self) -> u64 {
         unix_now().saturating_sub(self.heartbeat)
+    }
+
+    /// A lock file of an unknown format, judged by its modification time only.
+    fn is_unreadable(&self) -> bool {
+        self.unreadable.is_some()
     }
 }
 
@@ -166,6 +177,7 @@ pub fn me(timing: Timing) -> LockInfo {
         slurm_cluster: env_var("SLURM_CLUSTER_NAME"),
         heartbeat: unix_now(),
         stale_seconds: timing.stale.as_secs_f64(),
+        unreadable: None,
     }
 }
 
@@ -175,10 +187,13 @@ pub fn process_suffix() -> String {
 }
 
 /// Reads `train.lock`: Ok(None) if there is none. An unparsable file (a write caught half
-/// way) is retried a few times before it is an error.
-pub fn read(path: &Path) -> Result<Option<LockInfo>> {
+/// way) is read again up to `retries` times before it is an error.
+pub fn read(path: &Path, retries: u32) -> Result<Option<LockInfo>> {
     let mut last = String::new();
-    for attempt in 0..5 {
+    for attempt in 0..=retries {
+        if attempt > 0 {
+            std::thread::sleep(Duration::from_millis(20 << attempt));
+        }
         match std::fs::read(path) {
             Ok(bytes) => match serde_json::from_slice::<LockInfo>(&bytes) {
                 Ok(info) => return Ok(Some(info)),
@@ -187,7 +202,6 @@ pub fn read(path: &Path) -> Result<Option<LockInfo>> {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
             Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
         }
-        std::thread::sleep(Duration::from_millis(20 << attempt));
     }
     anyhow::bail!("{} is not a lock file ({last})", path.display())
 }
@@ -227,6 +241,15 @@ fn slurm_job_live(job: &str) -> Option<bool> {
 /// Why the holder is provably gone, or None if it may still be working.
 pub fn gone(info: &LockInfo, timing: Timing) -> Option<String> {
     let here = me(timing);
+    if info.is_unreadable() {
+        let age = info.age();
+        return (age as f64 > timing.stale.as_secs_f64()).then(|| {
+            format!(
+                "it was last changed {age} s ago, past the {:.0} s timeout",
+                timing.stale.as_secs_f64()
+            )
+        });
+    }
     if info.host == here.host && !info.boot_id.is_empty() && info.boot_id == here.boot_id {
         let running = start_ticks(info.pid);
         if running.is_none() || (info.start_ticks.is_some() && running != info.start_ticks) {
@@ -317,10 +340,33 @@ impl RunLock {
             if linked {
                 return Ok(RunLock::start(lock, shown, file, info, timing));
             }
-            let held = match read(lock) {
+            let held = match read(lock, 3) {
                 Ok(Some(h)) => h,
                 Ok(None) => continue, // released meanwhile
-                Err(e) => return Err(e),
+                // Not a lock of this format (an older runner's `flock` file, or garbage): its
+                // age is its heartbeat.
+                Err(e) => match std::fs::metadata(lock).and_then(|m| m.modified()) {
+                    Ok(t) => LockInfo {
+                        host: "?".into(),
+                        boot_id: String::new(),
+                        pid: 0,
+                        start_ticks: None,
+                        slurm_job: None,
+                        slurm_task: None,
+                        slurm_restart: None,
+                        slurm_cluster: None,
+                        token: String::new(),
+                        heartbeat: t
+                            .duration_since(std::time::UNIX_EPOCH)
+                            .map_or(0, |d| d.as_secs()),
+                        stale_seconds: timing.stale.as_secs_f64(),
+                        unreadable: Some(format!("{e:#}")),
+                    },
+                    Err(m) if m.kind() == std::io::ErrorKind::NotFound => continue,
+                    Err(m) => {
+                        return Err(m).with_context(|| format!("cannot stat {}", lock.display()))
+                    }
+                },
             };
             let Some(why) = gone(&held, timing) else {
                 return Err(RunBusy {
@@ -341,8 +387,8 @@ impl RunLock {
                     return Err(e).with_context(|| format!("cannot break {}", lock.display()))
                 }
             }
-            let moved = read(&aside).ok().flatten();
-            if moved.as_ref().map(|m| &m.token) != Some(&held.token) {
+            let moved = read(&aside, 3).ok().flatten();
+            if held.unreadable.is_none() && moved.as_ref().map(|m| &m.token) != Some(&held.token) {
                 let _ = std::fs::hard_link(&aside, lock);
             } else {
                 eprintln!(
@@ -395,7 +441,7 @@ impl RunLock {
         }
         let now = match look {
             Ok(m) if same_file(&mine, &m) => return Ok(()),
-            Ok(_) => match read(&self.path) {
+            Ok(_) => match read(&self.path, 3) {
                 Ok(Some(h)) => format!("is held by {}", h.describe()),
                 _ => "belongs to another process".into(),
             },

@@ -459,7 +459,7 @@ pub fn status_table(sweep: &Sweep) -> String {
 
 /// The holder of a run's `train.lock`, if any, and why it is gone if it provably is.
 pub fn lock_holder(r: &GridRun) -> Option<(super::lock::LockInfo, Option<String>)> {
-    let info = super::lock::read(&RunDir::new(&r.dir).lock()).ok()??;
+    let info = super::lock::read(&RunDir::new(&r.dir).lock(), 0).ok()??;
     let gone = super::lock::gone(&info, super::lock::Timing::from_env());
     Some((info, gone))
 }
