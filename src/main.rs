@@ -46,6 +46,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Start over at episode 0 when the folder holds logs but no checkpoint (deletes them).
+        #[arg(long)]
+        restart: bool,
     },
     /// Run a study: expand a sweep file into run folders <out>/<task>/<variant>/seed<k>/ and
     /// train them here or as a Slurm job array (--backend slurm); rerunning resumes (finished
@@ -292,7 +295,8 @@ fn main() -> ExitCode {
             until,
             threads,
             quiet,
-        } => train(&path, out.as_deref(), until, threads, quiet),
+            restart,
+        } => train(&path, out.as_deref(), until, threads, quiet, restart),
         Command::Sweep(args) => run_sweep(args),
         Command::Replay {
             run,
@@ -319,6 +323,10 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
+            if panda_rl::experiment::lock::is_busy(&e) {
+                // Another process holds the run: distinct from a failure and from "done".
+                return ExitCode::from(panda_rl::experiment::lock::BUSY_EXIT_CODE);
+            }
             ExitCode::FAILURE
         }
     }
@@ -330,6 +338,7 @@ fn train(
     until: Option<u64>,
     threads: Option<usize>,
     quiet: bool,
+    restart: bool,
 ) -> anyhow::Result<ExitCode> {
     system::configure_torch_threads(threads);
     let dir = run::prepare(path, out)?;
@@ -338,6 +347,7 @@ fn train(
         progress: !quiet,
         until,
         stop: Some(stop),
+        restart,
     };
     match run::train(&dir, &opts)? {
         run::Outcome::Done => {
@@ -399,6 +409,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         progress: !args.quiet,
         stop,
         runner: std::env::current_exe()?,
+        grace: pool::stop_grace_from_env(),
     };
     let reports = pool::run_local(&sw, &opts)?;
     emit(&pool::summary_table(&reports))?;
@@ -415,7 +426,10 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         .filter(|r| {
             matches!(
                 r.outcome,
-                pool::RunOutcome::Stopped | pool::RunOutcome::NotStarted
+                pool::RunOutcome::Stopped
+                    | pool::RunOutcome::NotStarted
+                    | pool::RunOutcome::Busy { .. }
+                    | pool::RunOutcome::Killed { .. }
             )
         })
         .count();
@@ -441,11 +455,16 @@ fn sweep_task(
     let outcome = slurm::run_task(sweep_file, index, digest)?;
     match &outcome {
         slurm::TaskOutcome::AlreadyFinished => {
-            eprintln!("run {index} of {} is finished already", sweep_file.display())
+            eprintln!(
+                "run {index} of {} is finished already",
+                sweep_file.display()
+            )
         }
         slurm::TaskOutcome::Busy(holder) => eprintln!(
-            "run {index} of {} is being trained by another process ({holder}); leaving it to that one",
-            sweep_file.display()
+            "run {index} of {} is being trained by another process ({holder}); leaving it to \
+             that one (exit code {})",
+            sweep_file.display(),
+            panda_rl::experiment::lock::BUSY_EXIT_CODE
         ),
         _ => {}
     }
@@ -527,6 +546,9 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
     }
     let sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
     let r = report::build(&sw)?;
+    for note in r.runs.iter().flat_map(|x| &x.notes) {
+        eprintln!("note: {note}");
+    }
     report::write(&r, folder)
 }
 

@@ -29,6 +29,8 @@ pub const EVAL_COLUMNS: &[&str] = &[
 pub struct CsvLog {
     file: File,
     path: PathBuf,
+    /// Bytes the file should have: its length at open plus what this process appended.
+    expected: u64,
 }
 
 /// A number as written to CSV: shortest round-trip form; NaN as an empty field.
@@ -44,13 +46,12 @@ impl CsvLog {
     /// Creates the file with its header, or opens an existing one after checking the header.
     pub fn open(path: &Path, columns: &[&str]) -> io::Result<CsvLog> {
         let header = format!("{}\n", columns.join(","));
-        let exists = path.exists();
         let mut file = OpenOptions::new()
             .read(true)
             .append(true)
             .create(true)
             .open(path)?;
-        if exists && file.metadata()?.len() > 0 {
+        if file.metadata()?.len() > 0 {
             let mut first = vec![0u8; header.len()];
             file.seek(SeekFrom::Start(0))?;
             let ok = file.read_exact(&mut first).is_ok() && first == header.as_bytes();
@@ -68,19 +69,29 @@ impl CsvLog {
             file.write_all(header.as_bytes())?;
             file.sync_data()?;
         }
+        let expected = file.metadata()?.len();
         Ok(CsvLog {
             file,
             path: path.to_path_buf(),
+            expected,
         })
     }
 
+    /// Appends a row; a row that could not be written whole is cut off again.
     pub fn append(&mut self, fields: &[String]) -> io::Result<()> {
         let mut line = fields.join(",");
         line.push('\n');
-        self.file
-            .write_all(line.as_bytes())
-            .and_then(|()| self.file.flush())
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", self.path.display())))
+        append_whole(
+            &mut self.file,
+            &self.path,
+            line.as_bytes(),
+            &mut self.expected,
+        )
+    }
+
+    /// Fails if the file's length is not what this process wrote (another process writes it).
+    pub fn check_untouched(&self) -> io::Result<()> {
+        check_length(&self.file, &self.path, self.expected)
     }
 
     /// Current size in bytes (recorded in checkpoints).
@@ -95,6 +106,39 @@ impl CsvLog {
     pub fn sync(&self) -> io::Result<()> {
         self.file.sync_data()
     }
+}
+
+/// Appends `bytes` at the end of `file` (opened for append), whose length should be
+/// `expected`; on failure (a full disk) cuts it back to `expected`, so no torn record stays.
+pub fn append_whole(
+    file: &mut File,
+    path: &Path,
+    bytes: &[u8],
+    expected: &mut u64,
+) -> io::Result<()> {
+    match file.write_all(bytes).and_then(|()| file.flush()) {
+        Ok(()) => {
+            *expected += bytes.len() as u64;
+            Ok(())
+        }
+        Err(e) => {
+            let _ = file.set_len(*expected);
+            Err(io::Error::new(e.kind(), format!("{}: {e}", path.display())))
+        }
+    }
+}
+
+/// Fails unless `file` has `expected` bytes.
+pub fn check_length(file: &File, path: &Path, expected: u64) -> io::Result<()> {
+    let now = file.metadata()?.len();
+    if now != expected {
+        return Err(io::Error::other(format!(
+            "{} has {now} bytes but this process wrote {expected}: another process is writing \
+             this run folder",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Cuts a file back to `len` bytes (resume drops rows written after the checkpoint).
@@ -127,6 +171,31 @@ pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
 /// or the error names the file and the line.
 pub fn read_csv(path: &Path) -> io::Result<(Vec<String>, Vec<Vec<String>>)> {
     let text = std::fs::read_to_string(path)?;
+    parse_csv(path, &text)
+}
+
+/// As [`read_csv`], but a last row cut short (no final newline: a crash or a full disk while
+/// it was written) is left out and described in the third value.
+pub type WholeRows = (Vec<String>, Vec<Vec<String>>, Option<String>);
+pub fn read_csv_whole_rows(path: &Path) -> io::Result<WholeRows> {
+    let text = std::fs::read_to_string(path)?;
+    let (whole, torn) = match text.rfind('\n') {
+        Some(i) if i + 1 < text.len() => (&text[..=i], Some(text.len() - i - 1)),
+        None if !text.is_empty() => ("", Some(text.len())),
+        _ => (text.as_str(), None),
+    };
+    let (h, rows) = parse_csv(path, whole)?;
+    let note = torn.map(|n| {
+        format!(
+            "{}: the last row is torn ({n} bytes without a newline); reported up to its last \
+             whole row",
+            path.display()
+        )
+    });
+    Ok((h, rows, note))
+}
+
+fn parse_csv(path: &Path, text: &str) -> io::Result<(Vec<String>, Vec<Vec<String>>)> {
     let mut lines = text.lines();
     let header: Vec<String> = lines
         .next()

@@ -64,13 +64,7 @@ impl RunDir {
     }
 }
 
-/// Another process is training this run folder (it holds `train.lock`).
-#[derive(Debug, thiserror::Error)]
-#[error("{dir} is being trained by {holder} (it holds {dir}/train.lock)")]
-pub struct RunBusy {
-    pub dir: String,
-    pub holder: String,
-}
+pub use super::lock::{LockLost, RunBusy};
 
 /// Who holds a lock: the Slurm task if any, the pid and the host.
 pub fn holder_description() -> String {
@@ -86,41 +80,6 @@ pub fn holder_description() -> String {
         ),
         _ => format!("pid {pid} on {host}"),
     }
-}
-
-/// Takes the run folder's lock (released when the file is dropped, or when the process dies).
-/// The holder is written into it by [`claim`] once the run's files checked out.
-fn lock_run(rd: &RunDir) -> Result<std::fs::File> {
-    let path = rd.lock();
-    let f = std::fs::OpenOptions::new()
-        .create(true)
-        .truncate(false)
-        .read(true)
-        .write(true)
-        .open(&path)
-        .with_context(|| format!("cannot open {}", path.display()))?;
-    match f.try_lock() {
-        Ok(()) => {}
-        Err(std::fs::TryLockError::WouldBlock) => {
-            let holder = std::fs::read_to_string(&path).unwrap_or_default();
-            return Err(RunBusy {
-                dir: rd.root.display().to_string(),
-                holder: holder.trim().to_string(),
-            }
-            .into());
-        }
-        Err(std::fs::TryLockError::Error(e)) => {
-            return Err(e).with_context(|| format!("cannot lock {}", path.display()))
-        }
-    }
-    Ok(f)
-}
-
-fn claim(lock: &mut std::fs::File) -> Result<()> {
-    use std::io::Write;
-    lock.set_len(0)?;
-    lock.write_all(holder_description().as_bytes())?;
-    Ok(())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -209,6 +168,8 @@ pub struct TrainOptions {
     pub until: Option<u64>,
     /// Set by a signal handler: checkpoint at the end of the current episode and stop.
     pub stop: Option<Arc<AtomicBool>>,
+    /// Start over when logs exist without a checkpoint (they are deleted).
+    pub restart: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -234,7 +195,7 @@ pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let target = RunDir::new(&dir).spec();
     let same_file = target.canonicalize().ok() == spec_file.canonicalize().ok();
-    if target.exists() && !same_file && RunSpec::load(&target)? != spec {
+    if present(&target)? && !same_file && RunSpec::load(&target)? != spec {
         bail!(
             "{} already holds a different run spec than {}; refusing to overwrite it \
              (use another folder, or delete the old run)",
@@ -243,20 +204,59 @@ pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
         );
     }
     let yaml = spec.to_yaml();
-    if std::fs::read_to_string(&target).ok().as_deref() != Some(yaml.as_str()) {
+    let current = match std::fs::read_to_string(&target) {
+        Ok(t) => Some(t),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+        Err(e) => return Err(e).with_context(|| format!("cannot read {}", target.display())),
+    };
+    if current.as_deref() != Some(yaml.as_str()) {
         write_atomic(&target, yaml.as_bytes())?;
     }
     Ok(dir)
+}
+
+/// Whether `path` exists. Only NotFound means absent: any other error (EIO, ESTALE on a soft
+/// NFS mount, a Lustre eviction) fails with its reason, so that nothing is decided from it.
+pub fn present(path: &Path) -> Result<bool> {
+    match std::fs::metadata(path) {
+        Ok(_) => Ok(true),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e).with_context(|| {
+            format!(
+                "cannot tell whether {} exists; refusing to change the run folder until it \
+                 reads again",
+                path.display()
+            )
+        }),
+    }
 }
 
 fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
     let mut bytes = serde_json::to_vec_pretty(status)?;
     bytes.push(b'\n');
     // Status is advisory and rewritten every episode: rename for atomicity, skip the fsync.
-    let tmp = rd.root.join("status.json.tmp");
-    std::fs::write(&tmp, &bytes)?;
-    std::fs::rename(&tmp, rd.status())?;
+    let tmp = rd
+        .root
+        .join(format!("status.json.{}.tmp", super::lock::process_suffix()));
+    let res = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, rd.status()));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        // On a full disk (or quota) rewriting the existing file in place needs no new blocks.
+        if !super::checkpoint::is_out_of_space(&e) || !rewrite_in_place(&rd.status(), &bytes) {
+            return Err(e).with_context(|| format!("cannot write {}", rd.status().display()));
+        }
+    }
     Ok(())
+}
+
+fn rewrite_in_place(path: &Path, bytes: &[u8]) -> bool {
+    use std::os::unix::fs::FileExt;
+    let Ok(f) = std::fs::OpenOptions::new().write(true).open(path) else {
+        return false;
+    };
+    f.write_all_at(bytes, 0)
+        .and_then(|()| f.set_len(bytes.len() as u64))
+        .is_ok()
 }
 
 /// Hashes of the MJCF files a scene uses (the scene and everything it includes).
@@ -318,6 +318,7 @@ struct Run {
     train_log: CsvLog,
     eval_log: CsvLog,
     episode_log: EpisodeLog,
+    lock: Option<super::lock::RunLock>,
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
@@ -325,20 +326,28 @@ struct Run {
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
-    let mut lock = lock_run(&rd)?;
+    let lock = super::lock::RunLock::acquire(&rd.root, &rd.lock())?;
     // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
     // was, status.json included: the error goes to stderr (train.log under a sweep).
-    let mut run = open(spec, rd)?;
-    claim(&mut lock)?;
+    let mut run = open(spec, rd, opts.restart)?;
+    run.lock = Some(lock);
     let result = run.train_loop(opts);
     if let Err(e) = &result {
-        let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
-        let _ = write_status(&run.rd, &status);
+        // A process that lost the lock leaves status.json to the new holder.
+        if e.downcast_ref::<LockLost>().is_none() {
+            let status = run.status(RunState::Failed, 0.0, Some(format!("{e:#}")));
+            if let Err(w) = write_status(&run.rd, &status) {
+                eprintln!(
+                    "error: cannot record the failure in {} ({w:#}): {e:#}",
+                    run.rd.status().display()
+                );
+            }
+        }
     }
     result
 }
 
-fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
+fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
     let env = Env::new(&spec.env_config()).with_context(|| format!("task {}", spec.task))?;
     let eval_env = Env::new(&spec.env_config())?;
     let ctx = BuildContext {
@@ -360,10 +369,13 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
     let mut sessions: Vec<Session> = match std::fs::read(rd.versions()) {
         Ok(bytes) => serde_json::from_slice(&bytes)
             .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
-        Err(_) => Vec::new(),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => {
+            return Err(e).with_context(|| format!("cannot read {}", rd.versions().display()))
+        }
     };
 
-    let state = if rd.checkpoint().exists() {
+    let state = if present(&rd.checkpoint())? {
         if let Some(last) = sessions.last() {
             if last.mjcf != mjcf {
                 bail!(
@@ -402,14 +414,36 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
         })?;
         truncate_file(&rd.train_csv(), state.train_csv_len)?;
         truncate_file(&rd.eval_csv(), state.eval_csv_len)?;
-        if rd.episodes().exists() {
+        if state.episodes_len > 0 || present(&rd.episodes())? {
             truncate_file(&rd.episodes(), state.episodes_len)?;
         }
         state
     } else {
-        for p in [rd.train_csv(), rd.eval_csv(), rd.episodes()] {
-            if p.exists() {
-                std::fs::remove_file(&p)?;
+        let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
+        let mut found = Vec::new();
+        for p in &logs {
+            if present(p)? {
+                found.push(
+                    p.file_name()
+                        .unwrap_or_default()
+                        .to_string_lossy()
+                        .into_owned(),
+                );
+            }
+        }
+        if !found.is_empty() && !restart {
+            bail!(
+                "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
+                 restore the checkpoint, or pass --restart to delete them and start at episode 0",
+                rd.root.display(),
+                found.join(", ")
+            );
+        }
+        for p in &logs {
+            match std::fs::remove_file(p) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(e).with_context(|| format!("cannot delete {}", p.display())),
             }
         }
         LoopState {
@@ -447,6 +481,7 @@ fn open(spec: RunSpec, rd: RunDir) -> Result<Run> {
         train_log,
         eval_log,
         episode_log,
+        lock: None,
     })
 }
 
@@ -549,7 +584,16 @@ impl Run {
         }
     }
 
+    /// Fails unless this process still holds the run folder's lock.
+    fn guard(&self) -> Result<()> {
+        self.lock.as_ref().map_or(Ok(()), |l| l.check())
+    }
+
     fn checkpoint(&mut self) -> Result<()> {
+        self.guard()?;
+        self.train_log.check_untouched()?;
+        self.eval_log.check_untouched()?;
+        self.episode_log.check_untouched()?;
         self.train_log.sync()?;
         self.eval_log.sync()?;
         self.episode_log.sync()?;
@@ -604,6 +648,7 @@ impl Run {
         extra_seconds: f64,
         bar: &ProgressBar,
     ) -> Result<()> {
+        self.guard()?;
         let episode = acted.episode;
         let mut stats = UpdateStats {
             gradient_steps: acted.acting.0,
@@ -676,6 +721,7 @@ impl Run {
             self.spec.task, self.spec.variant, self.spec.seed
         ));
         bar.set_position(self.state.episode);
+        self.guard()?;
         write_status(&self.rd, &self.status(RunState::Running, 0.0, None))?;
 
         let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
@@ -715,6 +761,7 @@ impl Run {
             ));
             let exploration = self.agent.exploration();
             let r = run_episode(&mut self.env, self.agent.as_mut(), seed, true, record)?;
+            self.guard()?;
             self.state.reset_retries += u64::from(self.env.last_reset_retries());
             if let Some(s) = &r.saved {
                 self.episode_log.append(s)?;

@@ -120,6 +120,8 @@ pub struct GridRun {
 pub struct Sweep {
     pub spec: SweepSpec,
     pub source: PathBuf,
+    /// The sweep file's bytes as read (once): the grid, the digest and the copy come from them.
+    pub text: String,
     pub out: PathBuf,
     pub variants: Vec<String>,
     pub runs: Vec<GridRun>,
@@ -296,6 +298,7 @@ impl Sweep {
         Ok(Sweep {
             spec,
             source: source.to_path_buf(),
+            text: text.to_string(),
             out,
             variants: variants.into_iter().map(|(n, _)| n).collect(),
             runs,
@@ -306,7 +309,7 @@ impl Sweep {
     pub fn check_existing(&self) -> Result<()> {
         for r in &self.runs {
             let p = RunDir::new(&r.dir).spec();
-            if !p.exists() {
+            if !super::run::present(&p)? {
                 continue;
             }
             let existing = RunSpec::load(&p).with_context(|| {
@@ -335,12 +338,11 @@ impl Sweep {
         for r in &self.runs {
             std::fs::create_dir_all(&r.dir)?;
             let p = RunDir::new(&r.dir).spec();
-            if !p.exists() {
+            if !super::run::present(&p)? {
                 super::checkpoint::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
             }
         }
-        let text = std::fs::read(&self.source)?;
-        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), &text)?;
+        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), self.text.as_bytes())?;
         Ok(())
     }
 
@@ -460,5 +462,39 @@ pub fn status_table(sweep: &Sweep) -> String {
         sweep.runs.len(),
         summary.join(", ")
     ));
+    out + &run_notes(sweep)
+}
+
+/// The holder of a run's `train.lock`, if any, and why it is gone if it provably is.
+pub fn lock_holder(r: &GridRun) -> Option<(super::lock::LockInfo, Option<String>)> {
+    let info = super::lock::read(&RunDir::new(&r.dir).lock(), 0).ok()??;
+    let gone = super::lock::gone(&info, super::lock::Timing::from_env());
+    Some((info, gone))
+}
+
+/// Lines for `sweep status`: who holds each locked run, and each failed run's reason.
+pub fn run_notes(sweep: &Sweep) -> String {
+    let mut out = String::new();
+    for r in &sweep.runs {
+        if let Some((info, gone)) = lock_holder(r) {
+            out.push_str(&format!(
+                "#{} busy: held by {}, heartbeat {} s ago{}\n",
+                r.index,
+                info.describe(),
+                info.age(),
+                gone.map(|g| format!(
+                    " (its holder is gone: {g}; the next trainer breaks the lock)"
+                ))
+                .unwrap_or_default()
+            ));
+        }
+        if let Some(s) = Sweep::run_state(r).filter(|s| s.state == RunState::Failed) {
+            out.push_str(&format!(
+                "#{} failed: {}\n",
+                r.index,
+                s.reason.as_deref().unwrap_or("no reason recorded")
+            ));
+        }
+    }
     out
 }
