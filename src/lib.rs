@@ -1,4 +1,8 @@
 //! panda-rl: an experiment runner for value-based vs actor-critic RL on Franka Panda tasks.
+//!
+//! `unsafe` is allowed in two modules only: `mujoco` (the FFI) and `agent::rbf_simd` (the
+//! kernel's `#[target_feature]` entry points); each allows it itself.
+#![deny(unsafe_code)]
 
 pub mod agent;
 pub mod bench;

@@ -7,8 +7,8 @@ use std::process::ExitCode;
 fn long_version() -> &'static str {
     let v = system::versions();
     let s = format!(
-        "{} (git {})\nMuJoCo {}\nLibTorch {}\nBLAS {}",
-        v.panda_rl, v.git_commit, v.mujoco, v.libtorch, v.blas
+        "{} (git {})\nMuJoCo {}\nLibTorch {}\nBLAS {}\nCPU {}",
+        v.panda_rl, v.git_commit, v.mujoco, v.libtorch, v.blas, v.cpu
     );
     Box::leak(s.into_boxed_str())
 }

@@ -10,6 +10,10 @@ pub struct Versions {
     pub mujoco: String,
     pub libtorch: String,
     pub blas: String,
+    /// The CPU paths in use: the RBF kernel's instruction set and whether LibTorch can run
+    /// bf16 products in hardware (empty in sessions recorded before this field existed).
+    #[serde(default)]
+    pub cpu: String,
 }
 
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -97,7 +101,38 @@ pub fn versions() -> Versions {
         mujoco: crate::mujoco::version_string(),
         libtorch: libtorch_version(),
         blas: blas_library(),
+        cpu: cpu_paths(),
     }
+}
+
+/// "rbf kernel <path>; bf16 <hardware>": what a run's arithmetic ran on.
+pub fn cpu_paths() -> String {
+    format!(
+        "rbf kernel {}; bf16 {}",
+        crate::agent::rbf_kernel::KernelPath::detect().name(),
+        bf16_hardware()
+    )
+}
+
+/// The CPU's bf16 matrix support LibTorch's oneDNN can use: "AMX-BF16", "AVX512-BF16" or
+/// "none (emulated)".
+pub fn bf16_hardware() -> &'static str {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+        let flags = cpuinfo
+            .lines()
+            .find(|l| l.starts_with("flags"))
+            .unwrap_or_default();
+        let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+        if has("amx_bf16") {
+            return "AMX-BF16";
+        }
+        if has("avx512_bf16") {
+            return "AVX512-BF16";
+        }
+    }
+    "none (emulated)"
 }
 
 /// One LibTorch thread per process unless `threads` or `PANDA_RL_TORCH_THREADS` says

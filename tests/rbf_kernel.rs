@@ -3,7 +3,8 @@
 
 use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use panda_rl::agent::rbf_kernel::{
-    best_centroids, centroid_q_values, centroid_q_values_tensor, DIST_EPS,
+    best_centroids, centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
+    DIST_EPS,
 };
 use panda_rl::rng::stream;
 use rand::Rng as _;
@@ -199,5 +200,61 @@ fn centroid_maximum_is_within_the_exp_beta_bound_of_a_grid_search() {
             "beta {beta}: largest grid-minus-centroid gap {max_gap:e}, largest bound / (vmax - vmin) \
              {max_bound:e}, worst gap - bound {worst_gap_over_bound:e}"
         );
+    }
+}
+
+/// Every instruction-set path this machine has gives the baseline path's bits, in each of the
+/// exponential's three regimes (small distances, no underflow, underflow), for action
+/// dimensions with and without a compiled loop, N around the 16-lane chunk, near-duplicate
+/// centroids and ties.
+#[test]
+fn every_cpu_path_gives_the_baseline_bits() {
+    let paths = KernelPath::available();
+    eprintln!("paths on this CPU: {paths:?}");
+    assert_eq!(paths[0], KernelPath::Baseline);
+    assert_eq!(KernelPath::detect(), *paths.last().unwrap());
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        assert_eq!(KernelPath::detect(), KernelPath::Avx512);
+    }
+    let mut rng = stream(12, "kernel-paths", 0);
+    let mut compared = 0;
+    for &(b, n, a) in &[
+        (2, 1, 1),
+        (2, 15, 2),
+        (2, 16, 8),
+        (2, 17, 8),
+        (1, 33, 3),
+        (1, 100, 8),
+        (1, 47, 9),
+        (1, 20, 12),
+    ] {
+        for &beta in &[0.05f32, 1.0, 30.0, 2000.0] {
+            let mut c: Vec<f32> = (0..b * n * a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+            if n > 3 {
+                // A near-duplicate and an exact duplicate.
+                for k in 0..a {
+                    c[a + k] = c[k] + 1e-5;
+                    c[2 * a + k] = c[k];
+                }
+            }
+            let v: Vec<f32> = (0..b * n).map(|_| rng.gen_range(-3.0..10.0)).collect();
+            let base = centroid_q_values_on(KernelPath::Baseline, &c, &v, b, n, a, beta);
+            assert!(base.iter().all(|q| q.is_finite()));
+            for &path in &paths[1..] {
+                let q = centroid_q_values_on(path, &c, &v, b, n, a, beta);
+                for (j, (x, y)) in q.iter().zip(&base).enumerate() {
+                    assert_eq!(
+                        x.to_bits(),
+                        y.to_bits(),
+                        "{path:?} vs baseline at B {b} N {n} A {a} beta {beta}, entry {j}: {x} vs {y}"
+                    );
+                }
+                compared += 1;
+            }
+        }
+    }
+    if paths.len() > 1 {
+        assert_eq!(compared, 8 * 4 * (paths.len() - 1));
     }
 }

@@ -4,6 +4,7 @@ pub mod nets;
 pub mod optim;
 pub mod rbf_dqn;
 pub mod rbf_kernel;
+mod rbf_simd;
 
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};

@@ -9,16 +9,20 @@
 //! distance of the scaled points (the 1e-7 scaled by kappa^2).
 //!
 //! Plain safe f32 loops laid out for auto-vectorisation: coordinates transposed so that the
-//! loop over j reads contiguous memory, the action dimension a compile-time constant up to 8,
-//! row sums in fixed-width lane accumulators. The order of every sum is fixed, so the result is
-//! bitwise reproducible and does not depend on the vector width the compiler picks.
+//! loop over j reads contiguous memory in whole chunks of 16 centroids, the action dimension a
+//! compile-time constant up to 8, row sums in fixed-width lane accumulators. The loops are
+//! compiled once per [`KernelPath`] (AVX-512F, AVX2+FMA, the x86-64 baseline) by the
+//! `#[target_feature]` functions of `rbf_simd`, chosen at run time. The order of every sum is
+//! fixed and no multiply-add is fused, so every path gives the same bits.
 
+pub use super::rbf_simd::KernelPath;
+use super::rbf_simd::{self, ExpRange, Rows, CHUNK};
 use tch::{Kind, Tensor};
 
 /// The constant the reference adds under the square root.
 pub const DIST_EPS: f32 = 1e-7;
 
-/// Width of the accumulators of the row sums.
+/// Width of the accumulators of `max_abs`.
 const LANES: usize = 8;
 
 /// Above this x, 2^-x is flushed to zero (2^-126 is the smallest normal f32).
@@ -56,10 +60,12 @@ fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
     let t = ROUNDER - xc;
     let n = t - ROUNDER; // round(-x)
     let g = xc + n; // -f
-                    // Estrin's scheme: a shorter dependency chain than Horner's, so iterations overlap.
+                    // Estrin's scheme (a shorter dependency chain than Horner's, so iterations overlap) with
+                    // fused multiply-adds, exactly as the vector paths of `rbf_simd` evaluate it.
     let g2 = g * g;
     let g4 = g2 * g2;
-    let p = ((1.0 + C1 * g) + g2 * (C2 + C3 * g)) + g4 * ((C4 + C5 * g) + C6 * g2);
+    let p01 = g2.mul_add(C3.mul_add(g, C2), C1.mul_add(g, 1.0));
+    let p = g4.mul_add(C6.mul_add(g2, C5.mul_add(g, C4)), p01);
     let n_int = t.to_bits().wrapping_sub(ROUNDER.to_bits()) as i32;
     let scale = f32::from_bits(((n_int + 127) as u32) << 23);
     if FLUSH && x > EXP2_MAX_ARG {
@@ -69,12 +75,24 @@ fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
     }
 }
 
+/// 2^-x for 0 <= x <= 1/2 as the kernel computes it when every scaled distance is that small
+/// (the paper's settings): a degree-4 polynomial, relative error below 1.6e-7.
+pub fn exp2_neg_small(x: f32) -> f32 {
+    let [c0, c1, c2, c3, c4] = rbf_simd::SMALL_EXP2;
+    c4.mul_add(x, c3)
+        .mul_add(x, c2)
+        .mul_add(x, c1)
+        .mul_add(x, c0)
+}
+
 /// Reusable buffers for [`centroid_q_values_into`].
 #[derive(Debug, Default, Clone)]
 pub struct Scratch {
-    /// Centroids transposed to A rows of N.
+    /// Scaled centroids in chunks (see `state_q_values`).
     coords: Vec<f32>,
-    weights: Vec<f32>,
+    /// Scaled centroids, N x A.
+    scaled: Vec<f32>,
+    values: Vec<f32>,
     num: Vec<f32>,
     den: Vec<f32>,
 }
@@ -97,8 +115,22 @@ fn check_shapes(centroids: &[f32], values: &[f32], batch: usize, n: usize, a: us
 }
 
 /// Q(s_b, a_bj) for every state b and centroid j, written to `out` (B x N, row-major).
-/// `centroids` is B x N x A and `values` B x N, both row-major.
+/// `centroids` is B x N x A and `values` B x N, both row-major. Runs on the widest
+/// [`KernelPath`] this CPU has; every path gives the same bits.
 pub fn centroid_q_values(
+    centroids: &[f32],
+    values: &[f32],
+    batch: usize,
+    n: usize,
+    a: usize,
+    beta: f32,
+) -> Vec<f32> {
+    centroid_q_values_on(KernelPath::detect(), centroids, values, batch, n, a, beta)
+}
+
+/// [`centroid_q_values`] on a chosen path. Panics if this CPU lacks the path's features.
+pub fn centroid_q_values_on(
+    path: KernelPath,
     centroids: &[f32],
     values: &[f32],
     batch: usize,
@@ -108,7 +140,15 @@ pub fn centroid_q_values(
 ) -> Vec<f32> {
     let mut out = vec![0f32; batch * n];
     let mut scratch = Scratch::default();
-    centroid_q_values_into(centroids, values, batch, n, a, beta, &mut scratch, &mut out);
+    let args = KernelArgs {
+        centroids,
+        values,
+        batch,
+        n,
+        a,
+        beta,
+    };
+    run_on(path, &args, &mut scratch, &mut out);
     out
 }
 
@@ -124,19 +164,25 @@ pub fn centroid_q_values_into(
     scratch: &mut Scratch,
     out: &mut [f32],
 ) {
-    check_shapes(centroids, values, batch, n, a);
-    assert_eq!(out.len(), batch * n, "rbf kernel: output must be B x N");
-    for b in 0..batch {
-        state_q_values(
-            &centroids[b * n * a..(b + 1) * n * a],
-            &values[b * n..(b + 1) * n],
-            n,
-            a,
-            beta,
-            scratch,
-            &mut out[b * n..(b + 1) * n],
-        );
-    }
+    let args = KernelArgs {
+        centroids,
+        values,
+        batch,
+        n,
+        a,
+        beta,
+    };
+    run_on(KernelPath::detect(), &args, scratch, out);
+}
+
+fn run_on(path: KernelPath, args: &KernelArgs, scratch: &mut Scratch, out: &mut [f32]) {
+    check_shapes(args.centroids, args.values, args.batch, args.n, args.a);
+    assert_eq!(
+        out.len(),
+        args.batch * args.n,
+        "rbf kernel: output must be B x N"
+    );
+    kernel(path, args, scratch, out);
 }
 
 /// The best centroid of each state (the first one on ties; NaN wins so that divergence shows).
@@ -175,7 +221,35 @@ pub fn argmax(row: &[f32]) -> (usize, f32) {
     best
 }
 
+/// The kernel's inputs (shapes already checked).
+struct KernelArgs<'a> {
+    centroids: &'a [f32],
+    values: &'a [f32],
+    batch: usize,
+    n: usize,
+    a: usize,
+    beta: f32,
+}
+
+fn kernel(path: KernelPath, args: &KernelArgs, scratch: &mut Scratch, out: &mut [f32]) {
+    let (n, a) = (args.n, args.a);
+    for b in 0..args.batch {
+        state_q_values(
+            path,
+            &args.centroids[b * n * a..(b + 1) * n * a],
+            &args.values[b * n..(b + 1) * n],
+            n,
+            a,
+            args.beta,
+            scratch,
+            &mut out[b * n..(b + 1) * n],
+        );
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
 fn state_q_values(
+    path: KernelPath,
     centroids: &[f32],
     values: &[f32],
     n: usize,
@@ -184,39 +258,50 @@ fn state_q_values(
     s: &mut Scratch,
     out: &mut [f32],
 ) {
-    // Scaled coordinates transposed to A rows of N.
+    // Scaled coordinates in chunks of CHUNK centroids, each chunk A rows of CHUNK lanes
+    // (centroid j is lane j mod CHUNK of chunk j / CHUNK); the padding lanes are 0, with value 0.
+    let padded = n.div_ceil(CHUNK) * CHUNK;
     let kappa = beta * std::f32::consts::LOG2_E;
+    s.scaled.clear();
+    s.scaled.extend(centroids.iter().map(|&x| kappa * x));
     s.coords.clear();
-    s.coords.resize(a * n, 0.0);
-    for (j, c) in centroids.chunks_exact(a).enumerate() {
+    s.coords.resize(a * padded, 0.0);
+    for (j, c) in s.scaled.chunks_exact(a).enumerate() {
+        let base = (j / CHUNK) * a * CHUNK + j % CHUNK;
         for (k, &x) in c.iter().enumerate() {
-            s.coords[k * n + j] = kappa * x;
+            s.coords[base + k * CHUNK] = x;
         }
     }
+    s.values.clear();
+    s.values.extend_from_slice(values);
+    s.values.resize(padded, 0.0);
     s.num.clear();
-    s.num.resize(n, 0.0);
+    s.num.resize(padded, 0.0);
     s.den.clear();
-    s.den.resize(n, 0.0);
-    s.weights.clear();
-    s.weights.resize(n, 0.0);
+    s.den.resize(padded, 0.0);
 
     let eps = kappa * kappa * DIST_EPS;
-    // When no pair is far enough for its weight to underflow, the exponential needs no
-    // flush-to-zero: every scaled distance is at most 2 sqrt(A) max |x| (one unit of margin
-    // covers rounding; NaN inputs give NaN either way).
-    let max_abs = max_abs(&s.coords);
-    let no_underflow = 2.0 * (a as f32).sqrt() * max_abs + eps.sqrt() < EXP2_MAX_ARG - 1.0;
-    let rows = RowArgs {
+    // Every scaled distance is at most 2 sqrt(A) max |x| (plus the epsilon). Below 1/2 (the
+    // paper's settings, beta 0.05 and actions in [-1, 1], give 0.41) the exponential is
+    // [`exp2_neg_small`]; else when none can underflow it needs no flush-to-zero (one unit of
+    // margin covers rounding; NaN inputs give NaN either way).
+    let bound = 2.0 * (a as f32).sqrt() * max_abs(&s.scaled) + eps.sqrt();
+    let range = if bound < 0.49 {
+        ExpRange::Small
+    } else if bound < EXP2_MAX_ARG - 1.0 {
+        ExpRange::Normal
+    } else {
+        ExpRange::Any
+    };
+    let rows = Rows {
+        scaled: &s.scaled,
         coords: &s.coords,
-        values,
+        values: &s.values,
         n,
+        a,
         eps,
     };
-    if no_underflow {
-        dispatch::<false>(&rows, a, &mut s.weights, &mut s.num, &mut s.den);
-    } else {
-        dispatch::<true>(&rows, a, &mut s.weights, &mut s.num, &mut s.den);
-    }
+    rbf_simd::pairs(path, &rows, range, &mut s.num, &mut s.den);
     for ((o, &nj), &dj) in out.iter_mut().zip(&s.num).zip(&s.den) {
         *o = nj / dj;
     }
@@ -239,138 +324,6 @@ fn max_abs(x: &[f32]) -> f32 {
         m = if v > m { v } else { m };
     }
     m
-}
-
-/// One state's inputs to the pair loops.
-struct RowArgs<'a> {
-    /// A rows of N scaled coordinates.
-    coords: &'a [f32],
-    values: &'a [f32],
-    n: usize,
-    /// kappa^2 1e-7
-    eps: f32,
-}
-
-/// Picks the loop compiled for this action dimension (1 to 8), else the general one.
-fn dispatch<const FLUSH: bool>(
-    r: &RowArgs,
-    a: usize,
-    w: &mut [f32],
-    num: &mut [f32],
-    den: &mut [f32],
-) {
-    match a {
-        1 => pairs_fixed::<1, FLUSH>(r, w, num, den),
-        2 => pairs_fixed::<2, FLUSH>(r, w, num, den),
-        3 => pairs_fixed::<3, FLUSH>(r, w, num, den),
-        4 => pairs_fixed::<4, FLUSH>(r, w, num, den),
-        5 => pairs_fixed::<5, FLUSH>(r, w, num, den),
-        6 => pairs_fixed::<6, FLUSH>(r, w, num, den),
-        7 => pairs_fixed::<7, FLUSH>(r, w, num, den),
-        8 => pairs_fixed::<8, FLUSH>(r, w, num, den),
-        _ => pairs_any::<FLUSH>(r, a, w, num, den),
-    }
-}
-
-/// The pair loop for a compile-time action dimension: distance, weight and row j's update in
-/// one pass over j > i (the coordinate loop unrolls, the j loop vectorises), then row i's sums.
-fn pairs_fixed<const A: usize, const FLUSH: bool>(
-    r: &RowArgs,
-    weights: &mut [f32],
-    num: &mut [f32],
-    den: &mut [f32],
-) {
-    let n = r.n;
-    let diag = exp2_neg_kernel::<FLUSH>(r.eps.sqrt());
-    for i in 0..n {
-        let vi = r.values[i];
-        let m = n - i - 1;
-        let ci: [f32; A] = std::array::from_fn(|k| r.coords[k * n + i]);
-        // Every slice the loop indexes has length exactly m, so no bounds check remains.
-        let rows: [&[f32]; A] = std::array::from_fn(|k| &r.coords[k * n + i + 1..][..m]);
-        let w = &mut weights[..m];
-        let (head, tail) = num.split_at_mut(i + 1);
-        let (dhead, dtail) = den.split_at_mut(i + 1);
-        let (tail, dtail) = (&mut tail[..m], &mut dtail[..m]);
-        for j in 0..m {
-            let mut d2 = r.eps;
-            for k in 0..A {
-                let t = rows[k][j] - ci[k];
-                d2 += t * t;
-            }
-            let e = exp2_neg_kernel::<FLUSH>(d2.sqrt());
-            w[j] = e;
-            tail[j] += e * vi;
-            dtail[j] += e;
-        }
-        let (rn, rd) = dot_and_sum(w, &r.values[i + 1..]);
-        head[i] += diag * vi + rn;
-        dhead[i] += diag + rd;
-    }
-}
-
-/// The pair loop for any action dimension: distances accumulated one coordinate row at a
-/// time (the same summation order as [`pairs_fixed`]), then weights and updates.
-fn pairs_any<const FLUSH: bool>(
-    r: &RowArgs,
-    a: usize,
-    weights: &mut [f32],
-    num: &mut [f32],
-    den: &mut [f32],
-) {
-    let n = r.n;
-    let diag = exp2_neg_kernel::<FLUSH>(r.eps.sqrt());
-    for i in 0..n {
-        let vi = r.values[i];
-        let w = &mut weights[i + 1..n];
-        w.fill(r.eps);
-        for k in 0..a {
-            let row = &r.coords[k * n + i..(k + 1) * n];
-            let c = row[0];
-            for (d, &x) in w.iter_mut().zip(&row[1..]) {
-                let t = x - c;
-                *d += t * t;
-            }
-        }
-        let (head, tail) = num.split_at_mut(i + 1);
-        let (dhead, dtail) = den.split_at_mut(i + 1);
-        for ((d, nj), dj) in w.iter_mut().zip(tail.iter_mut()).zip(dtail.iter_mut()) {
-            let e = exp2_neg_kernel::<FLUSH>(d.sqrt());
-            *d = e;
-            *nj += e * vi;
-            *dj += e;
-        }
-        let (rn, rd) = dot_and_sum(w, &r.values[i + 1..]);
-        head[i] += diag * vi + rn;
-        dhead[i] += diag + rd;
-    }
-}
-
-/// (sum w_j v_j, sum w_j) over lane accumulators, in a fixed order.
-#[inline(always)]
-fn dot_and_sum(w: &[f32], v: &[f32]) -> (f32, f32) {
-    let mut acc_n = [0f32; LANES];
-    let mut acc_d = [0f32; LANES];
-    let wc = w.chunks_exact(LANES);
-    let vc = v.chunks_exact(LANES);
-    let (wr, vr) = (wc.remainder(), vc.remainder());
-    for (cw, cv) in wc.zip(vc) {
-        for l in 0..LANES {
-            acc_n[l] += cw[l] * cv[l];
-            acc_d[l] += cw[l];
-        }
-    }
-    let mut num = 0f32;
-    let mut den = 0f32;
-    for l in 0..LANES {
-        num += acc_n[l];
-        den += acc_d[l];
-    }
-    for (&x, &y) in wr.iter().zip(vr) {
-        num += x * y;
-        den += x;
-    }
-    (num, den)
 }
 
 /// The same Q values with plain tensors, as the reference writes them: cdist (computed
@@ -417,6 +370,19 @@ mod tests {
         assert_eq!(exp2_neg(126.5), 0.0);
         assert_eq!(exp2_neg(f32::INFINITY), 0.0);
         assert!(exp2_neg(f32::NAN).is_nan());
+    }
+
+    #[test]
+    fn small_range_exp_is_accurate() {
+        let mut worst = 0f64;
+        let mut x = 0.0f32;
+        while x <= 0.5 {
+            let want = (-f64::from(x)).exp2();
+            worst = worst.max((f64::from(exp2_neg_small(x)) - want).abs() / want);
+            x += 0.000_01;
+        }
+        assert!(worst < 1.6e-7, "worst relative error {worst}");
+        assert!(worst > 1e-8, "suspiciously exact: {worst}");
     }
 
     #[test]

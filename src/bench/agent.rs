@@ -8,7 +8,9 @@
 
 use super::{matmul_rate, measure, try_measure};
 use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use crate::agent::rbf_kernel::{centroid_q_values, centroid_q_values_tensor};
+use crate::agent::rbf_kernel::{
+    centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
+};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use anyhow::{bail, Result};
@@ -31,16 +33,12 @@ impl Default for AgentBenchOptions {
     }
 }
 
-/// The widest vector extension this binary was compiled for (auto-vectorised loops use it).
-fn simd_level() -> &'static str {
-    if cfg!(target_feature = "avx512f") {
-        "AVX-512"
-    } else if cfg!(target_feature = "avx2") {
-        "AVX2"
-    } else if cfg!(target_feature = "sse2") {
-        "SSE2 (x86-64 baseline)"
+/// "PASS" or "FAIL" beside a figure's goal.
+pub(crate) fn verdict(pass: bool) -> &'static str {
+    if pass {
+        "PASS"
     } else {
-        "the target's baseline"
+        "FAIL"
     }
 }
 
@@ -89,11 +87,16 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
     writeln!(
         out,
         "rbf_dqn at the paper's settings: N {n}, A {a}, B {b}, S {} (obs {obs_dim} + goal \
-         {goal_dim}), beta {}, LibTorch threads {}; our code compiled for {}",
+         {goal_dim}), beta {}, LibTorch threads {}; kernel paths on this CPU: {} (runtime \
+         detection; the binary targets x86-64 baseline); ratios use on-CPU time",
         obs_dim + goal_dim,
         cfg.beta,
         tch::get_num_threads(),
-        simd_level()
+        KernelPath::available()
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
+            .join(", ")
     )?;
 
     let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
@@ -132,23 +135,52 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             (f64::from(m) - f64::from(p)).abs() / f64::from(p).abs()
         })
         .fold(0f64, f64::max);
+    let path = KernelPath::detect();
+    let speedup = plain.best() / fused.best();
     writeln!(
         out,
-        "target max over centroids (B {b}): fused kernel {}; tensor formula (cdist, softmax, \
-         bmm) {}; fused is {:.1}x faster (wall {:.1}x); max relative difference of max_j Q {:.1e}",
+        "target max over centroids (B {b}): fused kernel ({}) {}; tensor formula (cdist, \
+         softmax, bmm) {}; max relative difference of max_j Q {:.1e}",
+        path.name(),
         fused.show_ms(),
         plain.show_ms(),
-        plain.best() / fused.best(),
-        plain.wall / fused.wall,
         worst
     )?;
     let pairs = (b * n * (n - 1) / 2) as f64;
+    let ns_per_pair = 1e9 * fused.best() / pairs;
     writeln!(
         out,
-        "  fused kernel: {:.2} ns per centroid pair ({:.0}M pairs per batch)",
-        1e9 * fused.best() / pairs,
-        pairs * 1e-6
+        "  [goal 1] kernel {ns_per_pair:.3} ns per centroid pair (goal <= 0.6): {}",
+        verdict(ns_per_pair <= 0.6)
     )?;
+    writeln!(
+        out,
+        "  [goal 1] kernel {speedup:.1}x the tensor formula (goal >= 40x; wall {:.1}x): {}",
+        plain.wall / fused.wall,
+        verdict(speedup >= 40.0)
+    )?;
+    // The other paths on a slice of the batch (ns per pair does not depend on B), and their
+    // bits against the baseline path's.
+    let bs = (b / 16).max(1);
+    let (cs, vs) = (&centroids[..bs * n * a], &values[..bs * n]);
+    let base_bits = centroid_q_values_on(KernelPath::Baseline, cs, vs, bs, n, a, beta);
+    for p in KernelPath::available() {
+        let q = centroid_q_values_on(p, cs, vs, bs, n, a, beta);
+        let same = q
+            .iter()
+            .zip(&base_bits)
+            .all(|(x, y)| x.to_bits() == y.to_bits());
+        let t = measure(secs / 3.0, 2, || {
+            let _ = centroid_q_values_on(p, cs, vs, bs, n, a, beta);
+        });
+        writeln!(
+            out,
+            "  path {:<9} {:.3} ns per pair (B {bs}); bits identical to the baseline path: {}",
+            p.name(),
+            1e9 * t.best() / (pairs * bs as f64 / b as f64),
+            if same { "yes" } else { "NO" }
+        )?;
+    }
 
     // One gradient step, and acting.
     for double_q in [false, true] {

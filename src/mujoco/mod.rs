@@ -5,6 +5,8 @@
 //! errors unwind as a Rust panic carrying MuJoCo's message. Calls that can fail inside MuJoCo are
 //! wrapped by [`guard`], which turns that panic into [`MjError::Engine`].
 
+#![allow(unsafe_code)]
+
 mod data;
 mod ffi;
 mod model;
