@@ -224,13 +224,12 @@ pub fn hard_update(target: &Mlp, source: &Mlp) {
     });
 }
 
-/// Polyak averaging, target <- target + tau (source - target), elementwise in f32.
+/// Polyak averaging, target <- target + tau (source - target), elementwise in f32: one
+/// in-place `lerp_` pass per tensor (three passes and a temporary before).
 pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
     tch::no_grad(|| {
         for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
-            let mut step = &s - &t;
-            let _ = step.g_mul_scalar_(tau);
-            let _ = t.g_add_(&step);
+            let _ = t.lerp_(&s, tau);
         }
     });
 }
@@ -321,5 +320,22 @@ mod tests {
         }
         assert_eq!(a.numel(), 3 * 5 + 5 + 5 * 2 + 2);
         assert_eq!(a.forward_macs(10), 10 * (15 + 10));
+    }
+
+    #[test]
+    fn polyak_moves_the_target_by_tau() {
+        let s = Mlp::new(&[3, 4, 2], |_| Init::TorchDefault, &mut stream(1, "p", 0));
+        let t = Mlp::new(&[3, 4, 2], |_| Init::TorchDefault, &mut stream(2, "p", 0));
+        let before: Vec<Vec<f32>> = t.parameters().iter().map(to_vec).collect();
+        polyak_update(&t, &s, 0.25);
+        for ((pt, ps), b) in t.parameters().iter().zip(s.parameters()).zip(before) {
+            for ((x, y), z) in to_vec(pt).iter().zip(to_vec(&ps)).zip(b) {
+                let want = z + 0.25 * (y - z);
+                assert!(
+                    (x - want).abs() <= 1e-7 * want.abs().max(1.0),
+                    "{x} vs {want}"
+                );
+            }
+        }
     }
 }

@@ -21,17 +21,22 @@ pub struct Data {
     model: Model,
 }
 
-// mjData is plain memory owned by this value; it is used from one thread at a time.
+// SAFETY: mjData is plain memory owned by this value; MuJoCo keeps no thread-local state for it,
+// and &mut access keeps it to one thread at a time.
 unsafe impl Send for Data {}
 
 impl Drop for Data {
     fn drop(&mut self) {
+        // SAFETY: the pointer came from mj_makeData/mj_copyData, is owned by this value and freed
+        // only here.
         unsafe { ffi::mj_deleteData(self.ptr.as_ptr()) }
     }
 }
 
 impl Clone for Data {
     fn clone(&self) -> Self {
+        // SAFETY: a null destination asks MuJoCo to allocate; the source is a valid mjData of this
+        // model.
         let p = unsafe { ffi::mj_copyData(std::ptr::null_mut(), self.model.ptr(), self.raw()) };
         Data {
             ptr: NonNull::new(p).expect("mj_copyData: out of memory"),
@@ -45,10 +50,13 @@ macro_rules! slices {
         $(
             pub fn $name(&self) -> &[f64] {
                 let n = $len(&self.model);
+                // SAFETY: MuJoCo allocates this array with exactly n entries for this model; the
+                // borrow of self keeps it alive and unaliased by writers.
                 unsafe { std::slice::from_raw_parts(self.raw().$field, n) }
             }
             pub fn $name_mut(&mut self) -> &mut [f64] {
                 let n = $len(&self.model);
+                // SAFETY: as above, and &mut self makes this the only reference.
                 unsafe { std::slice::from_raw_parts_mut(self.raw_mut().$field, n) }
             }
         )*
@@ -60,6 +68,8 @@ macro_rules! read_slices {
         $(
             pub fn $name(&self) -> &[f64] {
                 let n = $len(&self.model);
+                // SAFETY: MuJoCo allocates this array with exactly n entries for this model; the
+                // borrow of self keeps it alive and unaliased by writers.
                 unsafe { std::slice::from_raw_parts(self.raw().$field, n) }
             }
         )*
@@ -68,6 +78,8 @@ macro_rules! read_slices {
 
 impl Data {
     pub fn new(model: &Model) -> Data {
+        // SAFETY: the model pointer is valid for the lifetime of `model`, which Data keeps a
+        // handle to.
         let p = unsafe { ffi::mj_makeData(model.ptr()) };
         Data {
             ptr: NonNull::new(p).expect("mj_makeData: out of memory"),
@@ -85,10 +97,12 @@ impl Data {
     }
 
     fn raw(&self) -> &ffi::mjData {
+        // SAFETY: the pointer is non-null, owned by this value and valid until drop.
         unsafe { self.ptr.as_ref() }
     }
 
     fn raw_mut(&mut self) -> &mut ffi::mjData {
+        // SAFETY: as above; &mut self makes the reference unique.
         unsafe { self.ptr.as_mut() }
     }
 
@@ -107,27 +121,32 @@ impl Data {
 
     /// One physics step (`mj_step`).
     pub fn step(&mut self) -> Result<(), MjError> {
+        // SAFETY: `call` passes this value's model and data pointers, both valid and matching.
         self.call(|m, d| unsafe { ffi::mj_step(m, d) })
     }
 
     /// Computes everything derived from the state without integrating (`mj_forward`).
     pub fn forward(&mut self) -> Result<(), MjError> {
+        // SAFETY: as for mj_step.
         self.call(|m, d| unsafe { ffi::mj_forward(m, d) })
     }
 
     /// Kinematics only (positions of bodies, geoms and sites).
     pub fn kinematics(&mut self) -> Result<(), MjError> {
+        // SAFETY: as for mj_step.
         self.call(|m, d| unsafe { ffi::mj_kinematics(m, d) })
     }
 
     /// Resets to the model's default state (`qpos0`, zero velocity, zero controls).
     pub fn reset(&mut self) {
+        // SAFETY: valid model and data pointers of the same model.
         unsafe { ffi::mj_resetData(self.model.ptr(), self.ptr.as_ptr()) }
     }
 
     /// Resets to a keyframe.
     pub fn reset_keyframe(&mut self, key: usize) -> Result<(), MjError> {
         self.model.check(ObjType::Key, key)?;
+        // SAFETY: valid pointers; `key` was checked against the model's keyframe count above.
         unsafe { ffi::mj_resetDataKeyframe(self.model.ptr(), self.ptr.as_ptr(), key as i32) };
         Ok(())
     }
@@ -209,6 +228,7 @@ impl Data {
     pub fn contacts(&self) -> impl Iterator<Item = Contact> + '_ {
         let raw = self.raw();
         (0..raw.ncon as usize).map(move |i| {
+            // SAFETY: i < ncon, and MuJoCo keeps ncon initialised contacts in `contact`.
             let c = unsafe { &*raw.contact.add(i) };
             Contact {
                 geom1: c.geom1 as usize,
@@ -231,6 +251,7 @@ impl Data {
             });
         }
         let mut f = [0.0; 6];
+        // SAFETY: i was checked against ncon above; `f` has the 6 entries MuJoCo writes.
         unsafe { ffi::mj_contactForce(self.model.ptr(), self.raw(), i as i32, f.as_mut_ptr()) };
         Ok(f)
     }
@@ -252,6 +273,8 @@ impl Data {
             });
         }
         let (jp, jr) = (jacp.as_mut_ptr(), jacr.as_mut_ptr());
+        // SAFETY: `site` was checked above; jacp and jacr were checked to hold 3 x nv entries
+        // each.
         self.call(|m, d| unsafe { ffi::mj_jacSite(m, d, jp, jr, site as i32) })
     }
 

@@ -6,7 +6,8 @@
     dead_code,
     unused_imports,
     clippy::all,
-    clippy::pedantic
+    clippy::pedantic,
+    clippy::undocumented_unsafe_blocks
 )]
 
 include!(concat!(env!("OUT_DIR"), "/mujoco_ffi.rs"));

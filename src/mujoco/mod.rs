@@ -1,4 +1,4 @@
-//! Safe MuJoCo 2.2 bindings: the only `unsafe` code in the crate.
+//! Safe MuJoCo 2.2 bindings: with `agent::rbf_simd`, the only `unsafe` code in the crate.
 //!
 //! MuJoCo reports fatal errors through `mju_error`, which by default prints, waits for Enter and
 //! exits. [`init`] installs handlers: warnings go to stderr and to a buffer ([`take_warnings`]),
@@ -62,11 +62,13 @@ thread_local! {
 }
 
 extern "C-unwind" fn on_error(msg: *const c_char) {
+    // SAFETY: MuJoCo passes a NUL-terminated message (or null, which cstr_lossy handles).
     let text = unsafe { cstr_lossy(msg) };
     panic!("{PANIC_PREFIX}{text}");
 }
 
 extern "C-unwind" fn on_warning(msg: *const c_char) {
+    // SAFETY: as in `on_error`.
     let text = unsafe { cstr_lossy(msg) };
     log_warning(text);
 }
@@ -90,6 +92,8 @@ unsafe fn cstr_lossy(p: *const c_char) -> String {
 
 /// Installs the error and warning handlers (once) and checks the library version.
 pub fn init() -> Result<(), MjError> {
+    // SAFETY: the handler globals are written once, before any other MuJoCo call of this process
+    // (Once), and the handlers match MuJoCo's signature.
     INIT.call_once(|| unsafe {
         // The handlers unwind, so they are installed under the unwinding ABI that the bindings use.
         ffi::mju_user_error = Some(on_error);
@@ -115,6 +119,7 @@ pub fn init() -> Result<(), MjError> {
 
 /// `mj_version()`, e.g. 222 for 2.2.2.
 pub fn version() -> i32 {
+    // SAFETY: no arguments, no preconditions.
     unsafe { ffi::mj_version() }
 }
 
@@ -155,5 +160,7 @@ pub fn guard<T>(f: impl FnOnce() -> T) -> Result<T, MjError> {
 pub fn raise_error_for_test(message: &str) {
     init().ok();
     let c = std::ffi::CString::new(message.replace('\0', " ")).unwrap();
+    // SAFETY: both strings are NUL-terminated; the format consumes exactly one string; init()
+    // installed the unwinding handler.
     unsafe { ffi::mju_error_s(c"%s".as_ptr(), c.as_ptr()) }
 }

@@ -66,12 +66,15 @@ pub(super) struct RawModel {
     pub(super) source: String,
 }
 
-// The model is never mutated after loading; MuJoCo reads it concurrently from many mjData.
+// SAFETY: the model is never mutated after loading; MuJoCo only reads it, also from several mjData
+// at once.
 unsafe impl Send for RawModel {}
+// SAFETY: as for Send: shared access is read-only.
 unsafe impl Sync for RawModel {}
 
 impl Drop for RawModel {
     fn drop(&mut self) {
+        // SAFETY: the pointer came from mj_loadXML, is owned here and freed only here.
         unsafe { ffi::mj_deleteModel(self.ptr.as_ptr()) }
     }
 }
@@ -119,6 +122,8 @@ impl Model {
         let c_file = CString::new(file_name).unwrap();
         let bytes = xml.as_bytes();
         // mjVFS holds ~2 MB of fixed arrays: keep it on the heap.
+        // SAFETY: mjVFS is plain C data for which all-zero bytes are valid; the allocation has its
+        // layout and is handed to Box once.
         let mut vfs: Box<ffi::mjVFS> = unsafe {
             let layout = std::alloc::Layout::new::<ffi::mjVFS>();
             let p = std::alloc::alloc_zeroed(layout) as *mut ffi::mjVFS;
@@ -127,6 +132,8 @@ impl Model {
             }
             Box::from_raw(p)
         };
+        // SAFETY: the VFS is valid; the file index comes from mj_findFileVFS right after creating
+        // a file of bytes.len() bytes, so the copy stays inside it.
         unsafe {
             ffi::mj_defaultVFS(vfs.as_mut());
             let rc = ffi::mj_makeEmptyFileVFS(vfs.as_mut(), c_file.as_ptr(), bytes.len() as i32);
@@ -141,12 +148,15 @@ impl Model {
             std::ptr::copy_nonoverlapping(bytes.as_ptr(), dst, bytes.len());
         }
         let result = Self::load(&c_full, vfs.as_ref(), name.to_string());
+        // SAFETY: the VFS was initialised by mj_defaultVFS above and is not used afterwards.
         unsafe { ffi::mj_deleteVFS(vfs.as_mut()) };
         result
     }
 
     fn load(c_path: &CStr, vfs: *const ffi::mjVFS, shown: String) -> Result<Model, MjError> {
         let mut err = vec![0 as c_char; ERR_LEN];
+        // SAFETY: the path is NUL-terminated, the VFS valid, and `err` holds ERR_LEN bytes as
+        // passed.
         let ptr = guard(|| unsafe {
             ffi::mj_loadXML(c_path.as_ptr(), vfs, err.as_mut_ptr(), ERR_LEN as i32)
         })
@@ -154,6 +164,7 @@ impl Model {
             path: shown.clone(),
             message: e.to_string(),
         })?;
+        // SAFETY: MuJoCo NUL-terminates the error buffer it was given (zeroed beforehand).
         let message = unsafe { CStr::from_ptr(err.as_ptr()) }
             .to_string_lossy()
             .trim()
@@ -179,6 +190,7 @@ impl Model {
     }
 
     pub(super) fn raw(&self) -> &ffi::mjModel {
+        // SAFETY: non-null, owned by the shared RawModel, valid while this handle lives.
         unsafe { self.inner.ptr.as_ref() }
     }
 
@@ -263,6 +275,7 @@ impl Model {
             model: self.source().to_string(),
         };
         let c = CString::new(name).map_err(|_| unknown())?;
+        // SAFETY: valid model, NUL-terminated name.
         let id = unsafe { ffi::mj_name2id(self.ptr(), kind.raw(), c.as_ptr()) };
         if id < 0 {
             Err(unknown())
@@ -276,10 +289,12 @@ impl Model {
         if id >= self.count(kind) {
             return None;
         }
+        // SAFETY: valid model; id was checked against the object count above.
         let p = unsafe { ffi::mj_id2name(self.ptr(), kind.raw(), id as i32) };
         if p.is_null() {
             None
         } else {
+            // SAFETY: non-null names from MuJoCo are NUL-terminated and live as long as the model.
             Some(unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned())
         }
     }
@@ -298,10 +313,12 @@ impl Model {
     }
 
     fn int_at(p: *const i32, i: usize) -> i32 {
+        // SAFETY: callers pass a model array and an index they checked against its length.
         unsafe { *p.add(i) }
     }
 
     fn num_at(p: *const f64, i: usize) -> f64 {
+        // SAFETY: callers pass a model array and an index they checked against its length.
         unsafe { *p.add(i) }
     }
 
@@ -332,6 +349,7 @@ impl Model {
     /// The joint's range when it is limited.
     pub fn jnt_range(&self, j: usize) -> Option<[f64; 2]> {
         self.expect(ObjType::Joint, j);
+        // SAFETY: j was checked against njnt by `expect` above.
         let limited = unsafe { *self.raw().jnt_limited.add(j) } != 0;
         limited.then(|| {
             [
@@ -343,6 +361,7 @@ impl Model {
     /// The actuator's control range when it is limited.
     pub fn actuator_ctrlrange(&self, a: usize) -> Option<[f64; 2]> {
         self.expect(ObjType::Actuator, a);
+        // SAFETY: a was checked against nu by `expect` above.
         let limited = unsafe { *self.raw().actuator_ctrllimited.add(a) } != 0;
         limited.then(|| {
             [
@@ -399,6 +418,7 @@ impl Model {
     pub fn key_qpos(&self, k: usize) -> Result<&[f64], MjError> {
         self.check(ObjType::Key, k)?;
         let nq = self.nq();
+        // SAFETY: k was checked against nkey; key_qpos holds nkey x nq entries owned by the model.
         Ok(unsafe { std::slice::from_raw_parts(self.raw().key_qpos.add(k * nq), nq) })
     }
     /// Offscreen framebuffer size from `<visual><global offwidth offheight>`.

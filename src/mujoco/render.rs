@@ -39,6 +39,8 @@ fn render_error(msg: impl Into<String>) -> MjError {
 
 impl Egl {
     fn new() -> Result<Egl, MjError> {
+        // SAFETY: each symbol is looked up by its EGL name and given its EGL signature; the
+        // library stays loaded inside the returned value.
         unsafe {
             let lib = Library::new("libEGL.so.1").map_err(|e| {
                 render_error(format!(
@@ -172,6 +174,7 @@ impl Egl {
 
 impl Drop for Egl {
     fn drop(&mut self) {
+        // SAFETY: the display and context were created by this value and are released once.
         unsafe {
             (self.make_current)(
                 self.display,
@@ -214,6 +217,8 @@ impl Renderer {
         let mut context: Box<ffi::mjrContext> = Box::default();
         let mut option = ffi::mjvOption::default();
         let mut camera = ffi::mjvCamera::default();
+        // SAFETY: every pointer is to a live, exclusively borrowed struct; the model is valid and
+        // the EGL context is current.
         guard(|| unsafe {
             ffi::mjv_defaultScene(scene.as_mut());
             ffi::mjv_defaultOption(&mut option);
@@ -258,6 +263,7 @@ impl Renderer {
                 self.camera.fixedcamid = id as c_int;
             }
             None => {
+                // SAFETY: valid model and camera.
                 unsafe { ffi::mjv_defaultFreeCamera(self.model.ptr(), &mut self.camera) };
             }
         }
@@ -274,6 +280,8 @@ impl Renderer {
             self.context.as_mut() as *mut _,
         );
         let (opt, cam) = (&self.option as *const _, &mut self.camera as *mut _);
+        // SAFETY: model and data are valid and match; the scene, option, camera and context belong
+        // to this renderer.
         guard(|| unsafe {
             ffi::mjv_updateScene(
                 m,
@@ -300,6 +308,7 @@ impl Renderer {
 
 impl Drop for Renderer {
     fn drop(&mut self) {
+        // SAFETY: the context and scene were made in `new` and are freed once.
         unsafe {
             ffi::mjr_freeContext(self.context.as_mut());
             ffi::mjv_freeScene(self.scene.as_mut());
