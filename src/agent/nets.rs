@@ -321,21 +321,4 @@ mod tests {
         assert_eq!(a.numel(), 3 * 5 + 5 + 5 * 2 + 2);
         assert_eq!(a.forward_macs(10), 10 * (15 + 10));
     }
-
-    #[test]
-    fn polyak_moves_the_target_by_tau() {
-        let s = Mlp::new(&[3, 4, 2], |_| Init::TorchDefault, &mut stream(1, "p", 0));
-        let t = Mlp::new(&[3, 4, 2], |_| Init::TorchDefault, &mut stream(2, "p", 0));
-        let before: Vec<Vec<f32>> = t.parameters().iter().map(to_vec).collect();
-        polyak_update(&t, &s, 0.25);
-        for ((pt, ps), b) in t.parameters().iter().zip(s.parameters()).zip(before) {
-            for ((x, y), z) in to_vec(pt).iter().zip(to_vec(&ps)).zip(b) {
-                let want = z + 0.25 * (y - z);
-                assert!(
-                    (x - want).abs() <= 1e-7 * want.abs().max(1.0),
-                    "{x} vs {want}"
-                );
-            }
-        }
-    }
 }

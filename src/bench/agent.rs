@@ -33,6 +33,22 @@ impl Default for AgentBenchOptions {
     }
 }
 
+/// bf16 FLOP/s of an (m x k) @ (k x n) product (inputs rounded to bf16 once), and its timing.
+fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, super::Timing) {
+    let mut rng = stream(0, "bench/matmul_bf16", 0);
+    let a = Tensor::of_slice(&super::uniform_vec(&mut rng, m * k))
+        .reshape(&[m as i64, k as i64])
+        .to_kind(Kind::BFloat16);
+    let b = Tensor::of_slice(&super::uniform_vec(&mut rng, k * n))
+        .reshape(&[k as i64, n as i64])
+        .to_kind(Kind::BFloat16);
+    let _ = a.mm(&b);
+    let t = measure(seconds, 3, || {
+        let _ = a.mm(&b);
+    });
+    (2.0 * (m * k * n) as f64 / t.best(), t)
+}
+
 /// "PASS" or "FAIL" beside a figure's goal.
 pub(crate) fn verdict(pass: bool) -> &'static str {
     if pass {
@@ -105,6 +121,21 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
         mm.show_ms(),
         rate * 1e-9
+    )?;
+    let (bf16_rate, bf16_mm) = bf16_matmul_rate((256, 512, 4000), secs);
+    let hardware = crate::system::bf16_hardware();
+    writeln!(
+        out,
+        "matmul 256x512 @ 512x4000 in bf16 (f32 accumulation, LibTorch/oneDNN): {}, {:.1} GFLOP/s \
+         = {:.1}x the f32 rate; bf16 hardware: {}",
+        bf16_mm.show_ms(),
+        bf16_rate * 1e-9,
+        bf16_rate / rate,
+        if hardware.starts_with("none") {
+            "NONE: this CPU has neither AMX nor AVX512-BF16, bf16 is emulated and gains nothing"
+        } else {
+            hardware
+        }
     )?;
 
     // The max over centroids: fused kernel vs the plain-tensor formula, same inputs.
@@ -200,6 +231,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         })?;
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
+        let outside_kernel = flops / (step.best() - fused.best()).max(1e-9);
         writeln!(
             out,
             "gradient step{}: {}; {:.2} GFLOP of layer matmuls per step ({} parameters) at \
@@ -212,6 +244,24 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             100.0 * achieved / rate,
             100.0 * fused.best() / step.best()
         )?;
+        if !double_q {
+            writeln!(
+                out,
+                "  [goal 2] step without the kernel at {:.1} GFLOP/s = {:.0}% of the f32 matmul \
+                 rate (goal >= 75%): {}",
+                outside_kernel * 1e-9,
+                100.0 * outside_kernel / rate,
+                verdict(outside_kernel >= 0.75 * rate)
+            )?;
+            writeln!(
+                out,
+                "  [goal 3] f32 gradient step {:.1} ms CPU (goal <= 90 ms): {}; bf16 gradient \
+                 step (goal <= 40 ms): NOT MEASURED, the `precision: bf16` option is not \
+                 implemented yet",
+                1e3 * step.best(),
+                verdict(step.best() <= 0.090)
+            )?;
+        }
         if !double_q {
             let input = random_vec(&mut rng, obs_dim + goal_dim, 1.0);
             let act = measure(secs.min(1.0), 10, || {
