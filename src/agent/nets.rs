@@ -224,13 +224,12 @@ pub fn hard_update(target: &Mlp, source: &Mlp) {
     });
 }
 
-/// Polyak averaging, target <- target + tau (source - target), elementwise in f32.
+/// Polyak averaging, target <- target + tau (source - target), elementwise in f32: one
+/// in-place `lerp_` pass per tensor (three passes and a temporary before).
 pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
     tch::no_grad(|| {
         for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
-            let mut step = &s - &t;
-            let _ = step.g_mul_scalar_(tau);
-            let _ = t.g_add_(&step);
+            let _ = t.lerp_(&s, tau);
         }
     });
 }
