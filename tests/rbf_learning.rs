@@ -43,16 +43,23 @@ fn rbf_dqn_her_solves_point_reach_for_three_seeds() {
 
 #[test]
 fn rbf_dqn_her_success_climbs_on_reach_target_with_relaxed_threshold() {
-    let d = scratch("rbf_reach_target");
-    write(
-        &d.join("run.yaml"),
-        &spec("reach_target", 0, 200, "eps: 0.05\n", SMALL_RBF),
-    );
-    train(&d);
-    let s = eval_success(&d);
-    let first: f64 = s[..5].iter().sum::<f64>() / 5.0;
-    let last = s[s.len() - 1];
-    assert!(last >= first + 0.3, "success did not climb: {s:?}");
+    // One seed's last evaluation is a noisy 10-episode estimate: every one of three seeds must
+    // climb, measured by its last three evaluations against its first five.
+    for seed in 0..3 {
+        let d = scratch(&format!("rbf_reach_target_{seed}"));
+        write(
+            &d.join("run.yaml"),
+            &spec("reach_target", seed, 300, "eps: 0.05\n", SMALL_RBF),
+        );
+        train(&d);
+        let s = eval_success(&d);
+        let first: f64 = s[..5].iter().sum::<f64>() / 5.0;
+        let last: f64 = s[s.len() - 3..].iter().sum::<f64>() / 3.0;
+        assert!(
+            last >= first + 0.3,
+            "seed {seed}: success did not climb ({first} -> {last}): {s:?}"
+        );
+    }
 }
 
 #[test]
