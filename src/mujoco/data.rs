@@ -297,6 +297,8 @@ impl Data {
             });
         }
         let (jp, jr, pt) = (jacp.as_mut_ptr(), jacr.as_mut_ptr(), point.as_ptr());
+        // SAFETY: `body` was checked above; jacp and jacr were checked to hold 3 x nv entries
+        // each; `point` is a local array of 3 that outlives the call.
         self.call(|m, d| unsafe { ffi::mj_jac(m, d, jp, jr, pt, body as i32) })
     }
 
