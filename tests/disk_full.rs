@@ -117,17 +117,7 @@ fn a_full_disk_fails_the_run_with_its_reason_and_it_resumes_exactly_with_space()
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3));
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&d.join(f)),
-            "{f}"
-        );
-    }
-    assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(d.join("episodes.bin")).unwrap()
-    );
+    assert_same_run_output(&full, &d, "resumed run");
 }
 
 #[test]

@@ -141,15 +141,5 @@ fn a_stop_during_end_of_episode_updates_checkpoints_them_half_done_and_resumes_e
     let run: serde_json::Value = ck.get_json("run").unwrap();
     assert!(run["unfinished"].is_object());
     train(&d);
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&d.join(f)),
-            "{f}"
-        );
-    }
-    assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(d.join("episodes.bin")).unwrap()
-    );
+    assert_same_run_output(&full, &d, "resumed run");
 }

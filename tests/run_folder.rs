@@ -104,17 +104,7 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&d.join(f)),
-            "{f}"
-        );
-    }
-    assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(d.join("episodes.bin")).unwrap()
-    );
+    assert_same_run_output(&full, &d, "resumed run");
 }
 
 fn hostname() -> String {
@@ -224,18 +214,7 @@ fn checkpointed_past(d: &Path, episode: u64) -> bool {
 }
 
 fn same_as(full: &Path, d: &Path) {
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&d.join(f)),
-            "{f} differs from the uninterrupted run"
-        );
-    }
-    assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(d.join("episodes.bin")).unwrap(),
-        "episodes.bin differs from the uninterrupted run"
-    );
+    assert_same_run_output(full, d, "uninterrupted run against this one");
 }
 
 /// A holder frozen past the stale timeout (SIGSTOP) loses the lock to a second process, which

@@ -22,18 +22,7 @@ fn run_dir(name: &str, text: &str) -> std::path::PathBuf {
 }
 
 fn same_logs(a: &Path, b: &Path) {
-    for f in ["train.csv", "eval.csv"] {
-        assert_eq!(
-            csv_without_wall_clock(&a.join(f)),
-            csv_without_wall_clock(&b.join(f)),
-            "{f} differs"
-        );
-    }
-    assert_eq!(
-        std::fs::read(a.join("episodes.bin")).unwrap(),
-        std::fs::read(b.join("episodes.bin")).unwrap(),
-        "saved episodes differ"
-    );
+    assert_same_run_output(a, b, "the two runs");
 }
 
 #[test]

@@ -103,16 +103,22 @@ pub fn kill_inspect_and_resume_matches(
             .unwrap(),
     );
     train(&killed);
+    assert_same_run_output(&full, &killed, &format!("{name} after SIGKILL and resume"));
+}
+
+/// Asserts that two run folders hold the same `train.csv` and `eval.csv` (but for the wall-clock
+/// column) and the same `episodes.bin`; `what` names the comparison in the failure message.
+pub fn assert_same_run_output(a: &Path, b: &Path, what: &str) {
     for f in ["train.csv", "eval.csv"] {
         assert_eq!(
-            csv_without_wall_clock(&full.join(f)),
-            csv_without_wall_clock(&killed.join(f)),
-            "{name}: {f} differs after SIGKILL and resume"
+            csv_without_wall_clock(&a.join(f)),
+            csv_without_wall_clock(&b.join(f)),
+            "{what}: {f} differs"
         );
     }
     assert_eq!(
-        std::fs::read(full.join("episodes.bin")).unwrap(),
-        std::fs::read(killed.join("episodes.bin")).unwrap(),
-        "{name}: saved episodes differ after SIGKILL and resume"
+        std::fs::read(a.join("episodes.bin")).unwrap(),
+        std::fs::read(b.join("episodes.bin")).unwrap(),
+        "{what}: saved episodes differ"
     );
 }
