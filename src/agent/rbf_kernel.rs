@@ -25,8 +25,8 @@ pub const DIST_EPS: f32 = 1e-7;
 /// Width of the accumulators of `max_abs`.
 const LANES: usize = 8;
 
-/// Above this x, 2^-x is flushed to zero (2^-126 is the smallest normal f32).
-const EXP2_MAX_ARG: f32 = 126.0;
+// Above this x, 2^-x is flushed to zero (2^-126 is the smallest normal f32).
+use rbf_simd::EXP2_MAX_ARG;
 
 /// 2^-x for x >= 0 (also accurate for small negative x), relative error below 3e-7; exactly 0
 /// for x > 126. Split -x = n + f with n = round(-x), |f| <= 1/2 (exact), 2^f from its degree-6
@@ -41,17 +41,9 @@ pub fn exp2_neg(x: f32) -> f32 {
 /// handle larger x are left out.
 #[inline(always)]
 fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
-    // Adding 1.5 * 2^23 rounds to an integer that then sits in the low mantissa bits.
-    const ROUNDER: f32 = 12_582_912.0;
-    // Taylor coefficients of 2^f = e^(f ln 2) with the odd ones negated, as the polynomial is
-    // evaluated at g = -f; the degree-7 remainder is below 1.2e-7 relative.
-    const LN2: f64 = std::f64::consts::LN_2;
-    const C1: f32 = -(LN2 as f32);
-    const C2: f32 = (LN2 * LN2 / 2.0) as f32;
-    const C3: f32 = -((LN2 * LN2 * LN2 / 6.0) as f32);
-    const C4: f32 = (LN2 * LN2 * LN2 * LN2 / 24.0) as f32;
-    const C5: f32 = -((LN2 * LN2 * LN2 * LN2 * LN2 / 120.0) as f32);
-    const C6: f32 = (LN2 * LN2 * LN2 * LN2 * LN2 * LN2 / 720.0) as f32;
+    // The constants are `rbf_simd`'s (one definition for every path); the polynomial's
+    // degree-7 remainder is below 1.2e-7 relative.
+    use rbf_simd::{C1, C2, C3, C4, C5, C6, ROUNDER};
     let xc = if FLUSH && x > EXP2_MAX_ARG {
         EXP2_MAX_ARG
     } else {

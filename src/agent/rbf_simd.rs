@@ -182,17 +182,20 @@ fn tree_sum(mut x: [f32; CHUNK]) -> f32 {
     x[0]
 }
 
-// Bits of 1.5 * 2^23 minus 127: see `exp2_neg_kernel` in `rbf_kernel`.
-const ROUNDER: f32 = 12_582_912.0;
+// The exponential's constants, shared with `rbf_kernel`'s scalar `exp2_neg_kernel` so every path
+// uses the same bits. Adding ROUNDER (1.5 * 2^23) rounds to an integer that then sits in the low
+// mantissa bits; EXP_BIAS_OFFSET is its bits minus 127. C1..C6: Taylor coefficients of
+// 2^f = e^(f ln 2) with the odd ones negated, as the polynomial is evaluated at g = -f.
+pub(super) const ROUNDER: f32 = 12_582_912.0;
 const EXP_BIAS_OFFSET: u32 = 0x4B40_0000 - 127;
 const LN2: f64 = std::f64::consts::LN_2;
-const C1: f32 = -(LN2 as f32);
-const C2: f32 = (LN2 * LN2 / 2.0) as f32;
-const C3: f32 = -((LN2 * LN2 * LN2 / 6.0) as f32);
-const C4: f32 = (LN2 * LN2 * LN2 * LN2 / 24.0) as f32;
-const C5: f32 = -((LN2 * LN2 * LN2 * LN2 * LN2 / 120.0) as f32);
-const C6: f32 = (LN2 * LN2 * LN2 * LN2 * LN2 * LN2 / 720.0) as f32;
-const EXP2_MAX_ARG: f32 = 126.0;
+pub(super) const C1: f32 = -(LN2 as f32);
+pub(super) const C2: f32 = (LN2 * LN2 / 2.0) as f32;
+pub(super) const C3: f32 = -((LN2 * LN2 * LN2 / 6.0) as f32);
+pub(super) const C4: f32 = (LN2 * LN2 * LN2 * LN2 / 24.0) as f32;
+pub(super) const C5: f32 = -((LN2 * LN2 * LN2 * LN2 * LN2 / 120.0) as f32);
+pub(super) const C6: f32 = (LN2 * LN2 * LN2 * LN2 * LN2 * LN2 / 720.0) as f32;
+pub(super) const EXP2_MAX_ARG: f32 = 126.0;
 
 /// 2^-x on [0, 1/2] as c0 + c1 x + ... + c4 x^4 (Horner, fused): the Chebyshev interpolant of
 /// degree 4 on that interval, relative error below 1.6e-7 (`rbf_kernel`'s tests).
