@@ -256,14 +256,8 @@ impl Data {
         Ok(f)
     }
 
-    /// Translational and rotational Jacobians of a site, each 3 x nv row-major.
-    pub fn jac_site_into(
-        &mut self,
-        site: usize,
-        jacp: &mut [f64],
-        jacr: &mut [f64],
-    ) -> Result<(), MjError> {
-        self.model.check(ObjType::Site, site)?;
+    /// Both Jacobian buffers must hold 3 x nv entries.
+    fn check_jacobian_buffers(&self, jacp: &[f64], jacr: &[f64]) -> Result<(), MjError> {
         let n = 3 * self.model.nv();
         if jacp.len() != n || jacr.len() != n {
             return Err(MjError::OutOfRange {
@@ -272,6 +266,18 @@ impl Data {
                 count: n,
             });
         }
+        Ok(())
+    }
+
+    /// Translational and rotational Jacobians of a site, each 3 x nv row-major.
+    pub fn jac_site_into(
+        &mut self,
+        site: usize,
+        jacp: &mut [f64],
+        jacr: &mut [f64],
+    ) -> Result<(), MjError> {
+        self.model.check(ObjType::Site, site)?;
+        self.check_jacobian_buffers(jacp, jacr)?;
         let (jp, jr) = (jacp.as_mut_ptr(), jacr.as_mut_ptr());
         // SAFETY: `site` was checked above; jacp and jacr were checked to hold 3 x nv entries
         // each.
@@ -288,14 +294,7 @@ impl Data {
         jacr: &mut [f64],
     ) -> Result<(), MjError> {
         self.model.check(ObjType::Body, body)?;
-        let n = 3 * self.model.nv();
-        if jacp.len() != n || jacr.len() != n {
-            return Err(MjError::OutOfRange {
-                what: "jacobian buffer length",
-                index: jacp.len().min(jacr.len()),
-                count: n,
-            });
-        }
+        self.check_jacobian_buffers(jacp, jacr)?;
         let (jp, jr, pt) = (jacp.as_mut_ptr(), jacr.as_mut_ptr(), point.as_ptr());
         // SAFETY: `body` was checked above; jacp and jacr were checked to hold 3 x nv entries
         // each; `point` is a local array of 3 that outlives the call.
