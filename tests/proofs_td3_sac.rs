@@ -27,6 +27,11 @@ fn q(net: &Net, theta: &[f64], x: &[f64], a: &[f64]) -> f64 {
     net.forward_with(theta, &xa)[0]
 }
 
+/// The two critics `{prefix}0` and `{prefix}1` (both learners name their twins so).
+fn critic_pair(p0: &Params, prefix: &str) -> [Net; 2] {
+    [0, 1].map(|i| Net::read(p0, &format!("{prefix}{i}"), Act::Relu))
+}
+
 fn td3_config() -> Td3Config {
     Td3Config {
         lr: SGD_RATE * HUGE_EPS,
@@ -58,14 +63,8 @@ fn td3_update_equals_the_f64_formulas_and_steps_along_their_gradients() {
 
         let actor = Net::read(&p0, "actor", Act::Relu);
         let actor_t = Net::read(&p0, "actor_target", Act::Relu);
-        let critics = [
-            Net::read(&p0, "critic0", Act::Relu),
-            Net::read(&p0, "critic1", Act::Relu),
-        ];
-        let critics_t = [
-            Net::read(&p0, "critic_target0", Act::Relu),
-            Net::read(&p0, "critic_target1", Act::Relu),
-        ];
+        let critics = critic_pair(&p0, "critic");
+        let critics_t = critic_pair(&p0, "critic_target");
         assert_ne!(
             actor.theta, actor_t.theta,
             "targets must differ from online nets"
@@ -221,14 +220,8 @@ fn sac_update_equals_the_f64_formulas_and_steps_along_their_gradients() {
         l.load(&ck, "p").unwrap();
         let p0 = params(l.parameter_values());
         let actor = Net::read(&p0, "actor", Act::Relu);
-        let critics = [
-            Net::read(&p0, "critic0", Act::Relu),
-            Net::read(&p0, "critic1", Act::Relu),
-        ];
-        let critics_t = [
-            Net::read(&p0, "critic_target0", Act::Relu),
-            Net::read(&p0, "critic_target1", Act::Relu),
-        ];
+        let critics = critic_pair(&p0, "critic");
+        let critics_t = critic_pair(&p0, "critic_target");
         let log_alpha = f64::from(p0["log_alpha"][0]);
         let alpha = log_alpha.exp();
         assert!((alpha - 0.4).abs() < 1e-6);
