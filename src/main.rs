@@ -30,7 +30,8 @@ enum Command {
     /// List the tasks: observation and goal sizes, success rule and threshold.
     Tasks,
     /// Train one run from its folder (holding run.yaml) or a run spec file; resumes from the
-    /// folder's checkpoint if there is one. Exit code 0: done, 3: stopped with a checkpoint.
+    /// folder's checkpoint if there is one. Exit code 0: done, 3: stopped with a checkpoint,
+    /// 4: busy (another process holds the run folder), 1: failed.
     Train {
         /// Run folder, or a run spec YAML file (its folder becomes the run folder).
         path: PathBuf,
