@@ -1,5 +1,6 @@
 //! Learners on one small trait; the run loop drives them.
 
+pub mod layers;
 pub mod nets;
 pub mod optim;
 pub mod rbf_dqn;

@@ -88,6 +88,14 @@ impl Core {
         }
     }
 
+    /// The gradients the parameters hold (undefined where none).
+    fn held_grads(&self) -> Vec<Vec<Tensor>> {
+        self.groups
+            .iter()
+            .map(|g| g.params.iter().map(Tensor::grad).collect())
+            .collect()
+    }
+
     fn shapes(&self) -> Vec<Vec<Vec<i64>>> {
         self.groups
             .iter()
@@ -204,18 +212,30 @@ impl RmsProp {
 
     /// One update from the gradients the parameters hold.
     pub fn step(&mut self) {
+        let grads = self.core.held_grads();
+        self.step_with(&grads);
+    }
+
+    /// One update from `grads[group][param]` (shaped as the parameters; undefined = skip).
+    pub fn step_with(&mut self, grads: &[Vec<Tensor>]) {
         let (alpha, eps) = (self.alpha, self.eps);
         let core = &mut self.core;
         tch::no_grad(|| {
-            for ((group, states), scratch) in core
+            for (((group, states), scratch), group_grads) in core
                 .groups
                 .iter_mut()
                 .zip(&mut core.state)
                 .zip(&core.scratch)
+                .zip(grads)
             {
                 let lr = group.lr;
-                for ((p, st), tmp) in group.params.iter_mut().zip(states.iter_mut()).zip(scratch) {
-                    let g = p.grad();
+                for (((p, st), tmp), g) in group
+                    .params
+                    .iter_mut()
+                    .zip(states.iter_mut())
+                    .zip(scratch)
+                    .zip(group_grads)
+                {
                     if !g.defined() {
                         continue;
                     }
@@ -224,7 +244,7 @@ impl RmsProp {
                     // v <- alpha v + ((1 - alpha) g) g
                     let _ = v.g_mul_scalar_(alpha);
                     let _ = g.mul_scalar_out(&tmp, 1.0 - alpha);
-                    let _ = v.addcmul_(&tmp, &g);
+                    let _ = v.addcmul_(&tmp, g);
                     // p <- p - lr (g / (sqrt(v) + eps))
                     let _ = v.sqrt_out(&tmp);
                     let _ = tmp.g_add_scalar_(eps);
@@ -278,22 +298,35 @@ impl Adam {
         self.core.zero_grad();
     }
 
+    /// One update from the gradients the parameters hold.
     pub fn step(&mut self) {
+        let grads = self.core.held_grads();
+        self.step_with(&grads);
+    }
+
+    /// One update from `grads[group][param]` (shaped as the parameters; undefined = skip).
+    pub fn step_with(&mut self, grads: &[Vec<Tensor>]) {
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
         let core = &mut self.core;
         tch::no_grad(|| {
-            for ((group, states), scratch) in core
+            for (((group, states), scratch), group_grads) in core
                 .groups
                 .iter_mut()
                 .zip(&mut core.state)
                 .zip(&core.scratch)
+                .zip(grads)
             {
                 let step_size = group.lr / bias1;
-                for ((p, st), tmp) in group.params.iter_mut().zip(states.iter_mut()).zip(scratch) {
-                    let g = p.grad();
+                for (((p, st), tmp), g) in group
+                    .params
+                    .iter_mut()
+                    .zip(states.iter_mut())
+                    .zip(scratch)
+                    .zip(group_grads)
+                {
                     if !g.defined() {
                         continue;
                     }
@@ -307,7 +340,7 @@ impl Adam {
                     // v <- b2 v + ((1 - b2) g) g
                     let _ = v.g_mul_scalar_(b2);
                     let _ = g.mul_scalar_out(&tmp, 1.0 - b2);
-                    let _ = v.addcmul_(&tmp, &g);
+                    let _ = v.addcmul_(&tmp, g);
                     // p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps))
                     let _ = v.sqrt_out(&tmp);
                     let _ = tmp.g_div_scalar_(bias2_sqrt);

@@ -10,6 +10,7 @@
 
 use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
+use super::layers::{self, Precision};
 use super::nets::{polyak_update, to_vec, Init, Mlp};
 use super::optim::{Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
@@ -84,6 +85,10 @@ pub struct RbfDqnConfig {
     pub batch_size: usize,
     /// Updates start once the buffer holds this many transitions.
     pub learning_starts: usize,
+    /// Number format of the layer products in training (online and target nets): f32, or
+    /// bf16 inputs and weights with f32 accumulation (f32 master weights, optimizer state,
+    /// kernel and TD target). Acting always runs in f32.
+    pub precision: Precision,
 }
 
 impl Default for RbfDqnConfig {
@@ -111,6 +116,7 @@ impl Default for RbfDqnConfig {
             updates_per_episode: 1000,
             batch_size: 256,
             learning_starts: 256,
+            precision: Precision::F32,
         }
     }
 }
@@ -211,17 +217,10 @@ impl Optimizer {
         }
     }
 
-    fn zero_grad(&mut self) {
+    fn step_with(&mut self, grads: &[Vec<Tensor>]) {
         match self {
-            Optimizer::Rmsprop(o) => o.zero_grad(),
-            Optimizer::Adam(o) => o.zero_grad(),
-        }
-    }
-
-    fn step(&mut self) {
-        match self {
-            Optimizer::Rmsprop(o) => o.step(),
-            Optimizer::Adam(o) => o.step(),
+            Optimizer::Rmsprop(o) => o.step_with(grads),
+            Optimizer::Adam(o) => o.step_with(grads),
         }
     }
 
@@ -281,6 +280,8 @@ pub struct RbfDqn {
     online: Heads,
     target: Heads,
     optimizer: Optimizer,
+    /// Gradient buffers of the online heads, [value, location], written by every update.
+    grads: Vec<Vec<Tensor>>,
     dropout_rng: Rng,
     explore_rng: Rng,
     gradient_steps: u64,
@@ -351,8 +352,13 @@ impl RbfDqn {
                 ParamGroup::new(online.location.parameters(), cfg.lr_location),
             ],
         );
+        let grads = vec![
+            layers::gradient_buffers(&online.value),
+            layers::gradient_buffers(&online.location),
+        ];
         Ok(RbfDqn {
             obs_dim,
+            grads,
             goal_dim,
             action_dim,
             online,
@@ -443,7 +449,7 @@ impl RbfDqn {
             self.input_dim()
         );
         let x = Tensor::of_slice(input).reshape(&[1, self.input_dim() as i64]);
-        let (v, c) = tch::no_grad(|| self.forward(&self.online, &x, &[]));
+        let (v, c) = self.forward(&self.online, &x, &[], Precision::F32);
         (to_vec(&c), to_vec(&v))
     }
 
@@ -464,20 +470,34 @@ impl RbfDqn {
         to_vec(&q_at_actions(&c, &v, &acts, self.cfg.beta))
     }
 
-    /// (values B x N, centroids B x N x A); `masks` are dropout masks of the location head.
-    fn forward(&self, heads: &Heads, x: &Tensor, masks: &[Option<Tensor>]) -> (Tensor, Tensor) {
+    /// (values B x N, centroids B x N x A) without autograd; `masks` are dropout masks of the
+    /// location head.
+    fn forward(
+        &self,
+        heads: &Heads,
+        x: &Tensor,
+        masks: &[Option<Tensor>],
+        precision: Precision,
+    ) -> (Tensor, Tensor) {
+        let (out, _) = layers::forward(&heads.value, x, &[], precision, false);
+        let (loc, _) = layers::forward(&heads.location, x, masks, precision, false);
+        tch::no_grad(|| self.head_outputs(&out, &loc))
+    }
+
+    /// (values, centroids) from the raw outputs of the value and location heads (autograd
+    /// records this part when its inputs require gradients).
+    fn head_outputs(&self, out: &Tensor, loc: &Tensor) -> (Tensor, Tensor) {
         let n = self.cfg.num_centroids as i64;
-        let out = heads.value.forward(x);
         let values = if self.cfg.dueling {
             let state = out.narrow(1, 0, 1);
             let adv = out.narrow(1, 1, n);
             let mean = adv.mean_dim(&[1i64][..], true, Kind::Float);
             state + adv - mean
         } else {
-            out
+            out.shallow_clone()
         };
-        let batch = x.size()[0];
-        let unit = heads.location.forward_masked(x, masks).tanh();
+        let batch = loc.size()[0];
+        let unit = loc.tanh();
         // Not in place: tanh's backward needs its output.
         let centroids = if self.cfg.action_bound == 1.0 {
             unit
@@ -518,10 +538,11 @@ impl RbfDqn {
     fn next_values(&self, x_next: &Tensor, batch: usize) -> Vec<f32> {
         let (n, a) = (self.cfg.num_centroids, self.action_dim);
         let beta = self.cfg.beta as f32;
+        let precision = self.cfg.precision;
         tch::no_grad(|| {
-            let (v_t, c_t) = self.forward(&self.target, x_next, &[]);
+            let (v_t, c_t) = self.forward(&self.target, x_next, &[], precision);
             if self.cfg.double_q {
-                let (v_o, c_o) = self.forward(&self.online, x_next, &[]);
+                let (v_o, c_o) = self.forward(&self.online, x_next, &[], precision);
                 let c_online = to_vec(&c_o);
                 let best = rbf_kernel::best_centroids(&c_online, &to_vec(&v_o), batch, n, a, beta);
                 let mut picked = Vec::with_capacity(batch * a);
@@ -554,7 +575,13 @@ impl RbfDqn {
         let y = Tensor::of_slice(&y);
 
         let masks = self.dropout_masks(bsz);
-        let (values, centroids) = self.forward(&self.online, &x, &masks);
+        // The layers' passes are hand-written (`layers`); autograd runs only from the heads'
+        // raw outputs to the loss.
+        let precision = self.cfg.precision;
+        let (out_v, tape_v) = layers::forward(&self.online.value, &x, &[], precision, true);
+        let (out_l, tape_l) = layers::forward(&self.online.location, &x, &masks, precision, true);
+        let (out_v, out_l) = (out_v.set_requires_grad(true), out_l.set_requires_grad(true));
+        let (values, centroids) = self.head_outputs(&out_v, &out_l);
         let actions =
             Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
         let q = q_at_actions(&centroids, &values, &actions, self.cfg.beta);
@@ -567,9 +594,12 @@ impl RbfDqn {
         } else {
             sq.mean(Kind::Float)
         };
-        self.optimizer.zero_grad();
         loss.backward();
-        self.optimizer.step();
+        let tapes = [tape_v, tape_l].map(|t| t.expect("recorded"));
+        let [tape_v, tape_l] = tapes;
+        layers::backward(&self.online.value, tape_v, &out_v.grad(), &self.grads[0]);
+        layers::backward(&self.online.location, tape_l, &out_l.grad(), &self.grads[1]);
+        self.optimizer.step_with(&self.grads);
         polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
         polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
         self.gradient_steps += 1;

@@ -1,0 +1,159 @@
+//! Forward and backward passes of a ReLU [`Mlp`] as direct matrix products, without autograd:
+//! the learner keeps what the backward needs (each layer's input, the dropout masks, the
+//! weights as multiplied) in a [`Tape`] and writes the gradients into buffers it owns.
+//!
+//! In f32 every layer is `addmm(bias, h, W^T)`, what `linear` runs for a 2-D input, so the
+//! forward pass gives the bits autograd's did. In bf16 the layer inputs and weights are rounded
+//! to bf16 for the products (oneDNN accumulates in f32 and rounds the product to bf16); biases,
+//! activations after the product, gradients handed back and the parameters stay f32.
+
+use super::nets::{Activation, Mlp};
+use serde::{Deserialize, Serialize};
+use tch::{Kind, Tensor};
+
+/// The number format of the layer products.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    #[default]
+    F32,
+    /// bf16 inputs and weights, f32 accumulation; f32 master weights and optimizer state.
+    Bf16,
+}
+
+impl Precision {
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// `t` in this precision (a shallow handle in f32).
+    fn cast(self, t: &Tensor) -> Tensor {
+        match self {
+            Precision::F32 => t.shallow_clone(),
+            Precision::Bf16 => t.to_kind(Kind::BFloat16),
+        }
+    }
+}
+
+/// What the backward pass of one forward pass needs.
+#[derive(Debug)]
+pub struct Tape {
+    /// The input of every layer (the network input, then each hidden activation), in the
+    /// product precision.
+    inputs: Vec<Tensor>,
+    /// The weights as multiplied (bf16 copies in bf16).
+    weights: Vec<Tensor>,
+    masks: Vec<Option<Tensor>>,
+    precision: Precision,
+}
+
+/// The output of `mlp` for `x` (B x in, f32), pre-activations of hidden layer `l` multiplied
+/// by `masks[l]` when present (as [`Mlp::forward_masked`]). With `record`, also the [`Tape`]
+/// for [`backward`]. Builds no autograd graph.
+pub fn forward(
+    mlp: &Mlp,
+    x: &Tensor,
+    masks: &[Option<Tensor>],
+    precision: Precision,
+    record: bool,
+) -> (Tensor, Option<Tape>) {
+    assert_eq!(
+        mlp.activation,
+        Activation::Relu,
+        "layers: hand-written passes cover ReLU networks"
+    );
+    tch::no_grad(|| {
+        let last = mlp.layers.len() - 1;
+        let mut inputs = Vec::new();
+        let mut weights = Vec::new();
+        let mut h = precision.cast(x);
+        let mut out = None;
+        for (l, layer) in mlp.layers.iter().enumerate() {
+            let w = precision.cast(&layer.weight);
+            let mut z = match precision {
+                Precision::F32 => layer.bias.addmm(&h, &w.tr()),
+                Precision::Bf16 => {
+                    let mut z = h.mm(&w.tr()).to_kind(Kind::Float);
+                    z += &layer.bias;
+                    z
+                }
+            };
+            if record {
+                weights.push(w);
+            }
+            if l == last {
+                if record {
+                    inputs.push(h);
+                }
+                out = Some(z);
+                break;
+            }
+            if let Some(Some(m)) = masks.get(l) {
+                z *= m;
+            }
+            let _ = z.relu_();
+            let next = precision.cast(&z);
+            if record {
+                inputs.push(std::mem::replace(&mut h, next));
+            } else {
+                h = next;
+            }
+        }
+        let tape = record.then(|| Tape {
+            inputs,
+            weights,
+            masks: masks.iter().map(|m| m.as_ref().map(Tensor::shallow_clone)).collect(),
+            precision,
+        });
+        (out.expect("an MLP has a layer"), tape)
+    })
+}
+
+/// Gradients of sum(dout * output) with respect to every parameter of `mlp`, written into
+/// `grads` (weight then bias per layer, the shapes of [`Mlp::parameters`], f32).
+pub fn backward(mlp: &Mlp, tape: Tape, dout: &Tensor, grads: &[Tensor]) {
+    assert_eq!(grads.len(), 2 * mlp.layers.len(), "layers: one gradient per parameter");
+    let p = tape.precision;
+    tch::no_grad(|| {
+        let mut d = dout.shallow_clone();
+        for l in (0..mlp.layers.len()).rev() {
+            let h = &tape.inputs[l];
+            let dp = p.cast(&d);
+            // dW = d^T h, db = column sums of d.
+            match p {
+                Precision::F32 => {
+                    let _ = dp.tr().mm_out(&grads[2 * l], h);
+                }
+                Precision::Bf16 => {
+                    let mut g = grads[2 * l].shallow_clone();
+                    g.copy_(&dp.tr().mm(h));
+                }
+            }
+            let _ = d.sum_intlist_out(&grads[2 * l + 1], &[0i64][..], false, Kind::Float);
+            if l == 0 {
+                break;
+            }
+            // Through the previous layer's ReLU (h = relu(z m)) and its mask.
+            let dh = dp.mm(&tape.weights[l]).to_kind(Kind::Float);
+            let mut dz = match p {
+                Precision::F32 => h.threshold_backward(&dh, 0.0),
+                Precision::Bf16 => dh * h.gt(0.0),
+            };
+            if let Some(Some(m)) = tape.masks.get(l - 1) {
+                dz *= m;
+            }
+            d = dz;
+        }
+    });
+}
+
+/// Zero-filled f32 buffers of the shapes of `mlp`'s parameters, for [`backward`].
+pub fn gradient_buffers(mlp: &Mlp) -> Vec<Tensor> {
+    mlp.parameters()
+        .iter()
+        .map(|t| Tensor::zeros(&t.size(), (Kind::Float, t.device())))
+        .collect()
+}
