@@ -157,3 +157,82 @@ pub fn gradient_buffers(mlp: &Mlp) -> Vec<Tensor> {
         .map(|t| Tensor::zeros(&t.size(), (Kind::Float, t.device())))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::nets::{to_vec, Init};
+    use crate::rng::stream;
+    use rand::Rng as _;
+
+    /// A 3-layer ReLU net, a batch, inverted-dropout masks and an output weighting.
+    fn case() -> (Mlp, Tensor, Vec<Option<Tensor>>, Tensor) {
+        let mut rng = stream(11, "layers-test", 0);
+        let (b, sizes) = (7usize, [5usize, 9, 6, 4]);
+        let mlp = Mlp::new(&sizes, |_| Init::TorchDefault, &mut rng);
+        let mut draw = |n: usize, lo: f32, hi: f32| -> Vec<f32> {
+            (0..n).map(|_| rng.gen_range(lo..hi)).collect()
+        };
+        let x = Tensor::of_slice(&draw(b * 5, -1.0, 1.0)).reshape(&[b as i64, 5]);
+        let keep: Vec<f32> = draw(b * 9, 0.0, 1.0)
+            .iter()
+            .map(|&u| if u < 0.3 { 0.0 } else { 1.0 / 0.7 })
+            .collect();
+        let masks = vec![Some(Tensor::of_slice(&keep).reshape(&[b as i64, 9])), None];
+        let dout = Tensor::of_slice(&draw(b * 4, -1.0, 1.0)).reshape(&[b as i64, 4]);
+        (mlp, x, masks, dout)
+    }
+
+    /// Autograd's gradients of sum(dout * mlp(x)) (the reference).
+    fn autograd(mlp: &Mlp, x: &Tensor, masks: &[Option<Tensor>], dout: &Tensor) -> Vec<Vec<f32>> {
+        let params = mlp.parameters();
+        for p in &params {
+            let mut p = p.shallow_clone();
+            p.zero_grad();
+        }
+        (mlp.forward_masked(x, masks) * dout).sum(Kind::Float).backward();
+        params.iter().map(|p| to_vec(&p.grad())).collect()
+    }
+
+    fn max_error(got: &[Vec<f32>], want: &[Vec<f32>]) -> f64 {
+        let scale = want.iter().flatten().fold(0f64, |m, &w| m.max(f64::from(w).abs()));
+        got.iter()
+            .flatten()
+            .zip(want.iter().flatten())
+            .map(|(&g, &w)| (f64::from(g) - f64::from(w)).abs() / scale)
+            .fold(0f64, f64::max)
+    }
+
+    #[test]
+    fn f32_forward_is_autograds_and_gradients_match_it() {
+        let (mlp, x, masks, dout) = case();
+        let (out, tape) = forward(&mlp, &x, &masks, Precision::F32, true);
+        let want_out = tch::no_grad(|| mlp.forward_masked(&x, &masks));
+        assert_eq!(to_vec(&out), to_vec(&want_out), "forward bits");
+        let grads = gradient_buffers(&mlp);
+        backward(&mlp, tape.unwrap(), &dout, &grads);
+        let got: Vec<Vec<f32>> = grads.iter().map(to_vec).collect();
+        let want = autograd(&mlp, &x, &masks, &dout);
+        assert!(got.iter().flatten().any(|&g| g != 0.0));
+        // Only the summation order of the products may differ.
+        let err = max_error(&got, &want);
+        assert!(err < 1e-6, "relative gradient error {err}");
+    }
+
+    #[test]
+    fn bf16_gradients_are_close_to_f32s() {
+        let (mlp, x, masks, dout) = case();
+        let (out, tape) = forward(&mlp, &x, &masks, Precision::Bf16, true);
+        let want_out = tch::no_grad(|| mlp.forward_masked(&x, &masks));
+        assert_eq!(out.kind(), Kind::Float);
+        let (o, w) = (to_vec(&out), to_vec(&want_out));
+        let err = max_error(&[o], &[w]);
+        // bf16 keeps 8 significant bits: a few 2^-8 over three layers.
+        assert!(err > 0.0 && err < 0.03, "relative output error {err}");
+        let grads = gradient_buffers(&mlp);
+        backward(&mlp, tape.unwrap(), &dout, &grads);
+        let got: Vec<Vec<f32>> = grads.iter().map(to_vec).collect();
+        let err = max_error(&got, &autograd(&mlp, &x, &masks, &dout));
+        assert!(err > 0.0 && err < 0.03, "relative gradient error {err}");
+    }
+}
