@@ -11,7 +11,8 @@ pub struct Versions {
     pub libtorch: String,
     pub blas: String,
     /// The CPU paths in use: the RBF kernel's instruction set and whether LibTorch can run
-    /// bf16 products in hardware (empty in sessions recorded before this field existed).
+    /// bf16 products in hardware (empty in sessions recorded before this field existed); a run
+    /// whose learner has a `precision` adds "; layers f32" or "; layers bf16".
     #[serde(default)]
     pub cpu: String,
 }

@@ -74,6 +74,11 @@ pub trait Agent: Send {
     fn exploration(&self) -> f64;
     fn save(&self, ck: &mut Checkpoint);
     fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError>;
+    /// The number format of the layer products (recorded with the run's versions), for
+    /// learners that have a choice.
+    fn layer_precision(&self) -> Option<&'static str> {
+        None
+    }
 }
 
 pub mod actor_critic;

@@ -69,6 +69,10 @@ pub trait OffPolicyLearner: Send {
     fn exploration(&self, episode: u64, env_steps: u64) -> f64;
     fn save(&self, ck: &mut Checkpoint, prefix: &str);
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError>;
+    /// The number format of the layer products, for learners that have a choice.
+    fn layer_precision(&self) -> Option<&'static str> {
+        None
+    }
 }
 
 /// The split of an off-policy algorithm's hyperparameter mapping.
@@ -345,6 +349,10 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
 
     fn exploration(&self) -> f64 {
         self.learner.exploration(self.episodes + 1, self.env_steps)
+    }
+
+    fn layer_precision(&self) -> Option<&'static str> {
+        self.learner.layer_precision()
     }
 
     fn save(&self, ck: &mut Checkpoint) {

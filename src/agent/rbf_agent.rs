@@ -32,6 +32,10 @@ impl OffPolicyLearner for RbfDqn {
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
         RbfDqn::load(self, ck, prefix)
     }
+
+    fn layer_precision(&self) -> Option<&'static str> {
+        Some(self.config().precision.name())
+    }
 }
 
 /// The buffer holds 500k rows unless told otherwise (the seed paper's co-authors' setting).

@@ -7,6 +7,7 @@
 //! on a shared machine distort them less.
 
 use super::{matmul_rate, measure, try_measure};
+use crate::agent::layers::Precision;
 use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use crate::agent::rbf_kernel::{
     centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
@@ -213,10 +214,16 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         )?;
     }
 
-    // One gradient step, and acting.
-    for double_q in [false, true] {
+    // One gradient step in each precision (and double-Q in f32), and acting.
+    let mut f32_step = f64::NAN;
+    for (precision, double_q) in [
+        (Precision::F32, false),
+        (Precision::Bf16, false),
+        (Precision::F32, true),
+    ] {
         let cfg = RbfDqnConfig {
             double_q,
+            precision,
             ..RbfDqnConfig::default()
         };
         let mut learner = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
@@ -232,42 +239,63 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
         let outside_kernel = flops / (step.best() - fused.best()).max(1e-9);
+        let layer_rate = if precision == Precision::Bf16 {
+            bf16_rate
+        } else {
+            rate
+        };
         writeln!(
             out,
-            "gradient step{}: {}; {:.2} GFLOP of layer matmuls per step ({} parameters) at \
-             {:.1} GFLOP/s = {:.0}% of the measured matmul rate; the fused kernel is {:.0}% of the step",
-            if double_q { " (double-Q)" } else { "" },
+            "gradient step, {} layers{}: {}; {:.2} GFLOP of layer matmuls per step ({} \
+             parameters) at {:.1} GFLOP/s = {:.0}% of the measured {} matmul rate; the fused \
+             kernel is {:.0}% of the step",
+            precision.name(),
+            if double_q { ", double-Q" } else { "" },
             step.show_ms(),
             flops * 1e-9,
             learner.num_parameters(),
             achieved * 1e-9,
-            100.0 * achieved / rate,
+            100.0 * achieved / layer_rate,
+            precision.name(),
             100.0 * fused.best() / step.best()
         )?;
-        if !double_q {
-            writeln!(
+        match (precision, double_q) {
+            (Precision::F32, false) => {
+                f32_step = step.best();
+                writeln!(
+                    out,
+                    "  [goal 2] step without the kernel at {:.1} GFLOP/s = {:.0}% of the f32 \
+                     matmul rate (goal >= 75%): {}",
+                    outside_kernel * 1e-9,
+                    100.0 * outside_kernel / rate,
+                    verdict(outside_kernel >= 0.75 * rate)
+                )?;
+                writeln!(
+                    out,
+                    "  [goal 2] f32 gradient step {:.1} ms CPU (goal <= 90 ms): {}",
+                    1e3 * step.best(),
+                    verdict(step.best() <= 0.090)
+                )?;
+                let input = random_vec(&mut rng, obs_dim + goal_dim, 1.0);
+                let act = measure(secs.min(1.0), 10, || {
+                    let _ = learner.act(&input, false, 1);
+                });
+                writeln!(out, "greedy action (B 1, f32): {}", act.show_ms())?;
+            }
+            (Precision::Bf16, _) => writeln!(
                 out,
-                "  [goal 2] step without the kernel at {:.1} GFLOP/s = {:.0}% of the f32 matmul \
-                 rate (goal >= 75%): {}",
-                outside_kernel * 1e-9,
-                100.0 * outside_kernel / rate,
-                verdict(outside_kernel >= 0.75 * rate)
-            )?;
-            writeln!(
-                out,
-                "  [goal 3] f32 gradient step {:.1} ms CPU (goal <= 90 ms): {}; bf16 gradient \
-                 step (goal <= 40 ms): NOT MEASURED, the `precision: bf16` option is not \
-                 implemented yet",
+                "  [goal 3] bf16 gradient step {:.1} ms CPU = {:.2}x the f32 step (goal <= 40 ms): \
+                 {}{}",
                 1e3 * step.best(),
-                verdict(step.best() <= 0.090)
-            )?;
-        }
-        if !double_q {
-            let input = random_vec(&mut rng, obs_dim + goal_dim, 1.0);
-            let act = measure(secs.min(1.0), 10, || {
-                let _ = learner.act(&input, false, 1);
-            });
-            writeln!(out, "greedy action (B 1): {}", act.show_ms())?;
+                step.best() / f32_step,
+                verdict(step.best() <= 0.040),
+                if hardware.starts_with("none") {
+                    "; this CPU has neither AMX nor AVX512-BF16: bf16 is emulated"
+                } else {
+                    ""
+                }
+            )?,
+            (Precision::F32, true) => {}
         }
     }
     Ok(())

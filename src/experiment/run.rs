@@ -365,7 +365,10 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         .map_err(|e| anyhow::anyhow!("{}: {}: {}", rd.spec().display(), e.key, e.message))?;
     let spec_yaml = spec.to_yaml();
     let mjcf = mjcf_hashes(env.info().scene);
-    let versions = crate::system::versions();
+    let mut versions = crate::system::versions();
+    if let Some(p) = agent.layer_precision() {
+        versions.cpu.push_str(&format!("; layers {p}"));
+    }
     let mut sessions: Vec<Session> = match std::fs::read(rd.versions()) {
         Ok(bytes) => serde_json::from_slice(&bytes)
             .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
