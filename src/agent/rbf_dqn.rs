@@ -195,6 +195,15 @@ pub struct UpdateOutput {
     pub td_errors: Vec<f32>,
 }
 
+/// What [`RbfDqn::loss_and_output_grads`] computes.
+struct HeadPass {
+    loss: Tensor,
+    /// Q(s, a) - y per transition.
+    error: Tensor,
+    d_value_out: Tensor,
+    d_location_out: Tensor,
+}
+
 /// A batch that does not fit the learner.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("rbf_dqn update: {0}")]
@@ -481,12 +490,13 @@ impl RbfDqn {
     ) -> (Tensor, Tensor) {
         let (out, _) = layers::forward(&heads.value, x, &[], precision, false);
         let (loc, _) = layers::forward(&heads.location, x, masks, precision, false);
-        tch::no_grad(|| self.head_outputs(&out, &loc))
+        let (values, _, centroids) = tch::no_grad(|| self.head_outputs(&out, &loc));
+        (values, centroids)
     }
 
-    /// (values, centroids) from the raw outputs of the value and location heads (autograd
-    /// records this part when its inputs require gradients).
-    fn head_outputs(&self, out: &Tensor, loc: &Tensor) -> (Tensor, Tensor) {
+    /// (values B x N, tanh of the location output B x N.A, centroids B x N x A) from the raw
+    /// outputs of the value and location heads.
+    fn head_outputs(&self, out: &Tensor, loc: &Tensor) -> (Tensor, Tensor, Tensor) {
         let n = self.cfg.num_centroids as i64;
         let values = if self.cfg.dueling {
             let state = out.narrow(1, 0, 1);
@@ -498,14 +508,13 @@ impl RbfDqn {
         };
         let batch = loc.size()[0];
         let unit = loc.tanh();
-        // Not in place: tanh's backward needs its output.
         let centroids = if self.cfg.action_bound == 1.0 {
-            unit
+            unit.shallow_clone()
         } else {
-            unit * self.cfg.action_bound
+            &unit * self.cfg.action_bound
         };
         let centroids = centroids.reshape(&[batch, n, self.action_dim as i64]);
-        (values, centroids)
+        (values, unit, centroids)
     }
 
     /// Inverted-dropout masks (0 or 1/(1-p)) for the location head's hidden layers.
@@ -575,37 +584,90 @@ impl RbfDqn {
         let y = Tensor::of_slice(&y);
 
         let masks = self.dropout_masks(bsz);
-        // The layers' passes are hand-written (`layers`); autograd runs only from the heads'
-        // raw outputs to the loss.
+        // Forward and backward by hand, no autograd: the layers in `layers`, the rest in
+        // `loss_and_output_grads`.
         let precision = self.cfg.precision;
         let (out_v, tape_v) = layers::forward(&self.online.value, &x, &[], precision, true);
         let (out_l, tape_l) = layers::forward(&self.online.location, &x, &masks, precision, true);
-        let (out_v, out_l) = (out_v.set_requires_grad(true), out_l.set_requires_grad(true));
-        let (values, centroids) = self.head_outputs(&out_v, &out_l);
         let actions =
             Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
-        let q = q_at_actions(&centroids, &values, &actions, self.cfg.beta);
-        let diff = &q - &y;
-        let sq = diff.square();
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
         let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
-        let loss = if weighted {
-            (sq * Tensor::of_slice(&batch.weights)).mean(Kind::Float)
-        } else {
-            sq.mean(Kind::Float)
-        };
-        loss.backward();
-        let tapes = [tape_v, tape_l].map(|t| t.expect("recorded"));
-        let [tape_v, tape_l] = tapes;
-        layers::backward(&self.online.value, tape_v, &out_v.grad(), &self.grads[0]);
-        layers::backward(&self.online.location, tape_l, &out_l.grad(), &self.grads[1]);
+        let weights = weighted.then(|| Tensor::of_slice(&batch.weights));
+        let head = self.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
+        let (tape_v, tape_l) = (tape_v.expect("recorded"), tape_l.expect("recorded"));
+        layers::backward(&self.online.value, tape_v, &head.d_value_out, &self.grads[0]);
+        layers::backward(&self.online.location, tape_l, &head.d_location_out, &self.grads[1]);
         self.optimizer.step_with(&self.grads);
         polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
         polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
         self.gradient_steps += 1;
         Ok(UpdateOutput {
-            loss: loss.double_value(&[]),
-            td_errors: to_vec(&diff.abs()),
+            loss: head.loss.double_value(&[]),
+            td_errors: to_vec(&head.error.abs()),
+        })
+    }
+
+    /// The loss of Q(s, a) = sum_i softmax_i(-beta d_i) v_i against `y` from the heads' raw
+    /// outputs (values or dueling outputs B x N(+1), location B x N.A), and its gradients
+    /// with respect to those outputs:
+    /// dL/dq_b = 2 w_b (q_b - y_b) / B; dL/dv_i = dq w_i; dL/dz_i = dq w_i (v_i - q) for the
+    /// logits z_i = -beta d_i; d d_i / d c_i = (c_i - a) / d_i; d tanh = 1 - tanh^2. The
+    /// forward ops are `q_at_actions`'s, so the loss has its bits.
+    fn loss_and_output_grads(
+        &self,
+        out_v: &Tensor,
+        out_l: &Tensor,
+        actions: &Tensor,
+        y: &Tensor,
+        weights: Option<&Tensor>,
+    ) -> HeadPass {
+        let (bsz, n, a) = (
+            out_l.size()[0],
+            self.cfg.num_centroids as i64,
+            self.action_dim as i64,
+        );
+        let (beta, bound) = (self.cfg.beta, self.cfg.action_bound);
+        tch::no_grad(|| {
+            let (values, unit, centroids) = self.head_outputs(out_v, out_l);
+            let diff = centroids - actions.unsqueeze(1);
+            let dist = (diff
+                .square()
+                .sum_dim_intlist(&[-1i64][..], false, Kind::Float)
+                + f64::from(rbf_kernel::DIST_EPS))
+            .sqrt();
+            let w = (&dist * -beta).softmax(1, Kind::Float);
+            let q = (&w * &values).sum_dim_intlist(&[1i64][..], false, Kind::Float);
+            let error = &q - y;
+            let sq = error.square();
+            let loss = match weights {
+                Some(wt) => (sq * wt).mean(Kind::Float),
+                None => sq.mean(Kind::Float),
+            };
+            let mut dq = &error * (2.0 / bsz as f64);
+            if let Some(wt) = weights {
+                dq *= wt;
+            }
+            let dv = &w * dq.unsqueeze(1);
+            let coef = (&dv * (&values - q.unsqueeze(1))) * -beta / dist;
+            let mut dc = (diff * coef.unsqueeze(2)).reshape(&[bsz, n * a]);
+            if bound != 1.0 {
+                dc *= bound;
+            }
+            let d_location_out = Tensor::tanh_backward(&dc, &unit);
+            let d_value_out = if self.cfg.dueling {
+                let mean = dv.mean_dim(&[1i64][..], true, Kind::Float);
+                let state = dv.sum_dim_intlist(&[1i64][..], true, Kind::Float);
+                Tensor::cat(&[state, dv - mean], 1)
+            } else {
+                dv
+            };
+            HeadPass {
+                loss,
+                error,
+                d_value_out,
+                d_location_out,
+            }
         })
     }
 
@@ -728,6 +790,66 @@ impl RbfDqn {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The hand-written gradients of the head part against autograd on an independent
+    /// statement of the formulas (dueling, a bound other than 1, PER weights).
+    #[test]
+    fn head_gradients_match_autograd() {
+        let (b, n, a) = (6i64, 5i64, 2i64);
+        for (dueling, bound, weighted) in [(false, 1.0, false), (true, 0.7, true)] {
+            let cfg = RbfDqnConfig {
+                num_centroids: n as usize,
+                beta: 1.3,
+                dueling,
+                action_bound: bound,
+                value_hidden: vec![4],
+                location_hidden: vec![4],
+                ..RbfDqnConfig::default()
+            };
+            let l = RbfDqn::new(cfg, 2, 1, a as usize, 0).unwrap();
+            let mut rng = stream(3, "head-grad-test", 0);
+            let mut draw = |len: i64, lo: f32, hi: f32| -> Tensor {
+                let v: Vec<f32> = (0..len).map(|_| rng.gen_range(lo..hi)).collect();
+                Tensor::of_slice(&v)
+            };
+            let nv = if dueling { n + 1 } else { n };
+            let out_v = draw(b * nv, -2.0, 2.0).reshape(&[b, nv]);
+            let out_l = draw(b * n * a, -1.5, 1.5).reshape(&[b, n * a]);
+            let actions = draw(b * a, -0.7, 0.7).reshape(&[b, a]);
+            let y = draw(b, -1.0, 1.0);
+            let weights = weighted.then(|| draw(b, 0.2, 1.0));
+            let got = l.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
+
+            let ov = out_v.copy().set_requires_grad(true);
+            let ol = out_l.copy().set_requires_grad(true);
+            let values = if dueling {
+                let adv = ov.narrow(1, 1, n);
+                ov.narrow(1, 0, 1) + &adv - adv.mean_dim(&[1i64][..], true, Kind::Float)
+            } else {
+                ov.shallow_clone()
+            };
+            let centroids = (ol.tanh() * bound).reshape(&[b, n, a]);
+            let q = q_at_actions(&centroids, &values, &actions, 1.3);
+            let sq = (q - &y).square();
+            let loss = match &weights {
+                Some(w) => (sq * w).mean(Kind::Float),
+                None => sq.mean(Kind::Float),
+            };
+            loss.backward();
+            let close = |name: &str, g: &Tensor, want: &Tensor| {
+                let (g, w) = (to_vec(g), to_vec(want));
+                let scale = w.iter().fold(0f32, |m, x| m.max(x.abs()));
+                assert!(scale > 0.0, "{name}: zero gradient");
+                for (x, y) in g.iter().zip(&w) {
+                    assert!((x - y).abs() <= 1e-5 * scale, "{name}: {x} vs {y}");
+                }
+            };
+            let rel = (got.loss.double_value(&[]) - loss.double_value(&[])).abs();
+            assert!(rel <= 1e-6 * loss.double_value(&[]), "loss");
+            close("value output", &got.d_value_out, &ov.grad());
+            close("location output", &got.d_location_out, &ol.grad());
+        }
+    }
 
     #[test]
     fn defaults_are_valid_and_match_the_references() {
