@@ -1,6 +1,7 @@
 //! The RBF-DQN learner: determinism, save/load continuation, exploration, TD errors and
 //! IS weights, a learning sanity check on a one-step bandit, and batch errors.
 
+use panda_rl::agent::layers::Precision;
 use panda_rl::agent::rbf_dqn::{Exploration, RbfDqn, RbfDqnConfig};
 use panda_rl::agent::rbf_kernel::best_centroids;
 use panda_rl::buffer::Batch;
@@ -92,10 +93,16 @@ fn run(l: &mut RbfDqn, batch_seed: u64, steps: usize, per: bool) -> (Vec<f64>, V
 #[test]
 fn same_seed_same_batches_give_bitwise_identical_parameters() {
     setup();
-    for (double_q, dueling, per) in [(false, false, false), (true, true, true)] {
+    for (double_q, dueling, per, precision) in [
+        (false, false, false, Precision::F32),
+        (true, true, true, Precision::F32),
+        (false, false, false, Precision::Bf16),
+        (true, true, true, Precision::Bf16),
+    ] {
         let cfg = RbfDqnConfig {
             double_q,
             dueling,
+            precision,
             ..small_config()
         };
         let mut a = RbfDqn::new(cfg.clone(), OBS, GOAL, ACT, 7).unwrap();
@@ -128,10 +135,36 @@ fn initial_target_is_a_copy_and_updates_move_it() {
 }
 
 #[test]
+fn bf16_layers_train_differently_from_f32_but_close() {
+    setup();
+    let run_with = |precision| {
+        let cfg = RbfDqnConfig {
+            precision,
+            ..small_config()
+        };
+        let mut l = RbfDqn::new(cfg, OBS, GOAL, ACT, 2).unwrap();
+        run(&mut l, 4, 6, false).0
+    };
+    let (f, b) = (run_with(Precision::F32), run_with(Precision::Bf16));
+    assert_ne!(f, b);
+    for (x, y) in f.iter().zip(&b) {
+        // bf16 keeps 8 significant bits; the loss moves by a few parts in a hundred at most.
+        assert!((x - y).abs() <= 0.05 * x.abs(), "f32 loss {x}, bf16 loss {y}");
+    }
+}
+
+#[test]
 fn a_loaded_learner_continues_bit_for_bit() {
     setup();
+    for precision in [Precision::F32, Precision::Bf16] {
+        loaded_learner_continues(precision);
+    }
+}
+
+fn loaded_learner_continues(precision: Precision) {
     let cfg = RbfDqnConfig {
         double_q: true,
+        precision,
         ..small_config()
     };
     let mut a = RbfDqn::new(cfg.clone(), OBS, GOAL, ACT, 21).unwrap();

@@ -95,6 +95,24 @@ fn rbf_dqn_same_seed_same_logs_and_sigkill_resume_with_per_and_her() {
         "no losses were logged"
     );
     kill_and_resume_matches("rbf_kill", &text, 30);
+    let versions = std::fs::read_to_string(a.join("versions.json")).unwrap();
+    assert!(versions.contains("; layers f32\""), "{versions}");
+}
+
+#[test]
+fn rbf_dqn_bf16_records_its_precision_and_resumes_after_sigkill() {
+    let hyper = "{num_centroids: 20, beta: 1.0, lr: 1.0e-3, lr_location: 1.0e-4, \
+        value_hidden: [32], location_hidden: [32], updates_per_episode: 20, batch_size: 32, \
+        learning_starts: 32, precision: bf16, buffer: {capacity: 5000, her: {strategy: future, \
+        k: 4}}}";
+    let text = spec("point_reach", 8, 150, "", hyper);
+    kill_and_resume_matches("rbf_kill_bf16", &text, 30);
+    for dir in ["rbf_kill_bf16_full", "rbf_kill_bf16_killed"] {
+        let path = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(dir);
+        let versions = std::fs::read_to_string(path.join("versions.json")).unwrap();
+        assert!(versions.contains("; layers bf16\""), "{dir}: {versions}");
+        assert!(versions.contains("rbf kernel "), "{dir}: {versions}");
+    }
 }
 
 #[test]

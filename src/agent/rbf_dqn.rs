@@ -909,5 +909,12 @@ mod tests {
         assert!(e.contains("unknown field `num_centroid`"), "{e}");
         let c: RbfDqnConfig = serde_yaml::from_str("exploration: gaussian\n").unwrap();
         assert_eq!(c.exploration, Exploration::Gaussian);
+        assert_eq!(c.precision, Precision::F32);
+        let c: RbfDqnConfig = serde_yaml::from_str("precision: bf16\n").unwrap();
+        assert_eq!(c.precision, Precision::Bf16);
+        let e = serde_yaml::from_str::<RbfDqnConfig>("precision: fp16\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown variant `fp16`, expected `f32` or `bf16`"), "{e}");
     }
 }
