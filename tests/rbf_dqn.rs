@@ -149,7 +149,10 @@ fn bf16_layers_train_differently_from_f32_but_close() {
     assert_ne!(f, b);
     for (x, y) in f.iter().zip(&b) {
         // bf16 keeps 8 significant bits; the loss moves by a few parts in a hundred at most.
-        assert!((x - y).abs() <= 0.05 * x.abs(), "f32 loss {x}, bf16 loss {y}");
+        assert!(
+            (x - y).abs() <= 0.05 * x.abs(),
+            "f32 loss {x}, bf16 loss {y}"
+        );
     }
 }
 

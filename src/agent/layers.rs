@@ -105,7 +105,10 @@ pub fn forward(
         let tape = record.then(|| Tape {
             inputs,
             weights,
-            masks: masks.iter().map(|m| m.as_ref().map(Tensor::shallow_clone)).collect(),
+            masks: masks
+                .iter()
+                .map(|m| m.as_ref().map(Tensor::shallow_clone))
+                .collect(),
             precision,
         });
         (out.expect("an MLP has a layer"), tape)
@@ -115,7 +118,11 @@ pub fn forward(
 /// Gradients of sum(dout * output) with respect to every parameter of `mlp`, written into
 /// `grads` (weight then bias per layer, the shapes of [`Mlp::parameters`], f32).
 pub fn backward(mlp: &Mlp, tape: Tape, dout: &Tensor, grads: &[Tensor]) {
-    assert_eq!(grads.len(), 2 * mlp.layers.len(), "layers: one gradient per parameter");
+    assert_eq!(
+        grads.len(),
+        2 * mlp.layers.len(),
+        "layers: one gradient per parameter"
+    );
     let p = tape.precision;
     tch::no_grad(|| {
         let mut d = dout.shallow_clone();
@@ -190,12 +197,17 @@ mod tests {
             let mut p = p.shallow_clone();
             p.zero_grad();
         }
-        (mlp.forward_masked(x, masks) * dout).sum(Kind::Float).backward();
+        (mlp.forward_masked(x, masks) * dout)
+            .sum(Kind::Float)
+            .backward();
         params.iter().map(|p| to_vec(&p.grad())).collect()
     }
 
     fn max_error(got: &[Vec<f32>], want: &[Vec<f32>]) -> f64 {
-        let scale = want.iter().flatten().fold(0f64, |m, &w| m.max(f64::from(w).abs()));
+        let scale = want
+            .iter()
+            .flatten()
+            .fold(0f64, |m, &w| m.max(f64::from(w).abs()));
         got.iter()
             .flatten()
             .zip(want.iter().flatten())

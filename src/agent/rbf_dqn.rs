@@ -596,8 +596,18 @@ impl RbfDqn {
         let weights = weighted.then(|| Tensor::of_slice(&batch.weights));
         let head = self.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
         let (tape_v, tape_l) = (tape_v.expect("recorded"), tape_l.expect("recorded"));
-        layers::backward(&self.online.value, tape_v, &head.d_value_out, &self.grads[0]);
-        layers::backward(&self.online.location, tape_l, &head.d_location_out, &self.grads[1]);
+        layers::backward(
+            &self.online.value,
+            tape_v,
+            &head.d_value_out,
+            &self.grads[0],
+        );
+        layers::backward(
+            &self.online.location,
+            tape_l,
+            &head.d_location_out,
+            &self.grads[1],
+        );
         self.optimizer.step_with(&self.grads);
         polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
         polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
@@ -915,6 +925,9 @@ mod tests {
         let e = serde_yaml::from_str::<RbfDqnConfig>("precision: fp16\n")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("unknown variant `fp16`, expected `f32` or `bf16`"), "{e}");
+        assert!(
+            e.contains("unknown variant `fp16`, expected `f32` or `bf16`"),
+            "{e}"
+        );
     }
 }

@@ -298,5 +298,60 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             (Precision::F32, true) => {}
         }
     }
+    bf16_q_drift(&mut rng, obs_dim, goal_dim, a, out)
+}
+
+/// Goal 4's Q-value figure: f32 and bf16 learners from the same start trained on the same
+/// 1,000 batches at the quick start's sizes (configs/quickstart.yaml), then Q(s, a) of both on
+/// the same 256 states and actions.
+fn bf16_q_drift(
+    rng: &mut Rng,
+    obs: usize,
+    goal: usize,
+    act: usize,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let (updates, batch) = (1000, 64);
+    let learner = |precision| {
+        let cfg = RbfDqnConfig {
+            num_centroids: 50,
+            beta: 1.0,
+            lr: 1e-3,
+            lr_location: 1e-4,
+            value_hidden: vec![64, 64],
+            location_hidden: vec![64],
+            batch_size: batch,
+            gamma: 0.95,
+            precision,
+            ..RbfDqnConfig::default()
+        };
+        RbfDqn::new(cfg, obs, goal, act, 0)
+    };
+    let (mut f, mut h) = (learner(Precision::F32)?, learner(Precision::Bf16)?);
+    for _ in 0..updates {
+        let b = random_batch(rng, batch, obs, goal, act);
+        f.update(&b)?;
+        h.update(&b)?;
+    }
+    let (mut diff, mut size) = (0f64, 0f64);
+    for _ in 0..256 {
+        let input = random_vec(rng, obs + goal, 1.0);
+        let action = random_vec(rng, act, 1.0);
+        let (qf, qh) = (
+            f.q_values(&input, &action)[0],
+            h.q_values(&input, &action)[0],
+        );
+        diff += f64::from((qf - qh).abs());
+        size += f64::from(qf.abs());
+    }
+    writeln!(
+        out,
+        "  [goal 4] Q after {updates} updates from the same start (quick start sizes, same \
+         batches): mean |Q_f32 - Q_bf16| = {:.2e}, {:.2}% of mean |Q_f32| ({:.3}); the learning \
+         comparison itself is configs/precision.yaml (not run by the bench)",
+        diff / 256.0,
+        100.0 * diff / size,
+        size / 256.0
+    )?;
     Ok(())
 }
