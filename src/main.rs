@@ -87,6 +87,13 @@ enum Command {
     Report {
         /// The sweep's output folder (it holds sweep.yaml).
         folder: PathBuf,
+        /// Bootstrap resamples for the aggregate statistics' intervals (default: the sweep
+        /// file's report.resamples, else 10000).
+        #[arg(long)]
+        resamples: Option<usize>,
+        /// Seed of the bootstrap (default: the sweep file's report.bootstrap_seed, else 0).
+        #[arg(long)]
+        bootstrap_seed: Option<u64>,
     },
     /// Speed measurements, reported as ratios measured in one run.
     Bench {
@@ -309,7 +316,11 @@ fn main() -> ExitCode {
             camera,
             force,
         } => replay_cmd(&run, episode, list, render, frames, camera, force),
-        Command::Report { folder } => make_report(&folder).map(|dir| {
+        Command::Report {
+            folder,
+            resamples,
+            bootstrap_seed,
+        } => make_report(&folder, resamples, bootstrap_seed).map(|dir| {
             println!("report: {}", dir.join("summary.md").display());
             ExitCode::SUCCESS
         }),
@@ -414,7 +425,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     };
     let reports = pool::run_local(&sw, &opts)?;
     emit(&pool::summary_table(&reports))?;
-    match make_report(&sw.out) {
+    match make_report(&sw.out, None, None) {
         Ok(dir) => println!("report: {}", dir.join("summary.md").display()),
         Err(e) => eprintln!("warning: no report: {e:#}"),
     }
@@ -537,7 +548,11 @@ fn replay_cmd(
     })
 }
 
-fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
+fn make_report(
+    folder: &std::path::Path,
+    resamples: Option<usize>,
+    bootstrap_seed: Option<u64>,
+) -> anyhow::Result<PathBuf> {
     let sweep_file = folder.join("sweep.yaml");
     if !sweep_file.exists() {
         anyhow::bail!(
@@ -545,7 +560,19 @@ fn make_report(folder: &std::path::Path) -> anyhow::Result<PathBuf> {
             folder.display()
         );
     }
-    let sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
+    let mut sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
+    if let Some(n) = resamples {
+        if !(1..=sweep::MAX_RESAMPLES).contains(&n) {
+            anyhow::bail!(
+                "--resamples: must be between 1 and {}, got {n}",
+                sweep::MAX_RESAMPLES
+            );
+        }
+        sw.spec.report.resamples = n;
+    }
+    if let Some(s) = bootstrap_seed {
+        sw.spec.report.bootstrap_seed = s;
+    }
     let r = report::build(&sw)?;
     for note in r.runs.iter().flat_map(|x| &x.notes) {
         eprintln!("note: {note}");

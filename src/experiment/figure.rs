@@ -2,6 +2,7 @@
 
 use super::report::Report;
 use anyhow::{anyhow, Context, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -130,6 +131,8 @@ where
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
                 });
+            let pts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
+            mark_count_changes(&mut chart, curve_points(curve), &pts, color).map_err(e)?;
         }
         chart
             .configure_series_labels()
@@ -141,6 +144,181 @@ where
             .map_err(e)?;
     }
     root.present().map_err(e)?;
+    Ok(())
+}
+
+fn curve_points(curve: &[super::report::CurvePoint]) -> Vec<(f64, f64)> {
+    curve.iter().map(|p| (p.episode as f64, p.ci.mean)).collect()
+}
+
+/// Where a curve's number of runs changes (after its first point): a dot and "n = k".
+fn mark_count_changes<DB: DrawingBackend>(
+    chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    xy: Vec<(f64, f64)>,
+    counts: &[(u64, usize)],
+    color: RGBColor,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let changes = super::report::run_count_changes(counts);
+    for (episode, n) in changes.iter().skip(1) {
+        let Some(&(x, y)) = xy.iter().find(|p| p.0 == *episode as f64) else {
+            continue;
+        };
+        if y.is_nan() {
+            continue;
+        }
+        chart.draw_series(std::iter::once(Circle::new((x, y), 3, color.filled())))?;
+        chart.draw_series(std::iter::once(Text::new(
+            format!("n = {n}"),
+            (x, y),
+            ("sans-serif", 11).into_font().color(&color).pos(
+                plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Right,
+                    plotters::style::text_anchor::VPos::Bottom,
+                ),
+            ),
+        )))?;
+    }
+    Ok(())
+}
+
+/// One series of a band chart: name, (x, value, lo, hi) points, and runs behind each point.
+struct BandSeries {
+    name: String,
+    points: Vec<(f64, f64, f64, f64)>,
+    counts: Vec<(u64, usize)>,
+}
+
+struct BandChart<'a> {
+    title: &'a str,
+    subtitle: String,
+    x_desc: &'a str,
+    y_desc: &'a str,
+    x_max: f64,
+    series: Vec<BandSeries>,
+}
+
+fn draw_band_chart<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, c: &BandChart) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing the figure failed: {x:?}");
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(c.title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0f64..c.x_max.max(1e-9), 0f64..1.0)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_desc(format!("{}    ({})", c.x_desc, c.subtitle))
+        .x_label_formatter(&|x| format!("{x}"))
+        .y_desc(c.y_desc)
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(e)?;
+    for (i, s) in c.series.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let ok = |p: &&(f64, f64, f64, f64)| !p.2.is_nan() && !p.3.is_nan();
+        let band: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(ok)
+            .map(|p| (p.0, p.3.min(1.0)))
+            .chain(s.points.iter().rev().filter(ok).map(|p| (p.0, p.2.max(0.0))))
+            .collect();
+        if band.len() >= 3 {
+            chart
+                .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))
+                .map_err(e)?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(s.name.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+        let xy = s.points.iter().map(|p| (p.0, p.1)).collect();
+        mark_count_changes(&mut chart, xy, &s.counts, color).map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK.mix(0.3))
+        .label_font(("sans-serif", 12))
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn write_png(png: &Path, c: &BandChart) -> Result<()> {
+    let tmp = png.with_extension("png.tmp.png");
+    draw_band_chart(BitMapBackend::new(&tmp, (760, 480)).into_drawing_area(), c)
+        .with_context(|| format!("writing {}", png.display()))?;
+    std::fs::rename(&tmp, png)?;
+    Ok(())
+}
+
+/// profiles.png (performance profiles) and iqm_curves.png (IQM over training) in `dir`.
+pub fn draw_aggregates(r: &Report, dir: &Path) -> Result<()> {
+    register_font()?;
+    let s = &r.stats;
+    let profiles = BandChart {
+        title: &format!("{}: performance profiles", r.name),
+        subtitle: format!(
+            "final success of finished runs; 95% stratified bootstrap, {} resamples",
+            s.resamples
+        ),
+        x_desc: "success threshold tau",
+        y_desc: "fraction of runs with score > tau",
+        x_max: 1.0,
+        series: s
+            .variants
+            .iter()
+            .filter(|v| !v.profile.is_empty())
+            .map(|v| BandSeries {
+                name: format!("{} ({} runs)", v.variant, v.runs),
+                points: s
+                    .taus
+                    .iter()
+                    .zip(&v.profile)
+                    .map(|(t, i)| (*t, i.point, i.lo, i.hi))
+                    .collect(),
+                counts: Vec::new(),
+            })
+            .collect(),
+    };
+    write_png(&dir.join("profiles.png"), &profiles)?;
+    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    let curves = BandChart {
+        title: &format!("{}: IQM of the smoothed success over all tasks", r.name),
+        subtitle: format!("95% stratified bootstrap, {} resamples; n = runs", s.resamples),
+        x_desc: "episodes",
+        y_desc: "IQM success rate",
+        x_max: max_episode,
+        series: s
+            .variants
+            .iter()
+            .filter(|v| !v.iqm_curve.is_empty())
+            .map(|v| BandSeries {
+                name: v.variant.clone(),
+                points: v
+                    .iqm_curve
+                    .iter()
+                    .map(|(e, _, _, i)| (*e as f64, i.point, i.lo, i.hi))
+                    .collect(),
+                counts: v.iqm_curve.iter().map(|(e, n, _, _)| (*e, *n)).collect(),
+            })
+            .collect(),
+    };
+    write_png(&dir.join("iqm_curves.png"), &curves)?;
     Ok(())
 }
 

@@ -9,6 +9,7 @@ pub mod metrics;
 pub mod pool;
 pub mod replay;
 pub mod report;
+pub mod rliable;
 pub mod run;
 pub mod slurm;
 pub mod stats;

@@ -6,6 +6,7 @@
 
 use super::metrics::{fmt_num, read_csv_whole_rows};
 use super::run::RunDir;
+use super::rliable::{self, Interval};
 use super::stats::{mean_ci, rolling_mean, MeanCi};
 use super::sweep::Sweep;
 use anyhow::{Context, Result};
@@ -64,6 +65,33 @@ pub struct Report {
     /// (task, variant) -> curve
     pub curves: BTreeMap<(String, String), Vec<CurvePoint>>,
     pub summaries: Vec<Summary>,
+    pub stats: AggregateReport,
+}
+
+/// One variant's aggregate statistics over the tasks where it has finished runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VariantAggregates {
+    pub variant: String,
+    /// Tasks with at least one finished run, and the finished runs over them.
+    pub tasks: Vec<String>,
+    pub runs: usize,
+    /// IQM, mean, median, optimality gap ([`super::rliable::AGGREGATES`]); empty without data.
+    pub values: Vec<Interval>,
+    /// P(this variant > the baseline) over the tasks both have; None for the baseline itself
+    /// or without common tasks.
+    pub improvement: Option<(Interval, usize)>,
+    /// Performance profile at [`AggregateReport::taus`].
+    pub profile: Vec<Interval>,
+    /// (episode, runs, tasks, IQM of the smoothed success over runs with that evaluation).
+    pub iqm_curve: Vec<(u64, usize, usize, Interval)>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct AggregateReport {
+    pub resamples: usize,
+    pub seed: u64,
+    pub taus: Vec<f64>,
+    pub variants: Vec<VariantAggregates>,
 }
 
 fn parse_f(s: &str) -> f64 {
@@ -194,13 +222,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 .collect();
             curves.insert((task.clone(), variant.clone()), curve);
 
-            let finals: Vec<f64> = seeds
-                .iter()
-                .map(|r| {
-                    let tail = &r.evals[r.evals.len().saturating_sub(window)..];
-                    tail.iter().map(|e| e.1).sum::<f64>() / tail.len() as f64
-                })
-                .collect();
+            let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
             let reach: Vec<(u64, bool)> = seeds
                 .iter()
                 .filter_map(|r| first_reach(&r.evals, window, threshold))
@@ -239,7 +261,17 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             f64::NAN
         };
     }
+    let stats = aggregate(
+        &runs,
+        &sweep.spec.tasks,
+        &sweep.variants,
+        &baseline,
+        window,
+        sweep.spec.report.resamples,
+        sweep.spec.report.bootstrap_seed,
+    );
     Ok(Report {
+        stats,
         name: sweep.spec.name.clone(),
         threshold,
         window,
@@ -250,6 +282,277 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
         curves,
         summaries,
     })
+}
+
+/// Each run's final score: the mean of its last `window` evaluations.
+fn final_score(r: &RunData, window: usize) -> f64 {
+    let tail = &r.evals[r.evals.len().saturating_sub(window)..];
+    tail.iter().map(|e| e.1).sum::<f64>() / tail.len() as f64
+}
+
+/// The rliable statistics: final scores of finished runs; curves over every run's smoothed
+/// evaluations.
+pub fn aggregate(
+    runs: &[RunData],
+    tasks: &[String],
+    variants: &[String],
+    baseline: &str,
+    window: usize,
+    resamples: usize,
+    seed: u64,
+) -> AggregateReport {
+    let finished = |r: &&RunData| !r.evals.is_empty() && r.episodes_done >= r.budget;
+    // variant -> per task (name, finished runs' final scores), tasks without runs left out.
+    let scores = |variant: &str| -> Vec<(String, Vec<f64>)> {
+        tasks
+            .iter()
+            .map(|t| {
+                let xs: Vec<f64> = runs
+                    .iter()
+                    .filter(|r| &r.task == t && r.variant == variant)
+                    .filter(finished)
+                    .map(|r| final_score(r, window))
+                    .collect();
+                (t.clone(), xs)
+            })
+            .filter(|(_, xs)| !xs.is_empty())
+            .collect()
+    };
+    let base_scores = scores(baseline);
+    let taus = rliable::default_taus();
+    let mut out = Vec::new();
+    for variant in variants {
+        let mine = scores(variant);
+        let matrix: Vec<Vec<f64>> = mine.iter().map(|(_, xs)| xs.clone()).collect();
+        let rng = |what: &str| crate::rng::stream(seed, &format!("{what}/{variant}"), 0);
+        let (values, profile) = if matrix.is_empty() {
+            (Vec::new(), Vec::new())
+        } else {
+            (
+                rliable::bootstrap(
+                    &matrix,
+                    resamples,
+                    &mut rng("aggregates"),
+                    rliable::aggregates,
+                ),
+                rliable::bootstrap(&matrix, resamples, &mut rng("profile"), |m| {
+                    rliable::profile(m, &taus)
+                }),
+            )
+        };
+        let improvement = if variant == baseline {
+            None
+        } else {
+            let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = mine
+                .iter()
+                .filter_map(|(t, xs)| {
+                    base_scores
+                        .iter()
+                        .find(|(b, _)| b == t)
+                        .map(|(_, ys)| (xs.clone(), ys.clone()))
+                })
+                .unzip();
+            (!x.is_empty()).then(|| {
+                let n = x.len();
+                let i = rliable::bootstrap_pair(
+                    &x,
+                    &y,
+                    resamples,
+                    &mut rng("improvement"),
+                    rliable::probability_of_improvement,
+                );
+                (i, n)
+            })
+        };
+        // The IQM curve: at each evaluation episode, every run's smoothed success there.
+        let mut at: BTreeMap<u64, BTreeMap<&str, Vec<f64>>> = BTreeMap::new();
+        for r in runs.iter().filter(|r| &r.variant == variant) {
+            let xs: Vec<f64> = r.evals.iter().map(|e| e.1).collect();
+            for (e, v) in r.evals.iter().zip(rolling_mean(&xs, window)) {
+                at.entry(e.0)
+                    .or_default()
+                    .entry(r.task.as_str())
+                    .or_default()
+                    .push(v);
+            }
+        }
+        let iqm_curve = at
+            .into_iter()
+            .map(|(episode, per_task)| {
+                let m: Vec<Vec<f64>> = per_task.into_values().collect();
+                let n = m.iter().map(Vec::len).sum();
+                let i = rliable::bootstrap(&m, resamples, &mut rng("iqm_curve"), |m| {
+                    vec![rliable::iqm(m)]
+                })[0];
+                (episode, n, m.len(), i)
+            })
+            .collect();
+        out.push(VariantAggregates {
+            variant: variant.clone(),
+            runs: matrix.iter().map(Vec::len).sum(),
+            tasks: mine.into_iter().map(|(t, _)| t).collect(),
+            values,
+            improvement,
+            profile,
+            iqm_curve,
+        });
+    }
+    AggregateReport {
+        resamples,
+        seed,
+        taus,
+        variants: out,
+    }
+}
+
+/// Episodes at which a curve's number of runs changes: "n runs from episode e".
+pub fn run_count_changes(points: &[(u64, usize)]) -> Vec<(u64, usize)> {
+    let mut out: Vec<(u64, usize)> = Vec::new();
+    for &(e, n) in points {
+        if out.last().map(|l| l.1) != Some(n) {
+            out.push((e, n));
+        }
+    }
+    out
+}
+
+fn fmt_interval(i: &Interval, digits: usize) -> String {
+    if i.lo.is_nan() {
+        format!("{:.*}", digits, i.point)
+    } else {
+        format!(
+            "{:.*} [{:.*}, {:.*}]",
+            digits, i.point, digits, i.lo, digits, i.hi
+        )
+    }
+}
+
+fn rliable_csv(r: &Report) -> String {
+    let s = &r.stats;
+    let mut out = String::from("variant,statistic,tasks,runs,value,ci_low,ci_high,resamples,seed\n");
+    for v in &s.variants {
+        let mut row = |name: &str, i: &Interval, tasks: usize| {
+            out.push_str(&format!(
+                "{},{name},{tasks},{},{},{},{},{},{}\n",
+                v.variant,
+                v.runs,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi),
+                s.resamples,
+                s.seed
+            ));
+        };
+        for (name, i) in rliable::AGGREGATES.iter().zip(&v.values) {
+            row(name, i, v.tasks.len());
+        }
+        if let Some((i, n)) = &v.improvement {
+            row(&format!("probability_of_improvement_over_{}", r.baseline), i, *n);
+        }
+    }
+    out
+}
+
+fn profiles_csv(r: &Report) -> String {
+    let mut out = String::from("variant,tau,fraction_above,ci_low,ci_high\n");
+    for v in &r.stats.variants {
+        for (tau, i) in r.stats.taus.iter().zip(&v.profile) {
+            out.push_str(&format!(
+                "{},{tau},{},{},{}\n",
+                v.variant,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi)
+            ));
+        }
+    }
+    out
+}
+
+fn iqm_curves_csv(r: &Report) -> String {
+    let mut out = String::from("variant,episode,runs,tasks,iqm,ci_low,ci_high\n");
+    for v in &r.stats.variants {
+        for (e, n, t, i) in &v.iqm_curve {
+            out.push_str(&format!(
+                "{},{e},{n},{t},{},{},{}\n",
+                v.variant,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi)
+            ));
+        }
+    }
+    out
+}
+
+fn rliable_md(r: &Report) -> String {
+    let s = &r.stats;
+    let mut out = format!(
+        "## Aggregate statistics over tasks\n\nAfter Agarwal et al. (NeurIPS 2021) and their rliable \
+         library. Score of a run: its final success (mean of its last {} evaluations); only \
+         finished runs count. IQM: 25% trimmed mean of all runs of all tasks pooled; mean and \
+         median: of the per-task mean scores; optimality gap: 1 minus the pooled mean of \
+         min(score, 1). Intervals: 95% stratified bootstrap percentile intervals (runs resampled \
+         within each task, tasks fixed), {} resamples, seed {}. A variant's statistics cover the \
+         tasks where it has finished runs (column tasks).\n\n\
+         | variant | tasks | runs | IQM | mean | median | optimality gap | P(variant > {}) |\n\
+         |---|---|---|---|---|---|---|---|\n",
+        r.window, s.resamples, s.seed, r.baseline
+    );
+    for v in &s.variants {
+        let cell = |k: usize| {
+            v.values
+                .get(k)
+                .map_or_else(|| "-".to_string(), |i| fmt_interval(i, 2))
+        };
+        let poi = match &v.improvement {
+            Some((i, n)) if *n == v.tasks.len() => fmt_interval(i, 2),
+            Some((i, n)) => format!("{} ({n} tasks)", fmt_interval(i, 2)),
+            None if v.variant == r.baseline => "baseline".into(),
+            None => "-".into(),
+        };
+        out.push_str(&format!(
+            "| {} | {}/{} | {} | {} | {} | {} | {} | {} |\n",
+            v.variant,
+            v.tasks.len(),
+            r.tasks.len(),
+            v.runs,
+            cell(0),
+            cell(1),
+            cell(2),
+            cell(3),
+            poi
+        ));
+    }
+    out.push_str(
+        "\nP(variant > baseline): per task the probability that a run of the variant scores \
+         above a run of the baseline (Mann-Whitney U over all pairs, ties count half), averaged \
+         over the tasks both have; its interval resamples both sides independently within each \
+         task.\n\n![performance profiles](profiles.png)\n\n\
+         Performance profiles (profiles.csv): the fraction of runs scoring above tau, averaged \
+         over tasks.\n\n![IQM curves](iqm_curves.png)\n\n\
+         IQM curves (iqm_curves.csv): at each evaluation, the IQM of the smoothed success of \
+         every run (finished or not) with that evaluation, over all tasks.\n",
+    );
+    let mut changes = String::new();
+    for v in &s.variants {
+        let pts: Vec<(u64, usize)> = v.iqm_curve.iter().map(|p| (p.0, p.1)).collect();
+        let c = run_count_changes(&pts);
+        if c.len() > 1 {
+            let parts: Vec<String> = c
+                .iter()
+                .map(|(e, n)| format!("{n} from episode {e}"))
+                .collect();
+            changes.push_str(&format!("- {}: {}\n", v.variant, parts.join(", ")));
+        }
+    }
+    if !changes.is_empty() {
+        out.push_str(&format!(
+            "\nThe number of runs behind these curves changes (runs that have not reached an \
+             evaluation yet):\n\n{changes}"
+        ));
+    }
+    out
 }
 
 /// "mean [lo, hi]", the interval clipped to `range` (success rates live in [0, 1]).
@@ -336,6 +639,15 @@ fn summary_csv(r: &Report) -> String {
     s
 }
 
+/// A number with `digits` decimals, or "-" where there is none (NaN).
+fn dash_or(x: f64, digits: usize) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.digits$}")
+    }
+}
+
 fn summary_md(r: &Report) -> String {
     let mut s = format!("# {}: results\n\n", r.name);
     let done: usize = r
@@ -368,7 +680,7 @@ fn summary_md(r: &Report) -> String {
         for x in r.summaries.iter().filter(|x| &x.task == task) {
             let censored = x.reached < x.to_threshold.n;
             s.push_str(&format!(
-                "| {} | {} | {} | {}{} | {}/{} | {} | {:.0} | {:.2} |\n",
+                "| {} | {} | {} | {}{} | {}/{} | {} | {} | {} |\n",
                 x.variant,
                 x.seeds,
                 fmt_ci(&x.final_success, 2, (0.0, 1.0)),
@@ -381,11 +693,31 @@ fn summary_md(r: &Report) -> String {
                 } else {
                     format!("{:.2}", x.ratio_to_baseline)
                 },
-                x.steps_per_second,
-                x.wall_hours
+                dash_or(x.steps_per_second, 0),
+                dash_or(x.wall_hours, 2)
             ));
         }
         s.push('\n');
+    }
+    s.push_str(&rliable_md(r));
+    s.push('\n');
+    let mut changes = String::new();
+    for ((task, variant), curve) in &r.curves {
+        let pts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
+        let c = run_count_changes(&pts);
+        if c.len() > 1 {
+            let parts: Vec<String> = c
+                .iter()
+                .map(|(e, n)| format!("{n} from episode {e}"))
+                .collect();
+            changes.push_str(&format!("- {task} {variant}: {}\n", parts.join(", ")));
+        }
+    }
+    if !changes.is_empty() {
+        s.push_str(&format!(
+            "## Seeds behind the learning curves\n\nWhere a curve's number of seeds changes \
+             (marked n = k in the figure):\n\n{changes}\n"
+        ));
     }
     let notes: Vec<&String> = r.runs.iter().flat_map(|x| &x.notes).collect();
     if !notes.is_empty() {
@@ -397,7 +729,9 @@ fn summary_md(r: &Report) -> String {
     s
 }
 
-/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg into
+/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, the
+/// aggregate statistics (rliable.csv, profiles.csv, iqm_curves.csv, profiles.png,
+/// iqm_curves.png) into
 /// `<sweep>/report/`; returns that folder.
 pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     let dir = sweep_dir.join("report");
@@ -410,6 +744,10 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     put("scores.csv", scores_csv(report))?;
     put("summary.csv", summary_csv(report))?;
     put("summary.md", summary_md(report))?;
+    put("rliable.csv", rliable_csv(report))?;
+    put("profiles.csv", profiles_csv(report))?;
+    put("iqm_curves.csv", iqm_curves_csv(report))?;
     super::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
+    super::figure::draw_aggregates(report, &dir)?;
     Ok(dir)
 }

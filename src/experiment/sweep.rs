@@ -87,13 +87,25 @@ pub struct ReportSpec {
     /// Rolling window for smoothing each seed's evaluation curve.
     #[serde(default = "default_window")]
     pub window: usize,
+    /// Stratified bootstrap resamples for the aggregate statistics' intervals.
+    #[serde(default = "default_resamples")]
+    pub resamples: usize,
+    /// Seed of the bootstrap's resampling.
+    #[serde(default)]
+    pub bootstrap_seed: u64,
 }
+
+/// Most resamples a report accepts (an interval needs far fewer).
+pub const MAX_RESAMPLES: usize = 1_000_000;
 
 fn default_threshold() -> f64 {
     0.8
 }
 fn default_window() -> usize {
     5
+}
+fn default_resamples() -> usize {
+    10_000
 }
 
 impl Default for ReportSpec {
@@ -102,6 +114,8 @@ impl Default for ReportSpec {
             threshold: default_threshold(),
             baseline: None,
             window: default_window(),
+            resamples: default_resamples(),
+            bootstrap_seed: 0,
         }
     }
 }
@@ -228,6 +242,13 @@ impl Sweep {
         }
         if r.window == 0 {
             return Err(err(shown, "report.window", "must be at least 1"));
+        }
+        if !(1..=MAX_RESAMPLES).contains(&r.resamples) {
+            return Err(err(
+                shown,
+                "report.resamples",
+                format!("must be between 1 and {MAX_RESAMPLES}"),
+            ));
         }
         if let Some(b) = &r.baseline {
             if !variants.iter().any(|(n, _)| n == b) {
