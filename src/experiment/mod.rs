@@ -4,6 +4,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod episodes;
 pub mod figure;
+pub mod grid;
 pub mod lock;
 pub mod metrics;
 pub mod pool;

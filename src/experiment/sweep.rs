@@ -14,6 +14,16 @@ pub struct VariantSpec {
     pub algorithm: String,
     #[serde(default)]
     pub hyperparameters: Option<serde_yaml::Value>,
+    /// Hyperparameter key -> values: one variant per combination (see `grid.rs`).
+    #[serde(default)]
+    pub grid: Option<serde_yaml::Mapping>,
+}
+
+/// Where an expanded variant came from: its sweep-file variant and grid keys.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridOrigin {
+    pub variant: String,
+    pub keys: Vec<String>,
 }
 
 /// Per-task settings that override the sweep's.
@@ -137,7 +147,10 @@ pub struct Sweep {
     /// The sweep file's bytes as read (once): the grid, the digest and the copy come from them.
     pub text: String,
     pub out: PathBuf,
+    /// Variant names in order, grids expanded.
     pub variants: Vec<String>,
+    /// The expanded variants' origins (variant name -> sweep-file variant and grid keys).
+    pub origins: std::collections::BTreeMap<String, GridOrigin>,
     pub runs: Vec<GridRun>,
 }
 
@@ -220,6 +233,7 @@ impl Sweep {
             return Err(err(shown, "variants", "define at least one variant"));
         }
         let mut variants: Vec<(String, VariantSpec)> = Vec::new();
+        let mut origins: std::collections::BTreeMap<String, GridOrigin> = Default::default();
         for (k, v) in &spec.variants {
             let name = k
                 .as_str()
@@ -234,7 +248,45 @@ impl Sweep {
             }
             let vs: VariantSpec = serde_yaml::from_value(v.clone())
                 .map_err(|e| err(shown, &format!("variants.{name}"), e))?;
-            variants.push((name, vs));
+            let Some(grid) = &vs.grid else {
+                variants.push((name, vs));
+                continue;
+            };
+            let combos = super::grid::expand(&name, vs.hyperparameters.as_ref(), grid)
+                .map_err(|(key, m)| err(shown, &format!("variants.{name}.{key}"), m))?;
+            let keys: Vec<String> = grid
+                .keys()
+                .filter_map(|k| k.as_str().map(str::to_string))
+                .collect();
+            for c in combos {
+                origins.insert(
+                    c.name.clone(),
+                    GridOrigin {
+                        variant: name.clone(),
+                        keys: keys.clone(),
+                    },
+                );
+                variants.push((
+                    c.name,
+                    VariantSpec {
+                        algorithm: vs.algorithm.clone(),
+                        hyperparameters: Some(c.hyperparameters),
+                        grid: None,
+                    },
+                ));
+            }
+        }
+        for (i, (name, _)) in variants.iter().enumerate() {
+            if variants[..i].iter().any(|(n, _)| n == name) {
+                let from = origins
+                    .get(name)
+                    .map_or_else(|| format!("variants.{name}"), |o| format!("variants.{}.grid", o.variant));
+                return Err(err(
+                    shown,
+                    &from,
+                    format!("makes a variant named '{name}', which another variant already has"),
+                ));
+            }
         }
         let r = &spec.report;
         if !(r.threshold > 0.0 && r.threshold <= 1.0) {
@@ -255,7 +307,12 @@ impl Sweep {
                 return Err(err(
                     shown,
                     "report.baseline",
-                    format!("'{b}' is not a variant"),
+                    match origins.iter().find(|(_, o)| &o.variant == b) {
+                        Some((first, _)) => format!(
+                            "'{b}' has a grid: name one of its combinations, e.g. '{first}'"
+                        ),
+                        None => format!("'{b}' is not a variant"),
+                    },
                 ));
             }
         }
@@ -299,7 +356,22 @@ impl Sweep {
                             "episodes" => ts.episodes.is_some(),
                             _ => false,
                         };
-                        if key.starts_with("hyperparameters") || key == "algorithm" {
+                        let origin = origins.get(vname);
+                        let grid_key = origin.and_then(|o| {
+                            o.keys.iter().find(|k| {
+                                let full = format!("hyperparameters.{k}");
+                                key == full || key.starts_with(&format!("{full}."))
+                            })
+                        });
+                        if let (Some(o), Some(k)) = (origin, grid_key) {
+                            let message = rest.split_once(": ").map_or(rest, |x| x.1);
+                            anyhow::anyhow!(
+                                "{shown}: variants.{}.grid.{k}: {message} (in {vname})",
+                                o.variant
+                            )
+                        } else if let Some(o) = origin {
+                            anyhow::anyhow!("{shown}: variants.{}.{rest} (in {vname})", o.variant)
+                        } else if key.starts_with("hyperparameters") || key == "algorithm" {
                             anyhow::anyhow!("{shown}: variants.{vname}.{rest}")
                         } else if from_task {
                             anyhow::anyhow!("{shown}: task_settings.{task}.{rest}")
@@ -322,6 +394,7 @@ impl Sweep {
             text: text.to_string(),
             out,
             variants: variants.into_iter().map(|(n, _)| n).collect(),
+            origins,
             runs,
         })
     }
@@ -426,6 +499,19 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
     );
     out.push_str(&format!("tasks: {}\n", sweep.spec.tasks.join(", ")));
     out.push_str(&format!("variants: {}\n", sweep.variants.join(", ")));
+    let mut grids: Vec<(&str, usize, &[String])> = Vec::new();
+    for o in sweep.origins.values() {
+        match grids.iter_mut().find(|g| g.0 == o.variant) {
+            Some(g) => g.1 += 1,
+            None => grids.push((&o.variant, 1, &o.keys)),
+        }
+    }
+    for (v, n, keys) in grids {
+        out.push_str(&format!(
+            "grid {v}: {n} combinations of {}\n",
+            keys.join(" x ")
+        ));
+    }
     out.push_str(&format!("seeds: {}\n", seeds.join(", ")));
     for r in &sweep.runs {
         let state = match Sweep::run_state(r) {

@@ -1,0 +1,136 @@
+//! Hyperparameter grids in sweep files: expansion, names, dry-run listing and errors; the
+//! studies' sweep files and their run counts.
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::sweep::Sweep;
+use std::path::Path;
+
+const GRID: &str = "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 2\nepisodes: 10\nmax_steps: 10\nvariants:\n  plain: {algorithm: rbf_dqn}\n  g:\n    algorithm: rbf_dqn\n    hyperparameters: {num_centroids: 10, buffer: {capacity: 1000}}\n    grid: {lr: [1.0e-4, 3.0e-4], beta: [0.5, 1], buffer.her.k: [4]}\n";
+
+fn sweep_file(dir: &Path, text: &str) -> std::path::PathBuf {
+    let p = dir.join("sweep.yaml");
+    write(&p, &text.replace("OUT", &dir.join("out").display().to_string()));
+    p
+}
+
+#[test]
+fn a_grid_expands_into_one_named_variant_per_combination() {
+    let d = scratch("grid_expand");
+    let f = sweep_file(&d, GRID);
+    let sw = Sweep::load(&f, None).unwrap();
+    assert_eq!(
+        sw.variants,
+        [
+            "plain",
+            "g__lr_1e-4__beta_0.5__buffer.her.k_4",
+            "g__lr_1e-4__beta_1__buffer.her.k_4",
+            "g__lr_3e-4__beta_0.5__buffer.her.k_4",
+            "g__lr_3e-4__beta_1__buffer.her.k_4",
+        ]
+    );
+    assert_eq!(sw.runs.len(), 5 * 2);
+    let run = sw
+        .runs
+        .iter()
+        .find(|r| r.spec.variant == "g__lr_3e-4__beta_0.5__buffer.her.k_4" && r.spec.seed == 1)
+        .unwrap();
+    let hp = &run.spec.hyperparameters;
+    assert_eq!(hp["lr"].as_f64(), Some(3e-4));
+    assert_eq!(hp["beta"].as_f64(), Some(0.5));
+    assert_eq!(hp["num_centroids"].as_u64(), Some(10));
+    assert_eq!(hp["buffer"]["capacity"].as_u64(), Some(1000));
+    assert_eq!(hp["buffer"]["her"]["k"].as_u64(), Some(4));
+    assert!(run
+        .dir
+        .ends_with("point_reach/g__lr_3e-4__beta_0.5__buffer.her.k_4/seed1"));
+
+    let out = runner()
+        .args(["sweep", "--dry-run"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        text.contains("1 tasks x 5 variants x 2 seeds = 10 runs"),
+        "{text}"
+    );
+    assert!(
+        text.contains("grid g: 4 combinations of lr x beta x buffer.her.k"),
+        "{text}"
+    );
+    assert!(
+        text.contains("point_reach/g__lr_1e-4__beta_1__buffer.her.k_4/seed0"),
+        "{text}"
+    );
+    assert!(!d.join("out").exists());
+}
+
+fn error_of(d: &Path, text: &str) -> String {
+    let f = sweep_file(d, text);
+    let out = runner()
+        .args(["sweep", "--dry-run"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(!d.join("out").exists());
+    String::from_utf8_lossy(&out.stderr).trim().to_string()
+}
+
+#[test]
+fn bad_grids_are_refused_naming_file_and_key() {
+    let d = scratch("grid_errors");
+    let shown = d.join("sweep.yaml").display().to_string();
+    let cases: [(&str, &str, &str); 7] = [
+        ("[1.0e-4, -1]", "", "variants.g.grid.lr: "),
+        ("[]", "", "variants.g.grid.lr: give at least one value"),
+        ("0.1", "", "variants.g.grid.lr: give a list of values"),
+        ("[a/b]", "", "variants.g.grid.lr[0]: 'a/b' names a folder"),
+        ("[0.1, 0.1]", "", "variants.g.grid.lr[1]: '0.1' is listed twice"),
+        ("[0.1]", "lr: 0.2", "variants.g.grid.lr: is also set"),
+        (
+            "[0.1]\n      bogus_key: [1]",
+            "",
+            "variants.g.grid.bogus_key: ",
+        ),
+    ];
+    for (values, base, want) in cases {
+        let text = format!(
+            "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g:\n    algorithm: rbf_dqn\n    hyperparameters: {{{base}}}\n    grid:\n      lr: {values}\n"
+        );
+        let e = error_of(&d, &text);
+        assert!(
+            e.contains(&format!("{shown}: {want}")),
+            "{values}: {e}"
+        );
+    }
+    // A bad value names the combination it is in.
+    let e = error_of(
+        &d,
+        "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g:\n    algorithm: rbf_dqn\n    grid: {lr: [1.0e-4, -1]}\n",
+    );
+    assert!(e.contains("(in g__lr_-1)"), "{e}");
+    // An expanded name that another variant already has.
+    let e = error_of(
+        &d,
+        "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g__lr_0.1: {algorithm: rbf_dqn}\n  g:\n    algorithm: rbf_dqn\n    grid: {lr: [0.1]}\n",
+    );
+    assert!(
+        e.contains(&format!(
+            "{shown}: variants.g.grid: makes a variant named 'g__lr_0.1', which another variant already has"
+        )),
+        "{e}"
+    );
+    // The baseline must be a combination, not the grid's variant.
+    let e = error_of(
+        &d,
+        "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g:\n    algorithm: rbf_dqn\n    grid: {lr: [0.1]}\nreport: {baseline: g}\n",
+    );
+    assert!(
+        e.contains("report.baseline: 'g' has a grid: name one of its combinations, e.g. 'g__lr_0.1'"),
+        "{e}"
+    );
+}
