@@ -217,6 +217,14 @@ struct SweepArgs {
     /// No progress display.
     #[arg(long)]
     quiet: bool,
+    /// Run in the background without a display (local backend): the sweep survives the
+    /// terminal and logs progress and its final summary to <out>/sweep.log. (Without it, a
+    /// hung-up terminal, SIGHUP, switches a running sweep to the same.)
+    #[arg(long, conflicts_with = "dry_run")]
+    detach: bool,
+    /// The detached sweep itself (started by --detach; stdout and stderr are the log).
+    #[arg(long, hide = true)]
+    detached: bool,
     #[command(flatten)]
     slurm: SlurmArgs,
 }
@@ -391,6 +399,11 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
             }
         }
         Backend::Slurm => {
+            if args.detach {
+                anyhow::bail!(
+                    "--detach is an option of the local backend; Slurm jobs outlive the terminal anyway"
+                );
+            }
             if args.jobs.is_some() {
                 anyhow::bail!(
                     "--jobs is an option of the local backend; with Slurm use --array-limit"
@@ -415,19 +428,28 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let log = sw.out.join("sweep.log");
+    if args.detach {
+        return detach(&file, &sw.out, jobs, &log);
+    }
     let stop = run::install_stop_handlers()?;
+    let hangup = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, std::sync::Arc::clone(&hangup))?;
     let opts = pool::PoolOptions {
         jobs,
-        progress: !args.quiet,
+        progress: !args.quiet && !args.detached,
         stop,
         runner: std::env::current_exe()?,
         grace: pool::stop_grace_from_env(),
+        hangup,
+        log,
+        unattended: args.detached,
     };
     let reports = pool::run_local(&sw, &opts)?;
     emit(&pool::summary_table(&reports))?;
     match make_report(&sw.out, None, None) {
-        Ok(dir) => println!("report: {}", dir.join("summary.md").display()),
-        Err(e) => eprintln!("warning: no report: {e:#}"),
+        Ok(dir) => say(&format!("report: {}", dir.join("summary.md").display())),
+        Err(e) => note(&format!("warning: no report: {e:#}")),
     }
     let failed = reports
         .iter()
@@ -446,17 +468,75 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         })
         .count();
     if failed > 0 {
-        eprintln!(
+        note(&format!(
             "{failed} run(s) failed; the others are unaffected. Rerun the same command to retry."
-        );
+        ));
         Ok(ExitCode::FAILURE)
     } else if unfinished > 0 {
-        eprintln!("stopped: {unfinished} run(s) unfinished; rerun the same command to resume");
+        note(&format!(
+            "stopped: {unfinished} run(s) unfinished; rerun the same command to resume"
+        ));
         Ok(ExitCode::from(3))
     } else {
-        eprintln!("all {} runs finished: {}", reports.len(), sw.out.display());
+        note(&format!(
+            "all {} runs finished: {}",
+            reports.len(),
+            sw.out.display()
+        ));
         Ok(ExitCode::SUCCESS)
     }
+}
+
+/// A line on stdout that never fails the sweep (the terminal may be gone).
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
+}
+
+/// A line on stderr that never fails the sweep.
+fn note(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
+
+/// `--detach`: starts this sweep again as a background process in its own process group,
+/// its stdout and stderr appended to `log`, and returns.
+fn detach(
+    file: &std::path::Path,
+    out: &std::path::Path,
+    jobs: usize,
+    log: &std::path::Path,
+) -> anyhow::Result<ExitCode> {
+    use anyhow::Context;
+    use std::os::unix::process::CommandExt;
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .with_context(|| format!("cannot open {}", log.display()))?;
+    let child = std::process::Command::new(std::env::current_exe()?)
+        .process_group(0)
+        .arg("sweep")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .arg("--jobs")
+        .arg(jobs.to_string())
+        .arg("--detached")
+        .stdin(std::process::Stdio::null())
+        .stdout(f.try_clone()?)
+        .stderr(f)
+        .spawn()
+        .context("cannot start the detached sweep")?;
+    println!(
+        "sweep detached: process {} (stop it with kill -INT {}: its runs checkpoint); \
+         progress and the final summary go to {}; `runner sweep status {}` shows the runs",
+        child.id(),
+        child.id(),
+        log.display(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn sweep_task(

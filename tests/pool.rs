@@ -40,6 +40,9 @@ fn a_child_that_ignores_sigterm_is_killed_after_the_grace_period() {
         stop: Arc::clone(&stop),
         runner: script,
         grace: Duration::from_millis(500),
+        hangup: Arc::new(AtomicBool::new(false)),
+        log: d.join("out/sweep.log"),
+        unattended: false,
     };
     let pid_file = run.join("pid");
     let stopper = std::thread::spawn(move || {

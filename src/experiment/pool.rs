@@ -54,6 +54,27 @@ pub struct PoolOptions {
     /// How long a child asked to stop (SIGTERM) may take to checkpoint and exit before it is
     /// killed (SIGKILL to its process group).
     pub grace: Duration,
+    /// Set on SIGHUP (the terminal is gone): the sweep carries on without its display and
+    /// logs to `log`.
+    pub hangup: Arc<AtomicBool>,
+    /// The sweep's log once it runs without a terminal (`<out>/sweep.log`).
+    pub log: PathBuf,
+    /// No terminal from the start (`--detach`): stderr already is the log.
+    pub unattended: bool,
+}
+
+/// How often a sweep without a terminal logs its runs' progress.
+pub const LOG_EVERY: Duration = Duration::from_secs(60);
+
+/// Points stdout and stderr at `log` (appending), so that nothing written after the terminal
+/// hung up fails and everything lands in the sweep's log.
+pub fn redirect_output(log: &std::path::Path) -> std::io::Result<()> {
+    use std::os::fd::AsRawFd;
+    let f = OpenOptions::new().create(true).append(true).open(log)?;
+    for fd in [1, 2] {
+        nix::unistd::dup2(f.as_raw_fd(), fd)?;
+    }
+    Ok(())
 }
 
 /// Default of [`PoolOptions::grace`]; `PANDA_RL_STOP_GRACE_SECONDS` overrides it.
@@ -199,17 +220,51 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
     if skipped > 0 {
         overall.set_message(format!("{skipped} already finished"));
     }
+    // Without a terminal every line goes to stderr (the log) with the time since the start.
+    let logging = std::cell::Cell::new(opts.unattended);
+    let started = Instant::now();
+    let plain = || logging.get() || !attended;
     let say = |line: String| {
-        if attended {
-            multi.suspend(|| eprintln!("{line}"));
+        use std::io::Write;
+        if logging.get() {
+            let t = fmt_duration(started.elapsed().as_secs_f64());
+            let _ = writeln!(std::io::stderr(), "[+{t}] {line}");
+        } else if attended {
+            multi.suspend(|| {
+                let _ = writeln!(std::io::stderr(), "{line}");
+            });
         } else if opts.progress {
-            eprintln!("{line}");
+            let _ = writeln!(std::io::stderr(), "{line}");
         }
     };
+    if logging.get() {
+        say(format!(
+            "sweep {} without a terminal: {} runs, {} already finished, {} at a time",
+            sweep.spec.name,
+            sweep.runs.len(),
+            reports.iter().flatten().count(),
+            opts.jobs.max(1)
+        ));
+    }
+    let mut last_log = Instant::now();
 
     let mut active: Vec<Active> = Vec::new();
     let mut last_poll = Instant::now() - Duration::from_secs(10);
     loop {
+        if !logging.get() && opts.hangup.load(Ordering::SeqCst) {
+            // The terminal is gone: no display, and stdout/stderr go to the log (if it cannot
+            // be opened there is no one left to tell; the runs go on either way).
+            multi.set_draw_target(ProgressDrawTarget::hidden());
+            let _ = redirect_output(&opts.log);
+            logging.set(true);
+            say(format!(
+                "the terminal hung up (SIGHUP): sweep {} carries on without its display; \
+                 progress and the final summary are logged here ({} of {} runs finished)",
+                sweep.spec.name,
+                reports.iter().flatten().count(),
+                sweep.runs.len()
+            ));
+        }
         let stopping = opts.stop.load(Ordering::SeqCst);
         while !stopping && active.len() < opts.jobs.max(1) {
             let Some(run) = queue.pop_front() else { break };
@@ -236,7 +291,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 run.spec.task, run.spec.variant, run.spec.seed
             ));
             bar.set_message(describe(&None, run.spec.episodes));
-            if !attended {
+            if plain() {
                 say(format!("started {}", run.dir.display()));
             }
             active.push(Active {
@@ -298,7 +353,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                         a.run.dir.display(),
                         log.display()
                     )),
-                    o if !attended => say(format!("{:?}: {}", o, a.run.dir.display())),
+                    o if plain() => say(format!("{:?}: {}", o, a.run.dir.display())),
                     _ => {}
                 }
                 a.bar.finish_and_clear();
@@ -316,6 +371,25 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 a.bar.set_message(describe(&s, a.run.spec.episodes));
                 a.bar.tick();
             }
+        }
+        if logging.get() && last_log.elapsed() >= LOG_EVERY {
+            last_log = Instant::now();
+            let mut line = format!(
+                "progress: {} of {} runs ended",
+                reports.iter().flatten().count(),
+                sweep.runs.len()
+            );
+            for a in &active {
+                let s = Status::read(&RunDir::new(&a.run.dir).status());
+                line.push_str(&format!(
+                    "\n    {} {} seed{}: {}",
+                    a.run.spec.task,
+                    a.run.spec.variant,
+                    a.run.spec.seed,
+                    describe(&s, a.run.spec.episodes)
+                ));
+            }
+            say(line);
         }
         std::thread::sleep(Duration::from_millis(100));
     }
