@@ -4,14 +4,14 @@
 //! location networks on the input s = observation ++ desired goal. The greedy action is the
 //! best centroid, found with the fused kernel of [`super::rbf_kernel`]; the target is
 //! y = r + gamma (1 - done) max_j Q_target(s', a_j) over the target net's own centroids.
-//! MSE loss (IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
+//! MSE loss (or Huber; either IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
 //! head, Polyak target updates after every step, dropout on the location head in training only.
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
 use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
 use super::nets::{polyak_update, to_vec, Init, Mlp};
-use super::optim::{Adam, ParamGroup, RmsProp};
+use super::optim::{clip_grad_norm, Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -40,6 +40,16 @@ pub enum OptimizerKind {
     /// authors' code (`optimizer,Adam` in SreehariRamMohan/rainbow_RBFDQN
     /// `rbf_hyper_parameters/Drawer.hyper`).
     Adam,
+}
+
+/// The per-transition TD loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TdLoss {
+    /// (Q - y)^2, as the authors' code (MSE).
+    Squared,
+    /// Huber: 0.5 d^2 for |d| <= huber_delta, else huber_delta (|d| - huber_delta / 2).
+    Huber,
 }
 
 /// RBF-DQN hyperparameters. Defaults: see README ("Learners") and `configs/ablation.yaml` for
@@ -84,6 +94,11 @@ pub struct RbfDqnConfig {
     pub batch_size: usize,
     /// Updates start once the buffer holds this many transitions.
     pub learning_starts: usize,
+    pub loss: TdLoss,
+    /// Where the Huber loss turns linear.
+    pub huber_delta: f64,
+    /// Clip both heads' joint gradient norm to this before each step (null: no clipping).
+    pub max_grad_norm: Option<f64>,
 }
 
 impl Default for RbfDqnConfig {
@@ -111,6 +126,9 @@ impl Default for RbfDqnConfig {
             updates_per_episode: 1000,
             batch_size: 256,
             learning_starts: 256,
+            loss: TdLoss::Squared,
+            huber_delta: 1.0,
+            max_grad_norm: None,
         }
     }
 }
@@ -129,6 +147,10 @@ impl RbfDqnConfig {
             return Err(bad("num_centroids", "must be at least 1, got 0".into()));
         }
         positive("beta", self.beta)?;
+        positive("huber_delta", self.huber_delta)?;
+        if let Some(m) = self.max_grad_norm {
+            positive("max_grad_norm", m)?;
+        }
         positive("lr", self.lr)?;
         positive("lr_location", self.lr_location)?;
         if !(0.0..1.0).contains(&self.rmsprop_alpha) {
@@ -559,7 +581,14 @@ impl RbfDqn {
             Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
         let q = q_at_actions(&centroids, &values, &actions, self.cfg.beta);
         let diff = &q - &y;
-        let sq = diff.square();
+        let sq = match self.cfg.loss {
+            TdLoss::Squared => diff.square(),
+            TdLoss::Huber => {
+                let a = diff.abs();
+                let quad = a.clamp_max(self.cfg.huber_delta);
+                &quad * &quad * 0.5 + (a - &quad) * self.cfg.huber_delta
+            }
+        };
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
         let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
         let loss = if weighted {
@@ -569,6 +598,11 @@ impl RbfDqn {
         };
         self.optimizer.zero_grad();
         loss.backward();
+        if let Some(max_norm) = self.cfg.max_grad_norm {
+            let mut params = self.online.value.parameters();
+            params.extend(self.online.location.parameters());
+            clip_grad_norm(&params, max_norm);
+        }
         self.optimizer.step();
         polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
         polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
