@@ -134,3 +134,72 @@ fn bad_grids_are_refused_naming_file_and_key() {
         "{e}"
     );
 }
+
+fn dry_run(config: &str) -> String {
+    let f = Path::new(env!("CARGO_MANIFEST_DIR")).join(config);
+    let d = scratch(&format!("dry_{}", config.replace('/', "_")));
+    let out = runner()
+        .args(["sweep", "--dry-run", "--out"])
+        .arg(d.join("out"))
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!d.join("out").exists());
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
+    let text = dry_run("configs/cpu_ablation.yaml");
+    assert!(
+        text.contains("5 tasks x 4 variants x 3 seeds = 60 runs"),
+        "{text}"
+    );
+    assert!(
+        text.contains("variants: rbf_dqn, rbf_dqn_her, rbf_dqn_per, rbf_dqn_her_per"),
+        "{text}"
+    );
+    let text = dry_run("configs/sensitivity.yaml");
+    assert!(
+        text.contains("1 tasks x 12 variants x 3 seeds = 36 runs"),
+        "{text}"
+    );
+    for line in [
+        "grid lr: 4 combinations of lr x lr_location",
+        "grid beta: 2 combinations of beta",
+        "grid tau: 2 combinations of tau",
+        "grid clip: 2 combinations of max_grad_norm",
+        "grid huber: 1 combination of loss",
+    ] {
+        assert!(text.contains(line), "{line}: {text}");
+    }
+    // The base variant is cpu_study's RBF-DQN+HER, key for key.
+    let study = Sweep::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cpu_study.yaml"),
+        None,
+    )
+    .unwrap();
+    let sens = Sweep::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/sensitivity.yaml"),
+        None,
+    )
+    .unwrap();
+    let hp = |sw: &Sweep, v: &str| {
+        sw.runs
+            .iter()
+            .find(|r| r.spec.variant == v && r.spec.task == "reach_target")
+            .unwrap()
+            .spec
+            .clone()
+    };
+    let (a, b) = (hp(&study, "rbf_dqn_her"), hp(&sens, "base"));
+    assert_eq!(a.hyperparameters, b.hyperparameters);
+    assert_eq!(
+        (a.episodes, a.max_steps, a.eps, &a.eval),
+        (b.episodes, b.max_steps, b.eps, &b.eval)
+    );
+    let huber = hp(&sens, "huber__loss_huber").hyperparameters;
+    assert_eq!(huber["loss"].as_str(), Some("huber"));
+    assert_eq!(huber["lr"], b.hyperparameters["lr"]);
+}

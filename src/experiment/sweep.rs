@@ -307,7 +307,10 @@ impl Sweep {
                 return Err(err(
                     shown,
                     "report.baseline",
-                    match origins.iter().find(|(_, o)| &o.variant == b) {
+                    match variants
+                        .iter()
+                        .find(|(n, _)| origins.get(n).is_some_and(|o| &o.variant == b))
+                    {
                         Some((first, _)) => format!(
                             "'{b}' has a grid: name one of its combinations, e.g. '{first}'"
                         ),
@@ -500,7 +503,7 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
     out.push_str(&format!("tasks: {}\n", sweep.spec.tasks.join(", ")));
     out.push_str(&format!("variants: {}\n", sweep.variants.join(", ")));
     let mut grids: Vec<(&str, usize, &[String])> = Vec::new();
-    for o in sweep.origins.values() {
+    for o in sweep.variants.iter().filter_map(|v| sweep.origins.get(v)) {
         match grids.iter_mut().find(|g| g.0 == o.variant) {
             Some(g) => g.1 += 1,
             None => grids.push((&o.variant, 1, &o.keys)),
@@ -508,7 +511,8 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
     }
     for (v, n, keys) in grids {
         out.push_str(&format!(
-            "grid {v}: {n} combinations of {}\n",
+            "grid {v}: {n} combination{} of {}\n",
+            if n == 1 { "" } else { "s" },
             keys.join(" x ")
         ));
     }

@@ -1,0 +1,132 @@
+# Why RBF-DQN+HER collapses (issue 17): a sensitivity study on Reach Target around the RBF-DQN+HER
+# of configs/cpu_study.yaml (whose smoothed success rises, then falls as its TD loss grows), one
+# suspect at a time, 3 seeds each. `base` is cpu_study's rbf_dqn_her exactly; every other
+# variant is a grid over one suspect with everything else as in base:
+# - lr (value head; base 3e-4) and lr_location (base 3e-5), crossed: 4 variants;
+# - beta, the RBF temperature (base 1): 0.3 and 3;
+# - tau, the Polyak coefficient (base 0.005): 0.001 and 0.02;
+# - max_grad_norm, gradient-norm clipping of both heads (base: none): 1 and 10;
+# - loss: Huber (delta 1) instead of the squared TD error.
+# Not here: the HER input fix of issue 10 (a code change, not a hyperparameter: run this study
+# before and after it lands to see its effect).
+# Cost: 12 variants x 3 seeds = 36 runs of about 2,050 s each (cpu_study's measured RBF-DQN
+# Reach Target runs), about 20 core-hours, 10-11 hours on 2 cores (an estimate; README,
+# "Configs"). Cheaper first pass: `seeds: 2` (about 14 core-hours).
+name: sensitivity
+out: runs/sensitivity
+tasks: [reach_target]
+task_settings:
+  reach_target: {eps: 0.05}
+seeds: 3
+episodes: 1000
+max_steps: 100
+eval: {every: 20, episodes: 10}
+checkpoint_every: 50
+save_episodes: {train_every: 100, eval: true}
+# Each variant spells out base's learner (serde_yaml has no YAML merge keys) minus its grid keys.
+variants:
+  base:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+  lr:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {lr: [1.0e-4, 3.0e-5], lr_location: [1.0e-5, 3.0e-6]}
+  beta:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {beta: [0.3, 3.0]}
+  tau:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {tau: [0.001, 0.02]}
+  clip:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {max_grad_norm: [1.0, 10.0]}
+  huber:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 100
+      batch_size: 256
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {loss: [huber]}
+report: {threshold: 0.8, baseline: base, window: 5, resamples: 10000, bootstrap_seed: 0}
