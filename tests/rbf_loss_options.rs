@@ -66,7 +66,10 @@ fn huber_loss_is_quadratic_inside_delta_and_linear_outside() {
     // Same initial nets: the same TD errors, both regimes present.
     assert_eq!(out.td_errors, out_sq.td_errors);
     let d: Vec<f64> = out.td_errors.iter().map(|&x| f64::from(x)).collect();
-    assert!(d.iter().any(|&x| x < delta) && d.iter().any(|&x| x > delta), "{d:?}");
+    assert!(
+        d.iter().any(|&x| x < delta) && d.iter().any(|&x| x > delta),
+        "{d:?}"
+    );
     let want = d
         .iter()
         .map(|&a| {
@@ -78,7 +81,11 @@ fn huber_loss_is_quadratic_inside_delta_and_linear_outside() {
         })
         .sum::<f64>()
         / d.len() as f64;
-    assert!((out.loss - want).abs() <= 1e-5 * want, "{} vs {want}", out.loss);
+    assert!(
+        (out.loss - want).abs() <= 1e-5 * want,
+        "{} vs {want}",
+        out.loss
+    );
     let mse = d.iter().map(|a| a * a).sum::<f64>() / d.len() as f64;
     assert!((out_sq.loss - mse).abs() <= 1e-5 * mse);
 }
@@ -110,7 +117,10 @@ fn gradient_clipping_shrinks_the_step_and_bad_values_are_refused() {
         ..config()
     });
     assert!(free > 1e-4, "{free}");
-    assert_eq!(loose, free, "a norm bound above the gradient's changes nothing");
+    assert_eq!(
+        loose, free,
+        "a norm bound above the gradient's changes nothing"
+    );
     assert!(tight < free * 1e-2, "clipped {tight} vs free {free}");
     for bad in [
         RbfDqnConfig {

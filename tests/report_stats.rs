@@ -37,7 +37,11 @@ fn aggregates_match_hand_values() {
     close(optimality_gap(&[vec![1.2, 0.5]], 1.0), 0.25, "clipped gap");
     // scipy's trim_mean drops floor(n / 4) values at each end: none of 3, one of 5.
     close(trimmed_mean_25(&[0.0, 0.0, 0.9]), 0.3, "trim of 3");
-    close(trimmed_mean_25(&[5.0, 1.0, 100.0, 3.0, 2.0]), 10.0 / 3.0, "trim of 5");
+    close(
+        trimmed_mean_25(&[5.0, 1.0, 100.0, 3.0, 2.0]),
+        10.0 / 3.0,
+        "trim of 5",
+    );
     close(median(&[vec![0.2], vec![0.8]]), 0.5, "even median");
     // A task where every run scores the same.
     let flat = [vec![0.7; 5]];
@@ -120,7 +124,8 @@ fn stratified_bootstrap_resamples_runs_within_tasks_only() {
 }
 
 fn eval_csv(scores: &[(u64, f64)]) -> String {
-    let mut s = String::from("episode,env_steps,success_rate,mean_return,mean_length,wall_seconds\n");
+    let mut s =
+        String::from("episode,env_steps,success_rate,mean_return,mean_length,wall_seconds\n");
     for (e, x) in scores {
         s.push_str(&format!("{e},0,{x},0,10,0\n"));
     }
@@ -167,7 +172,10 @@ fn old_folder(d: &Path) -> std::path::PathBuf {
             vec![(10, 0.0), (20, x)]
         };
         write(&dir.join("eval.csv"), &eval_csv(&evals));
-        write(&dir.join("train.csv"), &train_csv(if finished { 30 } else { 25 }));
+        write(
+            &dir.join("train.csv"),
+            &train_csv(if finished { 30 } else { 25 }),
+        );
     }
     out
 }
@@ -189,7 +197,11 @@ fn report_on_an_old_partial_folder_has_hand_checked_aggregates_and_dashes() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(rep.status.success(), "{}", String::from_utf8_lossy(&rep.stderr));
+    assert!(
+        rep.status.success(),
+        "{}",
+        String::from_utf8_lossy(&rep.stderr)
+    );
     let dir = out.join("report");
     for f in [
         "summary.md",
@@ -238,7 +250,9 @@ fn report_on_an_old_partial_folder_has_hand_checked_aggregates_and_dashes() {
     let r = get("b", "probability_of_improvement_over_a");
     assert_eq!(&r[2..4], ["1", "2"]);
     assert!((num(&r[4]) - 0.5).abs() < 1e-12, "{}", r[4]);
-    assert!(!stats.iter().any(|r| r[0] == "a" && r[1].starts_with("probability")));
+    assert!(!stats
+        .iter()
+        .any(|r| r[0] == "a" && r[1].starts_with("probability")));
 
     // Profiles of a at tau .4: point_reach 2 of 3 above, reach_target none.
     let prof = rows(&dir.join("profiles.csv"));
@@ -262,7 +276,10 @@ fn report_on_an_old_partial_folder_has_hand_checked_aggregates_and_dashes() {
     // b has no reach_target run: dashes, not NaN.
     assert!(md.contains("| b | 0 | - | - | 0/0 | - | - | - |"), "{md}");
     assert!(md.contains("| b | 1/2 | 2 | 0.50"), "{md}");
-    assert!(md.contains("- b: 3 from episode 10, 2 from episode 30"), "{md}");
+    assert!(
+        md.contains("- b: 3 from episode 10, 2 from episode 30"),
+        "{md}"
+    );
     assert!(md.contains("400 resamples, seed 7"), "{md}");
 
     // Same folder, same flags: the same bytes; the sweep file's defaults otherwise.
@@ -298,7 +315,10 @@ fn sweep_file_sets_resamples_and_rejects_bad_ones() {
     let text = std::fs::read_to_string(out.join("sweep.yaml")).unwrap();
     write(
         &out.join("sweep.yaml"),
-        &text.replace("window: 2}", "window: 2, resamples: 250, bootstrap_seed: 3}"),
+        &text.replace(
+            "window: 2}",
+            "window: 2, resamples: 250, bootstrap_seed: 3}",
+        ),
     );
     assert!(runner().arg("report").arg(&out).status().unwrap().success());
     let r = rows(&out.join("report/rliable.csv"));

@@ -11,7 +11,10 @@ const GRID: &str = "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 2\nepisodes:
 
 fn sweep_file(dir: &Path, text: &str) -> std::path::PathBuf {
     let p = dir.join("sweep.yaml");
-    write(&p, &text.replace("OUT", &dir.join("out").display().to_string()));
+    write(
+        &p,
+        &text.replace("OUT", &dir.join("out").display().to_string()),
+    );
     p
 }
 
@@ -52,7 +55,11 @@ fn a_grid_expands_into_one_named_variant_per_combination() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(
         text.contains("1 tasks x 5 variants x 2 seeds = 10 runs"),
         "{text}"
@@ -89,7 +96,11 @@ fn bad_grids_are_refused_naming_file_and_key() {
         ("[]", "", "variants.g.grid.lr: give at least one value"),
         ("0.1", "", "variants.g.grid.lr: give a list of values"),
         ("[a/b]", "", "variants.g.grid.lr[0]: 'a/b' names a folder"),
-        ("[0.1, 0.1]", "", "variants.g.grid.lr[1]: '0.1' is listed twice"),
+        (
+            "[0.1, 0.1]",
+            "",
+            "variants.g.grid.lr[1]: '0.1' is listed twice",
+        ),
         ("[0.1]", "lr: 0.2", "variants.g.grid.lr: is also set"),
         (
             "[0.1]\n      bogus_key: [1]",
@@ -102,10 +113,7 @@ fn bad_grids_are_refused_naming_file_and_key() {
             "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g:\n    algorithm: rbf_dqn\n    hyperparameters: {{{base}}}\n    grid:\n      lr: {values}\n"
         );
         let e = error_of(&d, &text);
-        assert!(
-            e.contains(&format!("{shown}: {want}")),
-            "{values}: {e}"
-        );
+        assert!(e.contains(&format!("{shown}: {want}")), "{values}: {e}");
     }
     // A bad value names the combination it is in.
     let e = error_of(
@@ -130,7 +138,9 @@ fn bad_grids_are_refused_naming_file_and_key() {
         "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  g:\n    algorithm: rbf_dqn\n    grid: {lr: [0.1]}\nreport: {baseline: g}\n",
     );
     assert!(
-        e.contains("report.baseline: 'g' has a grid: name one of its combinations, e.g. 'g__lr_0.1'"),
+        e.contains(
+            "report.baseline: 'g' has a grid: name one of its combinations, e.g. 'g__lr_0.1'"
+        ),
         "{e}"
     );
 }
@@ -144,7 +154,11 @@ fn dry_run(config: &str) -> String {
         .arg(&f)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(!d.join("out").exists());
     String::from_utf8_lossy(&out.stdout).into_owned()
 }

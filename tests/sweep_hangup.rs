@@ -56,10 +56,16 @@ fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
         .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
         .collect();
     wait_for("the first run to train", || {
-        assert!(parent.try_wait().unwrap().is_none(), "sweep ended too early");
+        assert!(
+            parent.try_wait().unwrap().is_none(),
+            "sweep ended too early"
+        );
         status(&runs[0]).is_some_and(|s| s.episode > 20)
     });
-    assert!(status(&runs[2]).is_none(), "the last run started before the hangup");
+    assert!(
+        status(&runs[2]).is_none(),
+        "the last run started before the hangup"
+    );
     // What a dropped SSH session does: SIGHUP, and nobody reads the terminal any more.
     nix::sys::signal::kill(
         nix::unistd::Pid::from_raw(parent.id() as i32),
@@ -74,10 +80,7 @@ fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
     let log = std::fs::read_to_string(d.join("out/sweep.log")).unwrap();
     assert!(log.contains("the terminal hung up (SIGHUP)"), "{log}");
     for r in &runs[1..] {
-        assert!(
-            log.contains(&format!("started {}", r.display())),
-            "{log}"
-        );
+        assert!(log.contains(&format!("started {}", r.display())), "{log}");
     }
     assert!(log.contains("all 3 runs finished"), "{log}");
     assert!(log.contains("report: "), "{log}");
@@ -95,7 +98,11 @@ fn detach_runs_the_sweep_in_the_background_and_logs_it() {
         .arg(&f)
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("sweep detached: process "), "{text}");
     let log = d.join("out/sweep.log");

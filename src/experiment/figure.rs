@@ -148,7 +148,10 @@ where
 }
 
 fn curve_points(curve: &[super::report::CurvePoint]) -> Vec<(f64, f64)> {
-    curve.iter().map(|p| (p.episode as f64, p.ci.mean)).collect()
+    curve
+        .iter()
+        .map(|p| (p.episode as f64, p.ci.mean))
+        .collect()
 }
 
 /// Where a curve's number of runs changes (after its first point): a dot and "n = k".
@@ -194,6 +197,8 @@ struct BandChart<'a> {
     x_desc: &'a str,
     y_desc: &'a str,
     x_max: f64,
+    /// Decimals of the x-axis labels.
+    x_digits: usize,
     series: Vec<BandSeries>,
 }
 
@@ -215,7 +220,7 @@ where
         .light_line_style(WHITE)
         .bold_line_style(BLACK.mix(0.12))
         .x_desc(format!("{}    ({})", c.x_desc, c.subtitle))
-        .x_label_formatter(&|x| format!("{x}"))
+        .x_label_formatter(&|x| format!("{x:.*}", c.x_digits))
         .y_desc(c.y_desc)
         .label_style(("sans-serif", 12))
         .draw()
@@ -228,7 +233,13 @@ where
             .iter()
             .filter(ok)
             .map(|p| (p.0, p.3.min(1.0)))
-            .chain(s.points.iter().rev().filter(ok).map(|p| (p.0, p.2.max(0.0))))
+            .chain(
+                s.points
+                    .iter()
+                    .rev()
+                    .filter(ok)
+                    .map(|p| (p.0, p.2.max(0.0))),
+            )
             .collect();
         if band.len() >= 3 {
             chart
@@ -242,7 +253,9 @@ where
             ))
             .map_err(e)?
             .label(s.name.as_str())
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
         let xy = s.points.iter().map(|p| (p.0, p.1)).collect();
         mark_count_changes(&mut chart, xy, &s.counts, color).map_err(e)?;
     }
@@ -279,6 +292,7 @@ pub fn draw_aggregates(r: &Report, dir: &Path) -> Result<()> {
         x_desc: "success threshold tau",
         y_desc: "fraction of runs with score > tau",
         x_max: 1.0,
+        x_digits: 1,
         series: s
             .variants
             .iter()
@@ -299,10 +313,14 @@ pub fn draw_aggregates(r: &Report, dir: &Path) -> Result<()> {
     let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
     let curves = BandChart {
         title: &format!("{}: IQM of the smoothed success over all tasks", r.name),
-        subtitle: format!("95% stratified bootstrap, {} resamples; n = runs", s.resamples),
+        subtitle: format!(
+            "95% stratified bootstrap, {} resamples; n = runs",
+            s.resamples
+        ),
         x_desc: "episodes",
         y_desc: "IQM success rate",
         x_max: max_episode,
+        x_digits: 0,
         series: s
             .variants
             .iter()

@@ -59,7 +59,9 @@ fn set_path(map: &mut Mapping, path: &[&str], value: Value) -> Result<(), String
     let key = Value::String(path[0].to_string());
     if path.len() == 1 {
         if map.contains_key(&key) {
-            return Err("is also set in this variant's hyperparameters: set it in one place".into());
+            return Err(
+                "is also set in this variant's hyperparameters: set it in one place".into(),
+            );
         }
         map.insert(key, value);
         return Ok(());

@@ -5,8 +5,8 @@
 //! Student-t interval). Partial sweeps report what they have.
 
 use super::metrics::{fmt_num, read_csv_whole_rows};
-use super::run::RunDir;
 use super::rliable::{self, Interval};
+use super::run::RunDir;
 use super::stats::{mean_ci, rolling_mean, MeanCi};
 use super::sweep::Sweep;
 use anyhow::{Context, Result};
@@ -429,7 +429,8 @@ fn fmt_interval(i: &Interval, digits: usize) -> String {
 
 fn rliable_csv(r: &Report) -> String {
     let s = &r.stats;
-    let mut out = String::from("variant,statistic,tasks,runs,value,ci_low,ci_high,resamples,seed\n");
+    let mut out =
+        String::from("variant,statistic,tasks,runs,value,ci_low,ci_high,resamples,seed\n");
     for v in &s.variants {
         let mut row = |name: &str, i: &Interval, tasks: usize| {
             out.push_str(&format!(
@@ -447,7 +448,11 @@ fn rliable_csv(r: &Report) -> String {
             row(name, i, v.tasks.len());
         }
         if let Some((i, n)) = &v.improvement {
-            row(&format!("probability_of_improvement_over_{}", r.baseline), i, *n);
+            row(
+                &format!("probability_of_improvement_over_{}", r.baseline),
+                i,
+                *n,
+            );
         }
     }
     out

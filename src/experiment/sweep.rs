@@ -278,9 +278,10 @@ impl Sweep {
         }
         for (i, (name, _)) in variants.iter().enumerate() {
             if variants[..i].iter().any(|(n, _)| n == name) {
-                let from = origins
-                    .get(name)
-                    .map_or_else(|| format!("variants.{name}"), |o| format!("variants.{}.grid", o.variant));
+                let from = origins.get(name).map_or_else(
+                    || format!("variants.{name}"),
+                    |o| format!("variants.{}.grid", o.variant),
+                );
                 return Err(err(
                     shown,
                     &from,
