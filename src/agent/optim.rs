@@ -375,12 +375,27 @@ impl Adam {
 /// `torch.nn.utils.clip_grad_norm_` does (factor `max_norm / (norm + 1e-6)` when below 1).
 /// Returns the norm before clipping; parameters without a gradient are skipped.
 pub fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
+    let grads: Vec<Tensor> = params
+        .iter()
+        .map(Tensor::grad)
+        .filter(Tensor::defined)
+        .collect();
+    clip_norm_in_place(&grads, max_norm)
+}
+
+/// [`clip_grad_norm`] over gradient buffers held as `grads[group][param]` (undefined = skip).
+pub fn clip_grad_norm_of(grads: &[Vec<Tensor>], max_norm: f64) -> f64 {
+    let held: Vec<Tensor> = grads
+        .iter()
+        .flatten()
+        .filter(|g| g.defined())
+        .map(Tensor::shallow_clone)
+        .collect();
+    clip_norm_in_place(&held, max_norm)
+}
+
+fn clip_norm_in_place(grads: &[Tensor], max_norm: f64) -> f64 {
     tch::no_grad(|| {
-        let grads: Vec<Tensor> = params
-            .iter()
-            .map(Tensor::grad)
-            .filter(Tensor::defined)
-            .collect();
         if grads.is_empty() {
             return 0.0;
         }
@@ -388,8 +403,8 @@ pub fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
         let total = Tensor::stack(&norms, 0).norm().double_value(&[]);
         let coef = max_norm / (total + 1e-6);
         if coef < 1.0 {
-            for mut g in grads {
-                let _ = g.g_mul_scalar_(coef);
+            for g in grads {
+                let _ = g.shallow_clone().g_mul_scalar_(coef);
             }
         }
         total

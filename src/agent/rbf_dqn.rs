@@ -4,7 +4,7 @@
 //! location networks on the input s = observation ++ desired goal. The greedy action is the
 //! best centroid, found with the fused kernel of [`super::rbf_kernel`]; the target is
 //! y = r + gamma (1 - done) max_j Q_target(s', a_j) over the target net's own centroids.
-//! MSE loss (IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
+//! MSE loss (or Huber; either IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
 //! head, Polyak target updates after every step, dropout on the location head in training only.
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
@@ -12,7 +12,7 @@ use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
 use super::layers::{self, Precision};
 use super::nets::{polyak_update, to_vec, Init, Mlp};
-use super::optim::{Adam, ParamGroup, RmsProp};
+use super::optim::{clip_grad_norm_of, Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -41,6 +41,16 @@ pub enum OptimizerKind {
     /// authors' code (`optimizer,Adam` in SreehariRamMohan/rainbow_RBFDQN
     /// `rbf_hyper_parameters/Drawer.hyper`).
     Adam,
+}
+
+/// The per-transition TD loss.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TdLoss {
+    /// (Q - y)^2, as the authors' code (MSE).
+    Squared,
+    /// Huber: 0.5 d^2 for |d| <= huber_delta, else huber_delta (|d| - huber_delta / 2).
+    Huber,
 }
 
 /// RBF-DQN hyperparameters. Defaults: see README ("Learners") and `configs/ablation.yaml` for
@@ -89,6 +99,11 @@ pub struct RbfDqnConfig {
     /// bf16 inputs and weights with f32 accumulation (f32 master weights, optimizer state,
     /// kernel and TD target). Acting always runs in f32.
     pub precision: Precision,
+    pub loss: TdLoss,
+    /// Where the Huber loss turns linear.
+    pub huber_delta: f64,
+    /// Clip both heads' joint gradient norm to this before each step (null: no clipping).
+    pub max_grad_norm: Option<f64>,
 }
 
 impl Default for RbfDqnConfig {
@@ -117,6 +132,9 @@ impl Default for RbfDqnConfig {
             batch_size: 256,
             learning_starts: 256,
             precision: Precision::F32,
+            loss: TdLoss::Squared,
+            huber_delta: 1.0,
+            max_grad_norm: None,
         }
     }
 }
@@ -135,6 +153,10 @@ impl RbfDqnConfig {
             return Err(bad("num_centroids", "must be at least 1, got 0".into()));
         }
         positive("beta", self.beta)?;
+        positive("huber_delta", self.huber_delta)?;
+        if let Some(m) = self.max_grad_norm {
+            positive("max_grad_norm", m)?;
+        }
         positive("lr", self.lr)?;
         positive("lr_location", self.lr_location)?;
         if !(0.0..1.0).contains(&self.rmsprop_alpha) {
@@ -608,6 +630,9 @@ impl RbfDqn {
             &head.d_location_out,
             &self.grads[1],
         );
+        if let Some(max_norm) = self.cfg.max_grad_norm {
+            clip_grad_norm_of(&self.grads, max_norm);
+        }
         self.optimizer.step_with(&self.grads);
         polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
         polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
@@ -621,7 +646,7 @@ impl RbfDqn {
     /// The loss of Q(s, a) = sum_i softmax_i(-beta d_i) v_i against `y` from the heads' raw
     /// outputs (values or dueling outputs B x N(+1), location B x N.A), and its gradients
     /// with respect to those outputs:
-    /// dL/dq_b = 2 w_b (q_b - y_b) / B; dL/dv_i = dq w_i; dL/dz_i = dq w_i (v_i - q) for the
+    /// dL/dq_b = w_b l'(q_b - y_b) / B (l' = 2e squared, clamp(e, -delta, delta) Huber); dL/dv_i = dq w_i; dL/dz_i = dq w_i (v_i - q) for the
     /// logits z_i = -beta d_i; d d_i / d c_i = (c_i - a) / d_i; d tanh = 1 - tanh^2. The
     /// forward ops are `q_at_actions`'s, so the loss has its bits.
     fn loss_and_output_grads(
@@ -649,12 +674,22 @@ impl RbfDqn {
             let w = (&dist * -beta).softmax(1, Kind::Float);
             let q = (&w * &values).sum_dim_intlist(&[1i64][..], false, Kind::Float);
             let error = &q - y;
-            let sq = error.square();
-            let loss = match weights {
-                Some(wt) => (sq * wt).mean(Kind::Float),
-                None => sq.mean(Kind::Float),
+            // Per-sample loss and its derivative with respect to the error, times B.
+            let (per_sample, d_error) = match self.cfg.loss {
+                TdLoss::Squared => (error.square(), &error * 2.0),
+                TdLoss::Huber => {
+                    let delta = self.cfg.huber_delta;
+                    let a = error.abs();
+                    let quad = a.clamp_max(delta);
+                    let l = &quad * &quad * 0.5 + (a - &quad) * delta;
+                    (l, error.clamp(-delta, delta))
+                }
             };
-            let mut dq = &error * (2.0 / bsz as f64);
+            let loss = match weights {
+                Some(wt) => (per_sample * wt).mean(Kind::Float),
+                None => per_sample.mean(Kind::Float),
+            };
+            let mut dq = d_error * (1.0 / bsz as f64);
             if let Some(wt) = weights {
                 dq *= wt;
             }
@@ -802,16 +837,24 @@ mod tests {
     use super::*;
 
     /// The hand-written gradients of the head part against autograd on an independent
-    /// statement of the formulas (dueling, a bound other than 1, PER weights).
+    /// statement of the formulas (dueling, a bound other than 1, PER weights, Huber loss
+    /// through torch's own `huber_loss`).
     #[test]
     fn head_gradients_match_autograd() {
         let (b, n, a) = (6i64, 5i64, 2i64);
-        for (dueling, bound, weighted) in [(false, 1.0, false), (true, 0.7, true)] {
+        for (dueling, bound, weighted, loss_kind) in [
+            (false, 1.0, false, TdLoss::Squared),
+            (true, 0.7, true, TdLoss::Squared),
+            (false, 1.0, true, TdLoss::Huber),
+        ] {
+            let delta = 0.3;
             let cfg = RbfDqnConfig {
                 num_centroids: n as usize,
                 beta: 1.3,
                 dueling,
                 action_bound: bound,
+                loss: loss_kind,
+                huber_delta: delta,
                 value_hidden: vec![4],
                 location_hidden: vec![4],
                 ..RbfDqnConfig::default()
@@ -840,7 +883,10 @@ mod tests {
             };
             let centroids = (ol.tanh() * bound).reshape(&[b, n, a]);
             let q = q_at_actions(&centroids, &values, &actions, 1.3);
-            let sq = (q - &y).square();
+            let sq = match loss_kind {
+                TdLoss::Squared => (q - &y).square(),
+                TdLoss::Huber => q.huber_loss(&y, tch::Reduction::None, delta),
+            };
             let loss = match &weights {
                 Some(w) => (sq * w).mean(Kind::Float),
                 None => sq.mean(Kind::Float),
