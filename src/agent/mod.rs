@@ -76,6 +76,7 @@ pub trait Agent: Send {
 }
 
 pub mod actor_critic;
+pub mod cqn;
 pub mod gaussian;
 pub mod normalizer;
 pub mod off_policy;
@@ -131,7 +132,7 @@ pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
 }
 
 /// Every algorithm name `runner` knows.
-pub const ALGORITHMS: &[&str] = &["rbf_dqn", "td3", "sac", "ppo", "random"];
+pub const ALGORITHMS: &[&str] = &["rbf_dqn", "td3", "sac", "ppo", "random", "cqn"];
 
 fn resolve_as<T: Hyperparameters>(
     value: &serde_yaml::Value,
@@ -180,6 +181,7 @@ pub fn resolve_hyperparameters(
         "sac" => sac::resolve(value, run),
         "ppo" => ppo::resolve(value),
         "random" => resolve_as::<random::RandomConfig>(value),
+        "cqn" => cqn::resolve(value, run),
         _ => Err(unknown_algorithm(algorithm)),
     }
 }
@@ -227,6 +229,7 @@ pub fn build(
             let cfg: random::RandomConfig = parse_as(hyperparameters)?;
             Ok(Box::new(random::RandomAgent::new(cfg, ctx.dims, ctx.seed)))
         }
+        "cqn" => cqn::build(hyperparameters, ctx),
         _ => Err(unknown_algorithm(algorithm)),
     }
 }

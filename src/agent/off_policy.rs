@@ -66,6 +66,12 @@ pub trait OffPolicyLearner: Send {
     /// `input` is the (normalised) observation ++ desired goal; `episode` counts from 1.
     fn act(&mut self, input: &[f32], explore: bool, episode: u64, env_steps: u64) -> Vec<f32>;
     fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate>;
+    /// An update on an n-step batch whose row i bootstraps with `discount[i]` (gamma^m, see
+    /// [`ReplayBuffer::sample_n_step_into`]); learners without n-step returns refuse it.
+    fn update_discounted(&mut self, batch: &Batch, discount: &[f32]) -> Result<LearnerUpdate> {
+        let _ = (batch, discount);
+        anyhow::bail!("this learner takes one-step batches only")
+    }
     fn exploration(&self, episode: u64, env_steps: u64) -> f64;
     fn save(&self, ck: &mut Checkpoint, prefix: &str);
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError>;
@@ -171,6 +177,9 @@ pub struct OffPolicyAgent<L: OffPolicyLearner> {
     stop: Option<Arc<AtomicBool>>,
     input: Vec<f32>,
     batch: Batch,
+    /// n-step returns (n, gamma) when the learner asked for them.
+    n_step: Option<(usize, f64)>,
+    discount: Vec<f32>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -226,7 +235,15 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             stop: None,
             input: Vec::new(),
             batch: Batch::default(),
+            n_step: None,
+            discount: Vec::new(),
         })
+    }
+
+    /// Samples `n`-step returns discounted by `gamma` (n > 1; 1 keeps one-step batches).
+    pub fn with_n_step(mut self, n: usize, gamma: f64) -> Self {
+        self.n_step = (n > 1).then_some((n, gamma));
+        self
     }
 
     pub fn learner(&self) -> &L {
@@ -239,15 +256,31 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
 
     /// One gradient step on a sampled batch; returns the loss.
     fn gradient_step(&mut self) -> Result<f64> {
-        self.buffer
-            .sample_into(self.schedule.batch_size, None, &mut self.batch)
-            .context("sampling a batch")?;
+        match self.n_step {
+            Some((n, gamma)) => self.buffer.sample_n_step_into(
+                self.schedule.batch_size,
+                None,
+                n,
+                gamma,
+                &mut self.batch,
+                &mut self.discount,
+            ),
+            None => self
+                .buffer
+                .sample_into(self.schedule.batch_size, None, &mut self.batch),
+        }
+        .context("sampling a batch")?;
         if let (Some(on), Some(gn)) = (&self.obs_norm, &self.goal_norm) {
             on.apply(&mut self.batch.obs);
             on.apply(&mut self.batch.next_obs);
             gn.apply(&mut self.batch.desired_goal);
         }
-        let out = self.learner.update(&self.batch)?;
+        let out = match self.n_step {
+            Some(_) => self
+                .learner
+                .update_discounted(&self.batch, &self.discount)?,
+            None => self.learner.update(&self.batch)?,
+        };
         if self.per {
             self.buffer
                 .update_priorities(&self.batch.indices, &out.td_errors)

@@ -362,3 +362,62 @@ pub fn clip_grad_norm(params: &[Tensor], max_norm: f64) -> f64 {
         total
     })
 }
+
+/// AdamW as torch.optim.AdamW (amsgrad=False): decoupled weight decay p <- p (1 - lr wd) on
+/// every parameter with a gradient, then Adam's step. Weight decay 0 is Adam bit for bit.
+#[derive(Debug)]
+pub struct AdamW {
+    adam: Adam,
+    pub weight_decay: f64,
+}
+
+impl AdamW {
+    pub fn new(groups: Vec<ParamGroup>, beta1: f64, beta2: f64, eps: f64, wd: f64) -> Self {
+        AdamW {
+            adam: Adam {
+                core: Core::new("adamw", groups, &["exp_avg", "exp_avg_sq"]),
+                beta1,
+                beta2,
+                eps,
+            },
+            weight_decay: wd,
+        }
+    }
+
+    pub fn zero_grad(&mut self) {
+        self.adam.zero_grad();
+    }
+
+    pub fn step(&mut self) {
+        let wd = self.weight_decay;
+        if wd != 0.0 {
+            tch::no_grad(|| {
+                for group in &mut self.adam.core.groups {
+                    let keep = 1.0 - group.lr * wd;
+                    for p in &mut group.params {
+                        if p.grad().defined() {
+                            let _ = p.g_mul_scalar_(keep);
+                        }
+                    }
+                }
+            });
+        }
+        self.adam.step();
+    }
+
+    pub fn steps(&self) -> u64 {
+        self.adam.steps()
+    }
+
+    pub fn groups(&self) -> &[ParamGroup] {
+        self.adam.groups()
+    }
+
+    pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        self.adam.save(ck, name);
+    }
+
+    pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        self.adam.load(ck, name)
+    }
+}

@@ -534,6 +534,43 @@ impl ReplayBuffer {
         beta: Option<f64>,
         batch: &mut Batch,
     ) -> Result<(), BufferError> {
+        self.sample_returns_into(n, beta, 1, 1.0, batch, None)
+    }
+
+    /// As [`ReplayBuffer::sample_into`] with `n_step`-step returns: for a transition at step t
+    /// (goal chosen as usual, real or relabelled), `reward` is sum_{k<m} gamma^k r_{t+k}, every
+    /// r recomputed for the chosen goal, `next_obs` is s_{t+m} and `discount[i]` is gamma^m,
+    /// where m <= n_step stops at the first step that ends the episode for that goal (real goal:
+    /// the episode's terminating last step; relabelled goal: reward 1, where HER's `done` is),
+    /// and at the last stored step (time limit or the open episode: bootstrapped, not done). A
+    /// relabelled goal j >= t is reached at step j at the latest, so the window never looks
+    /// past it. No extra random draws: the same seed samples the same rows and goals as
+    /// `sample_into`, and n_step 1 gives its batch.
+    pub fn sample_n_step_into(
+        &mut self,
+        n: usize,
+        beta: Option<f64>,
+        n_step: usize,
+        gamma: f64,
+        batch: &mut Batch,
+        discount: &mut Vec<f32>,
+    ) -> Result<(), BufferError> {
+        if n_step == 0 {
+            return Err(BufferError::Sample("n_step must be at least 1".into()));
+        }
+        discount.clear();
+        self.sample_returns_into(n, beta, n_step, gamma, batch, Some(discount))
+    }
+
+    fn sample_returns_into(
+        &mut self,
+        n: usize,
+        beta: Option<f64>,
+        n_step: usize,
+        gamma: f64,
+        batch: &mut Batch,
+        mut discount: Option<&mut Vec<f32>>,
+    ) -> Result<(), BufferError> {
         if n == 0 {
             return Err(BufferError::Sample("batch size must be at least 1".into()));
         }
@@ -601,24 +638,33 @@ impl ReplayBuffer {
         for (&(episode, abs, weight), &choice) in draws.iter().zip(&choices) {
             let (start, len, terminated) = self.episode_view(episode);
             let step = abs - start;
-            let next_achieved = self.achieved_row(abs + 1);
-            let (goal, reward, done) = match choice {
-                GoalChoice::Real => {
-                    let goal = self.desired_of(episode);
-                    let reward = self.goal_space.compute_reward(next_achieved, goal);
-                    (goal, reward, terminated && step + 1 == len)
-                }
-                GoalChoice::Relabel(j) => {
-                    let goal = self.achieved_row(start + j + 1);
-                    let reward = self.goal_space.compute_reward(next_achieved, goal);
-                    (goal, reward, reward == 1.0)
-                }
+            let goal = match choice {
+                GoalChoice::Real => self.desired_of(episode),
+                GoalChoice::Relabel(j) => self.achieved_row(start + j + 1),
             };
+            // Rewards of steps t, t+1, .. for this goal until one ends the episode for it.
+            let horizon = (n_step as u64).min(len - step);
+            let (mut ret, mut scale, mut k, mut done) = (0.0f64, 1.0f64, 0u64, false);
+            while k < horizon && !done {
+                let r = self
+                    .goal_space
+                    .compute_reward(self.achieved_row(abs + k + 1), goal);
+                ret += scale * f64::from(r);
+                scale *= gamma;
+                k += 1;
+                done = match choice {
+                    GoalChoice::Real => terminated && step + k == len,
+                    GoalChoice::Relabel(_) => r == 1.0,
+                };
+            }
+            if let Some(d) = discount.as_deref_mut() {
+                d.push(scale as f32);
+            }
             batch.obs.extend_from_slice(self.obs_row(abs));
             batch.action.extend_from_slice(self.action_row(abs));
-            batch.next_obs.extend_from_slice(self.obs_row(abs + 1));
+            batch.next_obs.extend_from_slice(self.obs_row(abs + k));
             batch.desired_goal.extend_from_slice(goal);
-            batch.reward.push(reward);
+            batch.reward.push(ret as f32);
             batch.done.push(if done { 1.0 } else { 0.0 });
             batch.weights.push(weight);
             batch.indices.push(self.slot(abs));
