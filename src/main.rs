@@ -229,7 +229,7 @@ enum BenchTarget {
     /// the same run: rbf_dqn at the paper's settings (with its kernels), td3, sac and ppo at
     /// their defaults.
     Agent {
-        /// The learner: rbf_dqn, td3, sac or ppo.
+        /// The learner: rbf_dqn, cqn, td3, sac or ppo.
         learner: String,
         /// Minimum seconds per measurement.
         #[arg(long, default_value_t = 3.0)]

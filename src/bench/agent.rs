@@ -19,7 +19,7 @@ use std::io::Write;
 use tch::{Kind, Tensor};
 
 /// Learners this bench knows.
-pub const LEARNERS: &[&str] = &["rbf_dqn"];
+pub const LEARNERS: &[&str] = &["rbf_dqn", "cqn"];
 
 #[derive(Debug, Clone)]
 pub struct AgentBenchOptions {
@@ -65,6 +65,7 @@ pub fn run(learner: &str, opts: &AgentBenchOptions, out: &mut dyn Write) -> Resu
     }
     match learner {
         "rbf_dqn" => bench_rbf_dqn(opts, out),
+        "cqn" => bench_cqn(opts, out),
         other => bail!(
             "unknown learner '{other}' for `bench agent`; known: {}",
             LEARNERS.join(", ")
@@ -269,6 +270,101 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             });
             writeln!(out, "greedy action (B 1): {}", act.show_ms())?;
         }
+    }
+    Ok(())
+}
+
+/// CQN and DecQN at their presets: gradient steps/s and layer FLOP rate against the f32 matmul
+/// rate, beside RBF-DQN's gradient step at the same batch, all in this run.
+fn bench_cqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
+    use crate::agent::cqn::{Cqn, CqnConfig, Preset};
+    crate::system::configure_torch_threads(None);
+    let secs = opts.seconds;
+    let (obs_dim, goal_dim, a) = (27, 3, 8usize);
+    let b = CqnConfig::default().batch_size;
+    writeln!(
+        out,
+        "cqn: B {b}, obs {obs_dim} + goal {goal_dim}, A {a}, LibTorch threads {}; ratios use \
+         on-CPU time",
+        tch::get_num_threads()
+    )?;
+    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
+    writeln!(
+        out,
+        "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
+        mm.show_ms(),
+        rate * 1e-9
+    )?;
+    let mut rng = stream(0, "bench/cqn", 0);
+    let batches: Vec<Batch> = (0..4)
+        .map(|_| random_batch(&mut rng, b, obs_dim, goal_dim, a))
+        .collect();
+    let discount = vec![0.99f32.powi(3); b];
+    let mut steps_per_second = Vec::new();
+    for preset in [Preset::Cqn, Preset::Decqn] {
+        let cfg = CqnConfig::preset(preset);
+        let n_step = cfg.n_step;
+        let label = format!(
+            "{} ({} level(s) x {} bins, hidden {:?}, {}-step)",
+            match preset {
+                Preset::Cqn => "cqn",
+                Preset::Decqn => "decqn",
+            },
+            cfg.levels,
+            cfg.bins,
+            cfg.hidden,
+            n_step
+        );
+        let mut learner = Cqn::new(cfg, obs_dim, goal_dim, a, 0)?;
+        let disc = (n_step > 1).then_some(&discount[..]);
+        learner.update_with(&batches[0], disc)?;
+        let mut i = 0;
+        let step = try_measure(secs, 3, || {
+            i += 1;
+            learner.update_with(&batches[(i - 1) % batches.len()], disc)
+        })?;
+        let flops = 2.0 * learner.update_macs(b);
+        let achieved = flops / step.best();
+        writeln!(
+            out,
+            "{label} gradient step: {}; {:.0} steps/s; {:.3} GFLOP of layer matmuls per step \
+             ({} parameters) at {:.1} GFLOP/s = {:.0}% of the measured matmul rate",
+            step.show_ms(),
+            1.0 / step.best(),
+            flops * 1e-9,
+            learner.num_parameters(),
+            achieved * 1e-9,
+            100.0 * achieved / rate
+        )?;
+        steps_per_second.push((label, 1.0 / step.best()));
+    }
+    let cfg = RbfDqnConfig {
+        batch_size: b,
+        ..RbfDqnConfig::default()
+    };
+    let mut rbf = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
+    rbf.update(&batches[0])?;
+    let mut i = 0;
+    let step = try_measure(secs, 3, || {
+        i += 1;
+        rbf.update(&batches[(i - 1) % batches.len()])
+    })?;
+    let flops = 2.0 * rbf.update_matmul_macs(b) as f64;
+    writeln!(
+        out,
+        "rbf_dqn (paper settings) gradient step at the same B {b}: {}; {:.0} steps/s; layer \
+         matmuls at {:.1} GFLOP/s = {:.0}% of the measured matmul rate",
+        step.show_ms(),
+        1.0 / step.best(),
+        flops / step.best() * 1e-9,
+        100.0 * flops / step.best() / rate
+    )?;
+    for (label, sps) in steps_per_second {
+        writeln!(
+            out,
+            "  {label}: {:.1}x RBF-DQN's gradient steps/s",
+            sps * step.best()
+        )?;
     }
     Ok(())
 }
