@@ -8,6 +8,12 @@
 #   net [400, 300], learning_starts 100; SAC lr 3e-4, net [256, 256], learned entropy
 #   coefficient; PPO lr 3e-4, n_steps 2048, batch 64, 10 epochs), except TD3's N(0, 0.1)
 #   exploration noise, the TD3 paper's (SB3 adds none by default).
+# - cqn, decqn: the `cqn` learner's two presets (README "Learners" lists every default with
+#   its source): CQN (3 levels x 5 bins, 512 x 2 with LayerNorm and SiLU, AdamW lr 5e-5 and
+#   weight decay 0.1, tau 0.02, N(0, 0.01^2) exploration) and DecQN (1 level, 2 bins,
+#   mean over dimensions, 3-step returns, double Q, Huber loss, epsilon 0.1). Both without
+#   CQN's C51 head (not implemented yet) and without demonstrations (the CQN paper's RLBench
+#   runs start from demonstrations; this comparison gives no learner any).
 # Paper scale: see README ("Configs") for the measured cost, and run it on a cluster:
 # runner sweep configs/baselines.yaml --backend slurm ...
 name: baselines
@@ -31,4 +37,10 @@ variants:
     algorithm: sac
   ppo:
     algorithm: ppo
+  cqn:
+    algorithm: cqn
+    hyperparameters: {preset: cqn}
+  decqn:
+    algorithm: cqn
+    hyperparameters: {preset: decqn}
 report: {threshold: 0.8, baseline: rbf_dqn, window: 5}

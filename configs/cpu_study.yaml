@@ -13,6 +13,10 @@
 #   double-Q target and Gaussian exploration (std 0.2) instead of epsilon-greedy (epsilon
 #   1/episode^(1/5) is still 0.25 at episode 1000 and almost never pressed the button).
 # - PPO: stable-baselines3 defaults with input normalisation (no HER: it is on-policy).
+# - CQN and DecQN (appended after the study was first run; the `cqn` learner's presets, README
+#   "Learners"): the same goal-environment settings as TD3 and SAC (HER future k = 4, gamma
+#   0.95, batch 256, 1000 warm-up transitions, normalisation) and 256-wide layers like theirs;
+#   everything else is the preset's.
 name: cpu_study
 out: runs/cpu_study
 tasks: [reach_target, push_button]
@@ -66,5 +70,25 @@ variants:
   ppo:
     algorithm: ppo
     hyperparameters:
+      normalize: {enabled: true}
+  cqn_her:
+    algorithm: cqn
+    hyperparameters:
+      preset: cqn
+      gamma: 0.95
+      batch_size: 256
+      learning_starts: 1000
+      hidden: [256, 256]
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+      normalize: {enabled: true}
+  decqn_her:
+    algorithm: cqn
+    hyperparameters:
+      preset: decqn
+      gamma: 0.95
+      batch_size: 256
+      learning_starts: 1000
+      hidden: [256, 256]
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
       normalize: {enabled: true}
 report: {threshold: 0.8, baseline: rbf_dqn_her, window: 5}

@@ -618,3 +618,35 @@ fn presets_fill_the_defaults_and_bad_values_name_their_key() {
         );
     }
 }
+
+/// The shipped sweeps carry a `cqn` and a `decqn` variant per task and seed, resolved to their
+/// presets, beside the variants they had.
+#[test]
+fn shipped_sweeps_have_cqn_and_decqn_variants() {
+    use panda_rl::experiment::sweep::Sweep;
+    for (file, cqn, decqn, runs) in [
+        ("baselines.yaml", "cqn", "decqn", 5 * 3 * 6),
+        ("cpu_study.yaml", "cqn_her", "decqn_her", 2 * 3 * 6),
+    ] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(file);
+        let sweep = Sweep::load(&path, None).unwrap();
+        assert_eq!(sweep.runs.len(), runs, "{file}");
+        for (variant, preset) in [(cqn, "cqn"), (decqn, "decqn")] {
+            let of_variant: Vec<_> = sweep
+                .runs
+                .iter()
+                .filter(|r| r.spec.variant == variant)
+                .collect();
+            assert_eq!(of_variant.len(), runs / 6, "{file}: {variant}");
+            for r in of_variant {
+                assert_eq!(r.spec.algorithm, "cqn");
+                assert_eq!(
+                    r.spec.hyperparameters["preset"], preset,
+                    "{file}: {variant}"
+                );
+            }
+        }
+    }
+}
