@@ -5,6 +5,9 @@
 //! gradient, AdamW's step, and the buffer's n-step returns with HER against a replay of the
 //! stored episodes. Nothing here calls the learner's math.
 
+// Rows index several parallel arrays of a batch at once.
+#![allow(clippy::needless_range_loop)]
+
 mod buffer_support;
 mod proofs_support;
 
@@ -648,5 +651,18 @@ fn shipped_sweeps_have_cqn_and_decqn_variants() {
                 );
             }
         }
+    }
+}
+
+/// The zero-initialised head ties every bin: the greedy action is then the lowest bin at every
+/// level, the centre of the first of bins^levels cells of [-1, 1].
+#[test]
+fn ties_go_to_the_lowest_bin() {
+    let cfg = small_config(3, 5, BinValues::Intervals, Aggregation::Cqn);
+    let l = Cqn::new(cfg, OBS, GOAL, ACT, SEED).unwrap();
+    let a = l.greedy_action(&[0.3, -0.2, 0.1, 0.5, 0.9]);
+    let cell = 2.0 / 125.0;
+    for x in a {
+        assert!((f64::from(x) - (-1.0 + cell / 2.0)).abs() < 1e-6, "{x}");
     }
 }
