@@ -666,3 +666,43 @@ fn ties_go_to_the_lowest_bin() {
         assert!((f64::from(x) - (-1.0 + cell / 2.0)).abs() < 1e-6, "{x}");
     }
 }
+
+/// A checkpoint restores every parameter and the optimizer state; one written for another grid
+/// is refused naming its section, and the learner keeps its parameters.
+#[test]
+fn checkpoints_restore_exactly_and_refuse_another_architecture() {
+    let cfg = small_config(2, 3, BinValues::Intervals, Aggregation::Cqn);
+    let mut a = perturbed(cfg.clone(), ACT);
+    a.update(&hand_batch(true)).unwrap();
+    let mut ck = Checkpoint::new();
+    a.save(&mut ck, "agent");
+    let mut b = Cqn::new(cfg.clone(), OBS, GOAL, ACT, SEED + 1).unwrap();
+    b.load(&ck, "agent").unwrap();
+    assert_eq!(a.parameter_values(), b.parameter_values());
+    assert_eq!(b.updates(), 1);
+    let (ua, ub) = (
+        a.update(&hand_batch(false)).unwrap(),
+        b.update(&hand_batch(false)).unwrap(),
+    );
+    assert_eq!(
+        ua.loss.to_bits(),
+        ub.loss.to_bits(),
+        "same state, same update"
+    );
+    assert_eq!(a.parameter_values(), b.parameter_values());
+    let mut other = Cqn::new(
+        CqnConfig {
+            bins: 4,
+            ..cfg.clone()
+        },
+        OBS,
+        GOAL,
+        ACT,
+        SEED,
+    )
+    .unwrap();
+    let before = other.parameter_values();
+    let e = other.load(&ck, "agent").unwrap_err().to_string();
+    assert!(e.contains("agent/learner") && e.contains("bins 3"), "{e}");
+    assert_eq!(other.parameter_values(), before);
+}
