@@ -1,4 +1,4 @@
-//! Off-policy learners (RBF-DQN, TD3, SAC) behind the [`Agent`] trait: a learner, its replay
+//! Off-policy learners (RBF-DQN, TD3, SAC, CQN) behind the [`Agent`] trait: a learner, its replay
 //! buffer (uniform or PER, optionally HER) and optional input normalisers, updated after each
 //! episode and/or every few env steps.
 //!
