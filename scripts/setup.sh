@@ -2,7 +2,9 @@
 # Installs what panda-rl needs on Debian 12, only what is missing. Idempotent.
 #   scripts/setup.sh            build and run dependencies
 #   scripts/setup.sh --slurm    also a one-node Slurm (for the Slurm backend's tests)
+# Also builds the panda_rl Python package (python/) into the virtualenv .venv (see README).
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 packages=(
   build-essential pkg-config git
@@ -13,6 +15,7 @@ packages=(
   libopenblas0-openmp          # fast BLAS for LibTorch (the reference BLAS is ~30x slower)
   libegl1 libegl-mesa0 libgl1-mesa-dri libgl1  # headless offscreen rendering (runner replay --render)
   fonts-dejavu-core            # text in report figures
+  python3 python3-venv         # the panda_rl Python package (python/), in .venv
 )
 if [[ "${1:-}" == "--slurm" ]]; then
   packages+=(slurmctld slurmd slurm-client munge)
@@ -64,3 +67,22 @@ elif command -v rustup >/dev/null 2>&1; then
     fi
   done
 fi
+
+# The panda_rl Python package: a virtualenv on Debian's python3 with pinned build and test
+# tools, and the package built from python/ (cargo reuses target/, so an unchanged tree
+# rebuilds in seconds).
+venv=.venv
+if [[ ! -x "$venv/bin/python" ]]; then
+  echo "setup: making the Python virtualenv $venv"
+  /usr/bin/python3 -m venv "$venv"
+fi
+python_pins=(maturin==1.16.0 gymnasium==1.0.0 numpy==1.26.4 pytest==8.3.5)
+installed=$("$venv/bin/python" -m pip freeze 2>/dev/null | grep -cxF -f <(printf '%s\n' "${python_pins[@]}") || true)
+if [[ "$installed" -ne ${#python_pins[@]} ]]; then
+  echo "setup: installing ${python_pins[*]} into $venv"
+  "$venv/bin/python" -m pip install -q --disable-pip-version-check "${python_pins[@]}"
+fi
+echo "setup: building the panda_rl Python package (python/) into $venv"
+rm -rf target/wheels
+"$venv/bin/maturin" build --release --quiet --auditwheel skip -m python/Cargo.toml -i "$venv/bin/python" --out target/wheels
+"$venv/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/panda_rl-*.whl
