@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up the machine (scripts/setup.sh --slurm: build dependencies and a one-node Slurm), starts
 # that Slurm for the Slurm backend's tests unless it runs already (and stops it afterwards), and
-# runs the whole test suite in release mode.
+# runs the whole test suite in release mode, then the panda_rl Python package's tests (pytest, in
+# the .venv that setup.sh builds the package into).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh --slurm
@@ -11,3 +12,4 @@ if ! scripts/slurm-local.sh status >/dev/null 2>&1; then
   scripts/slurm-local.sh up
 fi
 cargo test --release --all-targets
+.venv/bin/python -m pytest -q python/tests
