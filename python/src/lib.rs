@@ -5,6 +5,8 @@
 //! Arrays cross as little-endian `f32` bytes (numpy's `tobytes`/`frombuffer`), which keeps this
 //! crate free of `unsafe` and of a numpy binding.
 
+#![deny(unsafe_code)]
+
 use panda_rl::env::{Env, EnvConfig, EnvError, Gripper};
 use panda_rl::experiment::episodes::{read_episodes, EpisodeKind};
 use panda_rl::experiment::replay::default_camera;
@@ -40,7 +42,7 @@ fn env_err(e: EnvError) -> PyErr {
 }
 
 fn f32s_from_bytes(bytes: &[u8], what: &str) -> PyResult<Vec<f32>> {
-    if bytes.len() % 4 != 0 {
+    if !bytes.len().is_multiple_of(4) {
         return Err(PyValueError::new_err(format!(
             "{what}: {} bytes is not a whole number of float32 values",
             bytes.len()
@@ -114,7 +116,11 @@ impl RawEnv {
         &mut self,
         py: Python<'py>,
         seed: u64,
-    ) -> PyResult<(Bound<'py, PyBytes>, Bound<'py, PyBytes>, Bound<'py, PyBytes>)> {
+    ) -> PyResult<(
+        Bound<'py, PyBytes>,
+        Bound<'py, PyBytes>,
+        Bound<'py, PyBytes>,
+    )> {
         guarded(|| {
             let o = self.env.reset(seed).map_err(env_err)?;
             Ok((
@@ -167,7 +173,7 @@ impl RawEnv {
             let dim = self.env.goal_dim();
             let a = f32s_from_bytes(achieved, "achieved_goal")?;
             let d = f32s_from_bytes(desired, "desired_goal")?;
-            if a.len() != d.len() || a.len() % dim != 0 {
+            if a.len() != d.len() || !a.len().is_multiple_of(dim) {
                 return Err(PyValueError::new_err(format!(
                     "achieved_goal has {} values and desired_goal {}: both need the same number \
                      of goals of {dim} values",
@@ -244,8 +250,7 @@ fn task_names() -> Vec<&'static str> {
 #[pyfunction]
 fn read_saved_episodes<'py>(py: Python<'py>, path: &str) -> PyResult<Vec<Bound<'py, PyDict>>> {
     guarded(|| {
-        let episodes =
-            read_episodes(std::path::Path::new(path)).map_err(PyValueError::new_err)?;
+        let episodes = read_episodes(std::path::Path::new(path)).map_err(PyValueError::new_err)?;
         episodes
             .iter()
             .map(|ep| {
