@@ -6,7 +6,9 @@ Run by scripts/compare_sb3.sh (which makes the virtualenv and runs our sweep fir
 
 import argparse
 import csv
+import json
 import math
+import os
 import pathlib
 import platform
 import subprocess
@@ -69,6 +71,19 @@ def read_ours(run_dir):
     with open(run_dir / "train.csv") as f:
         last = list(csv.DictReader(f))[-1]
     return evals, int(last["env_steps"]), float(last["wall_seconds"])
+
+
+def check_against_report(summary, report_csv, task, variant):
+    """Our runs summarised here must give `runner report`'s numbers (the same method)."""
+    with open(report_csv) as f:
+        row = next(r for r in csv.DictReader(f) if (r["task"], r["variant"]) == (task, variant))
+    pairs = [
+        (summary["final"][0], float(row["final_success"])),
+        (summary["to_threshold"][0], float(row["episodes_to_threshold"])),
+        (summary["reached"], int(row["seeds_reached"])),
+    ]
+    if any(abs(a - b) > 1e-9 for a, b in pairs):
+        raise SystemExit(f"{variant}: this script's summary {pairs} differs from {report_csv}")
 
 
 class EpisodeEval(BaseCallback):
@@ -157,6 +172,23 @@ def train_sb3(algo, variant, cfg, seed):
     return callback.evals, int(model.num_timesteps), wall
 
 
+def sb3_run(algo, name, cfg, seed, out):
+    """One SB3 run's (evals, steps, wall seconds), trained once: kept in out/sb3/NAME/seedS.json
+    (written to a temp file, then renamed), so that a rerun resumes with the missing runs."""
+    path = out / "sb3" / name / f"seed{seed}.json"
+    if path.exists():
+        r = json.loads(path.read_text())
+        return [tuple(e) for e in r["evals"]], r["env_steps"], r["wall_seconds"]
+    evals, steps, wall = train_sb3(algo, cfg["variants"][name], cfg, seed)
+    print(f"sb3 {name} seed {seed}: {steps} steps in {wall:.1f} s, last evals "
+          f"{[r for _, r in evals[-5:]]}", flush=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps({"evals": evals, "env_steps": steps, "wall_seconds": wall}))
+    os.replace(tmp, path)
+    return evals, steps, wall
+
+
 def fmt(ci, digits):
     mean, lo, hi = ci
     if math.isnan(lo):
@@ -174,7 +206,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--config", default="configs/quickstart.yaml")
     ap.add_argument("--ours", required=True, help="our sweep folder (runner sweep --out)")
-    ap.add_argument("--out", required=True, help="folder for comparison.md and sb3_runs.csv")
+    ap.add_argument("--out", required=True, help="folder for comparison.md and the SB3 runs")
+    ap.add_argument("--only", metavar="VARIANT:SEED", help="train just this SB3 run (td3_her:0)")
     args = ap.parse_args()
     cfg = yaml.safe_load(open(args.config))
     out = pathlib.Path(args.out)
@@ -183,22 +216,18 @@ def main():
     seeds = list(range(cfg["seeds"])) if isinstance(cfg["seeds"], int) else cfg["seeds"]
     threshold, window = cfg["report"]["threshold"], cfg["report"]["window"]
     task = cfg["tasks"][0]
+    algos = {"td3_her": "td3", "sac_her": "sac"}
+    if args.only:
+        name, seed = args.only.split(":")
+        sb3_run(algos[name], name, cfg, int(seed), out)
+        return 0
     rows = []
-    with open(out / "sb3_runs.csv", "w") as f:
-        f.write("variant,seed,episode,success_rate\n")
-    for name, algo in [("td3_her", "td3"), ("sac_her", "sac")]:
-        variant = cfg["variants"][name]
+    for name, algo in algos.items():
         ours = [read_ours(pathlib.Path(args.ours) / task / name / f"seed{s}") for s in seeds]
-        theirs = []
-        for s in seeds:
-            evals, steps, wall = train_sb3(algo, variant, cfg, s)
-            print(f"sb3 {name} seed {s}: {steps} steps in {wall:.1f} s, final evals "
-                  f"{[r for _, r in evals[-window:]]}", flush=True)
-            theirs.append((evals, steps, wall))
-            with open(out / "sb3_runs.csv", "a") as f:
-                for e, r in evals:
-                    f.write(f"{name},{s},{e},{r}\n")
-        rows.append((name, "panda-rl", summarise(ours, threshold, window)))
+        theirs = [sb3_run(algo, name, cfg, s, out) for s in seeds]
+        mine = summarise(ours, threshold, window)
+        check_against_report(mine, pathlib.Path(args.ours) / "report/summary.csv", task, name)
+        rows.append((name, "panda-rl", mine))
         rows.append((name, f"SB3 {sb3.__version__}", summarise(theirs, threshold, window)))
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
