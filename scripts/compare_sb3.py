@@ -115,6 +115,8 @@ class EpisodeEval(BaseCallback):
                     break
         self.evals.append((self.done_episodes, successes / self.k))
         self.eval_seconds += time.perf_counter() - started
+        print(f"  seed {self.seed}: episode {self.done_episodes}/{self.episodes}, "
+              f"{self.num_timesteps} steps, success {successes / self.k:.1f}", flush=True)
 
     def _on_step(self):
         for done in self.locals["dones"]:
