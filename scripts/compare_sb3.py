@@ -244,6 +244,7 @@ def main():
     for name, impl, s in rows:
         lines.append(
             f"| {name} | {impl} | {fmt(clip(s['final'], 0, 1), 2)} | "
+            f"{'' if s['reached'] == s['seeds'] else '>= '}"  # some seeds count at their end
             f"{fmt(clip(s['to_threshold'], 0, cfg['episodes']), 0)} | "
             f"{s['reached']}/{s['seeds']} | {s['steps_per_second']:.0f} |"
         )
