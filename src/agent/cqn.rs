@@ -35,7 +35,7 @@ use super::actor_critic::{
     BatchError, BatchTensors, InvalidConfig, LearnerConfig,
 };
 use super::gaussian::standard_normal;
-use super::nets::{to_vec, Init, Linear};
+use super::nets::{named_values, to_vec, Init, Linear};
 use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
 use super::optim::{AdamW, ParamGroup};
 use super::{Agent, BuildContext, HyperError, RunLength};
@@ -800,10 +800,7 @@ impl Cqn {
 
     /// Every parameter (online and target) by name, as copies.
     pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
-        self.named_parameters()
-            .into_iter()
-            .map(|(n, t)| (n, to_vec(&t)))
-            .collect()
+        named_values(self.named_parameters())
     }
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/optimizer`.

@@ -272,6 +272,11 @@ pub fn to_vec(t: &Tensor) -> Vec<f32> {
     out
 }
 
+/// Copies of named tensors' values, for comparisons.
+pub fn named_values(named: Vec<(String, Tensor)>) -> Vec<(String, Vec<f32>)> {
+    named.into_iter().map(|(n, t)| (n, to_vec(&t))).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

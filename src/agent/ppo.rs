@@ -24,7 +24,7 @@ use super::actor_critic::{
     check_saved, check_unit, check_widths, copy_saved, row, InvalidConfig,
 };
 use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
-use super::nets::{to_vec, Activation, Init, Mlp};
+use super::nets::{named_values, to_vec, Activation, Init, Mlp};
 use super::normalizer::Normalizer;
 use super::off_policy::NormalizeConfig;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};
@@ -549,10 +549,7 @@ impl Ppo {
 
     /// Every parameter by name, as copies.
     pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
-        self.named_parameters()
-            .into_iter()
-            .map(|(n, t)| (n, to_vec(&t)))
-            .collect()
+        named_values(self.named_parameters())
     }
 }
 

@@ -11,7 +11,7 @@
 use super::actor_critic::{bad, input_rows, InvalidConfig};
 use super::gaussian::standard_normal;
 use super::layers::{self, Precision};
-use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::optim::{clip_grad_norm_of, Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
 use crate::buffer::Batch;
@@ -732,10 +732,7 @@ impl RbfDqn {
 
     /// Every online and target parameter by name (copies), for comparisons.
     pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
-        self.all_named_parameters()
-            .into_iter()
-            .map(|(n, t)| (n, to_vec(&t)))
-            .collect()
+        named_values(self.all_named_parameters())
     }
 
     fn all_named_parameters(&self) -> Vec<(String, Tensor)> {

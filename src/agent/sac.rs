@@ -19,7 +19,7 @@ use super::actor_critic::{
     uniform_action, BatchError, BatchTensors, InvalidConfig, LearnerConfig,
 };
 use super::gaussian::{normal_tensor, squashed_sample};
-use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
 use super::optim::{Adam, ParamGroup};
 use super::{Agent, BuildContext, HyperError, RunLength};
@@ -427,10 +427,7 @@ impl Sac {
 
     /// Every parameter (online, target, log alpha) by name, as copies.
     pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
-        self.named_parameters()
-            .into_iter()
-            .map(|(n, t)| (n, to_vec(&t)))
-            .collect()
+        named_values(self.named_parameters())
     }
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic,alpha}_optimizer`.

@@ -19,7 +19,7 @@ use super::actor_critic::{
     LearnerConfig,
 };
 use super::gaussian::{normal_tensor, standard_normal};
-use super::nets::{polyak_update, to_vec, Init, Mlp};
+use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
 use super::optim::{Adam, ParamGroup};
 use super::{Agent, BuildContext, HyperError, RunLength};
@@ -329,10 +329,7 @@ impl Td3 {
 
     /// Every parameter of every network (online and target) by name, as copies.
     pub fn parameter_values(&self) -> Vec<(String, Vec<f32>)> {
-        self.named_parameters()
-            .into_iter()
-            .map(|(n, t)| (n, to_vec(&t)))
-            .collect()
+        named_values(self.named_parameters())
     }
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic}_optimizer`.

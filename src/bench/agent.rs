@@ -6,7 +6,7 @@
 //! `/proc/thread-self/schedstat`); ratios use CPU time when available, so that other processes
 //! on a shared machine distort them less.
 
-use super::{matmul_rate, measure, try_measure};
+use super::{matmul_rate, measure, try_measure, Timing};
 use crate::agent::layers::Precision;
 use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use crate::agent::rbf_kernel::{
@@ -35,7 +35,7 @@ impl Default for AgentBenchOptions {
 }
 
 /// bf16 FLOP/s of an (m x k) @ (k x n) product (inputs rounded to bf16 once), and its timing.
-fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, super::Timing) {
+fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, Timing) {
     let mut rng = stream(0, "bench/matmul_bf16", 0);
     let a = Tensor::of_slice(&super::uniform_vec(&mut rng, m * k))
         .reshape(&[m as i64, k as i64])
@@ -48,6 +48,33 @@ fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, sup
         let _ = a.mm(&b);
     });
     (2.0 * (m * k * n) as f64 / t.best(), t)
+}
+
+/// The f32 product the learner benches compare against (256x512 @ 512x4000, the paper's
+/// location-head shape), measured and printed; returns FLOP/s.
+fn paper_matmul_rate(secs: f64, out: &mut dyn Write) -> Result<f64> {
+    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
+    writeln!(
+        out,
+        "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
+        mm.show_ms(),
+        rate * 1e-9
+    )?;
+    Ok(rate)
+}
+
+/// One warm-up update, then updates over `batches` in turn for at least `secs`.
+fn time_updates<T, E>(
+    secs: f64,
+    batches: &[Batch],
+    mut update: impl FnMut(&Batch) -> Result<T, E>,
+) -> Result<Timing, E> {
+    update(&batches[0])?;
+    let mut i = 0;
+    try_measure(secs, 3, || {
+        i += 1;
+        update(&batches[(i - 1) % batches.len()])
+    })
 }
 
 /// "PASS" or "FAIL" beside a figure's goal.
@@ -117,13 +144,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             .join(", ")
     )?;
 
-    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
-    writeln!(
-        out,
-        "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
-        mm.show_ms(),
-        rate * 1e-9
-    )?;
+    let rate = paper_matmul_rate(secs, out)?;
     let (bf16_rate, bf16_mm) = bf16_matmul_rate((256, 512, 4000), secs);
     let hardware = crate::system::bf16_hardware();
     writeln!(
@@ -231,12 +252,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         let batches: Vec<Batch> = (0..4)
             .map(|_| random_batch(&mut rng, b, obs_dim, goal_dim, a))
             .collect();
-        learner.update(&batches[0])?;
-        let mut i = 0;
-        let step = try_measure(secs, 3, || {
-            i += 1;
-            learner.update(&batches[(i - 1) % batches.len()])
-        })?;
+        let step = time_updates(secs, &batches, |batch| learner.update(batch))?;
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
         let outside_kernel = flops / (step.best() - fused.best()).max(1e-9);
@@ -371,13 +387,7 @@ fn bench_cqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
          on-CPU time",
         tch::get_num_threads()
     )?;
-    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
-    writeln!(
-        out,
-        "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",
-        mm.show_ms(),
-        rate * 1e-9
-    )?;
+    let rate = paper_matmul_rate(secs, out)?;
     let mut rng = stream(0, "bench/cqn", 0);
     let batches: Vec<Batch> = (0..4)
         .map(|_| random_batch(&mut rng, b, obs_dim, goal_dim, a))
@@ -400,12 +410,7 @@ fn bench_cqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         );
         let mut learner = Cqn::new(cfg, obs_dim, goal_dim, a, 0)?;
         let disc = (n_step > 1).then_some(&discount[..]);
-        learner.update_with(&batches[0], disc)?;
-        let mut i = 0;
-        let step = try_measure(secs, 3, || {
-            i += 1;
-            learner.update_with(&batches[(i - 1) % batches.len()], disc)
-        })?;
+        let step = time_updates(secs, &batches, |batch| learner.update_with(batch, disc))?;
         let flops = 2.0 * learner.update_macs(b);
         let achieved = flops / step.best();
         writeln!(
@@ -426,12 +431,7 @@ fn bench_cqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         ..RbfDqnConfig::default()
     };
     let mut rbf = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
-    rbf.update(&batches[0])?;
-    let mut i = 0;
-    let step = try_measure(secs, 3, || {
-        i += 1;
-        rbf.update(&batches[(i - 1) % batches.len()])
-    })?;
+    let step = time_updates(secs, &batches, |batch| rbf.update(batch))?;
     let flops = 2.0 * rbf.update_matmul_macs(b) as f64;
     writeln!(
         out,
