@@ -9,9 +9,9 @@
 pub mod agent;
 pub mod bench;
 pub mod buffer;
-pub mod codec;
 pub mod env;
 pub mod experiment;
 pub mod mujoco;
 pub mod rng;
+pub mod store;
 pub mod system;

@@ -343,9 +343,9 @@ fn main() -> ExitCode {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if panda_rl::experiment::lock::is_busy(&e) {
+            if panda_rl::store::lock::is_busy(&e) {
                 // Another process holds the run: distinct from a failure and from "done".
-                return ExitCode::from(panda_rl::experiment::lock::BUSY_EXIT_CODE);
+                return ExitCode::from(panda_rl::store::lock::BUSY_EXIT_CODE);
             }
             ExitCode::FAILURE
         }
@@ -556,7 +556,7 @@ fn sweep_task(
             "run {index} of {} is being trained by another process ({holder}); leaving it to \
              that one (exit code {})",
             sweep_file.display(),
-            panda_rl::experiment::lock::BUSY_EXIT_CODE
+            panda_rl::store::lock::BUSY_EXIT_CODE
         ),
         _ => {}
     }

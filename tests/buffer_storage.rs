@@ -4,12 +4,12 @@
 mod buffer_support;
 
 use buffer_support::{buffer, push_step, state, Log, DIMS, GOAL_SPACE};
-use panda_rl::agent::Transition;
+use panda_rl::buffer::Transition;
 use panda_rl::buffer::{
     BufferConfig, BufferError, Dims, HerConfig, HerStrategy, PerConfig, ReplayBuffer,
 };
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng;
+use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;
 
 fn per_her(capacity: usize) -> BufferConfig {

@@ -17,8 +17,8 @@ use panda_rl::agent::cqn::{
 use panda_rl::agent::optim::{AdamW, ParamGroup};
 use panda_rl::agent::{resolve_hyperparameters, RunLength};
 use panda_rl::buffer::{Batch, BufferConfig, HerConfig, HerStrategy, PerConfig};
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
+use panda_rl::store::checkpoint::Checkpoint;
 use proofs_support::*;
 use rand::Rng as _;
 use std::collections::HashMap;

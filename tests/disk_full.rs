@@ -6,7 +6,7 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::run::{RunState, Status};
+use panda_rl::store::run_folder::{RunState, Status};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -55,7 +55,7 @@ fn tmp_files(d: &Path) -> Vec<String> {
 fn whole_rows(p: &Path) {
     let text = std::fs::read_to_string(p).unwrap();
     assert!(text.ends_with('\n'), "{} ends in a torn row", p.display());
-    panda_rl::experiment::metrics::read_csv(p).unwrap();
+    panda_rl::store::csv::read_csv(p).unwrap();
 }
 
 const SPEC: &str =
@@ -89,8 +89,8 @@ fn a_full_disk_fails_the_run_with_its_reason_and_it_resumes_exactly_with_space()
     assert_eq!(tmp_files(&d), Vec::<String>::new(), "temporary files left");
     whole_rows(&d.join("train.csv"));
     whole_rows(&d.join("eval.csv"));
-    panda_rl::experiment::episodes::read_episodes(&d.join("episodes.bin")).unwrap();
-    let ck = panda_rl::experiment::checkpoint::Checkpoint::read(&d.join("checkpoint.bin")).unwrap();
+    panda_rl::store::episodes::read_episodes(&d.join("episodes.bin")).unwrap();
+    let ck = panda_rl::store::checkpoint::Checkpoint::read(&d.join("checkpoint.bin")).unwrap();
     let done: serde_json::Value = ck.get_json("run").unwrap();
     let done = done["episode"].as_u64().unwrap();
     assert!(done >= 5, "the disk filled before the first checkpoint");
@@ -183,9 +183,8 @@ fn a_sweep_on_a_full_disk_reports_the_failed_run_and_still_reports_the_others() 
         md.contains("## Notes") && md.contains("the last row is torn"),
         "{md}"
     );
-    let (_, scores) =
-        panda_rl::experiment::metrics::read_csv(&o.join("report/scores.csv")).unwrap();
+    let (_, scores) = panda_rl::store::csv::read_csv(&o.join("report/scores.csv")).unwrap();
     assert_eq!(scores.len(), 2, "both runs are in the report");
-    let (_, evals) = panda_rl::experiment::metrics::read_csv(&small.join("eval.csv")).unwrap();
+    let (_, evals) = panda_rl::store::csv::read_csv(&small.join("eval.csv")).unwrap();
     assert_eq!(evals.len(), 4);
 }

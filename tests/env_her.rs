@@ -3,7 +3,7 @@
 //! equal the inputs the env produces in that state with the relabelled goal as its goal. This
 //! fails whenever an observation holds a copy of the goal that relabelling does not overwrite.
 
-use panda_rl::agent::Transition;
+use panda_rl::buffer::Transition;
 use panda_rl::buffer::{BufferConfig, Dims, HerConfig, HerStrategy, ReplayBuffer};
 use panda_rl::env::{tasks, Env, EnvConfig, GoalObs};
 use panda_rl::mujoco::State;

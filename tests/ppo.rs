@@ -10,8 +10,8 @@ use baselines_support::run;
 use panda_rl::agent::ppo::{Ppo, PpoConfig};
 use panda_rl::agent::{build, resolve_hyperparameters, Agent, BuildContext, Dims, Transition};
 use panda_rl::env::{GoalObs, GoalSpace};
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::{stream, Rng};
+use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;
 use std::f64::consts::PI;
 

@@ -45,7 +45,9 @@ fn ppo_same_seed_same_run_and_sigkill_mid_rollout_resume_is_exact() {
             );
             // The rollout section holds the steps since the last update (inputs: 4 + 2 each).
             let bytes = ck.get("agent.ppo/rollout").unwrap();
-            let inputs = panda_rl::codec::Dec::new(bytes, "rollout").f32s().unwrap();
+            let inputs = panda_rl::store::codec::Dec::new(bytes, "rollout")
+                .f32s()
+                .unwrap();
             assert_eq!(inputs.len() as u64, 6 * (steps - 300 * rollouts));
             for s in [
                 "agent.ppo/rollout",

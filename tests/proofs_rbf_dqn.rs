@@ -7,8 +7,8 @@
 mod proofs_support;
 
 use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
+use panda_rl::store::checkpoint::Checkpoint;
 use proofs_support::*;
 use rand::Rng as _;
 

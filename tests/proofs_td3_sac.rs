@@ -10,8 +10,8 @@ mod proofs_support;
 use panda_rl::agent::gaussian::normal_vec;
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};
 use panda_rl::agent::td3::{Td3, Td3Config};
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
+use panda_rl::store::checkpoint::Checkpoint;
 use proofs_support::*;
 
 const OBS: usize = 3;

@@ -5,8 +5,8 @@ use panda_rl::agent::layers::Precision;
 use panda_rl::agent::rbf_dqn::{Exploration, RbfDqn, RbfDqnConfig};
 use panda_rl::agent::rbf_kernel::best_centroids;
 use panda_rl::buffer::Batch;
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::{stream, Rng};
+use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;
 use std::sync::Once;
 

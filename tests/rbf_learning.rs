@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::metrics::read_csv;
+use panda_rl::store::csv::read_csv;
 
 const SMALL_RBF: &str = "{num_centroids: 50, beta: 1.0, lr: 1.0e-3, lr_location: 1.0e-4, \
     value_hidden: [64, 64], location_hidden: [64], updates_per_episode: 50, batch_size: 64, \
@@ -137,7 +137,7 @@ fn a_stop_during_end_of_episode_updates_checkpoints_them_half_done_and_resumes_e
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let status = || panda_rl::experiment::run::Status::read(&d.join("status.json"));
+    let status = || panda_rl::store::run_folder::Status::read(&d.join("status.json"));
     while status().is_none_or(|s| s.episode < 2) {
         assert!(child.try_wait().unwrap().is_none(), "run ended too early");
         std::thread::sleep(std::time::Duration::from_millis(2));
@@ -149,7 +149,7 @@ fn a_stop_during_end_of_episode_updates_checkpoints_them_half_done_and_resumes_e
     )
     .unwrap();
     assert_eq!(child.wait().unwrap().code(), Some(3));
-    let ck = panda_rl::experiment::checkpoint::Checkpoint::read(&d.join("checkpoint.bin")).unwrap();
+    let ck = panda_rl::store::checkpoint::Checkpoint::read(&d.join("checkpoint.bin")).unwrap();
     let counters: serde_json::Value = ck.get_json("agent.counters").unwrap();
     let pending = counters["pending_updates"].as_u64().unwrap();
     assert!(

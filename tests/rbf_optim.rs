@@ -3,8 +3,8 @@
 
 use panda_rl::agent::nets::{hard_update, polyak_update, to_vec, Init, Mlp};
 use panda_rl::agent::optim::{Adam, ParamGroup, RmsProp};
-use panda_rl::experiment::checkpoint::Checkpoint;
 use panda_rl::rng::stream;
+use panda_rl::store::checkpoint::Checkpoint;
 use tch::{Kind, Tensor};
 
 fn param(values: &[f32]) -> Tensor {

@@ -4,9 +4,9 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::metrics::read_csv;
 use panda_rl::experiment::rliable::*;
 use panda_rl::rng::stream;
+use panda_rl::store::csv::read_csv;
 use std::path::Path;
 
 fn close(got: f64, want: f64, what: &str) {

@@ -208,7 +208,7 @@ fn wait_for(secs: u64, what: &str, mut cond: impl FnMut() -> bool) {
 }
 
 fn checkpointed_past(d: &Path, episode: u64) -> bool {
-    panda_rl::experiment::run::Status::read(&d.join("status.json"))
+    panda_rl::store::run_folder::Status::read(&d.join("status.json"))
         .is_some_and(|s| s.episode > episode)
         && d.join("checkpoint.bin").exists()
 }

@@ -3,8 +3,8 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::episodes::read_episodes;
-use panda_rl::experiment::run::{RunState, Status};
+use panda_rl::store::episodes::read_episodes;
+use panda_rl::store::run_folder::{RunState, Status};
 use std::path::Path;
 
 fn spec(episodes: u64, algorithm: &str, hyper: &str) -> String {
@@ -32,10 +32,10 @@ fn same_seed_same_logs_and_layout() {
     train(&a);
     train(&b);
     same_logs(&a, &b);
-    let (h, rows) = panda_rl::experiment::metrics::read_csv(&a.join("train.csv")).unwrap();
+    let (h, rows) = panda_rl::store::csv::read_csv(&a.join("train.csv")).unwrap();
     assert_eq!(h[0], "episode");
     assert_eq!(rows.len(), 20);
-    let (_, evals) = panda_rl::experiment::metrics::read_csv(&a.join("eval.csv")).unwrap();
+    let (_, evals) = panda_rl::store::csv::read_csv(&a.join("eval.csv")).unwrap();
     assert_eq!(evals.len(), 4);
     let eps = read_episodes(&a.join("episodes.bin")).unwrap();
     // 2 saved training episodes (7, 14) and 4 x 3 evaluation episodes.

@@ -9,7 +9,7 @@ use baselines_support::run;
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};
 use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::buffer::Batch;
-use panda_rl::experiment::checkpoint::Checkpoint;
+use panda_rl::store::checkpoint::Checkpoint;
 use std::collections::HashMap;
 
 const OBS: usize = 4;

@@ -5,8 +5,8 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::run::{RunState, Session, Status};
 use panda_rl::experiment::slurm::{self, SchedulerView, Submission};
+use panda_rl::store::run_folder::{RunState, Session, Status};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;

@@ -3,7 +3,7 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::run::{RunState, Status};
+use panda_rl::store::run_folder::{RunState, Status};
 use std::path::{Path, PathBuf};
 
 const SWEEP: &str = "name: cli check\nout: out\ntasks: [point_reach]\n\

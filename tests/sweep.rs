@@ -3,8 +3,8 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::metrics::read_csv;
 use panda_rl::experiment::stats::{rolling_mean, t975};
+use panda_rl::store::csv::read_csv;
 use std::path::Path;
 
 const GOOD: &str = "name: tiny\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\nseeds: 2\nepisodes: 10\nmax_steps: 30\neval: {every: 5, episodes: 2}\n";
@@ -399,9 +399,9 @@ fn killed_sweep_resumes_to_the_same_results() {
         .iter()
         .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
         .collect();
-    let statuses = || -> Option<Vec<panda_rl::experiment::run::Status>> {
+    let statuses = || -> Option<Vec<panda_rl::store::run_folder::Status>> {
         runs.iter()
-            .map(|r| panda_rl::experiment::run::Status::read(&r.join("status.json")))
+            .map(|r| panda_rl::store::run_folder::Status::read(&r.join("status.json")))
             .collect()
     };
     loop {
@@ -427,7 +427,7 @@ fn killed_sweep_resumes_to_the_same_results() {
     }
     parent.wait().unwrap();
     for r in &runs {
-        let st = panda_rl::experiment::run::Status::read(&r.join("status.json")).unwrap();
+        let st = panda_rl::store::run_folder::Status::read(&r.join("status.json")).unwrap();
         assert!(st.episode < 4000, "a run finished before the kill");
     }
     let out = runner()
@@ -481,7 +481,7 @@ fn rendered_gif_has_one_frame_per_step_and_is_not_blank() {
         "{text}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let ep = &panda_rl::experiment::episodes::read_episodes(&d.join("episodes.bin")).unwrap()[0];
+    let ep = &panda_rl::store::episodes::read_episodes(&d.join("episodes.bin")).unwrap()[0];
     let mut opts = gif::DecodeOptions::new();
     opts.set_color_output(gif::ColorOutput::RGBA);
     let mut dec = opts
@@ -565,7 +565,7 @@ fn ctrl_c_stops_every_run_with_a_checkpoint_and_the_rerun_completes_identically(
         .iter()
         .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
         .collect();
-    let status = |r: &Path| panda_rl::experiment::run::Status::read(&r.join("status.json"));
+    let status = |r: &Path| panda_rl::store::run_folder::Status::read(&r.join("status.json"));
     while !runs
         .iter()
         .all(|r| status(r).is_some_and(|s| s.episode > 100))
@@ -588,14 +588,13 @@ fn ctrl_c_stops_every_run_with_a_checkpoint_and_the_rerun_completes_identically(
         let s = status(r).unwrap();
         assert_eq!(
             s.state,
-            panda_rl::experiment::run::RunState::Stopped,
+            panda_rl::store::run_folder::RunState::Stopped,
             "{}",
             r.display()
         );
         assert!(s.episode < 4000);
         // The checkpoint was taken at the stop, not only every 1000 episodes.
-        let ck =
-            panda_rl::experiment::checkpoint::Checkpoint::read(&r.join("checkpoint.bin")).unwrap();
+        let ck = panda_rl::store::checkpoint::Checkpoint::read(&r.join("checkpoint.bin")).unwrap();
         assert!(ck.has("run"));
     }
     let out = runner()

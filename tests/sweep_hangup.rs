@@ -4,7 +4,7 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::run::{RunState, Status};
+use panda_rl::store::run_folder::{RunState, Status};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -9,7 +9,7 @@ use baselines_support::run;
 use panda_rl::agent::td3::{Td3, Td3Config};
 use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::buffer::Batch;
-use panda_rl::experiment::checkpoint::Checkpoint;
+use panda_rl::store::checkpoint::Checkpoint;
 use std::collections::HashMap;
 use tch::Tensor;
 

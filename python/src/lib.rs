@@ -8,9 +8,9 @@
 #![deny(unsafe_code)]
 
 use panda_rl::env::{Env, EnvConfig, EnvError, Gripper};
-use panda_rl::experiment::episodes::{read_episodes, EpisodeKind};
 use panda_rl::experiment::replay::default_camera;
 use panda_rl::mujoco::render::Renderer;
+use panda_rl::store::episodes::{read_episodes, EpisodeKind};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};

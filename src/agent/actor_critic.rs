@@ -6,7 +6,7 @@ use super::off_policy::{join_sections, split_sections, Sections};
 use super::optim::Adam;
 use super::{HyperError, RunLength};
 use crate::buffer::Batch;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use tch::{Kind, Tensor};
 
 /// A hyperparameter out of range: its key (relative to `hyperparameters`) and what was expected.

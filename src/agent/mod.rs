@@ -7,21 +7,9 @@ pub mod rbf_dqn;
 pub mod rbf_kernel;
 mod rbf_simd;
 
+pub use crate::buffer::Transition;
 use crate::env::GoalObs;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
-
-/// One training transition as the run loop sees it.
-#[derive(Debug, Clone, Copy)]
-pub struct Transition<'a> {
-    pub obs: &'a GoalObs,
-    pub action: &'a [f32],
-    pub reward: f32,
-    pub next_obs: &'a GoalObs,
-    /// The episode ended for a reason other than the time limit (success).
-    pub terminated: bool,
-    /// The episode hit the step limit.
-    pub truncated: bool,
-}
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 
 /// What learning did during a call, for the per-episode CSV row.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]

@@ -6,8 +6,35 @@
 //! values, so batches are normalised with the statistics current at sampling time (as SB3's
 //! buffers do with `VecNormalize`).
 
-use crate::codec::{Dec, Enc};
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::codec::{Dec, Enc};
+use serde::{Deserialize, Serialize};
+
+/// Running mean/std normalisation of observations and goals as stable-baselines3's
+/// `VecNormalize` (off by default, as in the reference implementations; clip 10 = SB3's
+/// `clip_obs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NormalizeConfig {
+    #[serde(default)]
+    pub enabled: bool,
+    /// Normalised values are clipped to [-clip, clip].
+    #[serde(default = "default_clip")]
+    pub clip: f64,
+}
+
+fn default_clip() -> f64 {
+    10.0
+}
+
+impl Default for NormalizeConfig {
+    fn default() -> Self {
+        NormalizeConfig {
+            enabled: false,
+            clip: default_clip(),
+        }
+    }
+}
 
 /// SB3's `RunningMeanStd` epsilon: the count the statistics start with.
 pub const INITIAL_COUNT: f64 = 1e-4;

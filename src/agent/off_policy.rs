@@ -5,42 +5,16 @@
 //! Hyperparameters of such an algorithm are one mapping: the learner's own keys, plus
 //! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
 
-use super::normalizer::Normalizer;
+use super::normalizer::{NormalizeConfig, Normalizer};
 use super::{Agent, BuildContext, HyperError, RunLength, Transition, UpdateStats};
 use crate::buffer::{Batch, BufferConfig, ReplayBuffer};
 use crate::env::GoalObs;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::stream;
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-
-/// Running mean/std normalisation of observations and goals as stable-baselines3's
-/// `VecNormalize` (off by default, as in the reference implementations; clip 10 = SB3's
-/// `clip_obs`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NormalizeConfig {
-    #[serde(default)]
-    pub enabled: bool,
-    /// Normalised values are clipped to [-clip, clip].
-    #[serde(default = "default_clip")]
-    pub clip: f64,
-}
-
-fn default_clip() -> f64 {
-    10.0
-}
-
-impl Default for NormalizeConfig {
-    fn default() -> Self {
-        NormalizeConfig {
-            enabled: false,
-            clip: default_clip(),
-        }
-    }
-}
 
 /// When gradient steps happen.
 #[derive(Debug, Clone, Copy, PartialEq)]

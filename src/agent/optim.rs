@@ -7,7 +7,7 @@
 //!       p <- p - (lr / (1 - b1^t)) m / (sqrt(v) / sqrt(1 - b2^t) + eps).
 //! Parameters without a gradient are skipped, as PyTorch does.
 
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 

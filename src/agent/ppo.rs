@@ -25,14 +25,14 @@ use super::actor_critic::{
 };
 use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
 use super::nets::{named_values, to_vec, Activation, Init, Mlp};
+use super::normalizer::NormalizeConfig;
 use super::normalizer::Normalizer;
-use super::off_policy::NormalizeConfig;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};
 use super::{Agent, BuildContext, Dims, HyperError, Transition, UpdateStats};
-use crate::codec::{Dec, Enc};
 use crate::env::GoalObs;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::codec::{Dec, Enc};
 use anyhow::{bail, Result};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};

@@ -1,10 +1,10 @@
 //! `random`: uniform actions in [-1, 1]^A, the reference point every learner must beat.
 
 use super::{Agent, Dims, Hyperparameters, Transition, UpdateStats};
-use crate::codec::{Dec, Enc};
 use crate::env::GoalObs;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::codec::{Dec, Enc};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 

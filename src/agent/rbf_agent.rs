@@ -6,7 +6,7 @@ use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateS
 use super::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use super::{Agent, BuildContext, HyperError, RunLength};
 use crate::buffer::Batch;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 
 impl OffPolicyLearner for RbfDqn {
     fn act(&mut self, input: &[f32], explore: bool, episode: u64, _env_steps: u64) -> Vec<f32> {

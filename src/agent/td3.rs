@@ -24,8 +24,8 @@ use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateS
 use super::optim::{Adam, ParamGroup};
 use super::{Agent, BuildContext, HyperError, RunLength};
 use crate::buffer::Batch;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 

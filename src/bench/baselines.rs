@@ -294,7 +294,7 @@ fn bench_ppo(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     .map_err(|e| anyhow!("ppo: {e}"))?;
     let collect = try_measure(secs.min(1.0), 20, || {
         let a = fresh.act(&obs, true);
-        let t = crate::agent::Transition {
+        let t = crate::buffer::Transition {
             obs: &obs,
             action: &a,
             reward: 0.0,

@@ -2,7 +2,7 @@
 //! a batch from a full buffer (uniform, PER, PER + HER), as ratios measured in one run.
 
 use super::time_it;
-use crate::agent::Transition;
+use crate::buffer::Transition;
 use crate::buffer::{Batch, BufferConfig, Dims, HerConfig, HerStrategy, PerConfig, ReplayBuffer};
 use crate::env::{tasks, GoalObs, GoalSpace};
 use crate::rng;

@@ -16,6 +16,21 @@ pub use config::{BetaSchedule, BufferConfig, HerConfig, HerStrategy, PerConfig, 
 pub use replay::{Dims, ReplayBuffer};
 pub use tree::PriorityTree;
 
+use crate::env::GoalObs;
+
+/// One training transition as the run loop sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Transition<'a> {
+    pub obs: &'a GoalObs,
+    pub action: &'a [f32],
+    pub reward: f32,
+    pub next_obs: &'a GoalObs,
+    /// The episode ended for a reason other than the time limit (success).
+    pub terminated: bool,
+    /// The episode hit the step limit.
+    pub truncated: bool,
+}
+
 /// What can go wrong using a buffer; each message names the value at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum BufferError {

@@ -5,10 +5,10 @@
 use super::replay::{Episode, OpenEpisode, PerState, ReplayBuffer};
 use super::tree::PriorityTree;
 use super::{BufferConfig, Dims};
-use crate::codec::{Dec, DecResult, Enc};
 use crate::env::GoalSpace;
-use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::Rng;
+use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use crate::store::codec::{Dec, DecResult, Enc};
 use std::collections::VecDeque;
 
 const FORMAT: &str = "panda-rl replay buffer v1";

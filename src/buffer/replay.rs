@@ -18,7 +18,7 @@
 use super::config::{BufferConfig, HerStrategy, RelabelMix};
 use super::tree::PriorityTree;
 use super::{Batch, BufferError};
-use crate::agent::Transition;
+use crate::buffer::Transition;
 use crate::env::{GoalSpace, TaskInfo};
 use crate::rng::Rng;
 use rand::Rng as _;

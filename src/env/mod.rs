@@ -8,6 +8,7 @@
 //! and `truncated` (at the step limit, when not terminated).
 
 pub mod goal;
+pub mod mjcf;
 pub mod oracle;
 pub mod panda;
 pub mod tasks;

@@ -1,12 +1,9 @@
-//! Experiments: run specs, the training run, checkpoints, metrics, saved episodes, sweeps.
+//! Experiments: run specs, the training run, sweeps, reports and replays (what they store is
+//! in [`crate::store`]).
 
-pub mod checkpoint;
 pub mod config;
-pub mod episodes;
 pub mod figure;
 pub mod grid;
-pub mod lock;
-pub mod metrics;
 pub mod pool;
 pub mod replay;
 pub mod report;

@@ -1,7 +1,7 @@
 //! The local backend: runs of a sweep as child processes, `jobs` at a time.
 
-use super::run::{RunDir, RunState, Status};
 use super::sweep::{GridRun, Sweep};
+use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{Context, Result};
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use std::fs::OpenOptions;
@@ -335,10 +335,12 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                     None if a.killed => RunOutcome::Killed { grace: opts.grace },
                     Some(0) => RunOutcome::Done,
                     Some(3) => RunOutcome::Stopped,
-                    Some(c) if c == i32::from(super::lock::BUSY_EXIT_CODE) => RunOutcome::Busy {
-                        holder: failure_reason(&rd, u32::MAX)
-                            .unwrap_or_else(|| "another process".into()),
-                    },
+                    Some(c) if c == i32::from(crate::store::lock::BUSY_EXIT_CODE) => {
+                        RunOutcome::Busy {
+                            holder: failure_reason(&rd, u32::MAX)
+                                .unwrap_or_else(|| "another process".into()),
+                        }
+                    }
                     code => RunOutcome::Failed {
                         reason: failure_reason(&rd, a.child.id()).unwrap_or_else(|| match code {
                             Some(c) => format!("exit code {c}"),
@@ -412,7 +414,7 @@ pub fn summary_table(reports: &[RunReport]) -> String {
         "task", "variant", "seed", "state", "last eval", "folder"
     );
     for r in reports {
-        let last_eval = super::metrics::read_csv(&RunDir::new(&r.dir).eval_csv())
+        let last_eval = crate::store::csv::read_csv(&RunDir::new(&r.dir).eval_csv())
             .ok()
             .and_then(|(_, rows)| rows.last().map(|row| (row[0].clone(), row[2].clone())))
             .map(|(ep, s)| format!("{s} @{ep}"))

@@ -2,9 +2,10 @@
 //! actions, on the MJCF the run used, and checks every step's state digest.
 
 use super::config::RunSpec;
-use super::episodes::{read_episodes, SavedEpisode};
-use super::run::{describe_mjcf_change, mjcf_hashes, RunDir, Session};
+use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::env::Env;
+use crate::store::episodes::{read_episodes, SavedEpisode};
+use crate::store::run_folder::{RunDir, Session};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 

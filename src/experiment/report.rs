@@ -4,11 +4,11 @@
 //! rolling mean, then seeds are aggregated on the common evaluation grid (mean and 95%
 //! Student-t interval). Partial sweeps report what they have.
 
-use super::metrics::{fmt_num, read_csv_whole_rows};
 use super::rliable::{self, Interval};
-use super::run::RunDir;
 use super::stats::{mean_ci, rolling_mean, MeanCi};
 use super::sweep::Sweep;
+use crate::store::csv::{fmt_num, read_csv_whole_rows};
+use crate::store::run_folder::RunDir;
 use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -112,7 +112,7 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
         wall_seconds: 0.0,
         notes: Vec::new(),
     };
-    if super::run::present(&rd.eval_csv())? {
+    if crate::store::files::present(&rd.eval_csv())? {
         let (h, rows, torn) = read_csv_whole_rows(&rd.eval_csv())?;
         data.notes.extend(torn);
         let col = |name: &str| h.iter().position(|c| c == name);
@@ -129,7 +129,7 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
             data.evals.push((e, parse_f(&r[sr])));
         }
     }
-    if super::run::present(&rd.train_csv())? {
+    if crate::store::files::present(&rd.train_csv())? {
         let (h, rows, torn) = read_csv_whole_rows(&rd.train_csv())?;
         data.notes.extend(torn);
         if let Some(last) = rows.last() {
@@ -742,7 +742,7 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     let dir = sweep_dir.join("report");
     std::fs::create_dir_all(&dir)?;
     let put = |name: &str, text: String| {
-        super::checkpoint::write_atomic(&dir.join(name), text.as_bytes())
+        crate::store::files::write_atomic(&dir.join(name), text.as_bytes())
             .with_context(|| format!("cannot write {}", dir.join(name).display()))
     };
     put("curves.csv", curves_csv(report))?;

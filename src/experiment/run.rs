@@ -1,17 +1,19 @@
-//! One training run: `runner train <run folder>`.
-//!
-//! The run folder holds `run.yaml` (the resolved spec, the only input), `status.json`,
-//! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin` and `episodes.bin`. Results are
-//! appended and flushed as they happen; checkpoints are atomic and record how long each log was,
+//! One training run: `runner train <run folder>` (the folder's files are described in
+//! [`crate::store::run_folder`]). Results are appended and flushed as they happen; checkpoints are atomic and record how long each log was,
 //! so a resumed run cuts the logs back and continues exactly as if it had never stopped.
 
-use super::checkpoint::{write_atomic, Checkpoint};
 use super::config::RunSpec;
-use super::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
-use super::metrics::{fmt_num, truncate_file, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
-use crate::agent::{self, Agent, BuildContext, Dims, Transition, UpdateStats};
+use crate::agent::{self, Agent, BuildContext, Dims, UpdateStats};
+use crate::buffer::Transition;
+use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::env::{Env, GoalObs};
 use crate::rng::derive_seed;
+use crate::store::checkpoint::Checkpoint;
+use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
+use crate::store::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
+use crate::store::files::{present, truncate_file, write_atomic};
+use crate::store::lock::{LockLost, RunLock};
+use crate::store::run_folder::{write_status, RunDir, RunState, Session, Status};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -23,108 +25,6 @@ use std::time::Instant;
 
 /// Successes over this many recent training episodes are shown in progress displays.
 const RECENT: usize = 20;
-
-/// File names inside a run folder.
-pub struct RunDir {
-    pub root: PathBuf,
-}
-
-impl RunDir {
-    pub fn new(root: &Path) -> Self {
-        RunDir {
-            root: root.to_path_buf(),
-        }
-    }
-    pub fn spec(&self) -> PathBuf {
-        self.root.join("run.yaml")
-    }
-    pub fn status(&self) -> PathBuf {
-        self.root.join("status.json")
-    }
-    pub fn train_csv(&self) -> PathBuf {
-        self.root.join("train.csv")
-    }
-    pub fn eval_csv(&self) -> PathBuf {
-        self.root.join("eval.csv")
-    }
-    pub fn versions(&self) -> PathBuf {
-        self.root.join("versions.json")
-    }
-    pub fn checkpoint(&self) -> PathBuf {
-        self.root.join("checkpoint.bin")
-    }
-    pub fn episodes(&self) -> PathBuf {
-        self.root.join("episodes.bin")
-    }
-    pub fn log(&self) -> PathBuf {
-        self.root.join("train.log")
-    }
-    pub fn lock(&self) -> PathBuf {
-        self.root.join("train.lock")
-    }
-}
-
-pub use super::lock::{LockLost, RunBusy};
-
-/// Who holds a lock: the Slurm task if any, the pid and the host.
-pub fn holder_description() -> String {
-    let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .map(|h| h.trim().to_string())
-        .unwrap_or_else(|_| "?".into());
-    let pid = std::process::id();
-    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
-        (Some(a), Some(i)) => format!(
-            "slurm task {a}_{i} (job {}), pid {pid} on {host}",
-            var("SLURM_JOB_ID").unwrap_or_else(|| "?".into())
-        ),
-        _ => format!("pid {pid} on {host}"),
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RunState {
-    Running,
-    Stopped,
-    Done,
-    Failed,
-}
-
-/// `status.json`: what a sweep or a person polls.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Status {
-    pub state: RunState,
-    pub episode: u64,
-    pub episodes: u64,
-    pub env_steps: u64,
-    /// Training success rate over the last 20 episodes.
-    pub recent_success: f64,
-    pub steps_per_second: f64,
-    pub eta_seconds: f64,
-    pub wall_seconds: f64,
-    #[serde(default)]
-    pub reason: Option<String>,
-    pub pid: u32,
-    /// Placement retries the resets of this run needed (training and evaluation envs).
-    #[serde(default)]
-    pub reset_retries: u64,
-}
-
-impl Status {
-    pub fn read(path: &Path) -> Option<Status> {
-        serde_json::from_slice(&std::fs::read(path).ok()?).ok()
-    }
-}
-
-/// One session's versions, appended to `versions.json` whenever a run starts or resumes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Session {
-    pub from_episode: u64,
-    pub versions: crate::system::Versions,
-    /// Hash of every MJCF file the scene uses (path relative to the MJCF folder -> hash).
-    pub mjcf: Vec<(String, String)>,
-}
 
 /// Counters that live in the checkpoint beside the learner.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -215,99 +115,6 @@ pub fn prepare(path: &Path, out: Option<&Path>) -> Result<PathBuf> {
     Ok(dir)
 }
 
-/// Whether `path` exists. Only NotFound means absent: any other error (EIO, ESTALE on a soft
-/// NFS mount, a Lustre eviction) fails with its reason, so that nothing is decided from it.
-pub fn present(path: &Path) -> Result<bool> {
-    match std::fs::metadata(path) {
-        Ok(_) => Ok(true),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
-        Err(e) => Err(e).with_context(|| {
-            format!(
-                "cannot tell whether {} exists; refusing to change the run folder until it \
-                 reads again",
-                path.display()
-            )
-        }),
-    }
-}
-
-fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
-    let mut bytes = serde_json::to_vec_pretty(status)?;
-    bytes.push(b'\n');
-    // Status is advisory and rewritten every episode: rename for atomicity, skip the fsync.
-    let tmp = rd
-        .root
-        .join(format!("status.json.{}.tmp", super::lock::process_suffix()));
-    let res = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, rd.status()));
-    if let Err(e) = res {
-        let _ = std::fs::remove_file(&tmp);
-        // On a full disk (or quota) rewriting the existing file in place needs no new blocks.
-        if !super::checkpoint::is_out_of_space(&e) || !rewrite_in_place(&rd.status(), &bytes) {
-            return Err(e).with_context(|| format!("cannot write {}", rd.status().display()));
-        }
-    }
-    Ok(())
-}
-
-fn rewrite_in_place(path: &Path, bytes: &[u8]) -> bool {
-    use std::os::unix::fs::FileExt;
-    let Ok(f) = std::fs::OpenOptions::new().write(true).open(path) else {
-        return false;
-    };
-    f.write_all_at(bytes, 0)
-        .and_then(|()| f.set_len(bytes.len() as u64))
-        .is_ok()
-}
-
-/// Hashes of the MJCF files a scene uses (the scene and everything it includes).
-pub fn mjcf_hashes(scene: &str) -> Vec<(String, String)> {
-    let dir = crate::env::mjcf_dir();
-    let mut out: Vec<(String, String)> = Vec::new();
-    let mut todo = vec![scene.to_string()];
-    while let Some(f) = todo.pop() {
-        if out.iter().any(|(n, _)| *n == f) {
-            continue;
-        }
-        let path = dir.join(&f);
-        let Ok(bytes) = std::fs::read(&path) else {
-            out.push((f, "missing".into()));
-            continue;
-        };
-        let text = String::from_utf8_lossy(&bytes);
-        for part in text.split("<include").skip(1) {
-            if let Some(rest) = part.split("file=\"").nth(1) {
-                if let Some(name) = rest.split('"').next() {
-                    let base = Path::new(&f).parent().unwrap_or(Path::new(""));
-                    todo.push(base.join(name).to_string_lossy().into_owned());
-                }
-            }
-        }
-        out.push((f, format!("{:016x}", crate::codec::hash_bytes(&bytes))));
-    }
-    out.sort();
-    out
-}
-
-/// "file (hash -> hash), ..." for the files whose hashes differ.
-pub fn describe_mjcf_change(was: &[(String, String)], now: &[(String, String)]) -> String {
-    let mut out = Vec::new();
-    for (f, h) in was {
-        let current = now
-            .iter()
-            .find(|(n, _)| n == f)
-            .map_or("missing", |(_, h)| h.as_str());
-        if current != h {
-            out.push(format!("{f}: {h} -> {current}"));
-        }
-    }
-    for (f, h) in now {
-        if !was.iter().any(|(n, _)| n == f) {
-            out.push(format!("{f}: new, {h}"));
-        }
-    }
-    out.join(", ")
-}
-
 struct Run {
     spec: RunSpec,
     rd: RunDir,
@@ -318,15 +125,16 @@ struct Run {
     train_log: CsvLog,
     eval_log: CsvLog,
     episode_log: EpisodeLog,
-    lock: Option<super::lock::RunLock>,
+    lock: Option<RunLock>,
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
-/// Holds the folder's lock while it trains: a second process gets [`RunBusy`].
+/// Holds the folder's lock while it trains: a second process gets
+/// [`RunBusy`](crate::store::lock::RunBusy).
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
-    let lock = super::lock::RunLock::acquire(&rd.root, &rd.lock())?;
+    let lock = RunLock::acquire(&rd.root, &rd.lock())?;
     // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
     // was, status.json included: the error goes to stderr (train.log under a sweep).
     let mut run = open(spec, rd, opts.restart)?;

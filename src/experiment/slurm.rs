@@ -12,8 +12,9 @@
 //! warning the task requeues itself, and a requeued or resubmitted task resumes exactly.
 
 use super::config::RunSpec;
-use super::run::{self, RunDir, Status};
+use super::run;
 use super::sweep::{GridRun, Sweep};
+use crate::store::run_folder::{RunDir, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -299,7 +300,7 @@ pub fn array_spec(indices: &[usize], limit: Option<usize>) -> String {
 
 /// The digest of a sweep file's bytes that a task checks before it maps its index to a run.
 pub fn sweep_digest(bytes: &[u8]) -> String {
-    format!("{:016x}", crate::codec::hash_bytes(bytes))
+    format!("{:016x}", crate::store::codec::hash_bytes(bytes))
 }
 
 /// Files of the Slurm backend inside a sweep folder.
@@ -1046,7 +1047,7 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
             opts,
         });
         let path = sd.script_at(*offset);
-        super::checkpoint::write_atomic(&path, script.as_bytes())
+        crate::store::files::write_atomic(&path, script.as_bytes())
             .with_context(|| format!("cannot write {}", path.display()))?;
         scripts.push(path);
     }
@@ -1193,7 +1194,7 @@ impl TaskOutcome {
     pub fn exit_code(&self) -> u8 {
         match self {
             TaskOutcome::Stopped { .. } => 3,
-            TaskOutcome::Busy(_) => super::lock::BUSY_EXIT_CODE,
+            TaskOutcome::Busy(_) => crate::store::lock::BUSY_EXIT_CODE,
             _ => 0,
         }
     }
@@ -1251,7 +1252,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
     };
     prepare_folder(run)?;
 
-    let me = run::holder_description();
+    let me = crate::store::run_folder::holder_description();
     if Sweep::is_finished(run) {
         return Ok(TaskOutcome::AlreadyFinished);
     }
@@ -1281,10 +1282,10 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
     };
     let result = run::train(&run.dir, &opts);
     if let Some(e) = result.as_ref().err() {
-        let holder = if let Some(busy) = e.downcast_ref::<run::RunBusy>() {
+        let holder = if let Some(busy) = e.downcast_ref::<crate::store::lock::RunBusy>() {
             Some(busy.holder.clone())
         } else {
-            e.downcast_ref::<run::LockLost>()
+            e.downcast_ref::<crate::store::lock::LockLost>()
                 .map(|l| format!("lost the lock: train.lock {}", l.now))
         };
         if let Some(holder) = holder {
@@ -1292,7 +1293,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
                 &run.dir,
                 &format!(
                     "{me}: left the run to {holder} (exit code {})",
-                    super::lock::BUSY_EXIT_CODE
+                    crate::store::lock::BUSY_EXIT_CODE
                 ),
                 false,
             );
@@ -1317,7 +1318,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
 /// Writes a missing `run.yaml`; refuses a folder that holds another spec.
 fn prepare_folder(run: &GridRun) -> Result<()> {
     let p = RunDir::new(&run.dir).spec();
-    if run::present(&p)? {
+    if crate::store::files::present(&p)? {
         let existing = RunSpec::load(&p)?;
         if existing != run.spec {
             bail!(
@@ -1329,7 +1330,7 @@ fn prepare_folder(run: &GridRun) -> Result<()> {
     }
     std::fs::create_dir_all(&run.dir)
         .with_context(|| format!("cannot create {}", run.dir.display()))?;
-    super::checkpoint::write_atomic(&p, run.spec.to_yaml().as_bytes())
+    crate::store::files::write_atomic(&p, run.spec.to_yaml().as_bytes())
         .with_context(|| format!("cannot write {}", p.display()))
 }
 

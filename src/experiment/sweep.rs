@@ -2,7 +2,7 @@
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
 use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec};
-use super::run::{RunDir, RunState, Status};
+use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -407,7 +407,7 @@ impl Sweep {
     pub fn check_existing(&self) -> Result<()> {
         for r in &self.runs {
             let p = RunDir::new(&r.dir).spec();
-            if !super::run::present(&p)? {
+            if !crate::store::files::present(&p)? {
                 continue;
             }
             let existing = RunSpec::load(&p).with_context(|| {
@@ -436,11 +436,11 @@ impl Sweep {
         for r in &self.runs {
             std::fs::create_dir_all(&r.dir)?;
             let p = RunDir::new(&r.dir).spec();
-            if !super::run::present(&p)? {
-                super::checkpoint::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
+            if !crate::store::files::present(&p)? {
+                crate::store::files::write_atomic(&p, r.spec.to_yaml().as_bytes())?;
             }
         }
-        super::checkpoint::write_atomic(&self.out.join("sweep.yaml"), self.text.as_bytes())?;
+        crate::store::files::write_atomic(&self.out.join("sweep.yaml"), self.text.as_bytes())?;
         Ok(())
     }
 
@@ -578,9 +578,9 @@ pub fn status_table(sweep: &Sweep) -> String {
 }
 
 /// The holder of a run's `train.lock`, if any, and why it is gone if it provably is.
-pub fn lock_holder(r: &GridRun) -> Option<(super::lock::LockInfo, Option<String>)> {
-    let info = super::lock::read(&RunDir::new(&r.dir).lock(), 0).ok()??;
-    let gone = super::lock::gone(&info, super::lock::Timing::from_env());
+pub fn lock_holder(r: &GridRun) -> Option<(crate::store::lock::LockInfo, Option<String>)> {
+    let info = crate::store::lock::read(&RunDir::new(&r.dir).lock(), 0).ok()??;
+    let gone = crate::store::lock::gone(&info, crate::store::lock::Timing::from_env());
     Some((info, gone))
 }
 

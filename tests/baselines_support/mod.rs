@@ -4,8 +4,8 @@
 use crate::common::*;
 use panda_rl::agent::RunLength;
 use panda_rl::buffer::Batch;
-use panda_rl::experiment::metrics::read_csv;
 use panda_rl::rng::stream;
+use panda_rl::store::csv::read_csv;
 use rand::Rng as _;
 use std::path::Path;
 

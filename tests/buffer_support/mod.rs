@@ -7,7 +7,7 @@
 //! truncated.
 #![allow(dead_code)]
 
-use panda_rl::agent::Transition;
+use panda_rl::buffer::Transition;
 use panda_rl::buffer::{BufferConfig, Dims, ReplayBuffer};
 use panda_rl::env::{GoalObs, GoalSpace};
 use panda_rl::rng;

@@ -68,9 +68,9 @@ pub fn kill_inspect_and_resume_matches(
     name: &str,
     text: &str,
     min_episode: u64,
-    inspect: impl Fn(&panda_rl::experiment::checkpoint::Checkpoint),
+    inspect: impl Fn(&panda_rl::store::checkpoint::Checkpoint),
 ) {
-    use panda_rl::experiment::run::Status;
+    use panda_rl::store::run_folder::Status;
     let full = scratch(&format!("{name}_full"));
     write(&full.join("run.yaml"), text);
     train(&full);
@@ -99,8 +99,7 @@ pub fn kill_inspect_and_resume_matches(
     let partial = std::fs::read_to_string(killed.join("train.csv")).unwrap();
     assert!(partial.lines().count() > 1);
     inspect(
-        &panda_rl::experiment::checkpoint::Checkpoint::read(&killed.join("checkpoint.bin"))
-            .unwrap(),
+        &panda_rl::store::checkpoint::Checkpoint::read(&killed.join("checkpoint.bin")).unwrap(),
     );
     train(&killed);
     assert_same_run_output(&full, &killed, &format!("{name} after SIGKILL and resume"));

@@ -8,7 +8,7 @@
 #![allow(dead_code)]
 
 use panda_rl::buffer::Batch;
-use panda_rl::experiment::checkpoint::Checkpoint;
+use panda_rl::store::checkpoint::Checkpoint;
 use std::collections::HashMap;
 use tch::Tensor;
 

@@ -4,7 +4,7 @@
 //! Payload: kind, episode, evaluation index, task, task seed, initial simulator state, actions,
 //! rewards, per-step state digests, per-step achieved goals, success.
 
-use crate::codec::{hash_bytes, Dec, Enc};
+use super::codec::{hash_bytes, Dec, Enc};
 use crate::mujoco::State;
 use std::fs::{File, OpenOptions};
 use std::io;
@@ -135,12 +135,12 @@ impl EpisodeLog {
         let mut e = Enc::new();
         e.buf.extend_from_slice(MAGIC);
         e.bytes(&payload).u64(hash_bytes(&payload));
-        super::metrics::append_whole(&mut self.file, &self.path, &e.buf, &mut self.expected)
+        super::files::append_whole(&mut self.file, &self.path, &e.buf, &mut self.expected)
     }
 
     /// Fails if the file's length is not what this process wrote (another process writes it).
     pub fn check_untouched(&self) -> io::Result<()> {
-        super::metrics::check_length(&self.file, &self.path, self.expected)
+        super::files::check_length(&self.file, &self.path, self.expected)
     }
 
     pub fn len(&self) -> io::Result<u64> {

@@ -3,9 +3,9 @@
 //! Layout: magic `PRLCKPT1`, section count (u64), then per section a name and a byte blob
 //! (each length-prefixed), then a 64-bit hash of everything before it.
 
-use crate::codec::{hash_bytes, Dec, Enc};
+use super::codec::{hash_bytes, Dec, Enc};
+use super::files::write_atomic;
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::Path;
 use tch::{Kind, Tensor};
 
@@ -161,35 +161,6 @@ impl Checkpoint {
         })?;
         Checkpoint::from_bytes(&bytes, &shown)
     }
-}
-
-/// Writes a file under a temporary name of this process's own (`<name>.<host>.<pid>.tmp`),
-/// syncs it and renames it into place. On failure the temporary file is removed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", super::lock::process_suffix()));
-    let tmp = std::path::PathBuf::from(tmp);
-    let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(e);
-    }
-    if let Some(dir) = path.parent() {
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-    }
-    Ok(())
-}
-
-/// ENOSPC or EDQUOT: the filesystem or the quota is full.
-pub fn is_out_of_space(e: &std::io::Error) -> bool {
-    matches!(e.raw_os_error(), Some(28) | Some(122))
 }
 
 #[cfg(test)]

@@ -1,5 +1,6 @@
 //! Append-only CSV logs, flushed per row, that can be cut back to a checkpoint.
 
+use super::files::{append_whole, check_length};
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -106,65 +107,6 @@ impl CsvLog {
     pub fn sync(&self) -> io::Result<()> {
         self.file.sync_data()
     }
-}
-
-/// Appends `bytes` at the end of `file` (opened for append), whose length should be
-/// `expected`; on failure (a full disk) cuts it back to `expected`, so no torn record stays.
-pub fn append_whole(
-    file: &mut File,
-    path: &Path,
-    bytes: &[u8],
-    expected: &mut u64,
-) -> io::Result<()> {
-    match file.write_all(bytes).and_then(|()| file.flush()) {
-        Ok(()) => {
-            *expected += bytes.len() as u64;
-            Ok(())
-        }
-        Err(e) => {
-            let _ = file.set_len(*expected);
-            Err(io::Error::new(e.kind(), format!("{}: {e}", path.display())))
-        }
-    }
-}
-
-/// Fails unless `file` has `expected` bytes.
-pub fn check_length(file: &File, path: &Path, expected: u64) -> io::Result<()> {
-    let now = file.metadata()?.len();
-    if now != expected {
-        return Err(io::Error::other(format!(
-            "{} has {now} bytes but this process wrote {expected}: another process is writing \
-             this run folder",
-            path.display()
-        )));
-    }
-    Ok(())
-}
-
-/// Cuts a file back to `len` bytes (resume drops rows written after the checkpoint).
-pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
-    let f = OpenOptions::new().write(true).open(path).map_err(|e| {
-        io::Error::new(
-            e.kind(),
-            format!(
-                "{}: {e} (the checkpoint recorded {len} bytes of it; restore it or delete the \
-                 checkpoint to start over)",
-                path.display()
-            ),
-        )
-    })?;
-    let now = f.metadata()?.len();
-    if now < len {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidData,
-            format!(
-                "{} has {now} bytes but the checkpoint recorded {len}: it was changed or truncated",
-                path.display()
-            ),
-        ));
-    }
-    f.set_len(len)?;
-    f.sync_data()
 }
 
 /// Reads a CSV written by [`CsvLog`] into (header, rows); every row has the header's width,

@@ -1,0 +1,18 @@
+//! The storage floor: what panda-rl writes to disk and how, below everything that decides what
+//! to write. It imports nothing above it (only `mujoco` types, `system` and the standard crates).
+//!
+//! - [`codec`]: the little-endian binary encoding of checkpoints and saved episodes.
+//! - [`checkpoint`]: the checkpoint file (named sections, checksummed).
+//! - [`files`]: atomic writes, whole appends, cut-backs, existence checks.
+//! - [`csv`]: the append-only CSV logs (`train.csv`, `eval.csv`) and their reader.
+//! - [`episodes`]: the saved-episode file (`episodes.bin`).
+//! - [`lock`]: the run folder's lock (`train.lock`).
+//! - [`run_folder`]: the run-folder contract: file names, `status.json`, `versions.json`.
+
+pub mod checkpoint;
+pub mod codec;
+pub mod csv;
+pub mod episodes;
+pub mod files;
+pub mod lock;
+pub mod run_folder;

@@ -1,0 +1,138 @@
+//! The run-folder contract: what a run folder holds and where, `status.json` (what sweeps and
+//! people poll) and `versions.json` (one [`Session`] per start or resume).
+//!
+//! The folder holds `run.yaml` (the resolved spec, the only input), `status.json`,
+//! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin`, `episodes.bin`, `train.log`
+//! and, while a process trains it, `train.lock`.
+
+use anyhow::{Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// File names inside a run folder.
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(root: &Path) -> Self {
+        RunDir {
+            root: root.to_path_buf(),
+        }
+    }
+    pub fn spec(&self) -> PathBuf {
+        self.root.join("run.yaml")
+    }
+    pub fn status(&self) -> PathBuf {
+        self.root.join("status.json")
+    }
+    pub fn train_csv(&self) -> PathBuf {
+        self.root.join("train.csv")
+    }
+    pub fn eval_csv(&self) -> PathBuf {
+        self.root.join("eval.csv")
+    }
+    pub fn versions(&self) -> PathBuf {
+        self.root.join("versions.json")
+    }
+    pub fn checkpoint(&self) -> PathBuf {
+        self.root.join("checkpoint.bin")
+    }
+    pub fn episodes(&self) -> PathBuf {
+        self.root.join("episodes.bin")
+    }
+    pub fn log(&self) -> PathBuf {
+        self.root.join("train.log")
+    }
+    pub fn lock(&self) -> PathBuf {
+        self.root.join("train.lock")
+    }
+}
+
+/// Who holds a lock: the Slurm task if any, the pid and the host.
+pub fn holder_description() -> String {
+    let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_string())
+        .unwrap_or_else(|_| "?".into());
+    let pid = std::process::id();
+    match (var("SLURM_ARRAY_JOB_ID"), var("SLURM_ARRAY_TASK_ID")) {
+        (Some(a), Some(i)) => format!(
+            "slurm task {a}_{i} (job {}), pid {pid} on {host}",
+            var("SLURM_JOB_ID").unwrap_or_else(|| "?".into())
+        ),
+        _ => format!("pid {pid} on {host}"),
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    Running,
+    Stopped,
+    Done,
+    Failed,
+}
+
+/// `status.json`: what a sweep or a person polls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub state: RunState,
+    pub episode: u64,
+    pub episodes: u64,
+    pub env_steps: u64,
+    /// Training success rate over the last 20 episodes.
+    pub recent_success: f64,
+    pub steps_per_second: f64,
+    pub eta_seconds: f64,
+    pub wall_seconds: f64,
+    #[serde(default)]
+    pub reason: Option<String>,
+    pub pid: u32,
+    /// Placement retries the resets of this run needed (training and evaluation envs).
+    #[serde(default)]
+    pub reset_retries: u64,
+}
+
+impl Status {
+    pub fn read(path: &Path) -> Option<Status> {
+        serde_json::from_slice(&std::fs::read(path).ok()?).ok()
+    }
+}
+
+/// One session's versions, appended to `versions.json` whenever a run starts or resumes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Session {
+    pub from_episode: u64,
+    pub versions: crate::system::Versions,
+    /// Hash of every MJCF file the scene uses (path relative to the MJCF folder -> hash).
+    pub mjcf: Vec<(String, String)>,
+}
+
+pub fn write_status(rd: &RunDir, status: &Status) -> Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(status)?;
+    bytes.push(b'\n');
+    // Status is advisory and rewritten every episode: rename for atomicity, skip the fsync.
+    let tmp = rd
+        .root
+        .join(format!("status.json.{}.tmp", super::lock::process_suffix()));
+    let res = std::fs::write(&tmp, &bytes).and_then(|()| std::fs::rename(&tmp, rd.status()));
+    if let Err(e) = res {
+        let _ = std::fs::remove_file(&tmp);
+        // On a full disk (or quota) rewriting the existing file in place needs no new blocks.
+        if !super::files::is_out_of_space(&e) || !rewrite_in_place(&rd.status(), &bytes) {
+            return Err(e).with_context(|| format!("cannot write {}", rd.status().display()));
+        }
+    }
+    Ok(())
+}
+
+fn rewrite_in_place(path: &Path, bytes: &[u8]) -> bool {
+    use std::os::unix::fs::FileExt;
+    let Ok(f) = std::fs::OpenOptions::new().write(true).open(path) else {
+        return false;
+    };
+    f.write_all_at(bytes, 0)
+        .and_then(|()| f.set_len(bytes.len() as u64))
+        .is_ok()
+}
