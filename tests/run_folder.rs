@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use panda_rl::store::run_folder::{RunState, Session, Status};
 use std::path::Path;
 
 fn spec(episodes: u64) -> String {
@@ -107,6 +108,77 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
     assert_same_run_output(&full, &d, "resumed run");
 }
 
+/// The run's train command with `PANDA_RL_MJCF_DIR` set: (exit code, stderr).
+fn train_with_mjcf(d: &Path, mjcf: &Path, args: &[&str]) -> (Option<i32>, String) {
+    let out = runner()
+        .args(["train", "--quiet"])
+        .args(args)
+        .arg(d)
+        .env("PANDA_RL_MJCF_DIR", mjcf)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// reach_target.xml includes panda.xml: editing only the included file (a copy of the MJCF
+/// folder, so mjcf/ stays as it is) makes a resume refuse to mix two models; putting the file
+/// back lets the run finish.
+#[test]
+fn an_edited_included_mjcf_file_is_detected_and_refused_on_resume() {
+    let mjcf = scratch("mjcf_include_copy");
+    for e in std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/mjcf")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), mjcf.join(e.file_name())).unwrap();
+    }
+    let scene = std::fs::read_to_string(mjcf.join("reach_target.xml")).unwrap();
+    assert!(scene.contains(r#"<include file="panda.xml"/>"#), "{scene}");
+    let d = scratch("mjcf_include_run");
+    write(
+        &d.join("run.yaml"),
+        "task: reach_target\nalgorithm: random\nseed: 3\nepisodes: 4\nmax_steps: 10\n\
+         eval: {every: 2, episodes: 1}\ncheckpoint_every: 2\nhyperparameters: {}\n",
+    );
+    let (code, err) = train_with_mjcf(&d, &mjcf, &["--until", "2"]);
+    assert_eq!(code, Some(3), "{err}");
+
+    // The session names the scene and both files it includes.
+    let sessions: Vec<Session> =
+        serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
+    let files: Vec<&str> = sessions[0].mjcf.iter().map(|(f, _)| f.as_str()).collect();
+    assert_eq!(files, ["panda.xml", "reach_target.xml", "scene.xml"]);
+    let old_hash = sessions[0].mjcf[0].1.clone();
+
+    let panda = mjcf.join("panda.xml");
+    let original = std::fs::read_to_string(&panda).unwrap();
+    write(&panda, &format!("{original}<!-- edited -->\n"));
+    let before = snapshot(&d);
+    let (code, err) = train_with_mjcf(&d, &mjcf, &[]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("the MJCF files of task reach_target changed")
+            && err.contains(&format!("(panda.xml: {old_hash} -> "))
+            && !err.contains("reach_target.xml:")
+            && !err.contains("scene.xml:"),
+        "{err}"
+    );
+    assert_eq!(
+        before,
+        snapshot(&d),
+        "a refused resume changed the run folder"
+    );
+
+    write(&panda, &original);
+    let (code, err) = train_with_mjcf(&d, &mjcf, &[]);
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(
+        Status::read(&d.join("status.json")).unwrap().state,
+        RunState::Done
+    );
+}
+
 fn hostname() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
         .unwrap()
@@ -208,8 +280,7 @@ fn wait_for(secs: u64, what: &str, mut cond: impl FnMut() -> bool) {
 }
 
 fn checkpointed_past(d: &Path, episode: u64) -> bool {
-    panda_rl::store::run_folder::Status::read(&d.join("status.json"))
-        .is_some_and(|s| s.episode > episode)
+    Status::read(&d.join("status.json")).is_some_and(|s| s.episode > episode)
         && d.join("checkpoint.bin").exists()
 }
 
