@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod bench;
 pub mod buffer;
+pub mod cli;
 pub mod codec;
 pub mod env;
 pub mod experiment;

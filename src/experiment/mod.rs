@@ -14,4 +14,5 @@ pub mod rliable;
 pub mod run;
 pub mod slurm;
 pub mod stats;
+pub mod status;
 pub mod sweep;

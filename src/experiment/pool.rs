@@ -109,6 +109,11 @@ fn report(run: &GridRun, outcome: RunOutcome) -> RunReport {
     }
 }
 
+/// How many runs have a report: they ended in this sweep or were finished before it.
+fn ended(reports: &[Option<RunReport>]) -> usize {
+    reports.iter().flatten().count()
+}
+
 fn spawn(opts: &PoolOptions, run: &GridRun) -> Result<Child> {
     let log_path = RunDir::new(&run.dir).log();
     let log = OpenOptions::new()
@@ -216,7 +221,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
             queue.push_back(r.clone());
         }
     }
-    let skipped = reports.iter().flatten().count();
+    let skipped = ended(&reports);
     if skipped > 0 {
         overall.set_message(format!("{skipped} already finished"));
     }
@@ -242,7 +247,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
             "sweep {} without a terminal: {} runs, {} already finished, {} at a time",
             sweep.spec.name,
             sweep.runs.len(),
-            reports.iter().flatten().count(),
+            ended(&reports),
             opts.jobs.max(1)
         ));
     }
@@ -261,7 +266,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 "the terminal hung up (SIGHUP): sweep {} carries on without its display; \
                  progress and the final summary are logged here ({} of {} runs finished)",
                 sweep.spec.name,
-                reports.iter().flatten().count(),
+                ended(&reports),
                 sweep.runs.len()
             ));
         }
@@ -376,7 +381,7 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
             last_log = Instant::now();
             let mut line = format!(
                 "progress: {} of {} runs ended",
-                reports.iter().flatten().count(),
+                ended(&reports),
                 sweep.runs.len()
             );
             for a in &active {

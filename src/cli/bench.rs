@@ -1,0 +1,75 @@
+//! `runner bench agent|env|buffer`: speed measurements, reported as ratios measured in one run.
+
+use crate::{bench, env};
+use std::process::ExitCode;
+
+/// `runner bench agent LEARNER`.
+pub fn bench_agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<ExitCode> {
+    agent(learner, seconds, task).map(|()| ExitCode::SUCCESS)
+}
+
+fn agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<()> {
+    let out = &mut std::io::stdout();
+    if bench::baselines::LEARNERS.contains(&learner) {
+        let mut opts = bench::baselines::BaselineBenchOptions {
+            seconds,
+            ..Default::default()
+        };
+        if let Some(task) = task {
+            opts.task = task;
+        }
+        return bench::baselines::run(learner, &opts, out);
+    }
+    if bench::agent::LEARNERS.contains(&learner) && task.is_some() {
+        anyhow::bail!(
+            "--task applies to {}",
+            bench::baselines::LEARNERS.join(", ")
+        );
+    }
+    if !bench::agent::LEARNERS.contains(&learner) {
+        anyhow::bail!(
+            "unknown learner '{learner}' for `bench agent`; known: {}, {}",
+            bench::agent::LEARNERS.join(", "),
+            bench::baselines::LEARNERS.join(", ")
+        );
+    }
+    bench::agent::run(learner, &bench::agent::AgentBenchOptions { seconds }, out)
+}
+
+/// `runner bench env --resets N`: N resets per task over consecutive seeds.
+pub fn bench_resets(tasks: Vec<String>, n: u64, seed: u64) -> anyhow::Result<ExitCode> {
+    if n == 0 {
+        anyhow::bail!("--resets must be at least 1");
+    }
+    bench::env::run_resets(&study_or(tasks)?, n, seed)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `runner bench env`: env steps/s against raw substeps/s.
+pub fn bench_env(tasks: Vec<String>, seconds: f64, seed: u64) -> anyhow::Result<ExitCode> {
+    if !(seconds.is_finite() && seconds >= 0.0) {
+        anyhow::bail!("--seconds must be a non-negative number, got {seconds}");
+    }
+    bench::env::run(&study_or(tasks)?, seconds, seed)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `runner bench buffer`.
+pub fn bench_buffer(b: &bench::buffer::BufferBench) -> anyhow::Result<ExitCode> {
+    bench::buffer::run(b).map(|()| ExitCode::SUCCESS)
+}
+
+/// The given tasks, or every study task.
+fn study_or(tasks: Vec<String>) -> anyhow::Result<Vec<String>> {
+    Ok(if tasks.is_empty() {
+        let mut study = Vec::new();
+        for name in env::tasks::NAMES {
+            if !env::tasks::info(name)?.debug {
+                study.push(name.to_string());
+            }
+        }
+        study
+    } else {
+        tasks
+    })
+}
