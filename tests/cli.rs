@@ -1,0 +1,392 @@
+//! The commands through the built binary (and, where a process-wide setting is the point, the
+//! library's command bodies in-process): `tasks`, `versions`, `--version`, `replay --list` and
+//! `--camera`, `train --out` and `--threads`, `report` on a partial sweep.
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::episodes::read_episodes;
+use std::path::Path;
+use std::process::Output;
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        text(&o.stdout),
+        text(&o.stderr)
+    );
+    text(&o.stdout)
+}
+
+/// The number in `line` right after `word ` (e.g. "goal 3" -> 3).
+fn number_after(line: &str, word: &str) -> usize {
+    let at = line
+        .find(&format!("{word} "))
+        .unwrap_or_else(|| panic!("no '{word}' in {line}"));
+    line[at + word.len() + 1..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("no number after '{word}' in {line}"))
+}
+
+#[test]
+fn tasks_lists_every_task_with_the_sizes_its_env_has() {
+    panda_rl::mujoco::init().unwrap();
+    let out = ok(&runner().arg("tasks").output().unwrap());
+    // A task's entry starts at an unindented line; its details are indented.
+    let entries: Vec<(&str, Vec<&str>)> = out
+        .split("\n\n")
+        .filter(|e| !e.trim().is_empty())
+        .map(|e| {
+            let mut lines = e.lines();
+            let head = lines.next().unwrap();
+            assert!(!head.starts_with(' '), "{e}");
+            (head, lines.collect())
+        })
+        .collect();
+    let names: Vec<&str> = entries
+        .iter()
+        .map(|(h, _)| h.split(' ').next().unwrap())
+        .collect();
+    assert_eq!(names, panda_rl::env::tasks::NAMES, "{out}");
+    // The paper's five tasks are study tasks; the debug task says it is one.
+    for t in [
+        "reach_target",
+        "push_button",
+        "toilet_seat_down",
+        "open_drawer",
+        "pick_and_lift",
+    ] {
+        let (head, _) = entries.iter().find(|(h, _)| h.starts_with(t)).unwrap();
+        assert_eq!(*head, t, "a study task is not marked debug");
+    }
+    assert_eq!(entries.last().unwrap().0, "point_reach (debug task)");
+    for (head, details) in &entries {
+        let name = head.split(' ').next().unwrap();
+        let sizes = details
+            .iter()
+            .find(|l| l.trim_start().starts_with("observation "))
+            .unwrap_or_else(|| panic!("{name}: no sizes line"));
+        let (obs, goal, action) = (
+            number_after(sizes, "observation"),
+            number_after(sizes, "goal"),
+            number_after(sizes, "action"),
+        );
+        // The layout in parentheses adds up to the observation size.
+        let layout = &sizes[sizes.find('(').unwrap() + 1..sizes.find(')').unwrap()];
+        let parts: usize = layout
+            .split(", ")
+            .map(|p| p.rsplit(' ').next().unwrap().parse::<usize>().unwrap())
+            .sum();
+        assert_eq!(parts, obs, "{name}: {sizes}");
+        // The sizes are the env's: what a reset returns and what a step accepts.
+        let mut env =
+            panda_rl::env::Env::new(&panda_rl::env::EnvConfig::new(name)).unwrap();
+        let o = env.reset(0).unwrap();
+        assert_eq!(o.observation.len(), obs, "{name}");
+        assert_eq!(o.achieved_goal.len(), goal, "{name}");
+        assert_eq!(o.desired_goal.len(), goal, "{name}");
+        assert!(env.step(&vec![0.0; action + 1]).is_err(), "{name}");
+        env.step(&vec![0.0; action]).unwrap();
+        assert!(
+            details.iter().any(|l| l.trim_start().starts_with("eps = ")),
+            "{name}: no success tolerance"
+        );
+    }
+}
+
+#[test]
+fn versions_and_dash_dash_version_print_what_a_run_records() {
+    let v = ok(&runner().arg("versions").output().unwrap());
+    let dash = ok(&runner().arg("--version").output().unwrap());
+    assert_eq!(v, dash);
+    let lines: Vec<&str> = v.lines().collect();
+    assert_eq!(lines.len(), 5, "{v}");
+    assert!(
+        lines[0].starts_with(&format!("runner {} (git ", env!("CARGO_PKG_VERSION"))),
+        "{v}"
+    );
+    // MuJoCo 2.2 (Debian's libmujoco-dev 2.2.2) is the one this crate binds.
+    assert!(lines[1].starts_with("MuJoCo 2.2"), "{v}");
+    for (line, key) in lines[2..].iter().zip(["LibTorch ", "BLAS ", "CPU "]) {
+        assert!(line.starts_with(key) && line.len() > key.len(), "{v}");
+    }
+    // A run records the same versions in versions.json.
+    let d = scratch("cli_versions");
+    write(
+        &d.join("run.yaml"),
+        "task: point_reach\nalgorithm: random\nseed: 1\nepisodes: 2\nmax_steps: 5\neval: {every: 2, episodes: 1}\n",
+    );
+    train(&d);
+    let sessions: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
+    let rec = &sessions[0]["versions"];
+    let s = |k: &str| rec[k].as_str().unwrap().to_string();
+    assert_eq!(
+        lines[0],
+        format!("runner {} (git {})", s("panda_rl"), s("git_commit"))
+    );
+    assert_eq!(lines[1], format!("MuJoCo {}", s("mujoco")));
+    assert_eq!(lines[2], format!("LibTorch {}", s("libtorch")));
+    assert_eq!(lines[3], format!("BLAS {}", s("blas")));
+    assert_eq!(lines[4], format!("CPU {}", s("cpu")));
+}
+
+/// A short reach_target run that saves its episodes (rendering needs a Panda scene).
+fn panda_run(name: &str) -> std::path::PathBuf {
+    let d = scratch(name);
+    write(
+        &d.join("run.yaml"),
+        "task: reach_target\nalgorithm: random\nseed: 2\nepisodes: 3\nmax_steps: 4\n\
+         eval: {every: 3, episodes: 1}\nsave_episodes: {train_every: 2}\n",
+    );
+    train(&d);
+    d
+}
+
+#[test]
+fn replay_list_shows_every_saved_episode() {
+    let d = panda_run("cli_replay_list");
+    let eps = read_episodes(&d.join("episodes.bin")).unwrap();
+    assert!(eps.len() >= 2, "the run saved {} episodes", eps.len());
+    let out = ok(&runner()
+        .arg("replay")
+        .arg(&d)
+        .arg("--list")
+        .output()
+        .unwrap());
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), eps.len(), "{out}");
+    for (i, (line, e)) in lines.iter().zip(&eps).enumerate() {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(words[0], format!("#{i}"), "{line}");
+        assert!(line.contains(&e.label()), "{line}");
+        let seed = words.iter().position(|w| *w == "seed").unwrap();
+        assert_eq!(words[seed + 1], e.seed.to_string(), "{line}");
+        assert_eq!(words[seed + 2], e.steps().to_string(), "{line}");
+        assert_eq!(words[seed + 3], "steps", "{line}");
+        assert_eq!(
+            words[words.len() - 2..],
+            ["success", &e.success.to_string()],
+            "{line}"
+        );
+    }
+    // Listing only reads: nothing is replayed (no verdict lines).
+    assert!(!out.contains("identical"), "{out}");
+}
+
+/// `runner replay RUN --episode 0 --render GIF [--camera CAM]`; `None` (after saying why)
+/// when this machine cannot render offscreen.
+fn render(d: &Path, gif: &Path, camera: Option<&str>) -> Option<Output> {
+    let mut c = runner();
+    c.arg("replay")
+        .arg(d)
+        .args(["--episode", "0", "--render"])
+        .arg(gif);
+    if let Some(cam) = camera {
+        c.args(["--camera", cam]);
+    }
+    let o = c.output().unwrap();
+    let err = text(&o.stderr);
+    if err.contains("offscreen rendering: no EGL display could be made") {
+        eprintln!("skipped: rendering is unavailable here: {err}");
+        return None;
+    }
+    Some(o)
+}
+
+fn gif_frames(path: &Path) -> Vec<Vec<u8>> {
+    let mut opts = gif::DecodeOptions::new();
+    opts.set_color_output(gif::ColorOutput::RGBA);
+    let mut dec = opts.read_info(std::fs::File::open(path).unwrap()).unwrap();
+    let mut frames = Vec::new();
+    while let Some(f) = dec.read_next_frame().unwrap() {
+        frames.push(f.buffer.to_vec());
+    }
+    frames
+}
+
+#[test]
+fn replay_camera_renders_from_a_known_camera_and_refuses_an_unknown_one() {
+    let d = panda_run("cli_replay_camera");
+    let steps = read_episodes(&d.join("episodes.bin")).unwrap()[0].steps();
+    let bad = d.join("bad.gif");
+    let Some(o) = render(&d, &bad, Some("nosuch")) else {
+        return;
+    };
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("no camera named 'nosuch'"), "{err}");
+    assert!(!bad.exists() && !d.join("bad.gif.tmp").exists());
+
+    let (task_gif, overview_gif) = (d.join("task.gif"), d.join("overview.gif"));
+    let Some(o) = render(&d, &task_gif, None) else {
+        return;
+    };
+    ok(&o);
+    let o = render(&d, &overview_gif, Some("overview")).unwrap();
+    let out = ok(&o);
+    assert!(
+        out.contains(&format!(
+            "rendered {} frames to {}",
+            steps + 1,
+            overview_gif.display()
+        )),
+        "{out}"
+    );
+    assert!(out.contains("1 of 1 episodes identical"), "{out}");
+    let (task, overview) = (gif_frames(&task_gif), gif_frames(&overview_gif));
+    assert_eq!(overview.len(), steps + 1);
+    assert_eq!(task.len(), overview.len());
+    // Another camera, another picture of the same states.
+    assert_ne!(task[0], overview[0]);
+}
+
+const SPEC: &str = "task: point_reach\nalgorithm: random\nseed: 5\nepisodes: 6\nmax_steps: 10\n\
+                    eval: {every: 3, episodes: 1}\n";
+
+#[test]
+fn train_out_puts_the_run_in_the_given_folder() {
+    let d = scratch("cli_train_out");
+    let spec = d.join("spec.yaml");
+    write(&spec, SPEC);
+    let out = d.join("elsewhere/run");
+    let o = runner()
+        .args(["train", "--quiet"])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    ok(&o);
+    assert!(
+        text(&o.stderr).contains(&format!("done: {}", out.display())),
+        "{}",
+        text(&o.stderr)
+    );
+    let s = panda_rl::experiment::run::Status::read(&out.join("status.json")).unwrap();
+    assert_eq!(
+        (s.state, s.episode),
+        (panda_rl::experiment::run::RunState::Done, 6)
+    );
+    for f in ["run.yaml", "train.csv", "eval.csv", "versions.json"] {
+        assert!(out.join(f).exists(), "{f} is not in --out");
+        assert!(!d.join(f).exists(), "{f} landed beside the spec file");
+    }
+    // The folder holds the spec it ran, and the spec file is untouched.
+    assert_eq!(std::fs::read_to_string(&spec).unwrap(), SPEC);
+    let ran = panda_rl::experiment::config::RunSpec::load(&out.join("run.yaml")).unwrap();
+    assert_eq!(ran, panda_rl::experiment::config::RunSpec::load(&spec).unwrap());
+    // The same run trained in its own folder writes the same logs.
+    let alone = scratch("cli_train_out_alone");
+    write(&alone.join("run.yaml"), SPEC);
+    train(&alone);
+    assert_same_run_output(&out, &alone, "--out against the run's own folder");
+}
+
+#[test]
+fn train_threads_sets_libtorch_intra_op_threads() {
+    // Through the binary: a bad value is refused by name before anything is written.
+    let d = scratch("cli_train_threads");
+    write(&d.join("run.yaml"), SPEC);
+    let o = runner()
+        .args(["train", "--quiet", "--threads", "many"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o.stderr).contains("--threads"), "{}", text(&o.stderr));
+    assert!(!d.join("status.json").exists());
+    // In-process: the setting is this process's LibTorch thread count (0 means 1).
+    panda_rl::mujoco::init().unwrap();
+    for (threads, want) in [(Some(3), 3), (Some(0), 1)] {
+        let run = d.join(format!("t{}", threads.unwrap_or(0)));
+        let code = panda_rl::cli::train::train(&panda_rl::cli::train::TrainArgs {
+            path: &d.join("run.yaml"),
+            out: Some(&run),
+            until: None,
+            threads,
+            quiet: true,
+            restart: false,
+        })
+        .unwrap();
+        assert_eq!(code, std::process::ExitCode::SUCCESS);
+        assert_eq!(tch::get_num_threads(), want, "--threads {threads:?}");
+        assert!(run.join("status.json").exists());
+    }
+}
+
+#[test]
+fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
+    let d = scratch("cli_report_partial");
+    let f = d.join("sweep.yaml");
+    write(
+        &f,
+        &format!(
+            "name: partial\nout: {}\ntasks: [point_reach]\n\
+             variants:\n  a: {{algorithm: random}}\n  b: {{algorithm: random}}\n\
+             seeds: [0, 1]\nepisodes: 6\nmax_steps: 10\neval: {{every: 2, episodes: 1}}\n\
+             report: {{baseline: a, resamples: 50}}\n",
+            d.join("out").display()
+        ),
+    );
+    let sweep = panda_rl::experiment::sweep::Sweep::load(&f, None).unwrap();
+    sweep.materialise().unwrap();
+    // Variant a's runs train; b's are never started (their folders hold only run.yaml).
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
+        train(&r.dir);
+    }
+    let out = d.join("out");
+    let o = runner().arg("report").arg(&out).output().unwrap();
+    let stdout = ok(&o);
+    let summary = out.join("report/summary.md");
+    assert_eq!(stdout, format!("report: {}\n", summary.display()));
+    let md = std::fs::read_to_string(&summary).unwrap();
+    assert!(md.contains("2 of 4 runs finished."), "{md}");
+    let row = |v: &str| {
+        md.lines()
+            .find(|l| l.starts_with(&format!("| {v} | ")))
+            .unwrap_or_else(|| panic!("no row for {v}:\n{md}"))
+            .to_string()
+    };
+    let cells = |l: &str| -> Vec<String> {
+        l.trim_matches('|')
+            .split(" | ")
+            .map(|c| c.trim().to_string())
+            .collect()
+    };
+    let a = cells(&row("a"));
+    let b = cells(&row("b"));
+    // a: two seeds with numbers; b: no seed has data, so every statistic is "-".
+    assert_eq!(a[1], "2", "{md}");
+    assert!(a[2].parse::<f64>().is_ok() || a[2].contains('['), "{md}");
+    assert_eq!(b[1], "0", "{md}");
+    for (i, c) in b.iter().enumerate().skip(2) {
+        if i == 4 {
+            assert_eq!(c, "0/0", "{md}");
+        } else {
+            assert_eq!(c, "-", "column {i} of b: {md}");
+        }
+    }
+    // b's runs have rows in scores.csv without a single score.
+    let scores = std::fs::read_to_string(out.join("report/scores.csv")).unwrap();
+    let b_rows: Vec<&str> = scores
+        .lines()
+        .filter(|l| l.starts_with("point_reach,b,"))
+        .collect();
+    assert_eq!(b_rows.len(), 2, "{scores}");
+    for l in b_rows {
+        assert!(l.split(',').skip(3).all(str::is_empty), "{l}");
+    }
+    for f in ["figure.png", "curves.csv", "summary.csv"] {
+        assert!(out.join("report").join(f).exists(), "{f}");
+    }
+}
