@@ -88,8 +88,7 @@ fn tasks_lists_every_task_with_the_sizes_its_env_has() {
             .sum();
         assert_eq!(parts, obs, "{name}: {sizes}");
         // The sizes are the env's: what a reset returns and what a step accepts.
-        let mut env =
-            panda_rl::env::Env::new(&panda_rl::env::EnvConfig::new(name)).unwrap();
+        let mut env = panda_rl::env::Env::new(&panda_rl::env::EnvConfig::new(name)).unwrap();
         let o = env.reset(0).unwrap();
         assert_eq!(o.observation.len(), obs, "{name}");
         assert_eq!(o.achieved_goal.len(), goal, "{name}");
@@ -284,7 +283,10 @@ fn train_out_puts_the_run_in_the_given_folder() {
     // The folder holds the spec it ran, and the spec file is untouched.
     assert_eq!(std::fs::read_to_string(&spec).unwrap(), SPEC);
     let ran = panda_rl::experiment::config::RunSpec::load(&out.join("run.yaml")).unwrap();
-    assert_eq!(ran, panda_rl::experiment::config::RunSpec::load(&spec).unwrap());
+    assert_eq!(
+        ran,
+        panda_rl::experiment::config::RunSpec::load(&spec).unwrap()
+    );
     // The same run trained in its own folder writes the same logs.
     let alone = scratch("cli_train_out_alone");
     write(&alone.join("run.yaml"), SPEC);

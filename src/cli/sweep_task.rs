@@ -6,7 +6,11 @@ use std::process::ExitCode;
 
 /// Exit code 0: done (or finished already), 3: stopped with a checkpoint, 4: another process
 /// holds the run.
-pub fn sweep_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> anyhow::Result<ExitCode> {
+pub fn sweep_task(
+    sweep_file: &Path,
+    index: usize,
+    digest: Option<&str>,
+) -> anyhow::Result<ExitCode> {
     let outcome = slurm::run_task(sweep_file, index, digest)?;
     match &outcome {
         slurm::TaskOutcome::AlreadyFinished => {

@@ -11,7 +11,10 @@ use std::collections::BTreeMap;
 /// squeue is not asked); else the scheduler's view of the runs (none when the ledger cannot
 /// be read or holds no submission of this sweep file) and a note for under the table.
 pub fn sweep_queue(sweep: &Sweep) -> Option<(Option<Queue>, String)> {
-    if matches!(SlurmDir::new(&sweep.out).submissions().try_exists(), Ok(false)) {
+    if matches!(
+        SlurmDir::new(&sweep.out).submissions().try_exists(),
+        Ok(false)
+    ) {
         return None;
     }
     let subs = match read_submissions(&sweep.out) {
@@ -136,7 +139,10 @@ mod tests {
             rows[6]
         );
 
-        let table = status_table(&sweep, Some(&queue(&latest, Err("squeue not found".into()))));
+        let table = status_table(
+            &sweep,
+            Some(&queue(&latest, Err("squeue not found".into()))),
+        );
         assert!(
             table.lines().nth(1).unwrap().ends_with("5_0          ?"),
             "{table}"
