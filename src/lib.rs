@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod bench;
 pub mod buffer;
+pub mod cli;
 pub mod env;
 pub mod experiment;
 pub mod mujoco;

@@ -11,4 +11,5 @@ pub mod rliable;
 pub mod run;
 pub mod slurm;
 pub mod stats;
+pub mod status;
 pub mod sweep;
