@@ -29,16 +29,20 @@
 //! executed action is snapped to its bin (as the reference does), so replayed actions encode
 //! back to the bins that produced them.
 
-use super::actor_critic::{
-    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
-    check_saved, check_unit, check_widths, copy_saved, parse_off_policy, resolve_off_policy, row,
-    BatchError, BatchTensors, InvalidConfig, LearnerConfig,
+use super::batch::{row, BatchError, BatchTensors};
+use super::hyperparameters::{
+    bad, check_at_least, check_fraction, check_non_negative, check_positive, check_unit,
+    check_widths,
 };
 use super::gaussian::standard_normal;
 use super::nets::{named_values, to_vec, Init, Linear};
-use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::off_policy::{
+    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
+    UpdateSchedule,
+};
 use super::optim::{AdamW, ParamGroup};
-use super::{Agent, BuildContext, HyperError, RunLength};
+use super::saved::{load_learner, save_learner, Arch};
+use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -195,8 +199,8 @@ impl Default for CqnConfig {
     }
 }
 
-impl LearnerConfig for CqnConfig {
-    fn validate(&self) -> Result<(), InvalidConfig> {
+impl Hyperparameters for CqnConfig {
+    fn validate(&self) -> Result<(), HyperError> {
         check_at_least("levels", self.levels, 1)?;
         check_at_least("bins", self.bins, 2)?;
         if self.bin_values == BinValues::Grid && self.levels != 1 {
@@ -486,7 +490,7 @@ impl Cqn {
         goal_dim: usize,
         action_dim: usize,
         seed: u64,
-    ) -> Result<Self, InvalidConfig> {
+    ) -> Result<Self, HyperError> {
         cfg.validate()?;
         if obs_dim + goal_dim < 1 {
             return Err(bad(
@@ -805,23 +809,18 @@ impl Cqn {
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/optimizer`.
     pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        ck.put_json(
-            &format!("{prefix}/learner"),
-            &SavedState {
-                config: self.cfg.clone(),
-                dims: (self.obs_dim, self.goal_dim, self.action_dim),
-                updates: self.updates,
-                explore_rng: self.explore_rng.clone(),
-            },
-        );
-        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        let state = SavedState {
+            config: self.cfg.clone(),
+            dims: (self.obs_dim, self.goal_dim, self.action_dim),
+            updates: self.updates,
+            explore_rng: self.explore_rng.clone(),
+        };
+        save_learner(ck, prefix, &state, &self.named_parameters());
         self.opt.save(ck, &format!("{prefix}/optimizer"));
     }
 
     /// Restores what [`Cqn::save`] wrote; the architecture must match. Nothing changes on error.
     pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        let name = format!("{prefix}/learner");
-        let saved: SavedState = ck.get_json(&name)?;
         let arch = |d: (usize, usize, usize), c: &CqnConfig| {
             format!(
                 "(obs, goal, action) {d:?}, hidden {:?}, levels {}, bins {}, layer_norm {}, \
@@ -830,17 +829,20 @@ impl Cqn {
             )
         };
         let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
-        let theirs = arch(saved.dims, &saved.config);
-        if ours != theirs {
-            return Err(arch_mismatch(&name, theirs, ours));
-        }
-        let nets = format!("{prefix}/networks");
-        let tensors = ck.get_tensors(&nets)?;
         let mut params = self.named_parameters();
-        check_saved(&nets, &params, &tensors)?;
+        let opt = &mut self.opt;
         // The optimizer checks everything before it changes anything.
-        self.opt.load(ck, &format!("{prefix}/optimizer"))?;
-        copy_saved(&mut params, &tensors);
+        let saved: SavedState = load_learner(
+            ck,
+            prefix,
+            Arch {
+                label: "",
+                ours,
+                of_saved: |s: &SavedState| arch(s.dims, &s.config),
+            },
+            &mut params,
+            |ck| opt.load(ck, &format!("{prefix}/optimizer")),
+        )?;
         self.updates = saved.updates;
         self.explore_rng = saved.explore_rng;
         Ok(())
@@ -918,7 +920,7 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
     };
     let (n_step, gamma) = (cfg.n_step, cfg.gamma);
     let learner = Cqn::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(InvalidConfig::into_hyper)?;
+        .map_err(|e| e.within("hyperparameters"))?;
     Ok(Box::new(
         OffPolicyAgent::new("cqn", learner, &sections, schedule, ctx)?.with_n_step(n_step, gamma),
     ))

@@ -82,81 +82,24 @@ pub trait Agent: Send {
 }
 
 pub mod actor_critic;
+pub mod batch;
 pub mod cqn;
 pub mod gaussian;
+pub mod hyperparameters;
 pub mod normalizer;
 pub mod off_policy;
 pub mod ppo;
 pub mod random;
 pub mod rbf_agent;
+pub mod saved;
 pub mod sac;
 pub mod td3;
 
-/// A bad hyperparameter: the key (relative to the run spec) and what is wrong.
-#[derive(Debug, Clone, PartialEq)]
-pub struct HyperError {
-    pub key: String,
-    pub message: String,
-}
-
-impl HyperError {
-    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
-        HyperError {
-            key: key.into(),
-            message: message.into(),
-        }
-    }
-    pub fn key(&self) -> &str {
-        &self.key
-    }
-    pub fn message(&self) -> String {
-        self.message.clone()
-    }
-}
-
-/// Deserialises the hyperparameter section `section` (e.g. "hyperparameters.buffer"); an error
-/// names the key that failed, e.g. `hyperparameters.buffer.per.alpha`.
-pub fn from_section<T: serde::de::DeserializeOwned>(
-    value: serde_yaml::Value,
-    section: &str,
-) -> Result<T, HyperError> {
-    serde_path_to_error::deserialize(value).map_err(|e| {
-        let path = e.path().to_string();
-        let key = if path.is_empty() || path == "." {
-            section.to_string()
-        } else {
-            format!("{section}.{path}")
-        };
-        HyperError::new(key, e.into_inner().to_string())
-    })
-}
-
-/// A learner's hyperparameter struct: serde defaults plus range checks.
-pub trait Hyperparameters: serde::Serialize + serde::de::DeserializeOwned {
-    /// Err((field, message)) for the first value out of range.
-    fn validate(&self) -> Result<(), (String, String)>;
-}
+pub use hyperparameters::{from_section, HyperError, Hyperparameters};
+use hyperparameters::{parse_as, resolve_as};
 
 /// Every algorithm name `runner` knows.
 pub const ALGORITHMS: &[&str] = &["rbf_dqn", "td3", "sac", "ppo", "random", "cqn"];
-
-fn resolve_as<T: Hyperparameters>(
-    value: &serde_yaml::Value,
-) -> Result<serde_yaml::Value, HyperError> {
-    let cfg: T = parse_as(value)?;
-    Ok(serde_yaml::to_value(&cfg).expect("hyperparameters serialise"))
-}
-
-fn parse_as<T: Hyperparameters>(value: &serde_yaml::Value) -> Result<T, HyperError> {
-    let value = match value {
-        serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
-        v => v.clone(),
-    };
-    let cfg: T = from_section(value, "hyperparameters")?;
-    cfg.validate()
-        .map_err(|(field, msg)| HyperError::new(format!("hyperparameters.{field}"), msg))?;
-    Ok(cfg)
-}
 
 fn unknown_algorithm(name: &str) -> HyperError {
     HyperError::new(

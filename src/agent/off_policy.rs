@@ -6,7 +6,7 @@
 //! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
 
 use super::normalizer::Normalizer;
-use super::{Agent, BuildContext, HyperError, RunLength, Transition, UpdateStats};
+use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength, Transition, UpdateStats};
 use crate::buffer::{Batch, BufferConfig, ReplayBuffer};
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -429,4 +429,43 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
         };
         Ok(())
     }
+}
+
+/// Splits an off-policy hyperparameter mapping (learner keys, `buffer:`, `normalize:`), with
+/// the buffer's capacity defaulting to `capacity` rows, and checks the learner's keys.
+pub fn parse_off_policy<C: Hyperparameters>(
+    value: &serde_yaml::Value,
+    run: RunLength,
+    capacity: usize,
+) -> Result<(C, Sections), HyperError> {
+    let mut value = match value {
+        serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
+        v => v.clone(),
+    };
+    if let Some(map) = value.as_mapping_mut() {
+        let buffer = map
+            .entry("buffer".into())
+            .or_insert_with(|| serde_yaml::Value::Mapping(Default::default()));
+        if let Some(b) = buffer.as_mapping_mut() {
+            b.entry("capacity".into())
+                .or_insert_with(|| serde_yaml::Value::from(capacity as u64));
+        }
+    }
+    let sections = split_sections(&value, run)?;
+    let cfg: C = super::from_section(sections.learner.clone(), "hyperparameters")?;
+    cfg.validate().map_err(|e| e.within("hyperparameters"))?;
+    Ok((cfg, sections))
+}
+
+/// The resolved mapping (every default written out) of an off-policy learner.
+pub fn resolve_off_policy<C: Hyperparameters>(
+    value: &serde_yaml::Value,
+    run: RunLength,
+    capacity: usize,
+) -> Result<serde_yaml::Value, HyperError> {
+    let (cfg, sections) = parse_off_policy::<C>(value, run, capacity)?;
+    Ok(join_sections(
+        serde_yaml::to_value(&cfg).expect("config serialises"),
+        &sections,
+    ))
 }

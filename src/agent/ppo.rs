@@ -19,16 +19,18 @@
 //! own streams; the rollout, the pending step, the normaliser, the optimizer and the counters
 //! are all in the checkpoint, so a run stopped in the middle of a rollout resumes exactly.
 
-use super::actor_critic::{
-    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
-    check_saved, check_unit, check_widths, copy_saved, row, InvalidConfig,
+use super::batch::row;
+use super::hyperparameters::{
+    bad, check_at_least, check_fraction, check_non_negative, check_positive, check_unit,
+    check_widths, parse_as,
 };
 use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
 use super::nets::{named_values, to_vec, Activation, Init, Mlp};
 use super::normalizer::Normalizer;
 use super::off_policy::NormalizeConfig;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};
-use super::{Agent, BuildContext, Dims, HyperError, Transition, UpdateStats};
+use super::saved::{copy_saved, read_networks, read_state, Arch};
+use super::{Agent, BuildContext, Dims, HyperError, Hyperparameters, Transition, UpdateStats};
 use crate::codec::{Dec, Enc};
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -103,8 +105,8 @@ impl Default for PpoConfig {
     }
 }
 
-impl PpoConfig {
-    pub fn validate(&self) -> Result<(), InvalidConfig> {
+impl Hyperparameters for PpoConfig {
+    fn validate(&self) -> Result<(), HyperError> {
         check_positive("lr", self.lr)?;
         check_at_least("n_steps", self.n_steps, 1)?;
         check_at_least(
@@ -112,8 +114,8 @@ impl PpoConfig {
             self.batch_size,
             if self.normalize_advantage { 2 } else { 1 },
         )
-        .map_err(|e| InvalidConfig {
-            reason: format!("{} (advantage normalisation needs 2)", e.reason),
+        .map_err(|e| HyperError {
+            message: format!("{} (advantage normalisation needs 2)", e.message),
             ..e
         })?;
         if self.batch_size > self.n_steps {
@@ -312,7 +314,7 @@ pub struct Ppo {
 
 impl Ppo {
     /// Networks from the run seed (stream `ppo/init`: 0 policy, 1 value).
-    pub fn new(cfg: PpoConfig, dims: Dims, seed: u64) -> Result<Self, InvalidConfig> {
+    pub fn new(cfg: PpoConfig, dims: Dims, seed: u64) -> Result<Self, HyperError> {
         cfg.validate()?;
         if dims.obs + dims.goal < 1 {
             return Err(bad(
@@ -684,8 +686,6 @@ impl Agent for Ppo {
     }
 
     fn load(&mut self, ck: &Checkpoint) -> Result<(), CheckpointError> {
-        let name = format!("{PREFIX}/state");
-        let saved: SavedState = ck.get_json(&name)?;
         let arch = |d: (usize, usize, usize), c: &PpoConfig| {
             format!(
                 "(obs, goal, action) {d:?}, pi_net {:?}, vf_net {:?}, normalize {}",
@@ -693,20 +693,23 @@ impl Agent for Ppo {
             )
         };
         let ours = arch((self.dims.obs, self.dims.goal, self.dims.action), &self.cfg);
-        let theirs = arch(saved.dims, &saved.config);
-        if ours != theirs {
-            return Err(arch_mismatch(&name, theirs, ours));
-        }
+        let saved: SavedState = read_state(
+            ck,
+            &format!("{PREFIX}/state"),
+            Arch {
+                label: "",
+                ours,
+                of_saved: |s: &SavedState| arch(s.dims, &s.config),
+            },
+        )?;
         let rollout_name = format!("{PREFIX}/rollout");
         let rollout = Rollout::decode(ck.get(&rollout_name)?, self.input_dim(), self.dims.action)
             .map_err(|reason| CheckpointError::Section {
             section: rollout_name,
             reason,
         })?;
-        let nets = format!("{PREFIX}/networks");
-        let tensors = ck.get_tensors(&nets)?;
         let mut params = self.named_parameters();
-        check_saved(&nets, &params, &tensors)?;
+        let tensors = read_networks(ck, &format!("{PREFIX}/networks"), &params)?;
         let mut norm = self.norm.clone();
         if let Some(n) = &mut norm {
             n.load(ck, &format!("{PREFIX}/normalizer"))?;
@@ -727,24 +730,14 @@ impl Agent for Ppo {
     }
 }
 
-fn parse(value: &serde_yaml::Value) -> Result<PpoConfig, HyperError> {
-    let value = match value {
-        serde_yaml::Value::Null => serde_yaml::Value::Mapping(Default::default()),
-        v => v.clone(),
-    };
-    let cfg: PpoConfig = super::from_section(value, "hyperparameters")?;
-    cfg.validate().map_err(InvalidConfig::into_hyper)?;
-    Ok(cfg)
-}
-
 /// Checks PPO's hyperparameters and writes every default out.
 pub fn resolve(value: &serde_yaml::Value) -> Result<serde_yaml::Value, HyperError> {
-    Ok(serde_yaml::to_value(parse(value)?).expect("config serialises"))
+    Ok(serde_yaml::to_value(parse_as::<PpoConfig>(value)?).expect("config serialises"))
 }
 
 pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let cfg = parse(value)?;
+    let cfg: PpoConfig = parse_as(value)?;
     Ok(Box::new(
-        Ppo::new(cfg, ctx.dims, ctx.seed).map_err(InvalidConfig::into_hyper)?,
+        Ppo::new(cfg, ctx.dims, ctx.seed).map_err(|e| e.within("hyperparameters"))?,
     ))
 }

@@ -1,6 +1,6 @@
 //! `random`: uniform actions in [-1, 1]^A, the reference point every learner must beat.
 
-use super::{Agent, Dims, Hyperparameters, Transition, UpdateStats};
+use super::{Agent, Dims, HyperError, Hyperparameters, Transition, UpdateStats};
 use crate::codec::{Dec, Enc};
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 pub struct RandomConfig {}
 
 impl Hyperparameters for RandomConfig {
-    fn validate(&self) -> Result<(), (String, String)> {
+    fn validate(&self) -> Result<(), HyperError> {
         Ok(())
     }
 }

@@ -1,8 +1,10 @@
 //! `rbf_dqn` as an [`Agent`](super::Agent): the learner of [`super::rbf_dqn`] on the shared
 //! off-policy loop (buffer, HER, PER, normalisation), updated after every episode.
 
-use super::actor_critic::{parse_off_policy, resolve_off_policy, InvalidConfig, LearnerConfig};
-use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::off_policy::{
+    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
+    UpdateSchedule,
+};
 use super::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use super::{Agent, BuildContext, HyperError, RunLength};
 use crate::buffer::Batch;
@@ -41,12 +43,6 @@ impl OffPolicyLearner for RbfDqn {
 /// The buffer holds 500k rows unless told otherwise (the seed paper's co-authors' setting).
 const DEFAULT_CAPACITY: usize = 500_000;
 
-impl LearnerConfig for RbfDqnConfig {
-    fn validate(&self) -> Result<(), InvalidConfig> {
-        RbfDqnConfig::validate(self)
-    }
-}
-
 pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
     resolve_off_policy::<RbfDqnConfig>(value, run, DEFAULT_CAPACITY)
 }
@@ -62,7 +58,7 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
         gradient_steps: 0,
     };
     let learner = RbfDqn::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(InvalidConfig::into_hyper)?;
+        .map_err(|e| e.within("hyperparameters"))?;
     Ok(Box::new(OffPolicyAgent::new(
         "rbf_dqn", learner, &sections, schedule, ctx,
     )?))

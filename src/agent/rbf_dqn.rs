@@ -8,12 +8,14 @@
 //! head, Polyak target updates after every step, dropout on the location head in training only.
 //! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
 
-use super::actor_critic::{bad, input_rows, InvalidConfig};
+use super::batch::{check_batch, input_rows, BatchError};
 use super::gaussian::standard_normal;
 use super::layers::{self, Precision};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::optim::{clip_grad_norm_of, Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
+use super::saved::{load_learner, save_learner, Arch};
+use super::hyperparameters::{bad, HyperError, Hyperparameters};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -21,192 +23,11 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-/// How training actions explore.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Exploration {
-    /// Uniform random action with probability epsilon = 1 / episode^(1/p), else greedy.
-    EpsilonGreedy,
-    /// Greedy action plus N(0, noise_std^2) per dimension, clipped to the action bound.
-    Gaussian,
-}
+mod config;
+#[cfg(test)]
+mod tests;
 
-/// The optimizer of both heads (each head keeps its own learning rate).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OptimizerKind {
-    /// RMSprop (alpha `rmsprop_alpha`, eps `rmsprop_eps`), as Asadi et al.'s first code.
-    Rmsprop,
-    /// Adam (betas 0.9, 0.999, eps `adam_eps`), as the later hyperparameter files of the
-    /// authors' code (`optimizer,Adam` in SreehariRamMohan/rainbow_RBFDQN
-    /// `rbf_hyper_parameters/Drawer.hyper`).
-    Adam,
-}
-
-/// The per-transition TD loss.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum TdLoss {
-    /// (Q - y)^2, as the authors' code (MSE).
-    Squared,
-    /// Huber: 0.5 d^2 for |d| <= huber_delta, else huber_delta (|d| - huber_delta / 2).
-    Huber,
-}
-
-/// RBF-DQN hyperparameters. Defaults: see README ("Learners") and `configs/ablation.yaml` for
-/// where each comes from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RbfDqnConfig {
-    /// Number of centroids N.
-    pub num_centroids: usize,
-    /// RBF temperature (fixed).
-    pub beta: f64,
-    /// Learning rate of the value head.
-    pub lr: f64,
-    /// Learning rate of the location head.
-    pub lr_location: f64,
-    pub optimizer: OptimizerKind,
-    pub rmsprop_alpha: f64,
-    pub rmsprop_eps: f64,
-    pub adam_eps: f64,
-    pub gamma: f64,
-    /// Polyak coefficient of the target update after every gradient step.
-    pub tau: f64,
-    /// Dropout probability on the location head's hidden layers (training only).
-    pub dropout: f64,
-    /// Hidden widths of the value head.
-    pub value_hidden: Vec<usize>,
-    /// Hidden widths of the location head.
-    pub location_hidden: Vec<usize>,
-    /// Centroids are tanh(...) times this bound; random actions are uniform in [-bound, bound].
-    pub action_bound: f64,
-    pub exploration: Exploration,
-    /// p in epsilon = 1 / episode^(1/p).
-    pub epsilon_power: f64,
-    /// Standard deviation of the Gaussian exploration variant.
-    pub noise_std: f64,
-    /// Online net picks the best centroid of s', target net evaluates it.
-    pub double_q: bool,
-    /// Value head as state value plus mean-subtracted centroid advantages.
-    pub dueling: bool,
-    /// Gradient steps after each training episode.
-    pub updates_per_episode: usize,
-    pub batch_size: usize,
-    /// Updates start once the buffer holds this many transitions.
-    pub learning_starts: usize,
-    /// Number format of the layer products in training (online and target nets): f32, or
-    /// bf16 inputs and weights with f32 accumulation (f32 master weights, optimizer state,
-    /// kernel and TD target). Acting always runs in f32.
-    pub precision: Precision,
-    pub loss: TdLoss,
-    /// Where the Huber loss turns linear.
-    pub huber_delta: f64,
-    /// Clip both heads' joint gradient norm to this before each step (null: no clipping).
-    pub max_grad_norm: Option<f64>,
-}
-
-impl Default for RbfDqnConfig {
-    fn default() -> Self {
-        RbfDqnConfig {
-            num_centroids: 500,
-            beta: 0.05,
-            lr: 1e-5,
-            lr_location: 5e-6,
-            optimizer: OptimizerKind::Rmsprop,
-            rmsprop_alpha: 0.99,
-            rmsprop_eps: 1e-8,
-            adam_eps: 1e-8,
-            gamma: 0.99,
-            tau: 0.005,
-            dropout: 0.4,
-            value_hidden: vec![512, 512, 512],
-            location_hidden: vec![512],
-            action_bound: 1.0,
-            exploration: Exploration::EpsilonGreedy,
-            epsilon_power: 5.0,
-            noise_std: 0.1,
-            double_q: false,
-            dueling: false,
-            updates_per_episode: 1000,
-            batch_size: 256,
-            learning_starts: 256,
-            precision: Precision::F32,
-            loss: TdLoss::Squared,
-            huber_delta: 1.0,
-            max_grad_norm: None,
-        }
-    }
-}
-
-impl RbfDqnConfig {
-    /// Checks every value; the error names the key and the accepted range.
-    pub fn validate(&self) -> Result<(), InvalidConfig> {
-        let positive = |key: &'static str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(key, format!("must be a finite number > 0, got {v}")))
-            }
-        };
-        if self.num_centroids < 1 {
-            return Err(bad("num_centroids", "must be at least 1, got 0".into()));
-        }
-        positive("beta", self.beta)?;
-        positive("huber_delta", self.huber_delta)?;
-        if let Some(m) = self.max_grad_norm {
-            positive("max_grad_norm", m)?;
-        }
-        positive("lr", self.lr)?;
-        positive("lr_location", self.lr_location)?;
-        if !(0.0..1.0).contains(&self.rmsprop_alpha) {
-            return Err(bad(
-                "rmsprop_alpha",
-                format!("must be in [0, 1), got {}", self.rmsprop_alpha),
-            ));
-        }
-        positive("rmsprop_eps", self.rmsprop_eps)?;
-        positive("adam_eps", self.adam_eps)?;
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(bad(
-                "gamma",
-                format!("must be in (0, 1], got {}", self.gamma),
-            ));
-        }
-        if !(self.tau > 0.0 && self.tau <= 1.0) {
-            return Err(bad("tau", format!("must be in (0, 1], got {}", self.tau)));
-        }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return Err(bad(
-                "dropout",
-                format!("must be in [0, 1), got {}", self.dropout),
-            ));
-        }
-        for (key, sizes) in [
-            ("value_hidden", &self.value_hidden),
-            ("location_hidden", &self.location_hidden),
-        ] {
-            if let Some(i) = sizes.iter().position(|&h| h == 0) {
-                return Err(bad(
-                    key,
-                    format!("layer {i} has width 0; widths must be >= 1"),
-                ));
-            }
-        }
-        positive("action_bound", self.action_bound)?;
-        positive("epsilon_power", self.epsilon_power)?;
-        if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(bad(
-                "noise_std",
-                format!("must be a finite number >= 0, got {}", self.noise_std),
-            ));
-        }
-        if self.batch_size < 1 {
-            return Err(bad("batch_size", "must be at least 1, got 0".into()));
-        }
-        Ok(())
-    }
-}
+pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss};
 
 /// What one gradient step reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -225,11 +46,6 @@ struct HeadPass {
     d_value_out: Tensor,
     d_location_out: Tensor,
 }
-
-/// A batch that does not fit the learner.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("rbf_dqn update: {0}")]
-pub struct BatchError(pub String);
 
 /// RMSprop or Adam over both heads.
 #[derive(Debug)]
@@ -327,7 +143,7 @@ impl RbfDqn {
         goal_dim: usize,
         action_dim: usize,
         seed: u64,
-    ) -> Result<Self, InvalidConfig> {
+    ) -> Result<Self, HyperError> {
         cfg.validate()?;
         if obs_dim + goal_dim < 1 {
             return Err(bad(
@@ -590,9 +406,11 @@ impl RbfDqn {
 
     /// One gradient step on `batch`, then the Polyak target update.
     pub fn update(&mut self, batch: &Batch) -> Result<UpdateOutput, BatchError> {
-        batch
-            .check_shape((self.obs_dim, self.goal_dim, self.action_dim))
-            .map_err(BatchError)?;
+        check_batch(
+            "rbf_dqn",
+            batch,
+            (self.obs_dim, self.goal_dim, self.action_dim),
+        )?;
         let bsz = batch.size;
         let (o, g) = (self.obs_dim, self.goal_dim);
         let x = input_rows(&batch.obs, &batch.desired_goal, bsz, o, g);
@@ -744,233 +562,50 @@ impl RbfDqn {
     /// Writes sections `<prefix>/learner` (config, dims, counters, random streams),
     /// `<prefix>/networks` and `<prefix>/optimizer/{state,meta}`.
     pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        ck.put_json(
-            &format!("{prefix}/learner"),
-            &SavedState {
-                config: self.cfg.clone(),
-                obs_dim: self.obs_dim,
-                goal_dim: self.goal_dim,
-                action_dim: self.action_dim,
-                gradient_steps: self.gradient_steps,
-                dropout_rng: self.dropout_rng.clone(),
-                explore_rng: self.explore_rng.clone(),
-            },
-        );
-        ck.put_tensors(&format!("{prefix}/networks"), &self.all_named_parameters());
+        let state = SavedState {
+            config: self.cfg.clone(),
+            obs_dim: self.obs_dim,
+            goal_dim: self.goal_dim,
+            action_dim: self.action_dim,
+            gradient_steps: self.gradient_steps,
+            dropout_rng: self.dropout_rng.clone(),
+            explore_rng: self.explore_rng.clone(),
+        };
+        save_learner(ck, prefix, &state, &self.all_named_parameters());
         self.optimizer.save(ck, &format!("{prefix}/optimizer"));
     }
 
     /// Restores what [`RbfDqn::save`] wrote. The architecture (dims, N, hidden sizes, dueling)
     /// must match; the other hyperparameters are this learner's. Nothing is changed on error.
     pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        let learner_name = format!("{prefix}/learner");
-        let saved: SavedState = ck.get_json(&learner_name)?;
-        let arch = |c: &RbfDqnConfig| {
-            (
+        let arch = |dims: (usize, usize, usize), c: &RbfDqnConfig| {
+            let (o, g, a) = dims;
+            let heads = (
                 c.num_centroids,
                 c.value_hidden.clone(),
                 c.location_hidden.clone(),
                 c.dueling,
-            )
+            );
+            format!("{:?}", (o, g, a, heads))
         };
-        let ours = (
-            self.obs_dim,
-            self.goal_dim,
-            self.action_dim,
-            arch(&self.cfg),
-        );
-        let theirs = (
-            saved.obs_dim,
-            saved.goal_dim,
-            saved.action_dim,
-            arch(&saved.config),
-        );
-        if ours != theirs {
-            return Err(CheckpointError::Section {
-                section: learner_name,
-                reason: format!(
-                    "written for (obs, goal, action, (N, value_hidden, location_hidden, \
-                     dueling)) = {theirs:?}, this learner is {ours:?}"
-                ),
-            });
-        }
-        let nets_name = format!("{prefix}/networks");
-        let saved_tensors = ck.get_tensors(&nets_name)?;
+        let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
         let mut params = self.all_named_parameters();
-        if saved_tensors.len() != params.len() {
-            return Err(CheckpointError::Section {
-                section: nets_name,
-                reason: format!("{} tensors, expected {}", saved_tensors.len(), params.len()),
-            });
-        }
-        for ((name, t), (sname, s)) in params.iter().zip(&saved_tensors) {
-            if name != sname || t.size() != s.size() {
-                return Err(CheckpointError::Section {
-                    section: nets_name,
-                    reason: format!(
-                        "found {sname} {:?} where {name} {:?} was expected",
-                        s.size(),
-                        t.size()
-                    ),
-                });
-            }
-        }
+        let optimizer = &mut self.optimizer;
         // The optimizer checks its own sections before changing anything.
-        self.optimizer.load(ck, &format!("{prefix}/optimizer"))?;
-        tch::no_grad(|| {
-            for ((_, t), (_, s)) in params.iter_mut().zip(&saved_tensors) {
-                t.copy_(s);
-            }
-        });
+        let saved: SavedState = load_learner(
+            ck,
+            prefix,
+            Arch {
+                label: "(obs, goal, action, (N, value_hidden, location_hidden, dueling)) = ",
+                ours,
+                of_saved: |s: &SavedState| arch((s.obs_dim, s.goal_dim, s.action_dim), &s.config),
+            },
+            &mut params,
+            |ck| optimizer.load(ck, &format!("{prefix}/optimizer")),
+        )?;
         self.gradient_steps = saved.gradient_steps;
         self.dropout_rng = saved.dropout_rng;
         self.explore_rng = saved.explore_rng;
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The hand-written gradients of the head part against autograd on an independent
-    /// statement of the formulas (dueling, a bound other than 1, PER weights, Huber loss
-    /// through torch's own `huber_loss`).
-    #[test]
-    fn head_gradients_match_autograd() {
-        let (b, n, a) = (6i64, 5i64, 2i64);
-        for (dueling, bound, weighted, loss_kind) in [
-            (false, 1.0, false, TdLoss::Squared),
-            (true, 0.7, true, TdLoss::Squared),
-            (false, 1.0, true, TdLoss::Huber),
-        ] {
-            let delta = 0.3;
-            let cfg = RbfDqnConfig {
-                num_centroids: n as usize,
-                beta: 1.3,
-                dueling,
-                action_bound: bound,
-                loss: loss_kind,
-                huber_delta: delta,
-                value_hidden: vec![4],
-                location_hidden: vec![4],
-                ..RbfDqnConfig::default()
-            };
-            let l = RbfDqn::new(cfg, 2, 1, a as usize, 0).unwrap();
-            let mut rng = stream(3, "head-grad-test", 0);
-            let mut draw = |len: i64, lo: f32, hi: f32| -> Tensor {
-                let v: Vec<f32> = (0..len).map(|_| rng.gen_range(lo..hi)).collect();
-                Tensor::of_slice(&v)
-            };
-            let nv = if dueling { n + 1 } else { n };
-            let out_v = draw(b * nv, -2.0, 2.0).reshape(&[b, nv]);
-            let out_l = draw(b * n * a, -1.5, 1.5).reshape(&[b, n * a]);
-            let actions = draw(b * a, -0.7, 0.7).reshape(&[b, a]);
-            let y = draw(b, -1.0, 1.0);
-            let weights = weighted.then(|| draw(b, 0.2, 1.0));
-            let got = l.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
-
-            let ov = out_v.copy().set_requires_grad(true);
-            let ol = out_l.copy().set_requires_grad(true);
-            let values = if dueling {
-                let adv = ov.narrow(1, 1, n);
-                ov.narrow(1, 0, 1) + &adv - adv.mean_dim(&[1i64][..], true, Kind::Float)
-            } else {
-                ov.shallow_clone()
-            };
-            let centroids = (ol.tanh() * bound).reshape(&[b, n, a]);
-            let q = q_at_actions(&centroids, &values, &actions, 1.3);
-            let sq = match loss_kind {
-                TdLoss::Squared => (q - &y).square(),
-                TdLoss::Huber => q.huber_loss(&y, tch::Reduction::None, delta),
-            };
-            let loss = match &weights {
-                Some(w) => (sq * w).mean(Kind::Float),
-                None => sq.mean(Kind::Float),
-            };
-            loss.backward();
-            let close = |name: &str, g: &Tensor, want: &Tensor| {
-                let (g, w) = (to_vec(g), to_vec(want));
-                let scale = w.iter().fold(0f32, |m, x| m.max(x.abs()));
-                assert!(scale > 0.0, "{name}: zero gradient");
-                for (x, y) in g.iter().zip(&w) {
-                    assert!((x - y).abs() <= 1e-5 * scale, "{name}: {x} vs {y}");
-                }
-            };
-            let rel = (got.loss.double_value(&[]) - loss.double_value(&[])).abs();
-            assert!(rel <= 1e-6 * loss.double_value(&[]), "loss");
-            close("value output", &got.d_value_out, &ov.grad());
-            close("location output", &got.d_location_out, &ol.grad());
-        }
-    }
-
-    #[test]
-    fn defaults_are_valid_and_match_the_references() {
-        let c = RbfDqnConfig::default();
-        c.validate().unwrap();
-        assert_eq!(
-            (c.num_centroids, c.beta, c.lr, c.lr_location),
-            (500, 0.05, 1e-5, 5e-6)
-        );
-        assert_eq!(
-            (c.batch_size, c.updates_per_episode, c.learning_starts),
-            (256, 1000, 256)
-        );
-    }
-
-    #[test]
-    fn invalid_values_name_their_key() {
-        type Set = fn(&mut RbfDqnConfig);
-        let cases: Vec<(Set, &str)> = vec![
-            (|c| c.num_centroids = 0, "num_centroids"),
-            (|c| c.beta = 0.0, "beta"),
-            (|c| c.lr = -1.0, "lr"),
-            (|c| c.lr_location = f64::NAN, "lr_location"),
-            (|c| c.gamma = 0.0, "gamma"),
-            (|c| c.gamma = 1.5, "gamma"),
-            (|c| c.dropout = 1.0, "dropout"),
-            (|c| c.tau = 0.0, "tau"),
-            (|c| c.value_hidden = vec![64, 0], "value_hidden"),
-            (|c| c.rmsprop_alpha = 1.0, "rmsprop_alpha"),
-            (|c| c.batch_size = 0, "batch_size"),
-            (|c| c.noise_std = -0.1, "noise_std"),
-            (|c| c.adam_eps = 0.0, "adam_eps"),
-        ];
-        for (set, key) in cases {
-            let mut c = RbfDqnConfig::default();
-            set(&mut c);
-            let e = c.validate().unwrap_err();
-            assert_eq!(e.key, key, "{e}");
-            assert!(e.to_string().starts_with(&format!("{key}: ")), "{e}");
-        }
-        let edge = RbfDqnConfig {
-            gamma: 1.0,
-            dropout: 0.0,
-            ..RbfDqnConfig::default()
-        };
-        edge.validate().unwrap();
-    }
-
-    #[test]
-    fn unknown_keys_are_rejected_and_missing_keys_default() {
-        let c: RbfDqnConfig = serde_yaml::from_str("num_centroids: 100\nbeta: 1.0\n").unwrap();
-        assert_eq!(c.num_centroids, 100);
-        assert_eq!(c.lr, 1e-5);
-        let e = serde_yaml::from_str::<RbfDqnConfig>("num_centroid: 100\n")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("unknown field `num_centroid`"), "{e}");
-        let c: RbfDqnConfig = serde_yaml::from_str("exploration: gaussian\n").unwrap();
-        assert_eq!(c.exploration, Exploration::Gaussian);
-        assert_eq!(c.precision, Precision::F32);
-        let c: RbfDqnConfig = serde_yaml::from_str("precision: bf16\n").unwrap();
-        assert_eq!(c.precision, Precision::Bf16);
-        let e = serde_yaml::from_str::<RbfDqnConfig>("precision: fp16\n")
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("unknown variant `fp16`, expected `f32` or `bf16`"),
-            "{e}"
-        );
     }
 }

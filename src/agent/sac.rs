@@ -13,16 +13,18 @@
 //! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
 //! own streams.
 
-use super::actor_critic::{
-    arch_mismatch, bad, check_at_least, check_fraction, check_positive, check_saved, check_widths,
-    copy_saved, load_optimizers, min_q, parse_off_policy, q_value, resolve_off_policy, row,
-    uniform_action, BatchError, BatchTensors, InvalidConfig, LearnerConfig,
-};
+use super::actor_critic::{min_q, q_value, uniform_action};
+use super::batch::{row, BatchError, BatchTensors};
+use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
-use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::off_policy::{
+    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
+    UpdateSchedule,
+};
 use super::optim::{Adam, ParamGroup};
-use super::{Agent, BuildContext, HyperError, RunLength};
+use super::saved::{load_learner, load_optimizers, save_learner, Arch};
+use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -99,8 +101,8 @@ impl Default for SacConfig {
     }
 }
 
-impl LearnerConfig for SacConfig {
-    fn validate(&self) -> Result<(), InvalidConfig> {
+impl Hyperparameters for SacConfig {
+    fn validate(&self) -> Result<(), HyperError> {
         check_positive("lr", self.lr)?;
         check_fraction("gamma", self.gamma)?;
         check_fraction("tau", self.tau)?;
@@ -191,7 +193,7 @@ impl Sac {
         goal_dim: usize,
         action_dim: usize,
         seed: u64,
-    ) -> Result<Self, InvalidConfig> {
+    ) -> Result<Self, HyperError> {
         cfg.validate()?;
         if obs_dim + goal_dim < 1 {
             return Err(bad(
@@ -432,17 +434,14 @@ impl Sac {
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic,alpha}_optimizer`.
     pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        ck.put_json(
-            &format!("{prefix}/learner"),
-            &SavedState {
-                config: self.cfg.clone(),
-                dims: (self.obs_dim, self.goal_dim, self.action_dim),
-                updates: self.updates,
-                explore_rng: self.explore_rng.clone(),
-                update_rng: self.update_rng.clone(),
-            },
-        );
-        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        let state = SavedState {
+            config: self.cfg.clone(),
+            dims: (self.obs_dim, self.goal_dim, self.action_dim),
+            updates: self.updates,
+            explore_rng: self.explore_rng.clone(),
+            update_rng: self.update_rng.clone(),
+        };
+        save_learner(ck, prefix, &state, &self.named_parameters());
         self.actor_opt
             .save(ck, &format!("{prefix}/actor_optimizer"));
         self.critic_opt
@@ -453,8 +452,6 @@ impl Sac {
 
     /// Restores what [`Sac::save`] wrote; the architecture must match. Nothing changes on error.
     pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        let name = format!("{prefix}/learner");
-        let saved: SavedState = ck.get_json(&name)?;
         let arch = |d: (usize, usize, usize), c: &SacConfig| {
             format!(
                 "(obs, goal, action) {d:?}, net_arch {:?}, {} critics",
@@ -462,23 +459,28 @@ impl Sac {
             )
         };
         let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
-        let theirs = arch(saved.dims, &saved.config);
-        if ours != theirs {
-            return Err(arch_mismatch(&name, theirs, ours));
-        }
-        let nets = format!("{prefix}/networks");
-        let tensors = ck.get_tensors(&nets)?;
         let mut params = self.named_parameters();
-        check_saved(&nets, &params, &tensors)?;
-        load_optimizers(
+        let opts = (&mut self.actor_opt, &mut self.critic_opt, &mut self.alpha_opt);
+        let saved: SavedState = load_learner(
             ck,
-            &mut [
-                (&mut self.actor_opt, format!("{prefix}/actor_optimizer")),
-                (&mut self.critic_opt, format!("{prefix}/critic_optimizer")),
-                (&mut self.alpha_opt, format!("{prefix}/alpha_optimizer")),
-            ],
+            prefix,
+            Arch {
+                label: "",
+                ours,
+                of_saved: |s: &SavedState| arch(s.dims, &s.config),
+            },
+            &mut params,
+            |ck| {
+                load_optimizers(
+                    ck,
+                    &mut [
+                        (opts.0, format!("{prefix}/actor_optimizer")),
+                        (opts.1, format!("{prefix}/critic_optimizer")),
+                        (opts.2, format!("{prefix}/alpha_optimizer")),
+                    ],
+                )
+            },
         )?;
-        copy_saved(&mut params, &tensors);
         self.updates = saved.updates;
         self.explore_rng = saved.explore_rng;
         self.update_rng = saved.update_rng;
@@ -523,7 +525,7 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
         gradient_steps: cfg.gradient_steps,
     };
     let learner = Sac::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(InvalidConfig::into_hyper)?;
+        .map_err(|e| e.within("hyperparameters"))?;
     Ok(Box::new(OffPolicyAgent::new(
         "sac", learner, &sections, schedule, ctx,
     )?))

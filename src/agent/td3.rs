@@ -12,17 +12,20 @@
 //! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
 //! random draw comes from the learner's own streams.
 
-use super::actor_critic::{
-    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
-    check_saved, check_widths, copy_saved, load_optimizers, min_q, parse_off_policy, q_value,
-    resolve_off_policy, row, uniform_action, BatchError, BatchTensors, InvalidConfig,
-    LearnerConfig,
+use super::actor_critic::{min_q, q_value, uniform_action};
+use super::batch::{row, BatchError, BatchTensors};
+use super::hyperparameters::{
+    bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
 use super::gaussian::{normal_tensor, standard_normal};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
-use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::off_policy::{
+    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
+    UpdateSchedule,
+};
 use super::optim::{Adam, ParamGroup};
-use super::{Agent, BuildContext, HyperError, RunLength};
+use super::saved::{load_learner, load_optimizers, save_learner, Arch};
+use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -84,8 +87,8 @@ impl Default for Td3Config {
     }
 }
 
-impl LearnerConfig for Td3Config {
-    fn validate(&self) -> Result<(), InvalidConfig> {
+impl Hyperparameters for Td3Config {
+    fn validate(&self) -> Result<(), HyperError> {
         check_positive("lr", self.lr)?;
         check_fraction("gamma", self.gamma)?;
         check_fraction("tau", self.tau)?;
@@ -137,7 +140,7 @@ impl Td3 {
         goal_dim: usize,
         action_dim: usize,
         seed: u64,
-    ) -> Result<Self, InvalidConfig> {
+    ) -> Result<Self, HyperError> {
         cfg.validate()?;
         if obs_dim + goal_dim < 1 {
             return Err(bad(
@@ -334,17 +337,14 @@ impl Td3 {
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/{actor,critic}_optimizer`.
     pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        ck.put_json(
-            &format!("{prefix}/learner"),
-            &SavedState {
-                config: self.cfg.clone(),
-                dims: (self.obs_dim, self.goal_dim, self.action_dim),
-                updates: self.updates,
-                explore_rng: self.explore_rng.clone(),
-                noise_rng: self.noise_rng.clone(),
-            },
-        );
-        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        let state = SavedState {
+            config: self.cfg.clone(),
+            dims: (self.obs_dim, self.goal_dim, self.action_dim),
+            updates: self.updates,
+            explore_rng: self.explore_rng.clone(),
+            noise_rng: self.noise_rng.clone(),
+        };
+        save_learner(ck, prefix, &state, &self.named_parameters());
         self.actor_opt
             .save(ck, &format!("{prefix}/actor_optimizer"));
         self.critic_opt
@@ -353,8 +353,6 @@ impl Td3 {
 
     /// Restores what [`Td3::save`] wrote; the architecture must match. Nothing changes on error.
     pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        let name = format!("{prefix}/learner");
-        let saved: SavedState = ck.get_json(&name)?;
         let arch = |d: (usize, usize, usize), c: &Td3Config| {
             format!(
                 "(obs, goal, action) {d:?}, net_arch {:?}, {} critics",
@@ -362,22 +360,27 @@ impl Td3 {
             )
         };
         let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
-        let theirs = arch(saved.dims, &saved.config);
-        if ours != theirs {
-            return Err(arch_mismatch(&name, theirs, ours));
-        }
-        let nets = format!("{prefix}/networks");
-        let tensors = ck.get_tensors(&nets)?;
         let mut params = self.named_parameters();
-        check_saved(&nets, &params, &tensors)?;
-        load_optimizers(
+        let (actor_opt, critic_opt) = (&mut self.actor_opt, &mut self.critic_opt);
+        let saved: SavedState = load_learner(
             ck,
-            &mut [
-                (&mut self.actor_opt, format!("{prefix}/actor_optimizer")),
-                (&mut self.critic_opt, format!("{prefix}/critic_optimizer")),
-            ],
+            prefix,
+            Arch {
+                label: "",
+                ours,
+                of_saved: |s: &SavedState| arch(s.dims, &s.config),
+            },
+            &mut params,
+            |ck| {
+                load_optimizers(
+                    ck,
+                    &mut [
+                        (actor_opt, format!("{prefix}/actor_optimizer")),
+                        (critic_opt, format!("{prefix}/critic_optimizer")),
+                    ],
+                )
+            },
         )?;
-        copy_saved(&mut params, &tensors);
         self.updates = saved.updates;
         self.explore_rng = saved.explore_rng;
         self.noise_rng = saved.noise_rng;
@@ -421,7 +424,7 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
         gradient_steps: cfg.gradient_steps,
     };
     let learner = Td3::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(InvalidConfig::into_hyper)?;
+        .map_err(|e| e.within("hyperparameters"))?;
     Ok(Box::new(OffPolicyAgent::new(
         "td3", learner, &sections, schedule, ctx,
     )?))

@@ -109,8 +109,13 @@ pub enum SpecError {
         path: String,
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    /// A bad value: the key it is under (none for YAML that does not parse) and what is wrong.
+    #[error("{path}: {}{message}", .key.as_ref().map_or(String::new(), |k| format!("{k}: ")))]
+    Invalid {
+        path: String,
+        key: Option<String>,
+        message: String,
+    },
 }
 
 impl RunSpec {
@@ -126,6 +131,7 @@ impl RunSpec {
     pub fn from_yaml(text: &str, path: &str) -> Result<RunSpec, SpecError> {
         let spec: RunSpec = serde_yaml::from_str(text).map_err(|e| SpecError::Invalid {
             path: path.to_string(),
+            key: None,
             message: e.to_string(),
         })?;
         spec.resolve(path)
@@ -148,7 +154,8 @@ impl RunSpec {
     pub fn resolve(mut self, path: &str) -> Result<RunSpec, SpecError> {
         let invalid = |key: &str, message: String| SpecError::Invalid {
             path: path.to_string(),
-            message: format!("{key}: {message}"),
+            key: Some(key.to_string()),
+            message,
         };
         if !crate::env::tasks::NAMES.contains(&self.task.as_str()) {
             return Err(invalid(
@@ -208,7 +215,7 @@ impl RunSpec {
                 max_steps: self.max_steps,
             },
         )
-        .map_err(|m| invalid(m.key(), m.message()))?;
+        .map_err(|e| invalid(&e.key, e.message))?;
         Ok(self)
     }
 }

@@ -1,7 +1,7 @@
 //! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
-use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec};
+use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec, SpecError};
 use super::run::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -351,9 +351,16 @@ impl Sweep {
                     };
                     let rs = rs.resolve(shown).map_err(|e| {
                         // Point at the sweep key the value came from.
-                        let msg = e.to_string();
-                        let rest = msg.strip_prefix(&format!("{shown}: ")).unwrap_or(&msg);
-                        let key = rest.split(':').next().unwrap_or("");
+                        let (key, message) = match e {
+                            SpecError::Invalid {
+                                key: Some(key),
+                                message,
+                                ..
+                            } => (key, message),
+                            e => return anyhow::Error::new(e),
+                        };
+                        let key = key.as_str();
+                        let rest = format!("{key}: {message}");
                         let from_task = match key {
                             "max_steps" => ts.max_steps.is_some(),
                             "eps" => ts.eps.is_some(),
@@ -368,7 +375,6 @@ impl Sweep {
                             })
                         });
                         if let (Some(o), Some(k)) = (origin, grid_key) {
-                            let message = rest.split_once(": ").map_or(rest, |x| x.1);
                             anyhow::anyhow!(
                                 "{shown}: variants.{}.grid.{k}: {message} (in {vname})",
                                 o.variant
