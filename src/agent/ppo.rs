@@ -20,18 +20,13 @@
 //! are all in the checkpoint, so a run stopped in the middle of a rollout resumes exactly.
 
 use super::batch::row;
-use super::hyperparameters::{
-    bad, check_at_least, check_fraction, check_non_negative, check_positive, check_unit,
-    check_widths, parse_as,
-};
+use super::hyperparameters::{bad, check_at_least, parse_as};
 use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
-use super::nets::{named_values, to_vec, Activation, Init, Mlp};
+use super::nets::{named_values, to_vec, Init, Mlp};
 use super::normalizer::Normalizer;
-use super::off_policy::NormalizeConfig;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};
 use super::saved::{copy_saved, read_networks, read_state, Arch};
 use super::{Agent, BuildContext, Dims, HyperError, Hyperparameters, Transition, UpdateStats};
-use crate::codec::{Dec, Enc};
 use crate::env::GoalObs;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};
@@ -40,230 +35,11 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-/// PPO hyperparameters; defaults are stable-baselines3's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PpoConfig {
-    /// Adam learning rate (constant).
-    pub lr: f64,
-    /// Transitions per rollout.
-    pub n_steps: usize,
-    /// Minibatch size.
-    pub batch_size: usize,
-    /// Passes over each rollout.
-    pub n_epochs: usize,
-    pub gamma: f64,
-    pub gae_lambda: f64,
-    /// Probability ratios are clipped to [1 - clip, 1 + clip].
-    pub clip_range: f64,
-    /// Value clipping around the rollout's values (`null`: none, SB3's default).
-    pub clip_range_vf: Option<f64>,
-    /// Advantages normalised to mean 0, std 1 within each minibatch.
-    pub normalize_advantage: bool,
-    pub ent_coef: f64,
-    pub vf_coef: f64,
-    /// Joint L2 norm the gradients are clipped to.
-    pub max_grad_norm: f64,
-    /// Hidden widths of the policy network.
-    pub pi_net: Vec<usize>,
-    /// Hidden widths of the value network.
-    pub vf_net: Vec<usize>,
-    pub activation: Activation,
-    /// Orthogonal init (else PyTorch's default).
-    pub ortho_init: bool,
-    /// Initial value of the state-independent log std.
-    pub log_std_init: f64,
-    pub adam_eps: f64,
-    /// Running mean/std normalisation of observation ++ desired goal (VecNormalize's rules,
-    /// see [`super::normalizer`]).
-    pub normalize: NormalizeConfig,
-}
+mod config;
+mod rollout;
 
-impl Default for PpoConfig {
-    fn default() -> Self {
-        PpoConfig {
-            lr: 3e-4,
-            n_steps: 2048,
-            batch_size: 64,
-            n_epochs: 10,
-            gamma: 0.99,
-            gae_lambda: 0.95,
-            clip_range: 0.2,
-            clip_range_vf: None,
-            normalize_advantage: true,
-            ent_coef: 0.0,
-            vf_coef: 0.5,
-            max_grad_norm: 0.5,
-            pi_net: vec![64, 64],
-            vf_net: vec![64, 64],
-            activation: Activation::Tanh,
-            ortho_init: true,
-            log_std_init: 0.0,
-            adam_eps: 1e-5,
-            normalize: NormalizeConfig::default(),
-        }
-    }
-}
-
-impl Hyperparameters for PpoConfig {
-    fn validate(&self) -> Result<(), HyperError> {
-        check_positive("lr", self.lr)?;
-        check_at_least("n_steps", self.n_steps, 1)?;
-        check_at_least(
-            "batch_size",
-            self.batch_size,
-            if self.normalize_advantage { 2 } else { 1 },
-        )
-        .map_err(|e| HyperError {
-            message: format!("{} (advantage normalisation needs 2)", e.message),
-            ..e
-        })?;
-        if self.batch_size > self.n_steps {
-            return Err(bad(
-                "batch_size",
-                format!(
-                    "must be at most n_steps ({}), got {}",
-                    self.n_steps, self.batch_size
-                ),
-            ));
-        }
-        check_at_least("n_epochs", self.n_epochs, 1)?;
-        check_fraction("gamma", self.gamma)?;
-        check_unit("gae_lambda", self.gae_lambda)?;
-        check_positive("clip_range", self.clip_range)?;
-        if let Some(c) = self.clip_range_vf {
-            check_positive("clip_range_vf", c)?;
-        }
-        check_non_negative("ent_coef", self.ent_coef)?;
-        check_non_negative("vf_coef", self.vf_coef)?;
-        check_positive("max_grad_norm", self.max_grad_norm)?;
-        check_widths("pi_net", &self.pi_net)?;
-        check_widths("vf_net", &self.vf_net)?;
-        if !self.log_std_init.is_finite() {
-            return Err(bad(
-                "log_std_init",
-                format!("must be a finite number, got {}", self.log_std_init),
-            ));
-        }
-        check_positive("adam_eps", self.adam_eps)?;
-        check_positive("normalize.clip", self.normalize.clip)?;
-        Ok(())
-    }
-}
-
-/// Generalised advantage estimates and value targets of a rollout.
-///
-/// `next_values[t]` is V(s_{t+1}), already 0 where the episode terminated; `episode_ends[t]`
-/// marks any episode end (terminated or truncated), where the recursion restarts.
-pub fn gae(
-    rewards: &[f32],
-    values: &[f32],
-    next_values: &[f32],
-    episode_ends: &[bool],
-    gamma: f64,
-    lambda: f64,
-) -> (Vec<f32>, Vec<f32>) {
-    let n = rewards.len();
-    assert!(
-        values.len() == n && next_values.len() == n && episode_ends.len() == n,
-        "gae: every input needs one value per step"
-    );
-    let mut adv = vec![0f32; n];
-    let mut next_adv = 0.0f64;
-    for t in (0..n).rev() {
-        let delta =
-            f64::from(rewards[t]) + gamma * f64::from(next_values[t]) - f64::from(values[t]);
-        let carry = if episode_ends[t] { 0.0 } else { next_adv };
-        next_adv = delta + gamma * lambda * carry;
-        adv[t] = next_adv as f32;
-    }
-    let returns = adv.iter().zip(values).map(|(a, v)| a + v).collect();
-    (adv, returns)
-}
-
-/// The transitions of the rollout being collected.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Rollout {
-    /// T x D (normalised at collection time).
-    pub inputs: Vec<f32>,
-    /// T x A, the unclipped samples.
-    pub actions: Vec<f32>,
-    pub log_probs: Vec<f32>,
-    pub values: Vec<f32>,
-    pub rewards: Vec<f32>,
-    /// V(s_{t+1}); 0 where the episode terminated.
-    pub next_values: Vec<f32>,
-    /// Terminated or truncated.
-    pub episode_ends: Vec<bool>,
-}
-
-impl Rollout {
-    pub fn len(&self) -> usize {
-        self.rewards.len()
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.rewards.is_empty()
-    }
-
-    fn clear(&mut self) {
-        self.inputs.clear();
-        self.actions.clear();
-        self.log_probs.clear();
-        self.values.clear();
-        self.rewards.clear();
-        self.next_values.clear();
-        self.episode_ends.clear();
-    }
-
-    fn encode(&self) -> Vec<u8> {
-        let mut e = Enc::new();
-        let ends: Vec<u64> = self.episode_ends.iter().map(|&b| u64::from(b)).collect();
-        e.f32s(&self.inputs)
-            .f32s(&self.actions)
-            .f32s(&self.log_probs)
-            .f32s(&self.values)
-            .f32s(&self.rewards)
-            .f32s(&self.next_values)
-            .u64s(&ends);
-        e.finish()
-    }
-
-    fn decode(bytes: &[u8], input_dim: usize, action_dim: usize) -> Result<Rollout, String> {
-        let mut d = Dec::new(bytes, "ppo rollout");
-        let r = Rollout {
-            inputs: d.f32s()?,
-            actions: d.f32s()?,
-            log_probs: d.f32s()?,
-            values: d.f32s()?,
-            rewards: d.f32s()?,
-            next_values: d.f32s()?,
-            episode_ends: d.u64s()?.into_iter().map(|v| v != 0).collect(),
-        };
-        d.finish()?;
-        r.check(input_dim, action_dim)?;
-        Ok(r)
-    }
-
-    fn check(&self, input_dim: usize, action_dim: usize) -> Result<(), String> {
-        let n = self.len();
-        for (name, len, want) in [
-            ("inputs", self.inputs.len(), n * input_dim),
-            ("actions", self.actions.len(), n * action_dim),
-            ("log_probs", self.log_probs.len(), n),
-            ("values", self.values.len(), n),
-            ("next_values", self.next_values.len(), n),
-            ("episode_ends", self.episode_ends.len(), n),
-        ] {
-            if len != want {
-                return Err(format!(
-                    "rollout.{name} has {len} values, expected {want} for {n} steps"
-                ));
-            }
-        }
-        Ok(())
-    }
-}
+pub use config::PpoConfig;
+pub use rollout::{gae, Rollout};
 
 /// What `act(explore = true)` remembers for the following `observe`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
