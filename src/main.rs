@@ -253,6 +253,10 @@ enum BenchTarget {
         /// (default push_button).
         #[arg(long)]
         task: Option<String>,
+        /// rbf_dqn: small networks and batches instead of the paper's settings (a quick check
+        /// that every figure is produced; the goals are for the paper's settings).
+        #[arg(long)]
+        small: bool,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -666,7 +670,8 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
             learner,
             seconds,
             task,
-        } => bench_agent(&learner, seconds, task).map(|()| ExitCode::SUCCESS),
+            small,
+        } => bench_agent(&learner, seconds, task, small).map(|()| ExitCode::SUCCESS),
         BenchTarget::Env {
             resets: Some(n),
             tasks,
@@ -696,8 +701,16 @@ fn run_bench(target: BenchTarget) -> anyhow::Result<ExitCode> {
     }
 }
 
-fn bench_agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<()> {
+fn bench_agent(
+    learner: &str,
+    seconds: f64,
+    task: Option<String>,
+    small: bool,
+) -> anyhow::Result<()> {
     let out = &mut std::io::stdout();
+    if small && learner != "rbf_dqn" {
+        anyhow::bail!("--small applies to rbf_dqn");
+    }
     if bench::baselines::LEARNERS.contains(&learner) {
         let mut opts = bench::baselines::BaselineBenchOptions {
             seconds,
@@ -721,7 +734,11 @@ fn bench_agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Res
             bench::baselines::LEARNERS.join(", ")
         );
     }
-    bench::agent::run(learner, &bench::agent::AgentBenchOptions { seconds }, out)
+    bench::agent::run(
+        learner,
+        &bench::agent::AgentBenchOptions { seconds, small },
+        out,
+    )
 }
 
 /// Writes to stdout; a closed pipe (`runner tasks | head`) is not an error.

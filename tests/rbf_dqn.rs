@@ -1,6 +1,8 @@
 //! The RBF-DQN learner: determinism, save/load continuation, exploration, TD errors and
 //! IS weights, a learning sanity check on a one-step bandit, and batch errors.
 
+mod common;
+
 use panda_rl::agent::layers::Precision;
 use panda_rl::agent::rbf_dqn::{Exploration, RbfDqn, RbfDqnConfig};
 use panda_rl::agent::rbf_kernel::best_centroids;
@@ -33,39 +35,22 @@ fn small_config() -> RbfDqnConfig {
 }
 
 fn random_batch(rng: &mut Rng, size: usize, per: bool) -> Batch {
+    let mut b = common::uniform_batch(rng, size, (OBS, GOAL, ACT), |x| {
+        if x > 0.0 {
+            1.0
+        } else {
+            0.0
+        }
+    });
     let mut u = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect() };
-    let obs = u(size * OBS);
-    let next_obs = u(size * OBS);
-    let desired_goal = u(size * GOAL);
-    let action = u(size * ACT);
-    let reward: Vec<f32> = u(size)
-        .iter()
-        .map(|&x| if x > 0.0 { 1.0 } else { 0.0 })
-        .collect();
-    let done: Vec<f32> = u(size)
+    b.done = u(size)
         .iter()
         .map(|&x| if x > 0.6 { 1.0 } else { 0.0 })
         .collect();
-    let weights = if per {
-        u(size).iter().map(|&x| 0.55 + 0.45 * x).collect()
-    } else {
-        vec![1.0; size]
-    };
-    Batch {
-        size,
-        obs_dim: OBS,
-        goal_dim: GOAL,
-        action_dim: ACT,
-        obs,
-        action,
-        reward,
-        next_obs,
-        desired_goal,
-        done,
-        weights,
-        indices: (0..size).collect(),
-        relabelled: vec![false; size],
+    if per {
+        b.weights = u(size).iter().map(|&x| 0.55 + 0.45 * x).collect();
     }
+    b
 }
 
 fn bits(l: &RbfDqn) -> Vec<(String, Vec<u32>)> {

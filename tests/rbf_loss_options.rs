@@ -1,10 +1,11 @@
 //! RBF-DQN's loss options for the sensitivity study: the Huber loss against an independent
 //! computation from the TD errors, and gradient-norm clipping.
 
+mod common;
+
 use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig, TdLoss};
 use panda_rl::buffer::Batch;
 use panda_rl::rng::{stream, Rng};
-use rand::Rng as _;
 
 const OBS: usize = 5;
 const GOAL: usize = 3;
@@ -26,28 +27,8 @@ fn config() -> RbfDqnConfig {
 }
 
 fn batch(rng: &mut Rng, size: usize) -> Batch {
-    let mut u = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect() };
-    let obs = u(size * OBS);
-    let next_obs = u(size * OBS);
-    let desired_goal = u(size * GOAL);
-    let action = u(size * ACT);
     // Rewards of +-3 give TD errors on both sides of a Huber delta of 1.
-    let reward: Vec<f32> = u(size).iter().map(|&x| 3.0 * x).collect();
-    Batch {
-        size,
-        obs_dim: OBS,
-        goal_dim: GOAL,
-        action_dim: ACT,
-        obs,
-        action,
-        reward,
-        next_obs,
-        desired_goal,
-        done: vec![0.0; size],
-        weights: vec![1.0; size],
-        indices: (0..size).collect(),
-        relabelled: vec![false; size],
-    }
+    common::uniform_batch(rng, size, (OBS, GOAL, ACT), |x| 3.0 * x)
 }
 
 #[test]

@@ -26,11 +26,28 @@ pub const LEARNERS: &[&str] = &["rbf_dqn", "cqn"];
 pub struct AgentBenchOptions {
     /// Minimum seconds per measurement.
     pub seconds: f64,
+    /// rbf_dqn: small networks and batches instead of the paper's settings, a quick check
+    /// that every figure is produced (the goals are set for the paper's settings).
+    pub small: bool,
 }
 
 impl Default for AgentBenchOptions {
     fn default() -> Self {
-        AgentBenchOptions { seconds: 3.0 }
+        AgentBenchOptions {
+            seconds: 3.0,
+            small: false,
+        }
+    }
+}
+
+/// The learner `--small` measures: the quick start's sizes (configs/quickstart.yaml).
+fn small_rbf_config() -> RbfDqnConfig {
+    RbfDqnConfig {
+        num_centroids: 50,
+        value_hidden: vec![64, 64],
+        location_hidden: vec![64],
+        batch_size: 64,
+        ..RbfDqnConfig::default()
     }
 }
 
@@ -91,6 +108,9 @@ pub fn run(learner: &str, opts: &AgentBenchOptions, out: &mut dyn Write) -> Resu
     if !(opts.seconds.is_finite() && opts.seconds > 0.0) {
         bail!("--seconds must be a positive number, got {}", opts.seconds);
     }
+    if opts.small && learner != "rbf_dqn" {
+        bail!("--small applies to rbf_dqn");
+    }
     match learner {
         "rbf_dqn" => bench_rbf_dqn(opts, out),
         "cqn" => bench_cqn(opts, out),
@@ -127,13 +147,23 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
     crate::system::configure_torch_threads(None);
     let secs = opts.seconds;
     let (obs_dim, goal_dim) = (27, 3);
-    let cfg = RbfDqnConfig::default();
+    let base = if opts.small {
+        small_rbf_config()
+    } else {
+        RbfDqnConfig::default()
+    };
+    let cfg = base.clone();
     let (n, a, b) = (cfg.num_centroids, 8usize, cfg.batch_size);
     writeln!(
         out,
-        "rbf_dqn at the paper's settings: N {n}, A {a}, B {b}, S {} (obs {obs_dim} + goal \
+        "rbf_dqn at {}: N {n}, A {a}, B {b}, S {} (obs {obs_dim} + goal \
          {goal_dim}), beta {}, LibTorch threads {}; kernel paths on this CPU: {} (runtime \
          detection; the binary targets x86-64 baseline); ratios use on-CPU time",
+        if opts.small {
+            "small settings (--small: the goals are for the paper's)"
+        } else {
+            "the paper's settings"
+        },
         obs_dim + goal_dim,
         cfg.beta,
         tch::get_num_threads(),
@@ -246,7 +276,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         let cfg = RbfDqnConfig {
             double_q,
             precision,
-            ..RbfDqnConfig::default()
+            ..base.clone()
         };
         let mut learner = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
         let batches: Vec<Batch> = (0..4)
@@ -315,20 +345,20 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             (Precision::F32, true) => {}
         }
     }
-    bf16_q_drift(&mut rng, obs_dim, goal_dim, a, out)
+    let updates = if opts.small { 20 } else { 1000 };
+    bf16_q_drift(&mut rng, (obs_dim, goal_dim, a), updates, out)
 }
 
 /// Goal 4's Q-value figure: f32 and bf16 learners from the same start trained on the same
-/// 1,000 batches at the quick start's sizes (configs/quickstart.yaml), then Q(s, a) of both on
-/// the same 256 states and actions.
+/// `updates` batches (1,000 but with `--small`) at the quick start's sizes
+/// (configs/quickstart.yaml), then Q(s, a) of both on the same 256 states and actions.
 fn bf16_q_drift(
     rng: &mut Rng,
-    obs: usize,
-    goal: usize,
-    act: usize,
+    (obs, goal, act): (usize, usize, usize),
+    updates: usize,
     out: &mut dyn Write,
 ) -> Result<()> {
-    let (updates, batch) = (1000, 64);
+    let batch = 64;
     let learner = |precision| {
         let cfg = RbfDqnConfig {
             num_centroids: 50,

@@ -122,3 +122,36 @@ pub fn assert_same_run_output(a: &Path, b: &Path, what: &str) {
         "{what}: saved episodes differ"
     );
 }
+
+/// A replay batch of `size` rows for (obs, goal, action) dims: observations, next
+/// observations, goals and actions uniform in [-1, 1), drawn in that order, then one more draw
+/// per row mapped to its reward; nothing done, every weight 1.
+pub fn uniform_batch(
+    rng: &mut panda_rl::rng::Rng,
+    size: usize,
+    (obs_dim, goal_dim, action_dim): (usize, usize, usize),
+    reward: impl Fn(f32) -> f32,
+) -> panda_rl::buffer::Batch {
+    use rand::Rng as _;
+    let mut u = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect() };
+    let obs = u(size * obs_dim);
+    let next_obs = u(size * obs_dim);
+    let desired_goal = u(size * goal_dim);
+    let action = u(size * action_dim);
+    let reward = u(size).into_iter().map(reward).collect();
+    panda_rl::buffer::Batch {
+        size,
+        obs_dim,
+        goal_dim,
+        action_dim,
+        obs,
+        action,
+        reward,
+        next_obs,
+        desired_goal,
+        done: vec![0.0; size],
+        weights: vec![1.0; size],
+        indices: (0..size).collect(),
+        relabelled: vec![false; size],
+    }
+}
