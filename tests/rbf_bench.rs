@@ -67,10 +67,7 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
     let goals: Vec<&str> = text.lines().filter(|l| l.contains("[goal ")).collect();
     assert_eq!(goals.len(), 6, "{text}");
     for line in &goals[..5] {
-        assert!(
-            line.contains(": PASS") || line.contains(": FAIL"),
-            "{line}"
-        );
+        assert!(line.contains(": PASS") || line.contains(": FAIL"), "{line}");
     }
 }
 
@@ -83,6 +80,9 @@ fn small_is_refused_for_other_learners() {
             .unwrap();
         assert!(!out.status.success(), "{learner}");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains("--small applies to rbf_dqn"), "{learner}: {err}");
+        assert!(
+            err.contains("--small applies to rbf_dqn"),
+            "{learner}: {err}"
+        );
     }
 }

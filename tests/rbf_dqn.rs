@@ -35,13 +35,18 @@ fn small_config() -> RbfDqnConfig {
 }
 
 fn random_batch(rng: &mut Rng, size: usize, per: bool) -> Batch {
-    let mut b = common::uniform_batch(rng, size, (OBS, GOAL, ACT), |x| {
-        if x > 0.0 {
-            1.0
-        } else {
-            0.0
-        }
-    });
+    let mut b = common::uniform_batch(
+        rng,
+        size,
+        (OBS, GOAL, ACT),
+        |x| {
+            if x > 0.0 {
+                1.0
+            } else {
+                0.0
+            }
+        },
+    );
     let mut u = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.gen_range(-1.0..1.0)).collect() };
     b.done = u(size)
         .iter()

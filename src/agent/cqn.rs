@@ -30,8 +30,8 @@
 //! back to the bins that produced them.
 
 use super::batch::{row, BatchError, BatchTensors};
-use super::hyperparameters::{bad, check_at_least};
 use super::gaussian::standard_normal;
+use super::hyperparameters::{bad, check_at_least};
 use super::nets::{named_values, to_vec};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -50,9 +50,11 @@ use tch::{Kind, Tensor};
 mod config;
 mod network;
 
-pub use config::{Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY};
-pub use network::Bins;
 use config::with_preset;
+pub use config::{
+    Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY,
+};
+pub use network::Bins;
 use network::C2fNet;
 
 #[derive(Debug, Serialize, Deserialize)]

@@ -91,8 +91,8 @@ pub mod off_policy;
 pub mod ppo;
 pub mod random;
 pub mod rbf_agent;
-pub mod saved;
 pub mod sac;
+pub mod saved;
 pub mod td3;
 
 pub use hyperparameters::{from_section, HyperError, Hyperparameters};

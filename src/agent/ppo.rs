@@ -20,8 +20,8 @@
 //! are all in the checkpoint, so a run stopped in the middle of a rollout resumes exactly.
 
 use super::batch::row;
-use super::hyperparameters::{bad, check_at_least, parse_as};
 use super::gaussian::{diag_gaussian_entropy, diag_gaussian_log_prob, normal_vec};
+use super::hyperparameters::{bad, check_at_least, parse_as};
 use super::nets::{named_values, to_vec, Init, Mlp};
 use super::normalizer::Normalizer;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};

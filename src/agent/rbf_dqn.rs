@@ -10,12 +10,12 @@
 
 use super::batch::{check_batch, input_rows, BatchError};
 use super::gaussian::standard_normal;
+use super::hyperparameters::{bad, HyperError, Hyperparameters};
 use super::layers::{self, Precision};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::optim::{clip_grad_norm_of, Adam, ParamGroup, RmsProp};
 use super::rbf_kernel::{self, q_at_actions};
 use super::saved::{load_learner, save_learner, Arch};
-use super::hyperparameters::{bad, HyperError, Hyperparameters};
 use crate::buffer::Batch;
 use crate::experiment::checkpoint::{Checkpoint, CheckpointError};
 use crate::rng::{stream, Rng};

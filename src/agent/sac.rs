@@ -15,8 +15,8 @@
 
 use super::actor_critic::{min_q, q_value, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
-use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
 use super::gaussian::{normal_tensor, squashed_sample};
+use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -460,7 +460,11 @@ impl Sac {
         };
         let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
         let mut params = self.named_parameters();
-        let opts = (&mut self.actor_opt, &mut self.critic_opt, &mut self.alpha_opt);
+        let opts = (
+            &mut self.actor_opt,
+            &mut self.critic_opt,
+            &mut self.alpha_opt,
+        );
         let saved: SavedState = load_learner(
             ck,
             prefix,

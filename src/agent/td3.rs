@@ -14,10 +14,10 @@
 
 use super::actor_critic::{min_q, q_value, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
+use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
-use super::gaussian::{normal_tensor, standard_normal};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,

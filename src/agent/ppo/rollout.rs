@@ -81,7 +81,11 @@ impl Rollout {
         e.finish()
     }
 
-    pub(super) fn decode(bytes: &[u8], input_dim: usize, action_dim: usize) -> Result<Rollout, String> {
+    pub(super) fn decode(
+        bytes: &[u8],
+        input_dim: usize,
+        action_dim: usize,
+    ) -> Result<Rollout, String> {
         let mut d = Dec::new(bytes, "ppo rollout");
         let r = Rollout {
             inputs: d.f32s()?,
