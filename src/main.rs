@@ -250,6 +250,10 @@ enum BenchTarget {
         /// (default push_button).
         #[arg(long)]
         task: Option<String>,
+        /// rbf_dqn: small networks and batches instead of the paper's settings (a quick check
+        /// that every figure is produced; the goals are for the paper's settings).
+        #[arg(long)]
+        small: bool,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -363,7 +367,8 @@ fn main() -> ExitCode {
                 learner,
                 seconds,
                 task,
-            } => cli::bench::bench_agent(&learner, seconds, task),
+                small,
+            } => cli::bench::bench_agent(&learner, seconds, task, small),
             BenchTarget::Env {
                 resets: Some(n),
                 tasks,

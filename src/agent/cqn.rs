@@ -29,16 +29,17 @@
 //! executed action is snapped to its bin (as the reference does), so replayed actions encode
 //! back to the bins that produced them.
 
-use super::actor_critic::{
-    arch_mismatch, bad, check_at_least, check_fraction, check_non_negative, check_positive,
-    check_saved, check_unit, check_widths, copy_saved, parse_off_policy, resolve_off_policy, row,
-    BatchError, BatchTensors, InvalidConfig, LearnerConfig,
-};
+use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::standard_normal;
-use super::nets::{named_values, to_vec, Init, Linear};
-use super::off_policy::{LearnerUpdate, OffPolicyAgent, OffPolicyLearner, UpdateSchedule};
+use super::hyperparameters::{bad, check_at_least};
+use super::nets::{named_values, to_vec};
+use super::off_policy::{
+    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
+    UpdateSchedule,
+};
 use super::optim::{AdamW, ParamGroup};
-use super::{Agent, BuildContext, HyperError, RunLength};
+use super::saved::{load_learner, save_learner, Arch};
+use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -46,404 +47,15 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-/// Replay capacity unless `buffer.capacity` says otherwise (CQN's RLBench config: 1e6).
-pub const DEFAULT_CAPACITY: usize = 1_000_000;
+mod config;
+mod network;
 
-/// Which paper's defaults fill the keys a run does not set.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Preset {
-    Cqn,
-    Decqn,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Aggregation {
-    /// Every level and dimension bootstraps on its own (CQN).
-    Cqn,
-    /// Q is the mean over dimensions (DecQN).
-    Mean,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Loss {
-    Mse,
-    Huber,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Exploration {
-    Gaussian,
-    Epsilon,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum BinValues {
-    /// Bins are intervals; the action is the centre of the last level's interval (CQN).
-    Intervals,
-    /// One level; bin b is the value -1 + 2 b / (bins - 1) (DecQN's bang-bang for 2 bins).
-    Grid,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Activation {
-    Silu,
-    Relu,
-}
-
-/// CQN / DecQN hyperparameters; `preset` picks whose defaults the other keys take (the README
-/// lists them with their sources).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CqnConfig {
-    pub preset: Preset,
-    pub levels: usize,
-    pub bins: usize,
-    pub bin_values: BinValues,
-    pub aggregation: Aggregation,
-    pub hidden: Vec<usize>,
-    pub layer_norm: bool,
-    pub activation: Activation,
-    pub dueling: bool,
-    pub lr: f64,
-    /// AdamW's decoupled weight decay (0: Adam).
-    pub weight_decay: f64,
-    pub adam_eps: f64,
-    pub gamma: f64,
-    pub n_step: usize,
-    pub double_q: bool,
-    pub loss: Loss,
-    pub huber_delta: f64,
-    /// Polyak coefficient of the target update (1: copy).
-    pub tau: f64,
-    /// The target moves every this many gradient steps.
-    pub target_update_every: usize,
-    pub batch_size: usize,
-    /// Uniform random actions for this many env steps; updates start once the buffer holds
-    /// this many transitions.
-    pub learning_starts: usize,
-    /// Every `train_freq` env steps, `gradient_steps` updates.
-    pub train_freq: usize,
-    pub gradient_steps: usize,
-    pub exploration: Exploration,
-    /// Std of the Gaussian exploration noise.
-    pub exploration_std: f64,
-    /// Per-dimension probability of a random action value.
-    pub epsilon: f64,
-}
-
-impl CqnConfig {
-    /// The defaults of `preset`.
-    pub fn preset(preset: Preset) -> CqnConfig {
-        let cqn = CqnConfig {
-            preset: Preset::Cqn,
-            levels: 3,
-            bins: 5,
-            bin_values: BinValues::Intervals,
-            aggregation: Aggregation::Cqn,
-            hidden: vec![512, 512],
-            layer_norm: true,
-            activation: Activation::Silu,
-            dueling: false,
-            lr: 5e-5,
-            weight_decay: 0.1,
-            adam_eps: 1e-8,
-            gamma: 0.99,
-            n_step: 1,
-            double_q: true,
-            loss: Loss::Mse,
-            huber_delta: 1.0,
-            tau: 0.02,
-            target_update_every: 1,
-            batch_size: 256,
-            learning_starts: 2000,
-            train_freq: 1,
-            gradient_steps: 1,
-            exploration: Exploration::Gaussian,
-            exploration_std: 0.01,
-            epsilon: 0.1,
-        };
-        match preset {
-            Preset::Cqn => cqn,
-            Preset::Decqn => CqnConfig {
-                preset: Preset::Decqn,
-                levels: 1,
-                bins: 2,
-                bin_values: BinValues::Grid,
-                aggregation: Aggregation::Mean,
-                lr: 1e-4,
-                weight_decay: 0.0,
-                n_step: 3,
-                loss: Loss::Huber,
-                tau: 1.0,
-                target_update_every: 100,
-                exploration: Exploration::Epsilon,
-                ..cqn
-            },
-        }
-    }
-}
-
-impl Default for CqnConfig {
-    fn default() -> Self {
-        CqnConfig::preset(Preset::Cqn)
-    }
-}
-
-impl LearnerConfig for CqnConfig {
-    fn validate(&self) -> Result<(), InvalidConfig> {
-        check_at_least("levels", self.levels, 1)?;
-        check_at_least("bins", self.bins, 2)?;
-        if self.bin_values == BinValues::Grid && self.levels != 1 {
-            return Err(bad(
-                "bin_values",
-                format!("grid needs levels: 1, got levels: {}", self.levels),
-            ));
-        }
-        if self
-            .bins
-            .checked_pow(self.levels as u32)
-            .is_none_or(|c| c > 1 << 24)
-        {
-            return Err(bad(
-                "levels",
-                format!(
-                    "bins^levels = {}^{} cells per dimension is beyond f32 resolution",
-                    self.bins, self.levels
-                ),
-            ));
-        }
-        check_widths("hidden", &self.hidden)?;
-        check_positive("lr", self.lr)?;
-        check_non_negative("weight_decay", self.weight_decay)?;
-        if self.lr * self.weight_decay >= 1.0 {
-            return Err(bad(
-                "weight_decay",
-                format!(
-                    "lr * weight_decay must be below 1, got {}",
-                    self.lr * self.weight_decay
-                ),
-            ));
-        }
-        check_positive("adam_eps", self.adam_eps)?;
-        check_fraction("gamma", self.gamma)?;
-        check_at_least("n_step", self.n_step, 1)?;
-        check_positive("huber_delta", self.huber_delta)?;
-        check_fraction("tau", self.tau)?;
-        check_at_least("target_update_every", self.target_update_every, 1)?;
-        check_at_least("batch_size", self.batch_size, 1)?;
-        check_at_least("train_freq", self.train_freq, 1)?;
-        check_non_negative("exploration_std", self.exploration_std)?;
-        check_unit("epsilon", self.epsilon)?;
-        Ok(())
-    }
-}
-
-/// The bin arithmetic of one dimension, in f32 (the same operations as the batched tensors).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Bins {
-    pub levels: usize,
-    pub bins: usize,
-    pub values: BinValues,
-}
-
-impl Bins {
-    /// The interval of bin `idx` of [low, high], clipped to [-1, 1].
-    pub fn zoom(&self, low: f32, high: f32, idx: usize) -> (f32, f32) {
-        let slice = (high - low) / self.bins as f32;
-        let start = low + slice * idx as f32;
-        (start.max(-1.0), (start + slice).min(1.0))
-    }
-
-    /// Bin indices, one per level, of the value `a` in [-1, 1].
-    pub fn encode(&self, a: f32) -> Vec<usize> {
-        let top = (self.bins - 1) as f32;
-        if self.values == BinValues::Grid {
-            return vec![((a + 1.0) * top / 2.0).round().clamp(0.0, top) as usize];
-        }
-        let (mut low, mut high) = (-1.0f32, 1.0f32);
-        (0..self.levels)
-            .map(|_| {
-                let slice = (high - low) / self.bins as f32;
-                let idx = ((a - low) / slice).floor().clamp(0.0, top) as usize;
-                (low, high) = self.zoom(low, high, idx);
-                idx
-            })
-            .collect()
-    }
-
-    /// The centre of each level's interval before its pick (the network's `prev` input).
-    pub fn prevs(&self, idx: &[usize]) -> Vec<f32> {
-        let (mut low, mut high) = (-1.0f32, 1.0f32);
-        idx.iter()
-            .map(|&i| {
-                let c = (low + high) / 2.0;
-                (low, high) = self.zoom(low, high, i);
-                c
-            })
-            .collect()
-    }
-
-    /// The action value of bin indices `idx` (one per level).
-    pub fn decode(&self, idx: &[usize]) -> f32 {
-        if self.values == BinValues::Grid {
-            return -1.0 + 2.0 * idx[0] as f32 / (self.bins - 1) as f32;
-        }
-        let (mut low, mut high) = (-1.0f32, 1.0f32);
-        for &i in idx {
-            (low, high) = self.zoom(low, high, i);
-        }
-        (low + high) / 2.0
-    }
-
-    /// `a` moved to the value of its bin.
-    pub fn snap(&self, a: f32) -> f32 {
-        self.decode(&self.encode(a.clamp(-1.0, 1.0)))
-    }
-}
-
-/// The Q-network: hidden layers (LayerNorm, activation), a head of D x bins values and, when
-/// dueling, a value head of D.
-#[derive(Debug)]
-struct C2fNet {
-    hidden: Vec<Linear>,
-    /// (weight, bias) of the LayerNorm after each hidden layer, when used.
-    norms: Vec<(Tensor, Tensor)>,
-    head: Linear,
-    value: Option<Linear>,
-    activation: Activation,
-    action_dim: usize,
-    bins: usize,
-}
-
-impl C2fNet {
-    fn new(input: usize, action_dim: usize, cfg: &CqnConfig, rng: &mut Rng) -> C2fNet {
-        let mut hidden = Vec::new();
-        let mut norms = Vec::new();
-        let mut width = input;
-        for &h in &cfg.hidden {
-            hidden.push(Linear::new(width, h, Init::Orthogonal { gain: 1.0 }, rng));
-            if cfg.layer_norm {
-                norms.push((
-                    Tensor::ones(&[h as i64], tch::kind::FLOAT_CPU).set_requires_grad(true),
-                    Tensor::zeros(&[h as i64], tch::kind::FLOAT_CPU).set_requires_grad(true),
-                ));
-            }
-            width = h;
-        }
-        let zero = Init::Uniform {
-            weight: 0.0,
-            bias: 0.0,
-        };
-        C2fNet {
-            hidden,
-            norms,
-            head: Linear::new(width, action_dim * cfg.bins, zero, rng),
-            value: cfg
-                .dueling
-                .then(|| Linear::new(width, action_dim, zero, rng)),
-            activation: cfg.activation,
-            action_dim,
-            bins: cfg.bins,
-        }
-    }
-
-    /// Q-values [N, D, bins] of input rows [N, in].
-    fn forward(&self, x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
-        for (l, layer) in self.hidden.iter().enumerate() {
-            h = layer.forward(&h);
-            if let Some((w, b)) = self.norms.get(l) {
-                let width = w.size()[0];
-                h = h.layer_norm(&[width], Some(w), Some(b), 1e-5, false);
-            }
-            h = match self.activation {
-                Activation::Silu => h.silu(),
-                Activation::Relu => h.relu(),
-            };
-        }
-        let (d, k) = (self.action_dim as i64, self.bins as i64);
-        let adv = self.head.forward(&h).reshape(&[-1, d, k]);
-        match &self.value {
-            None => adv,
-            Some(v) => {
-                let v = v.forward(&h).reshape(&[-1, d, 1]);
-                v + &adv - adv.mean_dim(Some(&[-1i64][..]), true, Kind::Float)
-            }
-        }
-    }
-
-    fn named_parameters(&self, prefix: &str) -> Vec<(String, Tensor)> {
-        let mut p = Vec::new();
-        for (l, layer) in self.hidden.iter().enumerate() {
-            p.push((format!("{prefix}/{l}/weight"), layer.weight.shallow_clone()));
-            p.push((format!("{prefix}/{l}/bias"), layer.bias.shallow_clone()));
-            if let Some((w, b)) = self.norms.get(l) {
-                p.push((format!("{prefix}/norm{l}/weight"), w.shallow_clone()));
-                p.push((format!("{prefix}/norm{l}/bias"), b.shallow_clone()));
-            }
-        }
-        p.push((
-            format!("{prefix}/head/weight"),
-            self.head.weight.shallow_clone(),
-        ));
-        p.push((
-            format!("{prefix}/head/bias"),
-            self.head.bias.shallow_clone(),
-        ));
-        if let Some(v) = &self.value {
-            p.push((format!("{prefix}/value/weight"), v.weight.shallow_clone()));
-            p.push((format!("{prefix}/value/bias"), v.bias.shallow_clone()));
-        }
-        p
-    }
-
-    fn parameters(&self) -> Vec<Tensor> {
-        self.named_parameters("")
-            .into_iter()
-            .map(|(_, t)| t)
-            .collect()
-    }
-
-    fn frozen_copy(&self) -> C2fNet {
-        let copy = |l: &Linear| Linear {
-            weight: l.weight.detach().copy(),
-            bias: l.bias.detach().copy(),
-        };
-        C2fNet {
-            hidden: self.hidden.iter().map(copy).collect(),
-            norms: self
-                .norms
-                .iter()
-                .map(|(w, b)| (w.detach().copy(), b.detach().copy()))
-                .collect(),
-            head: copy(&self.head),
-            value: self.value.as_ref().map(copy),
-            activation: self.activation,
-            action_dim: self.action_dim,
-            bins: self.bins,
-        }
-    }
-
-    fn numel(&self) -> usize {
-        self.parameters().iter().map(Tensor::numel).sum()
-    }
-
-    /// Multiply-adds of the linear layers for one input row.
-    fn row_macs(&self) -> f64 {
-        let mut m: usize = self.hidden.iter().map(|l| l.in_dim() * l.out_dim()).sum();
-        m += self.head.in_dim() * self.head.out_dim();
-        if let Some(v) = &self.value {
-            m += v.in_dim() * v.out_dim();
-        }
-        m as f64
-    }
-}
+use config::with_preset;
+pub use config::{
+    Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY,
+};
+pub use network::Bins;
+use network::C2fNet;
 
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -486,7 +98,7 @@ impl Cqn {
         goal_dim: usize,
         action_dim: usize,
         seed: u64,
-    ) -> Result<Self, InvalidConfig> {
+    ) -> Result<Self, HyperError> {
         cfg.validate()?;
         if obs_dim + goal_dim < 1 {
             return Err(bad(
@@ -805,23 +417,18 @@ impl Cqn {
 
     /// Sections `<prefix>/learner`, `<prefix>/networks`, `<prefix>/optimizer`.
     pub fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        ck.put_json(
-            &format!("{prefix}/learner"),
-            &SavedState {
-                config: self.cfg.clone(),
-                dims: (self.obs_dim, self.goal_dim, self.action_dim),
-                updates: self.updates,
-                explore_rng: self.explore_rng.clone(),
-            },
-        );
-        ck.put_tensors(&format!("{prefix}/networks"), &self.named_parameters());
+        let state = SavedState {
+            config: self.cfg.clone(),
+            dims: (self.obs_dim, self.goal_dim, self.action_dim),
+            updates: self.updates,
+            explore_rng: self.explore_rng.clone(),
+        };
+        save_learner(ck, prefix, &state, &self.named_parameters());
         self.opt.save(ck, &format!("{prefix}/optimizer"));
     }
 
     /// Restores what [`Cqn::save`] wrote; the architecture must match. Nothing changes on error.
     pub fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        let name = format!("{prefix}/learner");
-        let saved: SavedState = ck.get_json(&name)?;
         let arch = |d: (usize, usize, usize), c: &CqnConfig| {
             format!(
                 "(obs, goal, action) {d:?}, hidden {:?}, levels {}, bins {}, layer_norm {}, \
@@ -830,17 +437,20 @@ impl Cqn {
             )
         };
         let ours = arch((self.obs_dim, self.goal_dim, self.action_dim), &self.cfg);
-        let theirs = arch(saved.dims, &saved.config);
-        if ours != theirs {
-            return Err(arch_mismatch(&name, theirs, ours));
-        }
-        let nets = format!("{prefix}/networks");
-        let tensors = ck.get_tensors(&nets)?;
         let mut params = self.named_parameters();
-        check_saved(&nets, &params, &tensors)?;
+        let opt = &mut self.opt;
         // The optimizer checks everything before it changes anything.
-        self.opt.load(ck, &format!("{prefix}/optimizer"))?;
-        copy_saved(&mut params, &tensors);
+        let saved: SavedState = load_learner(
+            ck,
+            prefix,
+            Arch {
+                label: "",
+                ours,
+                of_saved: |s: &SavedState| arch(s.dims, &s.config),
+            },
+            &mut params,
+            |ck| opt.load(ck, &format!("{prefix}/optimizer")),
+        )?;
         self.updates = saved.updates;
         self.explore_rng = saved.explore_rng;
         Ok(())
@@ -877,31 +487,6 @@ impl OffPolicyLearner for Cqn {
     }
 }
 
-/// The mapping with every key the run leaves out taken from its `preset` (default `cqn`).
-fn with_preset(value: &serde_yaml::Value) -> Result<serde_yaml::Value, HyperError> {
-    let mut map = match value {
-        serde_yaml::Value::Null => serde_yaml::Mapping::new(),
-        serde_yaml::Value::Mapping(m) => m.clone(),
-        _ => return Err(HyperError::new("hyperparameters", "must be a mapping")),
-    };
-    let preset = match map.get("preset") {
-        None => Preset::Cqn,
-        Some(v) => serde_yaml::from_value(v.clone()).map_err(|_| {
-            HyperError::new(
-                "hyperparameters.preset",
-                format!("unknown preset {v:?} (valid presets: cqn, decqn)"),
-            )
-        })?,
-    };
-    let defaults = serde_yaml::to_value(CqnConfig::preset(preset)).expect("config serialises");
-    if let serde_yaml::Value::Mapping(d) = defaults {
-        for (k, v) in d {
-            map.entry(k).or_insert(v);
-        }
-    }
-    Ok(serde_yaml::Value::Mapping(map))
-}
-
 pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
     resolve_off_policy::<CqnConfig>(&with_preset(value)?, run, DEFAULT_CAPACITY)
 }
@@ -918,38 +503,8 @@ pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Ag
     };
     let (n_step, gamma) = (cfg.n_step, cfg.gamma);
     let learner = Cqn::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(InvalidConfig::into_hyper)?;
+        .map_err(|e| e.within("hyperparameters"))?;
     Ok(Box::new(
         OffPolicyAgent::new("cqn", learner, &sections, schedule, ctx)?.with_n_step(n_step, gamma),
     ))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn encode_inverts_decode_on_every_cell() {
-        let b = Bins {
-            levels: 3,
-            bins: 5,
-            values: BinValues::Intervals,
-        };
-        for i in 0..5 {
-            for j in 0..5 {
-                for k in 0..5 {
-                    let a = b.decode(&[i, j, k]);
-                    assert_eq!(b.encode(a), vec![i, j, k]);
-                    assert_eq!(b.snap(a).to_bits(), a.to_bits());
-                }
-            }
-        }
-        let g = Bins {
-            levels: 1,
-            bins: 2,
-            values: BinValues::Grid,
-        };
-        assert_eq!((g.decode(&[0]), g.decode(&[1])), (-1.0, 1.0));
-        assert_eq!((g.snap(-0.2), g.snap(0.2)), (-1.0, 1.0));
-    }
 }

@@ -4,12 +4,21 @@ use crate::{bench, env};
 use std::process::ExitCode;
 
 /// `runner bench agent LEARNER`.
-pub fn bench_agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<ExitCode> {
-    agent(learner, seconds, task).map(|()| ExitCode::SUCCESS)
+/// `small`: rbf_dqn at small sizes (a quick check that every figure is produced).
+pub fn bench_agent(
+    learner: &str,
+    seconds: f64,
+    task: Option<String>,
+    small: bool,
+) -> anyhow::Result<ExitCode> {
+    agent(learner, seconds, task, small).map(|()| ExitCode::SUCCESS)
 }
 
-fn agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<()> {
+fn agent(learner: &str, seconds: f64, task: Option<String>, small: bool) -> anyhow::Result<()> {
     let out = &mut std::io::stdout();
+    if small && learner != "rbf_dqn" {
+        anyhow::bail!("--small applies to rbf_dqn");
+    }
     if bench::baselines::LEARNERS.contains(&learner) {
         let mut opts = bench::baselines::BaselineBenchOptions {
             seconds,
@@ -33,7 +42,11 @@ fn agent(learner: &str, seconds: f64, task: Option<String>) -> anyhow::Result<()
             bench::baselines::LEARNERS.join(", ")
         );
     }
-    bench::agent::run(learner, &bench::agent::AgentBenchOptions { seconds }, out)
+    bench::agent::run(
+        learner,
+        &bench::agent::AgentBenchOptions { seconds, small },
+        out,
+    )
 }
 
 /// `runner bench env --resets N`: N resets per task over consecutive seeds.

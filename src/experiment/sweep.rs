@@ -1,7 +1,7 @@
 //! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
-use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec};
+use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec, SpecError};
 use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -351,9 +351,16 @@ impl Sweep {
                     };
                     let rs = rs.resolve(shown).map_err(|e| {
                         // Point at the sweep key the value came from.
-                        let msg = e.to_string();
-                        let rest = msg.strip_prefix(&format!("{shown}: ")).unwrap_or(&msg);
-                        let key = rest.split(':').next().unwrap_or("");
+                        let (key, message) = match e {
+                            SpecError::Invalid {
+                                key: Some(key),
+                                message,
+                                ..
+                            } => (key, message),
+                            e => return anyhow::Error::new(e),
+                        };
+                        let key = key.as_str();
+                        let rest = format!("{key}: {message}");
                         let from_task = match key {
                             "max_steps" => ts.max_steps.is_some(),
                             "eps" => ts.eps.is_some(),
@@ -368,7 +375,6 @@ impl Sweep {
                             })
                         });
                         if let (Some(o), Some(k)) = (origin, grid_key) {
-                            let message = rest.split_once(": ").map_or(rest, |x| x.1);
                             anyhow::anyhow!(
                                 "{shown}: variants.{}.grid.{k}: {message} (in {vname})",
                                 o.variant
@@ -531,6 +537,82 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
             r.spec.algorithm,
             r.spec.episodes
         ));
+    }
+    out
+}
+
+/// What `runner sweep status` prints: per-run state from the run folders.
+pub fn status_table(sweep: &Sweep) -> String {
+    let mut out = format!(
+        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
+        "#", "task", "variant", "seed", "state", "episode", "success", "reset retries"
+    );
+    let mut counts = std::collections::BTreeMap::new();
+    for r in &sweep.runs {
+        let s = Sweep::run_state(r);
+        let state = s
+            .as_ref()
+            .map(|s| format!("{:?}", s.state).to_lowercase())
+            .unwrap_or_else(|| "new".into());
+        *counts.entry(state.clone()).or_insert(0usize) += 1;
+        out.push_str(&format!(
+            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
+            r.index,
+            r.spec.task,
+            r.spec.variant,
+            r.spec.seed,
+            state,
+            format!(
+                "{}/{}",
+                s.as_ref().map_or(0, |s| s.episode),
+                r.spec.episodes
+            ),
+            s.as_ref()
+                .map(|s| format!("{:.0}%", 100.0 * s.recent_success))
+                .unwrap_or_else(|| "-".into()),
+            s.as_ref()
+                .map_or_else(|| "-".into(), |s| s.reset_retries.to_string())
+        ));
+    }
+    let summary: Vec<String> = counts.iter().map(|(k, v)| format!("{v} {k}")).collect();
+    out.push_str(&format!(
+        "{} runs: {}\n",
+        sweep.runs.len(),
+        summary.join(", ")
+    ));
+    out + &run_notes(sweep)
+}
+
+/// The holder of a run's `train.lock`, if any, and why it is gone if it provably is.
+pub fn lock_holder(r: &GridRun) -> Option<(crate::store::lock::LockInfo, Option<String>)> {
+    let info = crate::store::lock::read(&RunDir::new(&r.dir).lock(), 0).ok()??;
+    let gone = crate::store::lock::gone(&info, crate::store::lock::Timing::from_env());
+    Some((info, gone))
+}
+
+/// Lines for `sweep status`: who holds each locked run, and each failed run's reason.
+pub fn run_notes(sweep: &Sweep) -> String {
+    let mut out = String::new();
+    for r in &sweep.runs {
+        if let Some((info, gone)) = lock_holder(r) {
+            out.push_str(&format!(
+                "#{} busy: held by {}, heartbeat {} s ago{}\n",
+                r.index,
+                info.describe(),
+                info.age(),
+                gone.map(|g| format!(
+                    " (its holder is gone: {g}; the next trainer breaks the lock)"
+                ))
+                .unwrap_or_default()
+            ));
+        }
+        if let Some(s) = Sweep::run_state(r).filter(|s| s.state == RunState::Failed) {
+            out.push_str(&format!(
+                "#{} failed: {}\n",
+                r.index,
+                s.reason.as_deref().unwrap_or("no reason recorded")
+            ));
+        }
     }
     out
 }
