@@ -1,21 +1,6 @@
 //! Versions of everything a result depends on, and checks of the machine's libraries.
 
-use serde::{Deserialize, Serialize};
-
-/// Recorded with every run.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-pub struct Versions {
-    pub panda_rl: String,
-    pub git_commit: String,
-    pub mujoco: String,
-    pub libtorch: String,
-    pub blas: String,
-    /// The CPU paths in use: the RBF kernel's instruction set and whether LibTorch can run
-    /// bf16 products in hardware (empty in sessions recorded before this field existed); a run
-    /// whose learner has a `precision` adds "; layers f32" or "; layers bf16".
-    #[serde(default)]
-    pub cpu: String,
-}
+pub use crate::store::run_folder::Versions;
 
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
 pub const GIT_COMMIT: &str = env!("PANDA_RL_GIT_COMMIT");

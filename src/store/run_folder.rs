@@ -104,7 +104,7 @@ impl Status {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Session {
     pub from_episode: u64,
-    pub versions: crate::system::Versions,
+    pub versions: Versions,
     /// Hash of every MJCF file the scene uses (path relative to the MJCF folder -> hash).
     pub mjcf: Vec<(String, String)>,
 }
@@ -135,4 +135,20 @@ fn rewrite_in_place(path: &Path, bytes: &[u8]) -> bool {
     f.write_all_at(bytes, 0)
         .and_then(|()| f.set_len(bytes.len() as u64))
         .is_ok()
+}
+
+/// The versions a result depends on, recorded with every run (`versions.json`; gathered by
+/// `system::versions`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Versions {
+    pub panda_rl: String,
+    pub git_commit: String,
+    pub mujoco: String,
+    pub libtorch: String,
+    pub blas: String,
+    /// The CPU paths in use: the RBF kernel's instruction set and whether LibTorch can run
+    /// bf16 products in hardware (empty in sessions recorded before this field existed); a run
+    /// whose learner has a `precision` adds "; layers f32" or "; layers bf16".
+    #[serde(default)]
+    pub cpu: String,
 }
