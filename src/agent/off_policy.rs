@@ -7,7 +7,7 @@
 
 use super::normalizer::{NormalizeConfig, Normalizer};
 use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength, Transition, UpdateStats};
-use crate::buffer::{Batch, BufferConfig, ReplayBuffer};
+use crate::buffer::{Batch, BufferConfig, BufferError, ReplayBuffer};
 use crate::env::GoalObs;
 use crate::rng::stream;
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -79,19 +79,11 @@ pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Secti
             .or_insert_with(|| serde_yaml::Value::from(run.episodes));
     }
     let buffer: BufferConfig = super::from_section(buffer_value, "hyperparameters.buffer")?;
-    buffer.validate().map_err(|e| {
-        let msg = e.to_string();
-        let msg = msg
-            .strip_prefix("invalid buffer config: ")
-            .unwrap_or(&msg)
-            .to_string();
-        // Buffer messages start with the key relative to `buffer`.
-        match msg.split_once(": ") {
-            Some((key, rest)) if key.starts_with("buffer.") => {
-                HyperError::new(format!("hyperparameters.{key}"), rest)
-            }
-            _ => HyperError::new("hyperparameters.buffer", msg),
+    buffer.validate().map_err(|e| match e {
+        BufferError::Invalid { key, message } => {
+            HyperError::new(format!("hyperparameters.buffer.{key}"), message)
         }
+        other => HyperError::new("hyperparameters.buffer", other.to_string()),
     })?;
     let rows = run.max_steps + 1;
     if buffer.capacity < rows {

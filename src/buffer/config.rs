@@ -251,7 +251,7 @@ impl HerConfig {
 impl BufferConfig {
     /// Checks every value; errors name the key (under `buffer.`) and what was expected.
     pub fn validate(&self) -> Result<(), BufferError> {
-        let bad = |key: &str, msg: String| Err(BufferError::Config(format!("buffer.{key}: {msg}")));
+        let bad = |key: &'static str, message: String| Err(BufferError::Invalid { key, message });
         if self.capacity < 2 {
             return bad(
                 "capacity",

@@ -36,6 +36,9 @@ pub struct Transition<'a> {
 pub enum BufferError {
     #[error("invalid buffer config: {0}")]
     Config(String),
+    /// A value of the `buffer:` section out of range; `key` is relative to it (`per.alpha`).
+    #[error("invalid buffer config: buffer.{key}: {message}")]
+    Invalid { key: &'static str, message: String },
     #[error("cannot store transition: {0}")]
     Push(String),
     #[error("cannot sample: {0}")]
