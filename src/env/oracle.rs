@@ -4,13 +4,8 @@
 //! Each oracle is a short sequence of TCP waypoints followed by resolved-rate control on the TCP
 //! Jacobian (damped least squares, posture kept near home in the null space, joints at a limit
 //! frozen), converted to normalised joint-velocity actions. Oracles read privileged state from
-//! `env.data()`:
-//! - reach_target: straight to the target, gripper pointing down;
-//! - push_button: close the gripper, go 5 cm above the cap, descend at 8 cm/s aiming 8 mm into it;
-//! - toilet_seat_down: above and behind the raised lid, down, push forward at 15 cm/s until the lid
-//!   is 0.3 rad past its balance point, then back off and let it fall;
-//! - open_drawer: keep the grasp orientation and pull straight out of the cabinet at 12 cm/s;
-//! - pick_and_lift: keep the grasp orientation and carry the block to the sphere at 20 cm/s.
+//! `env.data()`. Each task's script (a [`Script`]) lives in its task file and is named in the
+//! task registry ([`tasks::REGISTRY`]); this file holds what they share.
 //!
 //! ```no_run
 //! # use panda_rl::env::{Env, EnvConfig, oracle::Oracle};
@@ -26,34 +21,25 @@
 use super::panda::{self, Panda, HOME, VELOCITY_FRACTION, VELOCITY_LIMITS};
 use super::tasks;
 use super::{Env, EnvError};
-use crate::mujoco::{Data, ObjType};
+use crate::mujoco::{Data, Model};
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, Vector6};
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Kind {
-    Reach,
-    Button,
-    Toilet,
-    Drawer,
-    Pick,
+/// One task's scripted policy, bound to the env's model (its ids looked up once).
+pub trait Script {
+    /// Called at the first step of every episode, before [`Script::act`].
+    fn begin(&mut self, _ctl: &TcpController, _data: &Data) {}
+    /// The next action for the env's current state.
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError>;
 }
+
+/// Binds a task's script to a model: the registry's oracle entry.
+pub type Bind = fn(&Model) -> Result<Box<dyn Script>, EnvError>;
 
 /// A scripted controller for one task.
 pub struct Oracle {
-    kind: Kind,
-    phase: usize,
-    ctx: Option<Context>,
-    /// The TCP pose at the start of the episode (kept by the grasping oracles).
-    start_pos: [f64; 3],
-    start_rot: [f64; 9],
-    /// Block centre minus TCP at the start (pick_and_lift).
-    grasp_offset: [f64; 3],
-}
-
-/// Ids and scratch state, bound to the env's model on first use.
-struct Context {
-    ctl: TcpController,
-    ids: Vec<usize>,
+    task: &'static str,
+    bind: Bind,
+    ctx: Option<(TcpController, Box<dyn Script>)>,
 }
 
 /// Resolved-rate control of the TCP through the 8-dim action interface: the building block of
@@ -64,7 +50,7 @@ pub struct TcpController {
 }
 
 /// Resolved-rate limits.
-const MAX_SPEED: f64 = 0.3;
+pub(crate) const MAX_SPEED: f64 = 0.3;
 const MAX_ANGULAR_SPEED: f64 = 1.5;
 /// Fraction of the remaining error removed per action.
 const GAIN: f64 = 0.6;
@@ -72,171 +58,51 @@ const GAIN: f64 = 0.6;
 impl Oracle {
     /// The oracle of a task (by name), or an error naming the tasks that have one.
     pub fn for_task(name: &str) -> Result<Oracle, EnvError> {
-        let kind = match name {
-            "reach_target" => Kind::Reach,
-            "push_button" => Kind::Button,
-            "toilet_seat_down" => Kind::Toilet,
-            "open_drawer" => Kind::Drawer,
-            "pick_and_lift" => Kind::Pick,
-            _ => {
-                return Err(EnvError::Invalid(format!(
-                    "no oracle for task '{name}' (oracles: {})",
-                    Self::TASKS.join(", ")
-                )))
-            }
-        };
-        Ok(Oracle {
-            kind,
-            phase: 0,
-            ctx: None,
-            start_pos: [0.0; 3],
-            start_rot: [0.0; 9],
-            grasp_offset: [0.0; 3],
-        })
+        let entry = tasks::REGISTRY.iter().find(|t| t.name == name);
+        match entry.and_then(|t| t.oracle.map(|bind| (t.name, bind))) {
+            Some((task, bind)) => Ok(Oracle {
+                task,
+                bind,
+                ctx: None,
+            }),
+            None => Err(EnvError::Invalid(format!(
+                "no oracle for task '{name}' (oracles: {})",
+                Self::tasks().join(", ")
+            ))),
+        }
     }
 
-    /// Tasks with an oracle.
-    pub const TASKS: &'static [&'static str] = &[
-        "reach_target",
-        "push_button",
-        "toilet_seat_down",
-        "open_drawer",
-        "pick_and_lift",
-    ];
+    /// Tasks with an oracle, in registry order.
+    pub fn tasks() -> Vec<&'static str> {
+        tasks::REGISTRY
+            .iter()
+            .filter(|t| t.oracle.is_some())
+            .map(|t| t.name)
+            .collect()
+    }
 
     /// The next action for the env's current state. Panics if the env runs another task than
     /// the one the oracle was made for (a programming error).
     pub fn act(&mut self, env: &Env) -> Vec<f32> {
         self.try_act(env)
-            .unwrap_or_else(|e| panic!("oracle for {:?}: {e}", self.kind))
+            .unwrap_or_else(|e| panic!("oracle for {}: {e}", self.task))
     }
 
     pub fn try_act(&mut self, env: &Env) -> Result<Vec<f32>, EnvError> {
         if self.ctx.is_none() {
-            self.ctx = Some(self.bind(env)?);
+            let script = (self.bind)(env.model())?;
+            self.ctx = Some((TcpController::new(env.model())?, script));
         }
-        let ctx = self.ctx.as_mut().unwrap();
-        let data = env.data();
+        let (ctl, script) = self.ctx.as_mut().unwrap();
         if env.steps() == 0 {
-            self.phase = 0;
-            self.start_pos = ctx.ctl.panda.tcp_pos(data);
-            self.start_rot = ctx.ctl.panda.tcp_mat(data);
-            if self.kind == Kind::Pick {
-                let block = &data.qpos()[ctx.ids[1]..ctx.ids[1] + 3];
-                self.grasp_offset = std::array::from_fn(|i| block[i] - self.start_pos[i]);
-            }
+            script.begin(ctl, env.data());
         }
-        let action = match self.kind {
-            Kind::Reach => {
-                let target = tasks::mocap_pos(data, ctx.ids[0]);
-                ctx.ctl
-                    .move_tcp(data, target, panda::down_orientation(0.0), MAX_SPEED, 1.0)?
-            }
-            Kind::Button => {
-                let top = tasks::push_button::PushButton::cap_top(data, ctx.ids[0]);
-                let reach = tasks::push_button::PAD_REACH;
-                let above = [top[0], top[1], top[2] + reach + 0.05];
-                let down = panda::down_orientation(0.0);
-                if self.phase == 0 && ctx.ctl.tcp_distance(data, &above) < 0.004 {
-                    self.phase = 1;
-                }
-                if self.phase == 0 {
-                    ctx.ctl.move_tcp(data, above, down, MAX_SPEED, -1.0)?
-                } else {
-                    // Aim below the press point; the button's travel stops the fingers.
-                    let press = [top[0], top[1], top[2] + reach - 0.008];
-                    ctx.ctl.move_tcp(data, press, down, 0.08, -1.0)?
-                }
-            }
-            Kind::Toilet => self.toilet(env)?,
-            Kind::Drawer => {
-                // Pull straight out of the cabinet, holding the grasp orientation; the slide's
-                // end stops the drawer.
-                let r = self.start_rot;
-                let p = self.start_pos;
-                let yaw = mocap_yaw(data, ctx.ids[0]);
-                let pull = [-yaw.cos(), -yaw.sin(), 0.0];
-                let target = std::array::from_fn(|i| p[i] + 0.22 * pull[i]);
-                ctx.ctl.move_tcp(data, target, r, 0.12, -1.0)?
-            }
-            Kind::Pick => {
-                let sphere = tasks::mocap_pos(data, ctx.ids[0]);
-                let target = std::array::from_fn(|i| sphere[i] - self.grasp_offset[i]);
-                ctx.ctl.move_tcp(data, target, self.start_rot, 0.2, -1.0)?
-            }
-        };
-        Ok(action)
-    }
-
-    /// Behind the raised lid (seen from its hinge), push it forward past its balance point,
-    /// then back off and let it fall.
-    fn toilet(&mut self, env: &Env) -> Result<Vec<f32>, EnvError> {
-        use tasks::toilet_seat_down::{BALANCE, HINGE, LID_THICKNESS, LID_UP};
-        let ctx = self.ctx.as_mut().unwrap();
-        let data = env.data();
-        let m = ctx.ids[0];
-        let base = tasks::mocap_pos(data, m);
-        let yaw = mocap_yaw(data, m);
-        let f = [yaw.cos(), yaw.sin()];
-        let lid = data.qpos()[ctx.ids[1]];
-        // Where the lid's back face is at the push height, in the toilet's forward coordinate.
-        let push_height = 0.09;
-        let (s_up, c_up) = LID_UP.sin_cos();
-        let along = (push_height - LID_THICKNESS * c_up) / s_up;
-        let face = HINGE[0] + along * c_up - LID_THICKNESS * s_up;
-        let at = |forward: f64, up: f64| {
-            [
-                base[0] + forward * f[0],
-                base[1] + forward * f[1],
-                base[2] + HINGE[2] + up,
-            ]
-        };
-        let behind = at(face - 0.07, push_height);
-        let above_behind = at(face - 0.07, push_height + 0.15);
-        let rot = panda::down_orientation(yaw);
-        if self.phase == 0 && ctx.ctl.tcp_distance(data, &above_behind) < 0.01 {
-            self.phase = 1;
-        }
-        if self.phase == 1 && ctx.ctl.tcp_distance(data, &behind) < 0.005 {
-            self.phase = 2;
-        }
-        if self.phase == 2 && lid < BALANCE - 0.3 {
-            self.phase = 3;
-        }
-        match self.phase {
-            0 => ctx.ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
-            1 => ctx.ctl.move_tcp(data, behind, rot, MAX_SPEED, -1.0),
-            2 => ctx
-                .ctl
-                .move_tcp(data, at(face + 0.15, push_height), rot, 0.15, -1.0),
-            _ => ctx.ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
-        }
-    }
-
-    fn bind(&self, env: &Env) -> Result<Context, EnvError> {
-        let model = env.model();
-        let ids = match self.kind {
-            Kind::Reach => vec![tasks::mocap_of(model, "target")?],
-            Kind::Button => vec![tasks::mocap_of(model, "button_base")?],
-            Kind::Toilet => {
-                let lid = model.id(ObjType::Joint, "lid")?;
-                vec![tasks::mocap_of(model, "toilet")?, model.jnt_qposadr(lid)]
-            }
-            Kind::Drawer => vec![tasks::mocap_of(model, "cabinet")?],
-            Kind::Pick => {
-                let block = model.id(ObjType::Joint, "block")?;
-                vec![tasks::mocap_of(model, "success")?, model.jnt_qposadr(block)]
-            }
-        };
-        Ok(Context {
-            ctl: TcpController::new(model)?,
-            ids,
-        })
+        script.act(ctl, env)
     }
 }
 
 impl TcpController {
-    pub fn new(model: &crate::mujoco::Model) -> Result<TcpController, EnvError> {
+    pub fn new(model: &Model) -> Result<TcpController, EnvError> {
         Ok(TcpController {
             panda: Panda::new(model)?,
             scratch: Data::new(model),
@@ -298,7 +164,7 @@ impl TcpController {
 }
 
 /// The yaw of a mocap body whose orientation is a rotation about z.
-fn mocap_yaw(data: &Data, mocap: usize) -> f64 {
+pub(crate) fn mocap_yaw(data: &Data, mocap: usize) -> f64 {
     let q = &data.mocap_quat()[4 * mocap..4 * mocap + 4];
     2.0 * q[3].atan2(q[0])
 }

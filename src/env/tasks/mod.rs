@@ -1,4 +1,5 @@
-//! The task registry: one file per task.
+//! The task registry ([`REGISTRY`]): one file per task, each with its oracle, and the helpers
+//! they share.
 
 pub mod open_drawer;
 pub mod pick_and_lift;
@@ -7,6 +8,7 @@ pub mod push_button;
 pub mod reach_target;
 pub mod toilet_seat_down;
 
+use super::oracle::Bind;
 use super::{mjcf_dir, EnvConfig, EnvError, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 
@@ -17,26 +19,43 @@ pub use push_button::PushButton;
 pub use reach_target::ReachTarget;
 pub use toilet_seat_down::ToiletSeatDown;
 
-/// Every task name, studies first (in the paper's order), debug tasks last.
-pub const NAMES: &[&str] = &[
-    "reach_target",
-    "push_button",
-    "toilet_seat_down",
-    "open_drawer",
-    "pick_and_lift",
-    "point_reach",
+/// A registered task: its name, how to build it and the scripted policy that solves it.
+pub struct Registered {
+    pub name: &'static str,
+    pub build: fn(&EnvConfig) -> Result<Box<dyn Task>, EnvError>,
+    /// The task's oracle (debug tasks have none).
+    pub oracle: Option<Bind>,
+}
+
+/// The task registry: every task, studies first (in the paper's order), debug tasks last. A new
+/// task is a new file here defining its `REGISTERED`, plus one line in this list.
+pub const REGISTRY: [Registered; 6] = [
+    reach_target::REGISTERED,
+    push_button::REGISTERED,
+    toilet_seat_down::REGISTERED,
+    open_drawer::REGISTERED,
+    pick_and_lift::REGISTERED,
+    point_reach::REGISTERED,
 ];
+
+/// Every task name, in registry order.
+pub const NAMES: &[&str] = &names();
+
+const fn names() -> [&'static str; REGISTRY.len()] {
+    let mut out = [""; REGISTRY.len()];
+    let mut i = 0;
+    while i < out.len() {
+        out[i] = REGISTRY[i].name;
+        i += 1;
+    }
+    out
+}
 
 /// Builds a task by name.
 pub fn make(name: &str, cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    match name {
-        "reach_target" => Ok(Box::new(ReachTarget::new(cfg)?)),
-        "push_button" => Ok(Box::new(PushButton::new(cfg)?)),
-        "toilet_seat_down" => Ok(Box::new(ToiletSeatDown::new(cfg)?)),
-        "open_drawer" => Ok(Box::new(OpenDrawer::new(cfg)?)),
-        "pick_and_lift" => Ok(Box::new(PickAndLift::new(cfg)?)),
-        "point_reach" => Ok(Box::new(PointReach::new()?)),
-        _ => Err(EnvError::UnknownTask {
+    match REGISTRY.iter().find(|t| t.name == name) {
+        Some(t) => (t.build)(cfg),
+        None => Err(EnvError::UnknownTask {
             name: name.to_string(),
             valid: NAMES.join(", "),
         }),

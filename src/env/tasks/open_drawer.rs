@@ -23,14 +23,19 @@
 //! more than 0.15 m". A different eps moves the goal window; the success detector stays
 //! RLBench's condition.
 
+use super::Registered;
+use crate::env::oracle::{mocap_yaw, Script, TcpController};
 use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
 use rand::Rng as _;
 use std::f64::consts::FRAC_PI_4;
 
+pub const NAME: &str = "open_drawer";
 pub const SCENE: &str = "open_drawer.xml";
+/// The cabinet (a mocap body).
+const CABINET: &str = "cabinet";
 pub const EPS: f64 = 0.05;
 /// The desired slide position: fully open (the end of its range).
 pub const OPEN: f64 = 0.2;
@@ -83,7 +88,7 @@ impl OpenDrawer {
         }
         Ok(OpenDrawer {
             panda,
-            cabinet_mocap: super::mocap_of(&model, "cabinet")?,
+            cabinet_mocap: super::mocap_of(&model, CABINET)?,
             drawer_qpos,
             drawer_dof,
             handle_site: model.id(ObjType::Site, "drawer_bottom_handle")?,
@@ -109,7 +114,7 @@ impl Task for OpenDrawer {
             ("bottom_handle_pos", 3),
         ]);
         TaskInfo {
-            name: "open_drawer",
+            name: NAME,
             summary: "pull the bottom drawer of a three-drawer cabinet open, starting with its \
                       handle grasped",
             obs_dim: ROBOT_OBS_DIM + 16,
@@ -211,5 +216,52 @@ impl Task for OpenDrawer {
 
     fn detect_success(&self, data: &Data) -> bool {
         self.bottom(data) > OPEN_TRAVEL
+    }
+}
+
+/// The task's registry entry.
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
+};
+
+fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(OpenDrawer::new(cfg)?))
+}
+
+/// Oracle: keep the grasp orientation and pull straight out of the cabinet at 12 cm/s; the
+/// slide's end stops the drawer.
+struct Oracle {
+    cabinet: usize,
+    /// The TCP pose at the start of the episode.
+    start_pos: [f64; 3],
+    start_rot: [f64; 9],
+}
+
+impl Oracle {
+    fn bind(model: &Model) -> Result<Self, EnvError> {
+        Ok(Oracle {
+            cabinet: super::mocap_of(model, CABINET)?,
+            start_pos: [0.0; 3],
+            start_rot: [0.0; 9],
+        })
+    }
+}
+
+impl Script for Oracle {
+    fn begin(&mut self, ctl: &TcpController, data: &Data) {
+        self.start_pos = ctl.panda().tcp_pos(data);
+        self.start_rot = ctl.panda().tcp_mat(data);
+    }
+
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
+        let data = env.data();
+        let r = self.start_rot;
+        let p = self.start_pos;
+        let yaw = mocap_yaw(data, self.cabinet);
+        let pull = [-yaw.cos(), -yaw.sin(), 0.0];
+        let target = std::array::from_fn(|i| p[i] + 0.22 * pull[i]);
+        ctl.move_tcp(data, target, r, 0.12, -1.0)
     }
 }

@@ -23,14 +23,20 @@
 //! radius 0.04 m. So ||phi(s) - g|| <= eps is exactly RLBench's "block grasped and inside the
 //! success sphere" (for any eps < 1), and HER relabels with tip positions.
 
+use super::Registered;
+use crate::env::oracle::{Script, TcpController};
 use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
 use rand::Rng as _;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
+pub const NAME: &str = "pick_and_lift";
 pub const SCENE: &str = "pick_and_lift.xml";
+/// The block's free joint and the success sphere (a mocap body).
+const BLOCK: &str = "block";
+const SPHERE: &str = "success";
 /// The success sphere's radius (RLBench).
 pub const EPS: f64 = 0.04;
 pub const BLOCK_HALF: f64 = 0.025;
@@ -68,7 +74,7 @@ impl PickAndLift {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let joint = model.id(ObjType::Joint, "block")?;
+        let joint = model.id(ObjType::Joint, BLOCK)?;
         let eps = cfg.eps.unwrap_or(EPS);
         if eps >= 1.0 {
             return Err(EnvError::Invalid(format!(
@@ -81,7 +87,7 @@ impl PickAndLift {
             block_dof: model.jnt_dofadr(joint),
             block_geom: model.id(ObjType::Geom, "block")?,
             block_mass: model.body_mass(model.id(ObjType::Body, "block")?),
-            sphere_mocap: super::mocap_of(&model, "success")?,
+            sphere_mocap: super::mocap_of(&model, SPHERE)?,
             model,
             eps,
             goal_held: 1.0,
@@ -112,7 +118,7 @@ impl Task for PickAndLift {
         let mut layout = ROBOT_OBS_LAYOUT.to_vec();
         layout.extend([("block_pos", 3), ("block_quat_wxyz", 4), ("held", 1)]);
         TaskInfo {
-            name: "pick_and_lift",
+            name: NAME,
             summary: "lift a block, grasped at the start with the gripper locked closed, into \
                       a success sphere above the table",
             obs_dim: ROBOT_OBS_DIM + 8,
@@ -238,5 +244,55 @@ impl Task for PickAndLift {
 
     fn detect_success(&self, data: &Data) -> bool {
         self.held(data) && super::distance(&self.block_pos(data), &self.sphere(data)) <= self.eps
+    }
+}
+
+/// The task's registry entry.
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
+};
+
+fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(PickAndLift::new(cfg)?))
+}
+
+/// Oracle: keep the grasp orientation and carry the block to the sphere at 20 cm/s.
+struct Oracle {
+    sphere: usize,
+    /// The block's qpos address.
+    block: usize,
+    /// The TCP orientation at the start of the episode.
+    start_rot: [f64; 9],
+    /// Block centre minus TCP at the start.
+    grasp_offset: [f64; 3],
+}
+
+impl Oracle {
+    fn bind(model: &Model) -> Result<Self, EnvError> {
+        let block = model.id(ObjType::Joint, BLOCK)?;
+        Ok(Oracle {
+            sphere: super::mocap_of(model, SPHERE)?,
+            block: model.jnt_qposadr(block),
+            start_rot: [0.0; 9],
+            grasp_offset: [0.0; 3],
+        })
+    }
+}
+
+impl Script for Oracle {
+    fn begin(&mut self, ctl: &TcpController, data: &Data) {
+        let start_pos = ctl.panda().tcp_pos(data);
+        self.start_rot = ctl.panda().tcp_mat(data);
+        let block = &data.qpos()[self.block..self.block + 3];
+        self.grasp_offset = std::array::from_fn(|i| block[i] - start_pos[i]);
+    }
+
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
+        let data = env.data();
+        let sphere = super::mocap_pos(data, self.sphere);
+        let target = std::array::from_fn(|i| sphere[i] - self.grasp_offset[i]);
+        ctl.move_tcp(data, target, self.start_rot, 0.2, -1.0)
     }
 }

@@ -4,11 +4,13 @@
 //! velocity xy. phi(s) = position xy; g = target xy; success when ||phi(s) - g|| <= 0.05 m.
 //! Reset: start and target uniform in [-0.4, 0.4]^2, at least 0.15 m apart.
 
-use crate::env::{EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use super::Registered;
+use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
 use rand::Rng as _;
 
+pub const NAME: &str = "point_reach";
 const SCENE: &str = "point_reach.xml";
 const SUBSTEPS: usize = 5;
 const HALF_EXTENT: f64 = 0.4;
@@ -45,7 +47,7 @@ impl PointReach {
 impl Task for PointReach {
     fn info(&self) -> TaskInfo {
         TaskInfo {
-            name: "point_reach",
+            name: NAME,
             summary: "debug: a point mass moves to a target disc in a 1 m square",
             obs_dim: 4,
             goal_dim: 2,
@@ -117,4 +119,15 @@ impl Task for PointReach {
             desired_goal: vec![t[0] as f32, t[1] as f32],
         }
     }
+}
+
+/// The task's registry entry (a debug task: no oracle).
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: None,
+};
+
+fn build(_cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(PointReach::new()?))
 }

@@ -24,14 +24,19 @@
 //!   small so that relabelled goals lie close to the real one in the learner's input: what is
 //!   learnt about reaching a point carries over to reaching the press point.
 
-use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use super::Registered;
+use crate::env::oracle::{Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
 use rand::Rng as _;
 use std::f64::consts::PI;
 
+pub const NAME: &str = "push_button";
 pub const SCENE: &str = "push_button.xml";
+/// The button's base (a mocap body).
+const BASE: &str = "button_base";
 pub const EPS: f64 = 0.01;
 /// The goal's pressed dimension when the button is pressed (eps must stay below it).
 pub const PRESSED_FLAG: f32 = 0.1;
@@ -60,7 +65,7 @@ impl PushButton {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let base_mocap = super::mocap_of(&model, "button_base")?;
+        let base_mocap = super::mocap_of(&model, BASE)?;
         let button = model.id(ObjType::Joint, "button")?;
         let eps = cfg.eps.unwrap_or(EPS);
         if eps as f32 >= PRESSED_FLAG {
@@ -103,7 +108,7 @@ impl Task for PushButton {
         let mut layout = ROBOT_OBS_LAYOUT.to_vec();
         layout.push(("button_depth", 1));
         TaskInfo {
-            name: "push_button",
+            name: NAME,
             summary: "press a spring-loaded button whose housing is placed on the table with \
                       random position and yaw",
             obs_dim: ROBOT_OBS_DIM + 1,
@@ -192,5 +197,55 @@ impl Task for PushButton {
 
     fn detect_success(&self, data: &Data) -> bool {
         self.pressed(data)
+    }
+}
+
+/// The task's registry entry.
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
+};
+
+fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(PushButton::new(cfg)?))
+}
+
+/// Oracle: close the gripper, go 5 cm above the cap, descend at 8 cm/s aiming 8 mm into it.
+struct Oracle {
+    base: usize,
+    pressing: bool,
+}
+
+impl Oracle {
+    fn bind(model: &Model) -> Result<Self, EnvError> {
+        Ok(Oracle {
+            base: super::mocap_of(model, BASE)?,
+            pressing: false,
+        })
+    }
+}
+
+impl Script for Oracle {
+    fn begin(&mut self, _ctl: &TcpController, _data: &Data) {
+        self.pressing = false;
+    }
+
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
+        let data = env.data();
+        let top = PushButton::cap_top(data, self.base);
+        let reach = PAD_REACH;
+        let above = [top[0], top[1], top[2] + reach + 0.05];
+        let down = panda::down_orientation(0.0);
+        if !self.pressing && ctl.tcp_distance(data, &above) < 0.004 {
+            self.pressing = true;
+        }
+        if !self.pressing {
+            ctl.move_tcp(data, above, down, MAX_SPEED, -1.0)
+        } else {
+            // Aim below the press point; the button's travel stops the fingers.
+            let press = [top[0], top[1], top[2] + reach - 0.008];
+            ctl.move_tcp(data, press, down, 0.08, -1.0)
+        }
     }
 }

@@ -13,13 +13,18 @@
 //! (the paper's; RLBench's detection sphere has r = 0.025 m). `EnvConfig.eps` changes it, and
 //! the success detector follows.
 
-use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use super::Registered;
+use crate::env::oracle::{Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model};
 use crate::rng::Rng;
 use rand::Rng as _;
 
+pub const NAME: &str = "reach_target";
 pub const SCENE: &str = "reach_target.xml";
+/// The target sphere (a mocap body).
+const TARGET: &str = "target";
 pub const EPS: f64 = 0.01;
 pub const TARGET_LOW: [f64; 3] = [0.25, -0.3, 0.05];
 pub const TARGET_HIGH: [f64; 3] = [0.6, 0.3, 0.45];
@@ -36,7 +41,7 @@ impl ReachTarget {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let target_mocap = super::mocap_of(&model, "target")?;
+        let target_mocap = super::mocap_of(&model, TARGET)?;
         Ok(ReachTarget {
             panda,
             target_mocap,
@@ -54,7 +59,7 @@ impl Task for ReachTarget {
     fn info(&self) -> TaskInfo {
         let layout = ROBOT_OBS_LAYOUT.to_vec();
         TaskInfo {
-            name: "reach_target",
+            name: NAME,
             summary: "move the tool centre point to a target sphere placed uniformly in a box \
                       in front of the robot",
             obs_dim: ROBOT_OBS_DIM,
@@ -130,5 +135,37 @@ impl Task for ReachTarget {
 
     fn detect_success(&self, data: &Data) -> bool {
         super::distance(&self.panda.tcp_pos(data), &self.target(data)) <= self.eps
+    }
+}
+
+/// The task's registry entry.
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
+};
+
+fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(ReachTarget::new(cfg)?))
+}
+
+/// Oracle: straight to the target, gripper pointing down.
+struct Oracle {
+    target: usize,
+}
+
+impl Oracle {
+    fn bind(model: &Model) -> Result<Self, EnvError> {
+        Ok(Oracle {
+            target: super::mocap_of(model, TARGET)?,
+        })
+    }
+}
+
+impl Script for Oracle {
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
+        let data = env.data();
+        let target = super::mocap_pos(data, self.target);
+        ctl.move_tcp(data, target, panda::down_orientation(0.0), MAX_SPEED, 1.0)
     }
 }

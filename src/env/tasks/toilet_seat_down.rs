@@ -16,14 +16,20 @@
 //! from its start" (start 1.8). A different eps moves the goal window; the success detector
 //! stays RLBench's condition.
 
-use crate::env::panda::{Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use super::Registered;
+use crate::env::oracle::{mocap_yaw, Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
 use rand::Rng as _;
 use std::f64::consts::FRAC_PI_2;
 
+pub const NAME: &str = "toilet_seat_down";
 pub const SCENE: &str = "toilet_seat_down.xml";
+/// The toilet (a mocap body) and its lid's hinge joint.
+const TOILET: &str = "toilet";
+const LID: &str = "lid";
 pub const EPS: f64 = 0.1;
 /// The lid's start angle, against its upper stop (rad).
 pub const LID_UP: f64 = 1.8;
@@ -54,10 +60,10 @@ impl ToiletSeatDown {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
         let model = super::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let lid = model.id(ObjType::Joint, "lid")?;
+        let lid = model.id(ObjType::Joint, LID)?;
         Ok(ToiletSeatDown {
             panda,
-            toilet_mocap: super::mocap_of(&model, "toilet")?,
+            toilet_mocap: super::mocap_of(&model, TOILET)?,
             lid_qpos: model.jnt_qposadr(lid),
             lid_dof: model.jnt_dofadr(lid),
             model,
@@ -81,7 +87,7 @@ impl Task for ToiletSeatDown {
             ("lid_velocity", 1),
         ]);
         TaskInfo {
-            name: "toilet_seat_down",
+            name: NAME,
             summary: "push the raised toilet lid past its balance point so that it falls shut",
             obs_dim: ROBOT_OBS_DIM + 9,
             goal_dim: 1,
@@ -161,5 +167,81 @@ impl Task for ToiletSeatDown {
 
     fn detect_success(&self, data: &Data) -> bool {
         LID_UP - self.lid(data) > LID_TRAVEL
+    }
+}
+
+/// The task's registry entry.
+pub const REGISTERED: Registered = Registered {
+    name: NAME,
+    build,
+    oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
+};
+
+fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
+    Ok(Box::new(ToiletSeatDown::new(cfg)?))
+}
+
+/// Oracle: above and behind the raised lid (seen from its hinge), down, push forward at 15 cm/s
+/// until the lid is 0.3 rad past its balance point, then back off and let it fall.
+struct Oracle {
+    toilet: usize,
+    /// The lid hinge's qpos address.
+    lid: usize,
+    phase: usize,
+}
+
+impl Oracle {
+    fn bind(model: &Model) -> Result<Self, EnvError> {
+        let lid = model.id(ObjType::Joint, LID)?;
+        Ok(Oracle {
+            toilet: super::mocap_of(model, TOILET)?,
+            lid: model.jnt_qposadr(lid),
+            phase: 0,
+        })
+    }
+}
+
+impl Script for Oracle {
+    fn begin(&mut self, _ctl: &TcpController, _data: &Data) {
+        self.phase = 0;
+    }
+
+    fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
+        let data = env.data();
+        let m = self.toilet;
+        let base = super::mocap_pos(data, m);
+        let yaw = mocap_yaw(data, m);
+        let f = [yaw.cos(), yaw.sin()];
+        let lid = data.qpos()[self.lid];
+        // Where the lid's back face is at the push height, in the toilet's forward coordinate.
+        let push_height = 0.09;
+        let (s_up, c_up) = LID_UP.sin_cos();
+        let along = (push_height - LID_THICKNESS * c_up) / s_up;
+        let face = HINGE[0] + along * c_up - LID_THICKNESS * s_up;
+        let at = |forward: f64, up: f64| {
+            [
+                base[0] + forward * f[0],
+                base[1] + forward * f[1],
+                base[2] + HINGE[2] + up,
+            ]
+        };
+        let behind = at(face - 0.07, push_height);
+        let above_behind = at(face - 0.07, push_height + 0.15);
+        let rot = panda::down_orientation(yaw);
+        if self.phase == 0 && ctl.tcp_distance(data, &above_behind) < 0.01 {
+            self.phase = 1;
+        }
+        if self.phase == 1 && ctl.tcp_distance(data, &behind) < 0.005 {
+            self.phase = 2;
+        }
+        if self.phase == 2 && lid < BALANCE - 0.3 {
+            self.phase = 3;
+        }
+        match self.phase {
+            0 => ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
+            1 => ctl.move_tcp(data, behind, rot, MAX_SPEED, -1.0),
+            2 => ctl.move_tcp(data, at(face + 0.15, push_height), rot, 0.15, -1.0),
+            _ => ctl.move_tcp(data, above_behind, rot, MAX_SPEED, -1.0),
+        }
     }
 }
