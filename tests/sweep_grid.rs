@@ -9,15 +9,6 @@ use std::path::Path;
 
 const GRID: &str = "name: g\nout: OUT\ntasks: [point_reach]\nseeds: 2\nepisodes: 10\nmax_steps: 10\nvariants:\n  plain: {algorithm: rbf_dqn}\n  g:\n    algorithm: rbf_dqn\n    hyperparameters: {num_centroids: 10, buffer: {capacity: 1000}}\n    grid: {lr: [1.0e-4, 3.0e-4], beta: [0.5, 1], buffer.her.k: [4]}\n";
 
-fn sweep_file(dir: &Path, text: &str) -> std::path::PathBuf {
-    let p = dir.join("sweep.yaml");
-    write(
-        &p,
-        &text.replace("OUT", &dir.join("out").display().to_string()),
-    );
-    p
-}
-
 #[test]
 fn a_grid_expands_into_one_named_variant_per_combination() {
     let d = scratch("grid_expand");
@@ -143,24 +134,6 @@ fn bad_grids_are_refused_naming_file_and_key() {
         ),
         "{e}"
     );
-}
-
-fn dry_run(config: &str) -> String {
-    let f = Path::new(env!("CARGO_MANIFEST_DIR")).join(config);
-    let d = scratch(&format!("dry_{}", config.replace('/', "_")));
-    let out = runner()
-        .args(["sweep", "--dry-run", "--out"])
-        .arg(d.join("out"))
-        .arg(&f)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    assert!(!d.join("out").exists());
-    String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
 #[test]

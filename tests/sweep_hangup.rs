@@ -4,24 +4,18 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::run::{RunState, Status};
+use panda_rl::experiment::run::RunState;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-fn sweep_file(dir: &Path, seeds: &str, episodes: u64) -> PathBuf {
-    let p = dir.join("sweep.yaml");
-    write(
-        &p,
+/// A sweep of random runs on point_reach with the given seeds and episodes.
+fn hup_sweep_file(dir: &Path, seeds: &str, episodes: u64) -> PathBuf {
+    sweep_file(
+        dir,
         &format!(
-            "name: hup\nout: {}\ntasks: [point_reach]\nvariants:\n  random: {{algorithm: random}}\nseeds: {seeds}\nepisodes: {episodes}\nmax_steps: 25\neval: {{every: 50, episodes: 2}}\ncheckpoint_every: 500\nsave_episodes: {{train_every: 0, eval: false}}\n",
-            dir.join("out").display()
+            "name: hup\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {{algorithm: random}}\nseeds: {seeds}\nepisodes: {episodes}\nmax_steps: 25\neval: {{every: 50, episodes: 2}}\ncheckpoint_every: 500\nsave_episodes: {{train_every: 0, eval: false}}\n"
         ),
-    );
-    p
-}
-
-fn status(run: &Path) -> Option<Status> {
-    Status::read(&run.join("status.json"))
+    )
 }
 
 /// Waits for `done` (observable state), failing after a generous bound.
@@ -35,7 +29,7 @@ fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
 
 fn assert_all_done(runs: &[PathBuf], episodes: u64) {
     for r in runs {
-        let s = status(r).unwrap_or_else(|| panic!("{} has no status", r.display()));
+        let s = run_status(r).unwrap_or_else(|| panic!("{} has no status", r.display()));
         assert_eq!(s.state, RunState::Done, "{}", r.display());
         assert_eq!(s.episode, episodes, "{}", r.display());
     }
@@ -44,7 +38,7 @@ fn assert_all_done(runs: &[PathBuf], episodes: u64) {
 #[test]
 fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
     let d = scratch("sweep_hangup");
-    let f = sweep_file(&d, "[0, 1, 2]", 600);
+    let f = hup_sweep_file(&d, "[0, 1, 2]", 600);
     let mut parent = runner()
         .args(["sweep", "--jobs", "1"])
         .arg(&f)
@@ -60,10 +54,10 @@ fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
             parent.try_wait().unwrap().is_none(),
             "sweep ended too early"
         );
-        status(&runs[0]).is_some_and(|s| s.episode > 20)
+        run_status(&runs[0]).is_some_and(|s| s.episode > 20)
     });
     assert!(
-        status(&runs[2]).is_none(),
+        run_status(&runs[2]).is_none(),
         "the last run started before the hangup"
     );
     // What a dropped SSH session does: SIGHUP, and nobody reads the terminal any more.
@@ -92,7 +86,7 @@ fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
 #[test]
 fn detach_runs_the_sweep_in_the_background_and_logs_it() {
     let d = scratch("sweep_detach");
-    let f = sweep_file(&d, "[0, 1]", 300);
+    let f = hup_sweep_file(&d, "[0, 1]", 300);
     let out = runner()
         .args(["sweep", "--detach", "--jobs", "2"])
         .arg(&f)

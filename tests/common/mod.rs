@@ -41,6 +41,41 @@ pub fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
 }
 
+/// The status a run folder's `status.json` holds, if it has a readable one.
+pub fn run_status(run: &Path) -> Option<panda_rl::experiment::run::Status> {
+    panda_rl::experiment::run::Status::read(&run.join("status.json"))
+}
+
+/// Writes `text` to `<dir>/sweep.yaml` with `OUT` replaced by `<dir>/out`; returns its path.
+pub fn sweep_file(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("sweep.yaml");
+    write(
+        &p,
+        &text.replace("OUT", &dir.join("out").display().to_string()),
+    );
+    p
+}
+
+/// `runner sweep --dry-run` of a file under the crate (e.g. `configs/cpu_study.yaml`) with
+/// `--out` in a scratch folder; asserts success and that nothing was written; returns stdout.
+pub fn dry_run(config: &str) -> String {
+    let f = Path::new(env!("CARGO_MANIFEST_DIR")).join(config);
+    let d = scratch(&format!("dry_{}", config.replace('/', "_")));
+    let out = runner()
+        .args(["sweep", "--dry-run", "--out"])
+        .arg(d.join("out"))
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!d.join("out").exists());
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
 /// Runs `runner train` to completion and asserts success.
 pub fn train(dir: &Path) {
     let out = runner()
@@ -122,3 +157,5 @@ pub fn assert_same_run_output(a: &Path, b: &Path, what: &str) {
         "{what}: saved episodes differ"
     );
 }
+
+pub mod task_env;
