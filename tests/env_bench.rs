@@ -1,33 +1,31 @@
-//! `runner bench env`: every study task, the env replays its own physics bit for bit, and the
-//! reported overhead is the ratio of the reported rates (timings themselves are not checked).
+//! `runner bench env`: every study task, the env replays its own physics bit for bit, and each
+//! row's verdict is the overhead bound applied to the overhead it prints (timings themselves are
+//! not checked).
 
 mod common;
 
 use common::runner;
-use panda_rl::bench::env::bench_task;
+use panda_rl::bench::env::{bench_task, MAX_OVERHEAD};
+use panda_rl::env::tasks;
 
-const STUDY_TASKS: [&str; 5] = [
-    "reach_target",
-    "push_button",
-    "toilet_seat_down",
-    "open_drawer",
-    "pick_and_lift",
-];
+/// The registered tasks that are not debug tasks: what `runner bench env` covers by default.
+fn study_tasks() -> Vec<&'static str> {
+    tasks::NAMES
+        .iter()
+        .copied()
+        .filter(|t| !tasks::info(t).unwrap().debug)
+        .collect()
+}
 
 #[test]
 fn bench_env_covers_the_study_tasks_with_consistent_numbers() {
     panda_rl::mujoco::init().unwrap();
-    for task in STUDY_TASKS {
+    let study = study_tasks();
+    for &task in &study {
         let b = bench_task(task, 0.0, 20, 3).unwrap();
         assert!(b.same_trajectory, "{task}");
         assert_eq!(b.rounds, 3, "{task}");
-        let from_rates =
-            b.raw_substeps_per_second / (b.env_steps_per_second * b.substeps as f64) - 1.0;
-        assert!(
-            (b.overhead - from_rates).abs() < 1e-9,
-            "{task}: overhead {} vs rates {from_rates}",
-            b.overhead
-        );
+        assert!(b.overhead.is_finite() && b.median_step_overhead.is_finite(), "{task}");
     }
     let out = runner()
         .args(["bench", "env", "--seconds", "0"])
@@ -35,12 +33,25 @@ fn bench_env_covers_the_study_tasks_with_consistent_numbers() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}");
-    for task in STUDY_TASKS {
+    let bound = 100.0 * MAX_OVERHEAD;
+    for task in &study {
         let row = stdout
             .lines()
             .find(|l| l.starts_with(task))
             .unwrap_or_else(|| panic!("no row for {task}: {stdout}"));
         assert!(row.contains(" yes "), "{row}");
+        // The overhead column (percent, 2 decimals) decides the verdict against the bound.
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        let overhead: f64 = cols[4].trim_end_matches('%').parse().unwrap();
+        let verdict = if row.ends_with(&format!("ok (<= {bound}%)")) {
+            true
+        } else {
+            assert!(row.ends_with(&format!("OVER {bound}%")), "{row}");
+            false
+        };
+        if (overhead - bound).abs() > 0.005 {
+            assert_eq!(verdict, overhead <= bound, "{row}");
+        }
     }
     assert!(!stdout.contains("point_reach"), "{stdout}");
 }

@@ -132,18 +132,39 @@ fn tiny_sweep_end_to_end_report_and_replay() {
             }
         }
     }
-    // Rerunning skips everything.
+    // Rerunning skips everything: every run is listed as finished, none retrained (their logs,
+    // wall-clock column included, and status files keep their bytes).
+    let runs: Vec<_> = tasks
+        .iter()
+        .flat_map(|t| ["random", "rbf_dqn"].map(|v| (*t, v)))
+        .flat_map(|(t, v)| [0, 1].map(|s| o.join(format!("{t}/{v}/seed{s}"))))
+        .collect();
+    let files = |run: &Path| {
+        ["train.csv", "eval.csv", "status.json", "episodes.bin"]
+            .map(|f| std::fs::read(run.join(f)).unwrap())
+    };
+    let before: Vec<_> = runs.iter().map(|r| files(r)).collect();
     let again = runner()
         .args(["sweep", "--quiet"])
         .arg(&f)
         .output()
         .unwrap();
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert!(again.status.success(), "{stdout}");
+    for run in &runs {
+        let row = stdout
+            .lines()
+            .find(|l| l.ends_with(&run.display().to_string()))
+            .unwrap_or_else(|| panic!("no row for {}: {stdout}", run.display()));
+        let state = row.split_whitespace().nth(3);
+        assert_eq!(state, Some("finished"), "{row}");
+    }
     assert!(
-        String::from_utf8_lossy(&again.stdout)
-            .matches("finished")
-            .count()
-            >= 4
+        stdout.contains(&format!("all {} runs finished", runs.len())),
+        "{stdout}"
     );
+    let after: Vec<_> = runs.iter().map(|r| files(r)).collect();
+    assert!(before == after, "a rerun rewrote a finished run");
 }
 
 /// The report's numbers against a hand computation on chosen evaluation curves: smoothing,
