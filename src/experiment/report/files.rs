@@ -1,0 +1,351 @@
+//! The report's files: the csv tables, the markdown summary and the figures, written into
+//! `<sweep>/report/`.
+
+use super::{run_count_changes, Report};
+use crate::experiment::metrics::fmt_num;
+use crate::experiment::rliable::{self, Interval};
+use crate::experiment::stats::MeanCi;
+use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn fmt_interval(i: &Interval, digits: usize) -> String {
+    if i.lo.is_nan() {
+        format!("{:.*}", digits, i.point)
+    } else {
+        format!(
+            "{:.*} [{:.*}, {:.*}]",
+            digits, i.point, digits, i.lo, digits, i.hi
+        )
+    }
+}
+
+fn rliable_csv(r: &Report) -> String {
+    let s = &r.stats;
+    let mut out =
+        String::from("variant,statistic,tasks,runs,value,ci_low,ci_high,resamples,seed\n");
+    for v in &s.variants {
+        let mut row = |name: &str, i: &Interval, tasks: usize| {
+            out.push_str(&format!(
+                "{},{name},{tasks},{},{},{},{},{},{}\n",
+                v.variant,
+                v.runs,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi),
+                s.resamples,
+                s.seed
+            ));
+        };
+        for (name, i) in rliable::AGGREGATES.iter().zip(&v.values) {
+            row(name, i, v.tasks.len());
+        }
+        if let Some((i, n)) = &v.improvement {
+            row(
+                &format!("probability_of_improvement_over_{}", r.baseline),
+                i,
+                *n,
+            );
+        }
+    }
+    out
+}
+
+fn profiles_csv(r: &Report) -> String {
+    let mut out = String::from("variant,tau,fraction_above,ci_low,ci_high\n");
+    for v in &r.stats.variants {
+        for (tau, i) in r.stats.taus.iter().zip(&v.profile) {
+            out.push_str(&format!(
+                "{},{tau},{},{},{}\n",
+                v.variant,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi)
+            ));
+        }
+    }
+    out
+}
+
+fn iqm_curves_csv(r: &Report) -> String {
+    let mut out = String::from("variant,episode,runs,tasks,iqm,ci_low,ci_high\n");
+    for v in &r.stats.variants {
+        for (e, n, t, i) in &v.iqm_curve {
+            out.push_str(&format!(
+                "{},{e},{n},{t},{},{},{}\n",
+                v.variant,
+                fmt_num(i.point),
+                fmt_num(i.lo),
+                fmt_num(i.hi)
+            ));
+        }
+    }
+    out
+}
+
+fn rliable_md(r: &Report) -> String {
+    let s = &r.stats;
+    let mut out = format!(
+        "## Aggregate statistics over tasks\n\nAfter Agarwal et al. (NeurIPS 2021) and their rliable \
+         library. Score of a run: its final success (mean of its last {} evaluations); only \
+         finished runs count. IQM: 25% trimmed mean of all runs of all tasks pooled; mean and \
+         median: of the per-task mean scores; optimality gap: 1 minus the pooled mean of \
+         min(score, 1). Intervals: 95% stratified bootstrap percentile intervals (runs resampled \
+         within each task, tasks fixed), {} resamples, seed {}. A variant's statistics cover the \
+         tasks where it has finished runs (column tasks).\n\n\
+         | variant | tasks | runs | IQM | mean | median | optimality gap | P(variant > {}) |\n\
+         |---|---|---|---|---|---|---|---|\n",
+        r.window, s.resamples, s.seed, r.baseline
+    );
+    for v in &s.variants {
+        let cell = |k: usize| {
+            v.values
+                .get(k)
+                .map_or_else(|| "-".to_string(), |i| fmt_interval(i, 2))
+        };
+        let poi = match &v.improvement {
+            Some((i, n)) if *n == v.tasks.len() => fmt_interval(i, 2),
+            Some((i, n)) => format!("{} ({n} tasks)", fmt_interval(i, 2)),
+            None if v.variant == r.baseline => "baseline".into(),
+            None => "-".into(),
+        };
+        out.push_str(&format!(
+            "| {} | {}/{} | {} | {} | {} | {} | {} | {} |\n",
+            v.variant,
+            v.tasks.len(),
+            r.tasks.len(),
+            v.runs,
+            cell(0),
+            cell(1),
+            cell(2),
+            cell(3),
+            poi
+        ));
+    }
+    out.push_str(
+        "\nP(variant > baseline): per task the probability that a run of the variant scores \
+         above a run of the baseline (Mann-Whitney U over all pairs, ties count half), averaged \
+         over the tasks both have; its interval resamples both sides independently within each \
+         task.\n\n![performance profiles](profiles.png)\n\n\
+         Performance profiles (profiles.csv): the fraction of runs scoring above tau, averaged \
+         over tasks.\n\n![IQM curves](iqm_curves.png)\n\n\
+         IQM curves (iqm_curves.csv): at each evaluation, the IQM of the smoothed success of \
+         every run (finished or not) with that evaluation, over all tasks.\n",
+    );
+    let mut changes = String::new();
+    for v in &s.variants {
+        let pts: Vec<(u64, usize)> = v.iqm_curve.iter().map(|p| (p.0, p.1)).collect();
+        let c = run_count_changes(&pts);
+        if c.len() > 1 {
+            let parts: Vec<String> = c
+                .iter()
+                .map(|(e, n)| format!("{n} from episode {e}"))
+                .collect();
+            changes.push_str(&format!("- {}: {}\n", v.variant, parts.join(", ")));
+        }
+    }
+    if !changes.is_empty() {
+        out.push_str(&format!(
+            "\nThe number of runs behind these curves changes (runs that have not reached an \
+             evaluation yet):\n\n{changes}"
+        ));
+    }
+    out
+}
+
+/// "mean [lo, hi]", the interval clipped to `range` (success rates live in [0, 1]).
+fn fmt_ci(c: &MeanCi, digits: usize, range: (f64, f64)) -> String {
+    if c.n == 0 {
+        "-".into()
+    } else if c.lo.is_nan() {
+        format!("{:.*}", digits, c.mean)
+    } else {
+        let (lo, hi) = (c.lo.max(range.0), c.hi.min(range.1));
+        format!(
+            "{:.*} [{:.*}, {:.*}]",
+            digits, c.mean, digits, lo, digits, hi
+        )
+    }
+}
+
+fn curves_csv(r: &Report) -> String {
+    let mut s = String::from("task,variant,episode,seeds,mean,ci_low,ci_high\n");
+    for ((task, variant), curve) in &r.curves {
+        for p in curve {
+            s.push_str(&format!(
+                "{task},{variant},{},{},{},{},{}\n",
+                p.episode,
+                p.ci.n,
+                fmt_num(p.ci.mean),
+                fmt_num(p.ci.lo),
+                fmt_num(p.ci.hi)
+            ));
+        }
+    }
+    s
+}
+
+/// Raw per-run evaluation success rates: one row per run, one column per evaluation episode.
+fn scores_csv(r: &Report) -> String {
+    let grid: std::collections::BTreeSet<u64> = r
+        .runs
+        .iter()
+        .flat_map(|x| x.evals.iter().map(|e| e.0))
+        .collect();
+    let mut s = String::from("task,variant,seed");
+    for e in &grid {
+        s.push_str(&format!(",{e}"));
+    }
+    s.push('\n');
+    for run in &r.runs {
+        s.push_str(&format!("{},{},{}", run.task, run.variant, run.seed));
+        let m: BTreeMap<u64, f64> = run.evals.iter().copied().collect();
+        for e in &grid {
+            s.push(',');
+            if let Some(v) = m.get(e) {
+                s.push_str(&fmt_num(*v));
+            }
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn summary_csv(r: &Report) -> String {
+    let mut s = String::from(
+        "task,variant,seeds,final_success,final_ci_low,final_ci_high,episodes_to_threshold,\
+         threshold_ci_low,threshold_ci_high,seeds_reached,ratio_to_baseline,steps_per_second,wall_hours\n",
+    );
+    for x in &r.summaries {
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            x.task,
+            x.variant,
+            x.seeds,
+            fmt_num(x.final_success.mean),
+            fmt_num(x.final_success.lo),
+            fmt_num(x.final_success.hi),
+            fmt_num(x.to_threshold.mean),
+            fmt_num(x.to_threshold.lo),
+            fmt_num(x.to_threshold.hi),
+            x.reached,
+            fmt_num(x.ratio_to_baseline),
+            fmt_num(x.steps_per_second),
+            fmt_num(x.wall_hours)
+        ));
+    }
+    s
+}
+
+/// A number with `digits` decimals, or "-" where there is none (NaN).
+fn dash_or(x: f64, digits: usize) -> String {
+    if x.is_nan() {
+        "-".into()
+    } else {
+        format!("{x:.digits$}")
+    }
+}
+
+fn summary_md(r: &Report) -> String {
+    let mut s = format!("# {}: results\n\n", r.name);
+    let done: usize = r
+        .runs
+        .iter()
+        .filter(|x| x.episodes_done >= x.budget)
+        .count();
+    s.push_str(&format!(
+        "{} of {} runs finished. Success is the greedy-evaluation success rate. Each seed's curve \
+         is smoothed by a trailing rolling mean over {} evaluations; intervals are 95% Student-t \
+         intervals across seeds (n = seeds with data; none for n = 1). Final success: mean of each \
+         seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
+         curve reaches {}; seeds that never reach it count at their last evaluated episode \
+         (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
+         reached it. Intervals in this table are clipped to the possible range; summary.csv \
+         has them unclipped.\n\n",
+        done,
+        r.runs.len(),
+        r.window,
+        r.window,
+        r.threshold,
+        r.baseline
+    ));
+    s.push_str("![learning curves](figure.png)\n\n");
+    for task in &r.tasks {
+        s.push_str(&format!(
+            "## {task}\n\n| variant | seeds | final success | episodes to {} | reached | ratio to {} | steps/s | wall h |\n|---|---|---|---|---|---|---|---|\n",
+            r.threshold, r.baseline
+        ));
+        for x in r.summaries.iter().filter(|x| &x.task == task) {
+            let censored = x.reached < x.to_threshold.n;
+            s.push_str(&format!(
+                "| {} | {} | {} | {}{} | {}/{} | {} | {} | {} |\n",
+                x.variant,
+                x.seeds,
+                fmt_ci(&x.final_success, 2, (0.0, 1.0)),
+                if censored { ">= " } else { "" },
+                fmt_ci(&x.to_threshold, 0, (0.0, f64::INFINITY)),
+                x.reached,
+                x.seeds,
+                if x.ratio_to_baseline.is_nan() {
+                    "-".to_string()
+                } else {
+                    format!("{:.2}", x.ratio_to_baseline)
+                },
+                dash_or(x.steps_per_second, 0),
+                dash_or(x.wall_hours, 2)
+            ));
+        }
+        s.push('\n');
+    }
+    s.push_str(&rliable_md(r));
+    s.push('\n');
+    let mut changes = String::new();
+    for ((task, variant), curve) in &r.curves {
+        let pts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
+        let c = run_count_changes(&pts);
+        if c.len() > 1 {
+            let parts: Vec<String> = c
+                .iter()
+                .map(|(e, n)| format!("{n} from episode {e}"))
+                .collect();
+            changes.push_str(&format!("- {task} {variant}: {}\n", parts.join(", ")));
+        }
+    }
+    if !changes.is_empty() {
+        s.push_str(&format!(
+            "## Seeds behind the learning curves\n\nWhere a curve's number of seeds changes \
+             (marked n = k in the figure):\n\n{changes}\n"
+        ));
+    }
+    let notes: Vec<&String> = r.runs.iter().flat_map(|x| &x.notes).collect();
+    if !notes.is_empty() {
+        s.push_str("## Notes\n\n");
+        for n in notes {
+            s.push_str(&format!("- {n}\n"));
+        }
+    }
+    s
+}
+
+/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, the
+/// aggregate statistics (rliable.csv, profiles.csv, iqm_curves.csv, profiles.png,
+/// iqm_curves.png) into
+/// `<sweep>/report/`; returns that folder.
+pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
+    let dir = sweep_dir.join("report");
+    std::fs::create_dir_all(&dir)?;
+    let put = |name: &str, text: String| {
+        crate::experiment::checkpoint::write_atomic(&dir.join(name), text.as_bytes())
+            .with_context(|| format!("cannot write {}", dir.join(name).display()))
+    };
+    put("curves.csv", curves_csv(report))?;
+    put("scores.csv", scores_csv(report))?;
+    put("summary.csv", summary_csv(report))?;
+    put("summary.md", summary_md(report))?;
+    put("rliable.csv", rliable_csv(report))?;
+    put("profiles.csv", profiles_csv(report))?;
+    put("iqm_curves.csv", iqm_curves_csv(report))?;
+    crate::experiment::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
+    crate::experiment::figure::draw_aggregates(report, &dir)?;
+    Ok(dir)
+}
