@@ -89,74 +89,92 @@ where
             .y_label_area_size(45)
             .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
             .map_err(e)?;
-        chart
-            .configure_mesh()
-            .light_line_style(WHITE)
-            .bold_line_style(BLACK.mix(0.12))
-            .x_desc("episodes")
-            .x_label_formatter(&|x| format!("{x:.0}"))
-            .y_desc("success rate")
-            .label_style(("sans-serif", 12))
-            .draw()
-            .map_err(e)?;
+        draw_mesh(&mut chart, "episodes".into(), 0, "success rate").map_err(e)?;
         for (i, variant) in r.variants.iter().enumerate() {
             let color = PALETTE[i % PALETTE.len()];
             let Some(curve) = r.curves.get(&(task.clone(), variant.clone())) else {
                 continue;
             };
-            let band: Vec<(f64, f64)> = curve
+            let points: Vec<_> = curve
                 .iter()
-                .filter(|p| !p.ci.lo.is_nan())
-                .map(|p| (p.episode as f64, p.ci.hi.min(1.0)))
-                .chain(
-                    curve
-                        .iter()
-                        .rev()
-                        .filter(|p| !p.ci.lo.is_nan())
-                        .map(|p| (p.episode as f64, p.ci.lo.max(0.0))),
-                )
+                .map(|p| (p.episode as f64, p.ci.mean, p.ci.lo, p.ci.hi))
                 .collect();
-            if band.len() >= 3 {
-                chart
-                    .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))
-                    .map_err(e)?;
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    curve.iter().map(|p| (p.episode as f64, p.ci.mean)),
-                    color.stroke_width(2),
-                ))
-                .map_err(e)?
-                .label(variant.as_str())
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
-            let pts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
-            mark_count_changes(&mut chart, curve_points(curve), &pts, color).map_err(e)?;
+            let counts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
+            draw_band_series(&mut chart, variant, &points, &counts, color).map_err(e)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK.mix(0.3))
-            .label_font(("sans-serif", 12))
-            .draw()
-            .map_err(e)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
 }
 
-fn curve_points(curve: &[super::report::CurvePoint]) -> Vec<(f64, f64)> {
-    curve
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The grid, axis descriptions and tick labels every chart here has.
+fn draw_mesh<DB: DrawingBackend>(
+    chart: &mut Chart<DB>,
+    x_desc: String,
+    x_digits: usize,
+    y_desc: &str,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE)
+        .bold_line_style(BLACK.mix(0.12))
+        .x_desc(x_desc)
+        .x_label_formatter(&|x| format!("{x:.*}", x_digits))
+        .y_desc(y_desc)
+        .label_style(("sans-serif", 12))
+        .draw()
+}
+
+/// One series: its (x, value) line with a legend entry, the (lo, hi) interval shaded (clipped
+/// to [0, 1], points without one left out) and the marks where its run count changes.
+fn draw_band_series<DB: DrawingBackend>(
+    chart: &mut Chart<DB>,
+    name: &str,
+    points: &[(f64, f64, f64, f64)],
+    counts: &[(u64, usize)],
+    color: RGBColor,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let ok = |p: &&(f64, f64, f64, f64)| !p.2.is_nan() && !p.3.is_nan();
+    let band: Vec<(f64, f64)> = points
         .iter()
-        .map(|p| (p.episode as f64, p.ci.mean))
-        .collect()
+        .filter(ok)
+        .map(|p| (p.0, p.3.min(1.0)))
+        .chain(points.iter().rev().filter(ok).map(|p| (p.0, p.2.max(0.0))))
+        .collect();
+    if band.len() >= 3 {
+        chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))?;
+    }
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().map(|p| (p.0, p.1)),
+            color.stroke_width(2),
+        ))?
+        .label(name)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
+    let xy = points.iter().map(|p| (p.0, p.1)).collect();
+    mark_count_changes(chart, xy, counts, color)
+}
+
+/// The legend box, at `position`.
+fn draw_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    position: SeriesLabelPosition,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK.mix(0.3))
+        .label_font(("sans-serif", 12))
+        .draw()
 }
 
 /// Where a curve's number of runs changes (after its first point): a dot and "n = k".
 fn mark_count_changes<DB: DrawingBackend>(
-    chart: &mut ChartContext<DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    chart: &mut Chart<DB>,
     xy: Vec<(f64, f64)>,
     counts: &[(u64, usize)],
     color: RGBColor,
@@ -215,58 +233,13 @@ where
         .y_label_area_size(50)
         .build_cartesian_2d(0f64..c.x_max.max(1e-9), 0f64..1.0)
         .map_err(e)?;
-    chart
-        .configure_mesh()
-        .light_line_style(WHITE)
-        .bold_line_style(BLACK.mix(0.12))
-        .x_desc(format!("{}    ({})", c.x_desc, c.subtitle))
-        .x_label_formatter(&|x| format!("{x:.*}", c.x_digits))
-        .y_desc(c.y_desc)
-        .label_style(("sans-serif", 12))
-        .draw()
-        .map_err(e)?;
+    let x_desc = format!("{}    ({})", c.x_desc, c.subtitle);
+    draw_mesh(&mut chart, x_desc, c.x_digits, c.y_desc).map_err(e)?;
     for (i, s) in c.series.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
-        let ok = |p: &&(f64, f64, f64, f64)| !p.2.is_nan() && !p.3.is_nan();
-        let band: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .filter(ok)
-            .map(|p| (p.0, p.3.min(1.0)))
-            .chain(
-                s.points
-                    .iter()
-                    .rev()
-                    .filter(ok)
-                    .map(|p| (p.0, p.2.max(0.0))),
-            )
-            .collect();
-        if band.len() >= 3 {
-            chart
-                .draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))
-                .map_err(e)?;
-        }
-        chart
-            .draw_series(LineSeries::new(
-                s.points.iter().map(|p| (p.0, p.1)),
-                color.stroke_width(2),
-            ))
-            .map_err(e)?
-            .label(s.name.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-            });
-        let xy = s.points.iter().map(|p| (p.0, p.1)).collect();
-        mark_count_changes(&mut chart, xy, &s.counts, color).map_err(e)?;
+        draw_band_series(&mut chart, &s.name, &s.points, &s.counts, color).map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK.mix(0.3))
-        .label_font(("sans-serif", 12))
-        .draw()
-        .map_err(e)?;
+    draw_legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
 }
