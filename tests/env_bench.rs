@@ -25,7 +25,10 @@ fn bench_env_covers_the_study_tasks_with_consistent_numbers() {
         let b = bench_task(task, 0.0, 20, 3).unwrap();
         assert!(b.same_trajectory, "{task}");
         assert_eq!(b.rounds, 3, "{task}");
-        assert!(b.overhead.is_finite() && b.median_step_overhead.is_finite(), "{task}");
+        assert!(
+            b.overhead.is_finite() && b.median_step_overhead.is_finite(),
+            "{task}"
+        );
     }
     let out = runner()
         .args(["bench", "env", "--seconds", "0"])

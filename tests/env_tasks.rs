@@ -33,7 +33,10 @@ fn study_tasks() -> Vec<&'static str> {
 /// Runs `check` on every task in `names`, one thread per task; panics name the task.
 fn each_in_parallel(names: &[&'static str], check: fn(&'static str)) {
     std::thread::scope(|s| {
-        let handles: Vec<_> = names.iter().map(|&t| (t, s.spawn(move || check(t)))).collect();
+        let handles: Vec<_> = names
+            .iter()
+            .map(|&t| (t, s.spawn(move || check(t))))
+            .collect();
         let failed: Vec<_> = handles
             .into_iter()
             .filter_map(|(t, h)| h.join().is_err().then_some(t))
@@ -47,8 +50,16 @@ fn the_registry_lists_the_paper_tasks_first_each_with_an_oracle_and_debug_tasks_
     assert_eq!(&tasks::NAMES[..PAPER.len()], PAPER);
     assert_eq!(tasks::NAMES.len(), tasks::REGISTRY.len());
     let study = study_tasks();
-    assert_eq!(&tasks::NAMES[..study.len()], &study[..], "debug tasks come last");
-    assert_eq!(Oracle::tasks(), study, "every study task has an oracle, no debug task has");
+    assert_eq!(
+        &tasks::NAMES[..study.len()],
+        &study[..],
+        "debug tasks come last"
+    );
+    assert_eq!(
+        Oracle::tasks(),
+        study,
+        "every study task has an oracle, no debug task has"
+    );
     for (i, t) in tasks::REGISTRY.iter().enumerate() {
         assert_eq!(tasks::NAMES[i], t.name);
         assert!(!tasks::NAMES[..i].contains(&t.name), "{} twice", t.name);

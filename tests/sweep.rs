@@ -254,9 +254,7 @@ fn killed_sweep_resumes_to_the_same_results() {
         .map(|s| d.join(format!("out/point_reach/random/seed{s}")))
         .collect();
     let statuses = || -> Option<Vec<panda_rl::experiment::run::Status>> {
-        runs.iter()
-            .map(|r| run_status(r))
-            .collect()
+        runs.iter().map(|r| run_status(r)).collect()
     };
     loop {
         if let Some(st) = statuses() {

@@ -28,7 +28,11 @@ pub fn check_step(env: &Env, s: &Step) {
 }
 
 /// Runs one episode; returns (success, steps).
-pub fn episode(env: &mut Env, seed: u64, mut policy: impl FnMut(&Env) -> Vec<f32>) -> (bool, usize) {
+pub fn episode(
+    env: &mut Env,
+    seed: u64,
+    mut policy: impl FnMut(&Env) -> Vec<f32>,
+) -> (bool, usize) {
     env.reset(seed).unwrap();
     loop {
         let a = policy(env);
