@@ -159,9 +159,10 @@ fn tiny_sweep_end_to_end_report_and_replay() {
         let state = row.split_whitespace().nth(3);
         assert_eq!(state, Some("finished"), "{row}");
     }
+    let stderr = String::from_utf8_lossy(&again.stderr);
     assert!(
-        stdout.contains(&format!("all {} runs finished", runs.len())),
-        "{stdout}"
+        stderr.contains(&format!("all {} runs finished", runs.len())),
+        "{stderr}"
     );
     let after: Vec<_> = runs.iter().map(|r| files(r)).collect();
     assert!(before == after, "a rerun rewrote a finished run");

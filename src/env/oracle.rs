@@ -24,8 +24,9 @@ use super::{Env, EnvError};
 use crate::mujoco::{Data, Model};
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, SVector, Vector6};
 
-/// One task's scripted policy, bound to the env's model (its ids looked up once).
-pub trait Script {
+/// One task's scripted policy, bound to the env's model (its ids looked up once). `Send`, so
+/// that an [`Oracle`] moves between threads as before.
+pub trait Script: Send {
     /// Called at the first step of every episode, before [`Script::act`].
     fn begin(&mut self, _ctl: &TcpController, _data: &Data) {}
     /// The next action for the env's current state.
