@@ -1,5 +1,5 @@
 //! The storage floor: what panda-rl writes to disk and how, below everything that decides what
-//! to write. It imports nothing above it (only `mujoco` types, `system` and the standard crates).
+//! to write. It imports nothing above it (only `mujoco` types and the standard crates).
 //!
 //! - [`codec`]: the little-endian binary encoding of checkpoints and saved episodes.
 //! - [`checkpoint`]: the checkpoint file (named sections, checksummed).
