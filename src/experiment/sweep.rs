@@ -540,4 +540,3 @@ pub fn dry_run_listing(sweep: &Sweep) -> String {
     }
     out
 }
-
