@@ -192,15 +192,10 @@ fn num(s: &str) -> f64 {
 fn report_on_an_old_partial_folder_has_hand_checked_aggregates_and_dashes() {
     let d = scratch("report_stats_old");
     let out = old_folder(&d);
-    let rep = runner()
-        .args(["report", "--resamples", "400", "--bootstrap-seed", "7"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        rep.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rep.stderr)
+    common::succeeds(
+        runner()
+            .args(["report", "--resamples", "400", "--bootstrap-seed", "7"])
+            .arg(&out),
     );
     let dir = out.join("report");
     for f in [

@@ -95,16 +95,7 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
         "{err}"
     );
     assert_eq!(before, snapshot(&d));
-    let out = runner()
-        .args(["train", "--quiet", "--restart"])
-        .arg(&d)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeds(runner().args(["train", "--quiet", "--restart"]).arg(&d));
     assert_same_run_output(&full, &d, "resumed run");
 }
 

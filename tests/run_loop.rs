@@ -230,16 +230,11 @@ fn changed_mjcf_is_refused_by_resume_and_by_replay_unless_forced() {
         err.contains("MJCF changed since the run was recorded") && err.contains("--force"),
         "{err}"
     );
-    let out = runner()
-        .args(["replay", "--force"])
-        .arg(&d)
-        .env("PANDA_RL_MJCF_DIR", &mjcf)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = common::succeeds(
+        runner()
+            .args(["replay", "--force"])
+            .arg(&d)
+            .env("PANDA_RL_MJCF_DIR", &mjcf),
     );
     assert!(String::from_utf8_lossy(&out.stdout).contains("episodes identical"));
 

@@ -282,16 +282,7 @@ fn killed_sweep_resumes_to_the_same_results() {
         let st = run_status(r).unwrap();
         assert!(st.episode < 4000, "a run finished before the kill");
     }
-    let out = runner()
-        .args(["sweep", "--quiet"])
-        .arg(&f)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeds(runner().args(["sweep", "--quiet"]).arg(&f));
     for s in [0, 1] {
         let a = full.join(format!("out/point_reach/random/seed{s}"));
         let b = d.join(format!("out/point_reach/random/seed{s}"));
@@ -448,16 +439,7 @@ fn ctrl_c_stops_every_run_with_a_checkpoint_and_the_rerun_completes_identically(
         let ck = panda_rl::store::checkpoint::Checkpoint::read(&r.join("checkpoint.bin")).unwrap();
         assert!(ck.has("run"));
     }
-    let out = runner()
-        .args(["sweep", "--quiet"])
-        .arg(&f)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    common::succeeds(runner().args(["sweep", "--quiet"]).arg(&f));
     for s in [0, 1] {
         let a = full.join(format!("out/point_reach/random/seed{s}"));
         let b = d.join(format!("out/point_reach/random/seed{s}"));

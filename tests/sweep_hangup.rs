@@ -87,16 +87,7 @@ fn sighup_mid_sweep_keeps_it_going_and_logs_to_sweep_log() {
 fn detach_runs_the_sweep_in_the_background_and_logs_it() {
     let d = scratch("sweep_detach");
     let f = hup_sweep_file(&d, "[0, 1]", 300);
-    let out = runner()
-        .args(["sweep", "--detach", "--jobs", "2"])
-        .arg(&f)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::succeeds(runner().args(["sweep", "--detach", "--jobs", "2"]).arg(&f));
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains("sweep detached: process "), "{text}");
     let log = d.join("out/sweep.log");

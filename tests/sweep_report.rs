@@ -218,12 +218,7 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
             );
         }
     }
-    let rep = runner().arg("report").arg(&out).output().unwrap();
-    assert!(
-        rep.status.success(),
-        "{}",
-        String::from_utf8_lossy(&rep.stderr)
-    );
+    common::succeeds(runner().arg("report").arg(&out));
 
     // Smoothed by hand (trailing mean over 2): a = [0, .3, .7, .9], [.2, .6, 1, 1],
     // [0, 0, .3, .8]; first reaches of 0.5: a 30, 20, 40; b 40, 20, never (censored at 40);

@@ -61,19 +61,25 @@ pub fn sweep_file(dir: &Path, text: &str) -> PathBuf {
 pub fn dry_run(config: &str) -> String {
     let f = Path::new(env!("CARGO_MANIFEST_DIR")).join(config);
     let d = scratch(&format!("dry_{}", config.replace('/', "_")));
-    let out = runner()
-        .args(["sweep", "--dry-run", "--out"])
-        .arg(d.join("out"))
-        .arg(&f)
-        .output()
-        .unwrap();
+    let out = succeeds(
+        runner()
+            .args(["sweep", "--dry-run", "--out"])
+            .arg(d.join("out"))
+            .arg(&f),
+    );
+    assert!(!d.join("out").exists());
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// Runs `cmd`, asserts it succeeded (showing its stderr if not) and returns its output.
+pub fn succeeds(cmd: &mut Command) -> std::process::Output {
+    let out = cmd.output().unwrap();
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert!(!d.join("out").exists());
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    out
 }
 
 /// Runs `runner train` to completion and asserts success.
