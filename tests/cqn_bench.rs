@@ -5,16 +5,9 @@ mod common;
 
 #[test]
 fn bench_agent_cqn_prints_both_presets_beside_rbf_dqn() {
-    let out = common::runner()
-        .args(["bench", "agent", "cqn", "--seconds", "0.01"])
-        .output()
-        .unwrap();
+    let out =
+        common::succeeds(common::runner().args(["bench", "agent", "cqn", "--seconds", "0.01"]));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     for needle in [
         "matmul 256x512 @ 512x4000",
         "cqn (3 level(s) x 5 bins",

@@ -150,13 +150,8 @@ fn a_sweep_on_a_full_disk_reports_the_failed_run_and_still_reports_the_others() 
     );
     assert_eq!(tmp_files(&big), Vec::<String>::new());
 
-    let st = runner().args(["sweep", "status"]).arg(&o).output().unwrap();
+    let st = common::succeeds(runner().args(["sweep", "status"]).arg(&o));
     let table = String::from_utf8_lossy(&st.stdout);
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
     let note = table
         .lines()
         .find(|l| l.starts_with("#1 failed: "))

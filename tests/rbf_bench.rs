@@ -12,16 +12,15 @@ fn mlp_parameters(widths: &[usize]) -> usize {
 
 #[test]
 fn bench_agent_rbf_dqn_small_prints_every_figure() {
-    let out = common::runner()
-        .args(["bench", "agent", "rbf_dqn", "--small", "--seconds", "0.01"])
-        .output()
-        .unwrap();
+    let out = common::succeeds(common::runner().args([
+        "bench",
+        "agent",
+        "rbf_dqn",
+        "--small",
+        "--seconds",
+        "0.01",
+    ]));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     // --small: N 50, B 64, value head 64-64, location head 64, on obs 27 + goal 3, A 8.
     let (input, n, a) = (30, 50, 8);
     let parameters = mlp_parameters(&[input, 64, 64, n]) + mlp_parameters(&[input, 64, n * a]);

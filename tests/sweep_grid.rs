@@ -40,17 +40,8 @@ fn a_grid_expands_into_one_named_variant_per_combination() {
         .dir
         .ends_with("point_reach/g__lr_3e-4__beta_0.5__buffer.her.k_4/seed1"));
 
-    let out = runner()
-        .args(["sweep", "--dry-run"])
-        .arg(&f)
-        .output()
-        .unwrap();
+    let out = common::succeeds(runner().args(["sweep", "--dry-run"]).arg(&f));
     let text = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(
         text.contains("1 tasks x 5 variants x 2 seeds = 10 runs"),
         "{text}"

@@ -88,17 +88,8 @@ fn tiny_sweep_end_to_end_report_and_replay() {
     let d = scratch("tiny_sweep");
     let text = "name: tiny\nout: OUT\ntasks: [point_reach, reach_target]\nvariants:\n  random: {algorithm: random}\n  rbf_dqn: {algorithm: rbf_dqn, hyperparameters: {num_centroids: 10, value_hidden: [16], location_hidden: [16], updates_per_episode: 5, batch_size: 16, learning_starts: 16, buffer: {capacity: 5000, her: {strategy: future}}}}\nseeds: [0, 1]\nepisodes: 20\nmax_steps: 25\neval: {every: 5, episodes: 4}\nsave_episodes: {train_every: 10}\nreport: {window: 3}\n";
     let f = sweep_file(&d, text);
-    let out = runner()
-        .args(["sweep", "--quiet", "--jobs", "2"])
-        .arg(&f)
-        .output()
-        .unwrap();
+    let out = common::succeeds(runner().args(["sweep", "--quiet", "--jobs", "2"]).arg(&f));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     assert!(stdout.contains("report: "), "{stdout}");
     let o = d.join("out");
     for f in [
