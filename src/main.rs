@@ -291,6 +291,7 @@ enum BenchTarget {
 
 fn main() -> ExitCode {
     use clap::{CommandFactory, FromArgMatches};
+    system::pin_blas_threads();
     // Leaked once: clap keeps the text for the life of the process.
     let long_version: &'static str = Box::leak(cli::versions::long_version().into_boxed_str());
     let matches = Cli::command().version(long_version).get_matches();

@@ -91,12 +91,13 @@ pub fn versions() -> Versions {
     }
 }
 
-/// "rbf kernel <path>; bf16 <hardware>": what a run's arithmetic ran on.
+/// "rbf kernel <path>; bf16 <hardware>; blas threads <n>": what a run's arithmetic ran on.
 pub fn cpu_paths() -> String {
     format!(
-        "rbf kernel {}; bf16 {}",
+        "rbf kernel {}; bf16 {}; blas threads {}",
         crate::agent::rbf_kernel::KernelPath::detect().name(),
-        bf16_hardware()
+        bf16_hardware(),
+        blas_threads()
     )
 }
 
@@ -119,6 +120,38 @@ pub fn bf16_hardware() -> &'static str {
         }
     }
     "none (emulated)"
+}
+
+/// The environment variable OpenBLAS reads its thread count from, once, when it is loaded.
+pub const BLAS_THREADS_VAR: &str = "OPENBLAS_NUM_THREADS";
+
+/// Restarts this process with single-threaded OpenBLAS unless it already is. Debian's pthread
+/// OpenBLAS (what `update-alternatives` picks when both variants are installed) ignores
+/// LibTorch's thread setting and starts one thread per core: the layer products then split
+/// differently with the core count (different bytes for the same seed) and its idle threads
+/// spin against the sweep's other runs. The count is fixed at load time, so only a new
+/// process can change it; `exec` keeps the pid. Returns only if the restart failed.
+pub fn pin_blas_threads() {
+    use std::os::unix::process::CommandExt;
+    if std::env::var_os(BLAS_THREADS_VAR).is_some_and(|v| v == "1") {
+        return;
+    }
+    let mut args = std::env::args_os();
+    let argv0 = args.next().unwrap_or_default();
+    let err = match std::env::current_exe() {
+        Ok(exe) => std::process::Command::new(exe)
+            .arg0(argv0)
+            .args(args)
+            .env(BLAS_THREADS_VAR, "1")
+            .exec(),
+        Err(e) => e,
+    };
+    eprintln!("warning: could not restart with {BLAS_THREADS_VAR}=1 ({err}); BLAS may use several threads");
+}
+
+/// "blas threads N" as this process's environment set it ("default" when unset).
+pub fn blas_threads() -> String {
+    std::env::var(BLAS_THREADS_VAR).unwrap_or_else(|_| "default".into())
 }
 
 /// One LibTorch thread per process unless `threads` or `PANDA_RL_TORCH_THREADS` says

@@ -161,3 +161,43 @@ fn a_stop_during_end_of_episode_updates_checkpoints_them_half_done_and_resumes_e
     train(&d);
     assert_same_run_output(&full, &d, "resumed run");
 }
+
+#[test]
+fn the_blas_thread_count_in_the_environment_does_not_change_the_bytes() {
+    // Layers wide enough that OpenBLAS would split the products across threads.
+    let hyper = "{num_centroids: 20, value_hidden: [256, 256], location_hidden: [256], \
+        updates_per_episode: 10, batch_size: 256, learning_starts: 256, \
+        buffer: {capacity: 5000}}";
+    let text = spec("point_reach", 4, 8, "", hyper);
+    let mut logs = Vec::new();
+    for (name, threads) in [
+        ("blas_unset", None),
+        ("blas_2", Some("2")),
+        ("blas_3", Some("3")),
+    ] {
+        let d = scratch(name);
+        write(&d.join("run.yaml"), &text);
+        let mut cmd = runner();
+        cmd.args(["train", "--quiet"]).arg(&d);
+        cmd.env_remove("OPENBLAS_NUM_THREADS")
+            .env_remove("OMP_NUM_THREADS");
+        if let Some(n) = threads {
+            cmd.env("OPENBLAS_NUM_THREADS", n).env("OMP_NUM_THREADS", n);
+        }
+        succeeds(&mut cmd);
+        let versions = std::fs::read_to_string(d.join("versions.json")).unwrap();
+        assert!(versions.contains("; blas threads 1;"), "{name}: {versions}");
+        logs.push(csv_without_wall_clock(&d.join("train.csv")));
+    }
+    assert!(logs[0]
+        .lines()
+        .any(|l| !l.split(',').nth(6).unwrap_or("").is_empty()));
+    assert_eq!(
+        logs[0], logs[1],
+        "OPENBLAS_NUM_THREADS=2 changed the training log"
+    );
+    assert_eq!(
+        logs[0], logs[2],
+        "OPENBLAS_NUM_THREADS=3 changed the training log"
+    );
+}
