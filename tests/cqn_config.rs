@@ -63,14 +63,13 @@ fn presets_fill_the_defaults_and_bad_values_name_their_key() {
     }
 }
 
-/// The shipped sweeps carry a `cqn` and a `decqn` variant per task and seed, resolved to their
-/// presets, beside the variants they had.
+/// The paper-scale comparison carries a `cqn` and a `decqn` variant per task and seed, resolved
+/// to their presets, beside the variants it had (cpu_study leaves them out for its budget).
 #[test]
 fn shipped_sweeps_have_cqn_and_decqn_variants() {
     use panda_rl::experiment::sweep::Sweep;
     for (file, cqn, decqn, runs) in [
         ("baselines.yaml", "cqn", "decqn", 5 * 3 * 6),
-        ("cpu_study.yaml", "cqn_her", "decqn_her", 2 * 3 * 6),
     ] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("configs")
