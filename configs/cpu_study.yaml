@@ -9,8 +9,8 @@
 # - One update budget for every off-policy learner: 60 gradient steps of batch 128 per 100 env
 #   steps (RBF-DQN: 60 per episode; TD3 and SAC: 3 every 5 steps). The paper runs each
 #   learner's own defaults (RBF-DQN 1000 updates of 256 per episode); equal compute keeps the
-#   comparison about the algorithm, and it is what fits the budget. The same RBF-DQN as
-#   configs/cpu_ablation.yaml's +HER variant.
+#   comparison about the algorithm, and it is what fits the budget. configs/cpu_ablation.yaml
+#   uses the same RBF-DQN with the paper's HER (final + future) instead of future only.
 # - Smaller learners: RBF-DQN with 100 centroids (paper 500) and 256-wide layers (paper 512).
 # - Goal-environment settings for the off-policy learners (as rl-baselines3-zoo uses with HER):
 #   HER (future, k = 4), gamma 0.95, 1000 warm-up transitions; TD3 and SAC also with tau 0.05

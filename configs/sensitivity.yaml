@@ -1,7 +1,10 @@
 # Why RBF-DQN+HER collapses (issue 17): a sensitivity study on Reach Target around the RBF-DQN+HER
-# of configs/cpu_study.yaml (whose smoothed success rises, then falls as its TD loss grows), one
-# suspect at a time, 3 seeds each. `base` is cpu_study's rbf_dqn_her exactly; every other
-# variant is a grid over one suspect with everything else as in base:
+# of configs/cpu_study.yaml, one suspect at a time, 3 seeds each. Its runs are twice as long
+# as cpu_study's (1000 episodes): the collapse seen before (smoothed success rising, then
+# falling as the TD loss grows) came late, after 600-850 episodes of 100 updates of batch 256
+# (cpu_study before its five-task rework, README "Results"). `base` is cpu_study's
+# rbf_dqn_her exactly; every other variant is a grid over one suspect with everything else as
+# in base:
 # - lr (value head; base 3e-4) and lr_location (base 3e-5), crossed: 4 variants;
 # - beta, the RBF temperature (base 1): 0.3 and 3;
 # - tau, the Polyak coefficient (base 0.005): 0.001 and 0.02;
@@ -9,9 +12,8 @@
 # - loss: Huber (delta 1) instead of the squared TD error.
 # Not here: the HER input fix of issue 10 (a code change, not a hyperparameter: run this study
 # before and after it lands to see its effect).
-# Cost: 12 variants x 3 seeds = 36 runs of about 2,050 s each (cpu_study's measured RBF-DQN
-# Reach Target runs), about 20 core-hours, 10-11 hours on 2 cores (an estimate; README,
-# "Configs"). Cheaper first pass: `seeds: 2` (about 14 core-hours).
+# Cost: 12 variants x 3 seeds = 36 runs of about 780 s each (estimated from cpu_study's
+# per-update cost, README "Configs"), about 8 core-hours, 4 hours on 2 cores.
 name: sensitivity
 out: runs/sensitivity
 tasks: [reach_target]
@@ -34,8 +36,8 @@ variants:
       lr_location: 3.0e-5
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true
@@ -49,8 +51,8 @@ variants:
       beta: 1.0
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true
@@ -66,8 +68,8 @@ variants:
       lr_location: 3.0e-5
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true
@@ -84,8 +86,8 @@ variants:
       lr_location: 3.0e-5
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true
@@ -102,8 +104,8 @@ variants:
       lr_location: 3.0e-5
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true
@@ -120,8 +122,8 @@ variants:
       lr_location: 3.0e-5
       value_hidden: [256, 256]
       location_hidden: [256]
-      updates_per_episode: 100
-      batch_size: 256
+      updates_per_episode: 60
+      batch_size: 128
       learning_starts: 1000
       gamma: 0.95
       double_q: true

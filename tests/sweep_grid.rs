@@ -152,7 +152,7 @@ fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
     ] {
         assert!(text.contains(line), "{line}: {text}");
     }
-    // The base variant is cpu_study's RBF-DQN+HER, key for key.
+    // The base variant is cpu_study's RBF-DQN+HER, key for key, over twice the episodes.
     let study = Sweep::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/cpu_study.yaml"),
         None,
@@ -174,7 +174,7 @@ fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
     let (a, b) = (hp(&study, "rbf_dqn_her"), hp(&sens, "base"));
     assert_eq!(a.hyperparameters, b.hyperparameters);
     assert_eq!(
-        (a.episodes, a.max_steps, a.eps, &a.eval),
+        (2 * a.episodes, a.max_steps, a.eps, &a.eval),
         (b.episodes, b.max_steps, b.eps, &b.eval)
     );
     let huber = hp(&sens, "huber__loss_huber").hyperparameters;
