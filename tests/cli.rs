@@ -1,6 +1,6 @@
 //! The commands through the built binary (and, where a process-wide setting is the point, the
 //! library's command bodies in-process): `tasks`, `versions`, `--version`, `replay --list` and
-//! `--camera`, `train --out` and `--threads`, `report` on a partial sweep.
+//! `--camera`, `train --out`, `--threads` and SIGHUP, `report` on a partial sweep.
 
 mod common;
 
@@ -391,4 +391,41 @@ fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
     for f in ["figure.png", "curves.csv", "summary.csv"] {
         assert!(out.join("report").join(f).exists(), "{f}");
     }
+}
+
+#[test]
+fn train_checkpoints_and_stops_on_sighup_and_resumes_exactly() {
+    use panda_rl::store::run_folder::{RunState, Status};
+    let spec = "task: point_reach\nalgorithm: td3\nseed: 5\nepisodes: 40\nmax_steps: 50\n\
+        eval: {every: 10, episodes: 2}\ncheckpoint_every: 2\n\
+        hyperparameters: {learning_starts: 100, batch_size: 32, net_arch: [16, 16]}\n";
+    let hung = scratch("cli_train_sighup");
+    write(&hung.join("run.yaml"), spec);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&hung)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    loop {
+        if Status::read(&hung.join("status.json")).is_some_and(|s| s.episode > 3) {
+            break;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before SIGHUP"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    succeeds(std::process::Command::new("kill").args(["-HUP", &child.id().to_string()]));
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(3), "{}", text(&out.stderr));
+    let s = Status::read(&hung.join("status.json")).unwrap();
+    assert_eq!(s.state, RunState::Stopped);
+    assert!(s.episode < 40, "stopped at {}", s.episode);
+    train(&hung);
+    let full = scratch("cli_train_sighup_full");
+    write(&full.join("run.yaml"), spec);
+    train(&full);
+    assert_same_run_output(&full, &hung, "after SIGHUP and resume");
 }

@@ -26,6 +26,9 @@ pub fn train(a: &TrainArgs) -> anyhow::Result<ExitCode> {
     system::configure_torch_threads(a.threads);
     let dir = run::prepare(a.path, a.out)?;
     let stop = run::install_stop_handlers()?;
+    // A hung-up terminal (a dropped SSH session) stops the run with a checkpoint, as SIGTERM
+    // does, instead of killing it between checkpoints.
+    signal_hook::flag::register(signal_hook::consts::SIGHUP, std::sync::Arc::clone(&stop))?;
     let opts = run::TrainOptions {
         progress: !a.quiet,
         until: a.until,
@@ -34,14 +37,21 @@ pub fn train(a: &TrainArgs) -> anyhow::Result<ExitCode> {
     };
     match run::train(&dir, &opts)? {
         run::Outcome::Done => {
-            eprintln!("done: {}", dir.display());
+            say(&format!("done: {}", dir.display()));
             Ok(ExitCode::SUCCESS)
         }
         run::Outcome::Stopped { episode } => {
-            eprintln!(
+            say(&format!(
                 "stopped after episode {episode} with a checkpoint; run the same command to resume"
-            );
+            ));
             Ok(ExitCode::from(3))
         }
     }
+}
+
+/// A last line on stderr, which may be a terminal that has hung up: a failed write is ignored
+/// (`eprintln!` would panic and turn exit code 3 into 101).
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "{line}");
 }
