@@ -12,8 +12,9 @@
 # - loss: Huber (delta 1) instead of the squared TD error.
 # Not here: the HER input fix of issue 10 (a code change, not a hyperparameter: run this study
 # before and after it lands to see its effect).
-# Cost: 12 variants x 3 seeds = 36 runs of about 780 s each (estimated from cpu_study's
-# per-update cost, README "Configs"), about 8 core-hours, 4 hours on 2 cores.
+# Cost: 12 variants x 3 seeds = 36 runs of about 1,200 s each (twice cpu_study's measured
+# 611 s RBF-DQN+HER Reach Target run, README "Configs"), about 12 core-hours, 6 hours on 2
+# cores, resumable over several sittings.
 name: sensitivity
 out: runs/sensitivity
 tasks: [reach_target]
