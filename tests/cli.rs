@@ -334,7 +334,8 @@ fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
         &f,
         &format!(
             "name: partial\nout: {}\ntasks: [point_reach]\n\
-             variants:\n  a: {{algorithm: random}}\n  b: {{algorithm: random}}\n\
+             variants:\n  a: {{algorithm: random}}\n  b: {{algorithm: random}}\n  \
+             c: {{algorithm: random}}\n\
              seeds: [0, 1]\nepisodes: 6\nmax_steps: 10\neval: {{every: 2, episodes: 1}}\n\
              report: {{baseline: a, resamples: 50}}\n",
             d.join("out").display()
@@ -346,13 +347,22 @@ fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
     for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
         train(&r.dir);
     }
+    // c's runs stop at episode 4 of 6: evaluated, unfinished.
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "c") {
+        let o = runner()
+            .args(["train", "--quiet", "--until", "4"])
+            .arg(&r.dir)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
+    }
     let out = d.join("out");
     let o = runner().arg("report").arg(&out).output().unwrap();
     let stdout = ok(&o);
     let summary = out.join("report/summary.md");
     assert_eq!(stdout, format!("report: {}\n", summary.display()));
     let md = std::fs::read_to_string(&summary).unwrap();
-    assert!(md.contains("2 of 4 runs finished."), "{md}");
+    assert!(md.contains("2 of 6 runs finished."), "{md}");
     let row = |v: &str| {
         md.lines()
             .find(|l| l.starts_with(&format!("| {v} | ")))
@@ -371,13 +381,33 @@ fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
     assert_eq!(a[1], "2", "{md}");
     assert!(a[2].parse::<f64>().is_ok() || a[2].contains('['), "{md}");
     assert_eq!(b[1], "0", "{md}");
-    for (i, c) in b.iter().enumerate().skip(2) {
-        if i == 4 {
-            assert_eq!(c, "0/0", "{md}");
-        } else {
-            assert_eq!(c, "-", "column {i} of b: {md}");
+    // c: two seeds with evaluations, none finished: counted, but no statistic from them.
+    let c = cells(&row("c"));
+    assert_eq!(c[1], "0 (+2 unfinished)", "{md}");
+    for (v, cs) in [("b", &b), ("c", &c)] {
+        for (i, x) in cs.iter().enumerate().skip(2) {
+            if i == 4 {
+                assert_eq!(x, "0/0", "{v}: {md}");
+            } else {
+                assert_eq!(x, "-", "column {i} of {v}: {md}");
+            }
         }
     }
+    let (h, rows) = panda_rl::store::csv::read_csv(&out.join("report/summary.csv")).unwrap();
+    let col = h.iter().position(|x| x == "unfinished").unwrap();
+    let unfinished = |v: &str| rows.iter().find(|r| r[1] == v).unwrap()[col].clone();
+    assert_eq!(
+        (unfinished("a"), unfinished("b"), unfinished("c")),
+        ("0".into(), "0".into(), "2".into())
+    );
+    assert!(
+        out.join("report/curves.csv").exists()
+            && std::fs::read_to_string(out.join("report/curves.csv"))
+                .unwrap()
+                .lines()
+                .any(|l| l.starts_with("point_reach,c,")),
+        "c's evaluations are in the curves"
+    );
     // b's runs have rows in scores.csv without a single score.
     let scores = std::fs::read_to_string(out.join("report/scores.csv")).unwrap();
     let b_rows: Vec<&str> = scores

@@ -42,7 +42,11 @@ pub struct CurvePoint {
 pub struct Summary {
     pub task: String,
     pub variant: String,
+    /// Finished runs: the statistics below are theirs.
     pub seeds: usize,
+    /// Runs with evaluations that have not finished (in the curves, not in the statistics:
+    /// their last evaluation is not their final one).
+    pub unfinished: usize,
     /// Mean over each seed's last `window` evaluations, then across seeds.
     pub final_success: MeanCi,
     /// Episodes until the smoothed curve first reaches the threshold (censored at the last
@@ -225,6 +229,8 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 .collect();
             curves.insert((task.clone(), variant.clone()), curve);
 
+            let (seeds, unfinished): (Vec<&RunData>, Vec<&RunData>) =
+                seeds.into_iter().partition(|r| r.episodes_done >= r.budget);
             let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
             let reach: Vec<(u64, bool)> = seeds
                 .iter()
@@ -241,6 +247,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 task: task.clone(),
                 variant: variant.clone(),
                 seeds: seeds.len(),
+                unfinished: unfinished.len(),
                 final_success: mean_ci(&finals),
                 to_threshold,
                 reached: reach.iter().filter(|r| r.1).count(),

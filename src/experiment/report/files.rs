@@ -214,11 +214,12 @@ fn scores_csv(r: &Report) -> String {
 fn summary_csv(r: &Report) -> String {
     let mut s = String::from(
         "task,variant,seeds,final_success,final_ci_low,final_ci_high,episodes_to_threshold,\
-         threshold_ci_low,threshold_ci_high,seeds_reached,ratio_to_baseline,steps_per_second,wall_hours\n",
+         threshold_ci_low,threshold_ci_high,seeds_reached,ratio_to_baseline,steps_per_second,wall_hours,\
+         unfinished\n",
     );
     for x in &r.summaries {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             x.task,
             x.variant,
             x.seeds,
@@ -231,7 +232,8 @@ fn summary_csv(r: &Report) -> String {
             x.reached,
             fmt_num(x.ratio_to_baseline),
             fmt_num(x.steps_per_second),
-            fmt_num(x.wall_hours)
+            fmt_num(x.wall_hours),
+            x.unfinished
         ));
     }
     s
@@ -260,7 +262,8 @@ fn summary_md(r: &Report) -> String {
          seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
          curve reaches {}; seeds that never reach it count at their last evaluated episode \
          (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
-         reached it. Intervals in this table are clipped to the possible range; summary.csv \
+         reached it. The tables count finished runs only (\"+k unfinished\": runs still \
+         training, whose last evaluation is not their final one; the curves show them). Intervals in this table are clipped to the possible range; summary.csv \
          has them unclipped.\n\n",
         done,
         r.runs.len(),
@@ -280,7 +283,11 @@ fn summary_md(r: &Report) -> String {
             s.push_str(&format!(
                 "| {} | {} | {} | {}{} | {}/{} | {} | {} | {} |\n",
                 x.variant,
-                x.seeds,
+                if x.unfinished > 0 {
+                    format!("{} (+{} unfinished)", x.seeds, x.unfinished)
+                } else {
+                    x.seeds.to_string()
+                },
                 fmt_ci(&x.final_success, 2, (0.0, 1.0)),
                 if censored { ">= " } else { "" },
                 fmt_ci(&x.to_threshold, 0, (0.0, f64::INFINITY)),
