@@ -13,7 +13,7 @@ use super::gaussian::standard_normal;
 use super::hyperparameters::{bad, HyperError, Hyperparameters};
 use super::layers::{self, Precision};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
-use super::optim::{clip_grad_norm_of, Adam, ParamGroup, RmsProp};
+use super::optim::{clip_grad_norm_of, Adam, ParamGroup};
 use super::rbf_kernel::{self, q_at_actions};
 use super::saved::{load_learner, save_learner, Arch};
 use crate::buffer::Batch;
@@ -24,10 +24,12 @@ use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
 mod config;
+mod fused;
 #[cfg(test)]
 mod tests;
 
 pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss};
+pub use fused::FusedRmsProp;
 
 /// What one gradient step reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,27 +49,31 @@ struct HeadPass {
     d_location_out: Tensor,
 }
 
-/// RMSprop or Adam over both heads.
+/// RMSprop (fused with the Polyak update) or Adam over both heads.
 #[derive(Debug)]
 enum Optimizer {
-    Rmsprop(RmsProp),
+    Rmsprop(FusedRmsProp),
     Adam(Adam),
 }
 
 impl Optimizer {
-    fn new(cfg: &RbfDqnConfig, groups: Vec<ParamGroup>) -> Optimizer {
+    /// `groups`: (parameters, learning rate) per head.
+    fn new(cfg: &RbfDqnConfig, groups: Vec<(Vec<Tensor>, f64)>) -> Optimizer {
         match cfg.optimizer {
-            OptimizerKind::Rmsprop => {
-                Optimizer::Rmsprop(RmsProp::new(groups, cfg.rmsprop_alpha, cfg.rmsprop_eps))
-            }
-            OptimizerKind::Adam => Optimizer::Adam(Adam::new(groups, 0.9, 0.999, cfg.adam_eps)),
-        }
-    }
-
-    fn step_with(&mut self, grads: &[Vec<Tensor>]) {
-        match self {
-            Optimizer::Rmsprop(o) => o.step_with(grads),
-            Optimizer::Adam(o) => o.step_with(grads),
+            OptimizerKind::Rmsprop => Optimizer::Rmsprop(FusedRmsProp::new(
+                groups,
+                cfg.rmsprop_alpha,
+                cfg.rmsprop_eps,
+            )),
+            OptimizerKind::Adam => Optimizer::Adam(Adam::new(
+                groups
+                    .into_iter()
+                    .map(|(p, lr)| ParamGroup::new(p, lr))
+                    .collect(),
+                0.9,
+                0.999,
+                cfg.adam_eps,
+            )),
         }
     }
 
@@ -195,8 +201,8 @@ impl RbfDqn {
         let optimizer = Optimizer::new(
             &cfg,
             vec![
-                ParamGroup::new(online.value.parameters(), cfg.lr),
-                ParamGroup::new(online.location.parameters(), cfg.lr_location),
+                (online.value.parameters(), cfg.lr),
+                (online.location.parameters(), cfg.lr_location),
             ],
         );
         let grads = vec![
@@ -451,9 +457,20 @@ impl RbfDqn {
         if let Some(max_norm) = self.cfg.max_grad_norm {
             clip_grad_norm_of(&self.grads, max_norm);
         }
-        self.optimizer.step_with(&self.grads);
-        polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
-        polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
+        match &mut self.optimizer {
+            Optimizer::Rmsprop(o) => {
+                let targets = [
+                    self.target.value.parameters(),
+                    self.target.location.parameters(),
+                ];
+                o.step_with(&self.grads, Some((&targets, self.cfg.tau)));
+            }
+            Optimizer::Adam(o) => {
+                o.step_with(&self.grads);
+                polyak_update(&self.target.value, &self.online.value, self.cfg.tau);
+                polyak_update(&self.target.location, &self.online.location, self.cfg.tau);
+            }
+        }
         self.gradient_steps += 1;
         Ok(UpdateOutput {
             loss: head.loss.double_value(&[]),
