@@ -50,15 +50,53 @@ pub struct Tape {
     precision: Precision,
 }
 
+/// Buffers of one network's f32 passes at one batch size, reused from step to step so that a
+/// step allocates (and page-faults) nothing for them: every layer's output, and for the
+/// backward pass the gradient with respect to each hidden activation before and after its
+/// ReLU. What a pass returns through a workspace (the output, the [`Tape`]) lives in these
+/// buffers: it is valid until the next pass through the same workspace.
+#[derive(Debug, Default)]
+pub struct Workspace {
+    rows: i64,
+    outputs: Vec<Tensor>,
+    d_inputs: Vec<Tensor>,
+    d_pre: Vec<Tensor>,
+}
+
+impl Workspace {
+    /// Buffers for `rows` rows of `mlp` (reallocated only when the shape changes).
+    fn fit(&mut self, mlp: &Mlp, rows: i64) {
+        let outs: Vec<i64> = mlp.layers.iter().map(|l| l.weight.size()[0]).collect();
+        let fits = self.rows == rows
+            && self.outputs.len() == outs.len()
+            && self
+                .outputs
+                .iter()
+                .zip(&outs)
+                .all(|(t, &o)| t.size()[1] == o);
+        if fits {
+            return;
+        }
+        let zeros = |cols: i64| Tensor::zeros(&[rows, cols], (Kind::Float, tch::Device::Cpu));
+        self.rows = rows;
+        self.outputs = outs.iter().map(|&o| zeros(o)).collect();
+        // The input of layer l >= 1 is the output of layer l - 1.
+        self.d_inputs = outs[..outs.len() - 1].iter().map(|&o| zeros(o)).collect();
+        self.d_pre = outs[..outs.len() - 1].iter().map(|&o| zeros(o)).collect();
+    }
+}
+
 /// The output of `mlp` for `x` (B x in, f32), pre-activations of hidden layer `l` multiplied
 /// by `masks[l]` when present (as [`Mlp::forward_masked`]). With `record`, also the [`Tape`]
-/// for [`backward`]. Builds no autograd graph.
+/// for [`backward`]. Builds no autograd graph. In f32 with a `work`space, every product is
+/// written into its buffers (the same bits as without).
 pub fn forward(
     mlp: &Mlp,
     x: &Tensor,
     masks: &[Option<Tensor>],
     precision: Precision,
     record: bool,
+    mut work: Option<&mut Workspace>,
 ) -> (Tensor, Option<Tape>) {
     assert_eq!(
         mlp.activation,
@@ -71,10 +109,19 @@ pub fn forward(
         let mut weights = Vec::new();
         let mut h = precision.cast(x);
         let mut out = None;
+        if precision != Precision::F32 {
+            work = None;
+        }
+        if let Some(ws) = work.as_deref_mut() {
+            ws.fit(mlp, x.size()[0]);
+        }
         for (l, layer) in mlp.layers.iter().enumerate() {
             let w = precision.cast(&layer.weight);
             let mut z = match precision {
-                Precision::F32 => layer.bias.addmm(&h, &w.tr()),
+                Precision::F32 => match work.as_deref() {
+                    Some(ws) => layer.bias.addmm_out(&ws.outputs[l], &h, &w.tr()),
+                    None => layer.bias.addmm(&h, &w.tr()),
+                },
                 Precision::Bf16 => {
                     let mut z = h.mm(&w.tr()).to_kind(Kind::Float);
                     z += &layer.bias;
@@ -116,14 +163,28 @@ pub fn forward(
 }
 
 /// Gradients of sum(dout * output) with respect to every parameter of `mlp`, written into
-/// `grads` (weight then bias per layer, the shapes of [`Mlp::parameters`], f32).
-pub fn backward(mlp: &Mlp, tape: Tape, dout: &Tensor, grads: &[Tensor]) {
+/// `grads` (weight then bias per layer, the shapes of [`Mlp::parameters`], f32). In f32 with
+/// a `work`space (the forward pass's, or another of the same shape), the gradients flowing
+/// back through the hidden layers use its buffers.
+pub fn backward(
+    mlp: &Mlp,
+    tape: Tape,
+    dout: &Tensor,
+    grads: &[Tensor],
+    mut work: Option<&mut Workspace>,
+) {
     assert_eq!(
         grads.len(),
         2 * mlp.layers.len(),
         "layers: one gradient per parameter"
     );
     let p = tape.precision;
+    if p != Precision::F32 {
+        work = None;
+    }
+    if let Some(ws) = work.as_deref_mut() {
+        ws.fit(mlp, dout.size()[0]);
+    }
     tch::no_grad(|| {
         let mut d = dout.shallow_clone();
         for l in (0..mlp.layers.len()).rev() {
@@ -144,10 +205,13 @@ pub fn backward(mlp: &Mlp, tape: Tape, dout: &Tensor, grads: &[Tensor]) {
                 break;
             }
             // Through the previous layer's ReLU (h = relu(z m)) and its mask.
-            let dh = dp.mm(&tape.weights[l]).to_kind(Kind::Float);
-            let mut dz = match p {
-                Precision::F32 => h.threshold_backward(&dh, 0.0),
-                Precision::Bf16 => dh * h.gt(0.0),
+            let mut dz = match (p, work.as_deref()) {
+                (Precision::F32, Some(ws)) => {
+                    let dh = dp.mm_out(&ws.d_inputs[l - 1], &tape.weights[l]);
+                    h.threshold_backward_grad_input(&ws.d_pre[l - 1], &dh, 0.0)
+                }
+                (Precision::F32, None) => h.threshold_backward(&dp.mm(&tape.weights[l]), 0.0),
+                (Precision::Bf16, _) => dp.mm(&tape.weights[l]).to_kind(Kind::Float) * h.gt(0.0),
             };
             if let Some(Some(m)) = tape.masks.get(l - 1) {
                 dz *= m;
@@ -218,11 +282,11 @@ mod tests {
     #[test]
     fn f32_forward_is_autograds_and_gradients_match_it() {
         let (mlp, x, masks, dout) = case();
-        let (out, tape) = forward(&mlp, &x, &masks, Precision::F32, true);
+        let (out, tape) = forward(&mlp, &x, &masks, Precision::F32, true, None);
         let want_out = tch::no_grad(|| mlp.forward_masked(&x, &masks));
         assert_eq!(to_vec(&out), to_vec(&want_out), "forward bits");
         let grads = gradient_buffers(&mlp);
-        backward(&mlp, tape.unwrap(), &dout, &grads);
+        backward(&mlp, tape.unwrap(), &dout, &grads, None);
         let got: Vec<Vec<f32>> = grads.iter().map(to_vec).collect();
         let want = autograd(&mlp, &x, &masks, &dout);
         assert!(got.iter().flatten().any(|&g| g != 0.0));
@@ -231,10 +295,35 @@ mod tests {
         assert!(err < 1e-6, "relative gradient error {err}");
     }
 
+    /// Through a workspace, twice in a row (the buffers reused): the bits of the plain passes.
+    #[test]
+    fn workspace_passes_have_the_bits_of_plain_ones() {
+        let (mlp, x, masks, dout) = case();
+        let (want_out, tape) = forward(&mlp, &x, &masks, Precision::F32, true, None);
+        let want = gradient_buffers(&mlp);
+        backward(&mlp, tape.unwrap(), &dout, &want, None);
+        let mut ws = Workspace::default();
+        for _ in 0..2 {
+            let (out, tape) = forward(&mlp, &x, &masks, Precision::F32, true, Some(&mut ws));
+            assert_eq!(to_vec(&out), to_vec(&want_out));
+            let got = gradient_buffers(&mlp);
+            backward(&mlp, tape.unwrap(), &dout, &got, Some(&mut ws));
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(to_vec(g), to_vec(w));
+            }
+        }
+        // Another batch size refits the buffers.
+        let x3 = x.narrow(0, 0, 3);
+        let (out, _) = forward(&mlp, &x3, &[], Precision::F32, false, Some(&mut ws));
+        let (plain, _) = forward(&mlp, &x3, &[], Precision::F32, false, None);
+        assert_eq!(out.size(), vec![3, 4]);
+        assert_eq!(to_vec(&out), to_vec(&plain));
+    }
+
     #[test]
     fn bf16_gradients_are_close_to_f32s() {
         let (mlp, x, masks, dout) = case();
-        let (out, tape) = forward(&mlp, &x, &masks, Precision::Bf16, true);
+        let (out, tape) = forward(&mlp, &x, &masks, Precision::Bf16, true, None);
         let want_out = tch::no_grad(|| mlp.forward_masked(&x, &masks));
         assert_eq!(out.kind(), Kind::Float);
         let (o, w) = (to_vec(&out), to_vec(&want_out));
@@ -242,7 +331,7 @@ mod tests {
         // bf16 keeps 8 significant bits: a few 2^-8 over three layers.
         assert!(err > 0.0 && err < 0.03, "relative output error {err}");
         let grads = gradient_buffers(&mlp);
-        backward(&mlp, tape.unwrap(), &dout, &grads);
+        backward(&mlp, tape.unwrap(), &dout, &grads, None);
         let got: Vec<Vec<f32>> = grads.iter().map(to_vec).collect();
         let err = max_error(&got, &autograd(&mlp, &x, &masks, &dout));
         assert!(err > 0.0 && err < 0.03, "relative gradient error {err}");

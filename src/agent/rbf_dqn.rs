@@ -11,7 +11,7 @@
 use super::batch::{check_batch, input_rows, BatchError};
 use super::gaussian::standard_normal;
 use super::hyperparameters::{bad, HyperError, Hyperparameters};
-use super::layers::{self, Precision};
+use super::layers::{self, Precision, Workspace};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
 use super::optim::{clip_grad_norm_of, Adam, ParamGroup};
 use super::rbf_kernel::{self, q_at_actions};
@@ -111,6 +111,13 @@ impl Heads {
     }
 }
 
+/// The layer buffers the update reuses: (value, location) of the online and target heads.
+#[derive(Debug, Default)]
+struct Work {
+    online: (Workspace, Workspace),
+    target: (Workspace, Workspace),
+}
+
 /// The learner state beside the tensors.
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -135,6 +142,7 @@ pub struct RbfDqn {
     optimizer: Optimizer,
     /// Gradient buffers of the online heads, [value, location], written by every update.
     grads: Vec<Vec<Tensor>>,
+    work: Work,
     dropout_rng: Rng,
     explore_rng: Rng,
     gradient_steps: u64,
@@ -212,6 +220,7 @@ impl RbfDqn {
         Ok(RbfDqn {
             obs_dim,
             grads,
+            work: Work::default(),
             goal_dim,
             action_dim,
             online,
@@ -302,7 +311,7 @@ impl RbfDqn {
             self.input_dim()
         );
         let x = Tensor::of_slice(input).reshape(&[1, self.input_dim() as i64]);
-        let (v, c) = self.forward(&self.online, &x, &[], Precision::F32);
+        let (v, c) = self.forward(&self.online, &x, &[], Precision::F32, None);
         (to_vec(&c), to_vec(&v))
     }
 
@@ -324,16 +333,21 @@ impl RbfDqn {
     }
 
     /// (values B x N, centroids B x N x A) without autograd; `masks` are dropout masks of the
-    /// location head.
+    /// location head; `work`: the (value, location) buffers to use (the values may live there).
     fn forward(
         &self,
         heads: &Heads,
         x: &Tensor,
         masks: &[Option<Tensor>],
         precision: Precision,
+        work: Option<&mut (Workspace, Workspace)>,
     ) -> (Tensor, Tensor) {
-        let (out, _) = layers::forward(&heads.value, x, &[], precision, false);
-        let (loc, _) = layers::forward(&heads.location, x, masks, precision, false);
+        let (wv, wl) = match work {
+            Some((v, l)) => (Some(v), Some(l)),
+            None => (None, None),
+        };
+        let (out, _) = layers::forward(&heads.value, x, &[], precision, false, wv);
+        let (loc, _) = layers::forward(&heads.location, x, masks, precision, false, wl);
         let (values, _, centroids) = tch::no_grad(|| self.head_outputs(&out, &loc));
         (values, centroids)
     }
@@ -388,14 +402,16 @@ impl RbfDqn {
     }
 
     /// max_j Q_target(s', a_j) per transition (or the double-Q estimate).
-    fn next_values(&self, x_next: &Tensor, batch: usize) -> Vec<f32> {
+    fn next_values(&self, x_next: &Tensor, batch: usize, work: &mut Work) -> Vec<f32> {
         let (n, a) = (self.cfg.num_centroids, self.action_dim);
         let beta = self.cfg.beta as f32;
         let precision = self.cfg.precision;
         tch::no_grad(|| {
-            let (v_t, c_t) = self.forward(&self.target, x_next, &[], precision);
+            let (v_t, c_t) =
+                self.forward(&self.target, x_next, &[], precision, Some(&mut work.target));
             if self.cfg.double_q {
-                let (v_o, c_o) = self.forward(&self.online, x_next, &[], precision);
+                let (v_o, c_o) =
+                    self.forward(&self.online, x_next, &[], precision, Some(&mut work.online));
                 let c_online = to_vec(&c_o);
                 let best = rbf_kernel::best_centroids(&c_online, &to_vec(&v_o), batch, n, a, beta);
                 let mut picked = Vec::with_capacity(batch * a);
@@ -422,7 +438,8 @@ impl RbfDqn {
         let x = input_rows(&batch.obs, &batch.desired_goal, bsz, o, g);
         let x_next = input_rows(&batch.next_obs, &batch.desired_goal, bsz, o, g);
 
-        let q_next = self.next_values(&x_next, bsz);
+        let mut work = std::mem::take(&mut self.work);
+        let q_next = self.next_values(&x_next, bsz, &mut work);
         let gamma = self.cfg.gamma as f32;
         let y: Vec<f32> = (0..bsz)
             .map(|i| batch.reward[i] + gamma * (1.0 - batch.done[i]) * q_next[i])
@@ -433,8 +450,17 @@ impl RbfDqn {
         // Forward and backward by hand, no autograd: the layers in `layers`, the rest in
         // `loss_and_output_grads`.
         let precision = self.cfg.precision;
-        let (out_v, tape_v) = layers::forward(&self.online.value, &x, &[], precision, true);
-        let (out_l, tape_l) = layers::forward(&self.online.location, &x, &masks, precision, true);
+        let (wv, wl) = (&mut work.online.0, &mut work.online.1);
+        let (out_v, tape_v) =
+            layers::forward(&self.online.value, &x, &[], precision, true, Some(&mut *wv));
+        let (out_l, tape_l) = layers::forward(
+            &self.online.location,
+            &x,
+            &masks,
+            precision,
+            true,
+            Some(&mut *wl),
+        );
         let actions =
             Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
@@ -447,13 +473,16 @@ impl RbfDqn {
             tape_v,
             &head.d_value_out,
             &self.grads[0],
+            Some(wv),
         );
         layers::backward(
             &self.online.location,
             tape_l,
             &head.d_location_out,
             &self.grads[1],
+            Some(wl),
         );
+        self.work = work;
         if let Some(max_norm) = self.cfg.max_grad_norm {
             clip_grad_norm_of(&self.grads, max_norm);
         }

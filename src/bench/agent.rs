@@ -345,8 +345,54 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             (Precision::F32, true) => {}
         }
     }
+    study_step(&mut rng, (obs_dim, goal_dim, a), secs, rate, out)?;
     let updates = if opts.small { 20 } else { 1000 };
     bf16_q_drift(&mut rng, (obs_dim, goal_dim, a), updates, out)
+}
+
+/// The gradient step at the sizes the CPU study runs (configs/cpu_study.yaml's rbf_dqn_her:
+/// N 100, value [256, 256], location [256], B 128, beta 1, double-Q), with and without
+/// double-Q: what a study's updates cost.
+fn study_step(
+    rng: &mut Rng,
+    (obs, goal, act): (usize, usize, usize),
+    secs: f64,
+    rate: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
+    for double_q in [true, false] {
+        let cfg = RbfDqnConfig {
+            num_centroids: 100,
+            beta: 1.0,
+            value_hidden: vec![256, 256],
+            location_hidden: vec![256],
+            batch_size: 128,
+            double_q,
+            ..RbfDqnConfig::default()
+        };
+        let b = cfg.batch_size;
+        let mut learner = RbfDqn::new(cfg, obs, goal, act, 0)?;
+        let batches: Vec<Batch> = (0..4)
+            .map(|_| random_batch(rng, b, obs, goal, act))
+            .collect();
+        let step = time_updates(secs, &batches, |batch| learner.update(batch))?;
+        let flops = 2.0 * learner.update_matmul_macs(b) as f64;
+        writeln!(
+            out,
+            "gradient step at the CPU study's sizes (cpu_study.yaml rbf_dqn_her: N 100, value \
+             [256, 256], location [256], B {b}{}): {}; {:.3} ms CPU per update, layer matmuls \
+             at {:.0}% of the f32 matmul rate",
+            if double_q {
+                ", double-Q as the study"
+            } else {
+                ", without double-Q"
+            },
+            step.show_ms(),
+            1e3 * step.best(),
+            100.0 * flops / step.best() / rate
+        )?;
+    }
+    Ok(())
 }
 
 /// Goal 4's Q-value figure: f32 and bf16 learners from the same start trained on the same
