@@ -13,7 +13,7 @@ use super::gaussian::standard_normal;
 use super::hyperparameters::{bad, HyperError, Hyperparameters};
 use super::layers::{self, Precision, Workspace};
 use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
-use super::optim::{clip_grad_norm_of, Adam, ParamGroup};
+use super::optim::clip_grad_norm_of;
 use super::rbf_kernel::{self, q_at_actions};
 use super::saved::{load_learner, save_learner, Arch};
 use crate::buffer::Batch;
@@ -30,6 +30,7 @@ mod tests;
 
 pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss};
 pub use fused::FusedRmsProp;
+use fused::Optimizer;
 
 /// What one gradient step reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,50 +48,6 @@ struct HeadPass {
     error: Tensor,
     d_value_out: Tensor,
     d_location_out: Tensor,
-}
-
-/// RMSprop (fused with the Polyak update) or Adam over both heads.
-#[derive(Debug)]
-enum Optimizer {
-    Rmsprop(FusedRmsProp),
-    Adam(Adam),
-}
-
-impl Optimizer {
-    /// `groups`: (parameters, learning rate) per head.
-    fn new(cfg: &RbfDqnConfig, groups: Vec<(Vec<Tensor>, f64)>) -> Optimizer {
-        match cfg.optimizer {
-            OptimizerKind::Rmsprop => Optimizer::Rmsprop(FusedRmsProp::new(
-                groups,
-                cfg.rmsprop_alpha,
-                cfg.rmsprop_eps,
-            )),
-            OptimizerKind::Adam => Optimizer::Adam(Adam::new(
-                groups
-                    .into_iter()
-                    .map(|(p, lr)| ParamGroup::new(p, lr))
-                    .collect(),
-                0.9,
-                0.999,
-                cfg.adam_eps,
-            )),
-        }
-    }
-
-    fn save(&self, ck: &mut Checkpoint, name: &str) {
-        match self {
-            Optimizer::Rmsprop(o) => o.save(ck, name),
-            Optimizer::Adam(o) => o.save(ck, name),
-        }
-    }
-
-    /// Fails (changing nothing) when the checkpoint holds the other optimizer.
-    fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
-        match self {
-            Optimizer::Rmsprop(o) => o.load(ck, name),
-            Optimizer::Adam(o) => o.load(ck, name),
-        }
-    }
 }
 
 /// One set of heads (online or target).

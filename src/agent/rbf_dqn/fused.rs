@@ -13,7 +13,9 @@
 //! `optim::RmsProp` computes p - lr (g / avg) in separate roundings.) Every kernel path gives
 //! the same bits. The checkpoint sections are `optim::RmsProp`'s, so either loads the other's.
 
+use super::super::optim::{Adam, ParamGroup};
 use super::super::rbf_simd::{rmsprop_polyak, KernelPath, RmsPropScalars};
+use super::{OptimizerKind, RbfDqnConfig};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
@@ -200,5 +202,49 @@ impl FusedRmsProp {
         }
         self.steps = meta.steps;
         Ok(())
+    }
+}
+
+/// RMSprop (fused with the Polyak update) or Adam over both heads.
+#[derive(Debug)]
+pub(super) enum Optimizer {
+    Rmsprop(FusedRmsProp),
+    Adam(Adam),
+}
+
+impl Optimizer {
+    /// `groups`: (parameters, learning rate) per head.
+    pub(super) fn new(cfg: &RbfDqnConfig, groups: Vec<(Vec<Tensor>, f64)>) -> Optimizer {
+        match cfg.optimizer {
+            OptimizerKind::Rmsprop => Optimizer::Rmsprop(FusedRmsProp::new(
+                groups,
+                cfg.rmsprop_alpha,
+                cfg.rmsprop_eps,
+            )),
+            OptimizerKind::Adam => Optimizer::Adam(Adam::new(
+                groups
+                    .into_iter()
+                    .map(|(p, lr)| ParamGroup::new(p, lr))
+                    .collect(),
+                0.9,
+                0.999,
+                cfg.adam_eps,
+            )),
+        }
+    }
+
+    pub(super) fn save(&self, ck: &mut Checkpoint, name: &str) {
+        match self {
+            Optimizer::Rmsprop(o) => o.save(ck, name),
+            Optimizer::Adam(o) => o.save(ck, name),
+        }
+    }
+
+    /// Fails (changing nothing) when the checkpoint holds the other optimizer.
+    pub(super) fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
+        match self {
+            Optimizer::Rmsprop(o) => o.load(ck, name),
+            Optimizer::Adam(o) => o.load(ck, name),
+        }
     }
 }
