@@ -223,10 +223,8 @@ fn fused_state_round_trips_and_is_optim_rmsprops_format() {
         b.step_with(grads, None);
         f.step_with(grads, None);
     }
-    for gi in 0..2 {
-        for pi in 0..c.params[gi].len() {
-            assert_eq!(bits(&c.params[gi][pi]), bits(&pb[gi][pi]));
-        }
+    for (resumed, original) in pb.iter().flatten().zip(c.params.iter().flatten()) {
+        assert_eq!(bits(resumed), bits(original));
     }
     assert_ne!(
         bits(&c.params[1][0]),

@@ -103,7 +103,7 @@ fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
         );
         expected *= n;
     }
-    let len = usize::try_from(t.numel()).expect("numel fits usize");
+    let len = t.numel();
     (t.data_ptr() as usize, len)
 }
 
