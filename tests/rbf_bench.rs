@@ -1,7 +1,8 @@
 //! `runner bench agent rbf_dqn --small` runs end to end and prints every figure the bench
 //! promises: the kernel against the tensor formula (agreeing), every kernel path bit for bit
 //! against the baseline path, the gradient steps in f32, bf16 and double-Q with their layer FLOP
-//! rates, acting, and the bf16 Q drift, each goal with its verdict (timings are not checked).
+//! rates, the step at the CPU study's sizes, acting, and the bf16 Q drift, each goal with its
+//! verdict (timings are not checked).
 
 mod common;
 
@@ -42,6 +43,11 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
         "greedy action (B 1, f32):".into(),
         "[goal 3] bf16 gradient step".into(),
         "[goal 4] Q after 20 updates from the same start".into(),
+        "gradient step at the CPU study's sizes (cpu_study.yaml rbf_dqn_her: N 100, value \
+         [256, 256], location [256], B 128, double-Q as the study):"
+            .into(),
+        "B 128, without double-Q):".into(),
+        "ms CPU per update, layer matmuls at".into(),
     ] {
         assert!(text.contains(&needle), "no '{needle}' in\n{text}");
     }
