@@ -15,7 +15,7 @@ pub(crate) struct RmsPropScalars {
 }
 
 /// The RMSprop step and the Polyak update on slices, one pass, with the multiply-adds fused
-/// as LibTorch's AVX2 and AVX-512 kernels fuse them (`addcmul_`, `lerp_`):
+/// as Debian's LibTorch fuses them in `addcmul_` and `lerp_` on AVX2 (measured there):
 /// v <- fma((1 - alpha) g, g, alpha v); p <- p + ((-lr) g) / (sqrt(v) + eps);
 /// t <- fma(tau, p - t, t) with the new p. Every path gives the same bits (fma is exact).
 pub(crate) fn rmsprop_polyak_slices(
