@@ -8,9 +8,15 @@
 //! an array the compiler vectorises as it likes. Multiply-adds are fused on every path (the
 //! baseline through `f32::mul_add`, in software where the CPU has no FMA: slow but exact), so
 //! all paths give the same bits.
+//!
+//! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused`, the one
+//! place that reads and writes tensor memory as Rust slices (checked shapes, disjoint ranges).
 #![allow(unsafe_code)]
 
 use std::sync::OnceLock;
+
+mod step;
+pub(crate) use step::{rmsprop_polyak, RmsPropScalars};
 
 /// Centroids per chunk of the pair loop.
 pub(super) const CHUNK: usize = 16;
