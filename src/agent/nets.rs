@@ -215,6 +215,45 @@ impl Mlp {
     }
 }
 
+/// Moves the parameters of `mlps` (in order; weight then bias per layer) into one flat f32
+/// tensor and returns it: every weight and bias becomes a view of it with the same values,
+/// tracking gradients if it did. One elementwise pass over the flat tensor then updates them
+/// all (optimizer step, Polyak average) where one pass per tensor was needed before.
+pub fn flatten_parameters(mlps: &mut [&mut Mlp]) -> Tensor {
+    let flat = tch::no_grad(|| {
+        let pieces: Vec<Tensor> = mlps
+            .iter()
+            .flat_map(|m| m.parameters())
+            .map(|p| p.detach().reshape(&[-1]))
+            .collect();
+        Tensor::cat(&pieces, 0)
+    });
+    let mut offset = 0i64;
+    for mlp in mlps.iter_mut() {
+        for layer in &mut mlp.layers {
+            for t in [&mut layer.weight, &mut layer.bias] {
+                let len = t.numel() as i64;
+                let view = flat.narrow(0, offset, len).view(t.size().as_slice());
+                *t = if t.requires_grad() {
+                    view.set_requires_grad(true)
+                } else {
+                    view
+                };
+                offset += len;
+            }
+        }
+    }
+    flat
+}
+
+/// Polyak averaging of flat parameter tensors ([`flatten_parameters`]): the same elementwise
+/// `lerp_` as [`polyak_update`], in one pass.
+pub fn polyak_update_flat(target: &Tensor, source: &Tensor, tau: f64) {
+    tch::no_grad(|| {
+        let _ = target.shallow_clone().lerp_(source, tau);
+    });
+}
+
 /// Copies every parameter of `source` into `target` (same architecture).
 pub fn hard_update(target: &Mlp, source: &Mlp) {
     tch::no_grad(|| {

@@ -282,6 +282,19 @@ pub struct Adam {
     pub beta1: f64,
     pub beta2: f64,
     pub eps: f64,
+    /// Set by [`Adam::over_flat`]: the parameters are consecutive views of one tensor.
+    flat: Option<Flat>,
+}
+
+/// One flat tensor each for the parameters, their gathered gradients, both moments and the
+/// work space; the per-parameter state tensors are views of the moments.
+#[derive(Debug)]
+struct Flat {
+    params: Tensor,
+    grad: Tensor,
+    m: Tensor,
+    v: Tensor,
+    tmp: Tensor,
 }
 
 impl Adam {
@@ -291,6 +304,66 @@ impl Adam {
             beta1,
             beta2,
             eps,
+            flat: None,
+        }
+    }
+
+    /// Adam over `params`, which must be the consecutive views of `flat` that
+    /// [`super::nets::flatten_parameters`] made, in its order: one group, and a step is one
+    /// pass of each elementwise operation over all parameters (the same arithmetic per
+    /// element as [`Adam::new`]'s per-tensor passes). Saved state has [`Adam::new`]'s layout.
+    pub fn over_flat(
+        flat: &Tensor,
+        params: Vec<Tensor>,
+        lr: f64,
+        b1: f64,
+        b2: f64,
+        eps: f64,
+    ) -> Self {
+        let n: usize = params.iter().map(Tensor::numel).sum();
+        assert_eq!(
+            n,
+            flat.numel(),
+            "adam: the parameters must tile the flat tensor"
+        );
+        let m = flat.detach().zeros_like();
+        let v = flat.detach().zeros_like();
+        let views = |t: &Tensor| -> Vec<Tensor> {
+            let mut offset = 0i64;
+            params
+                .iter()
+                .map(|p| {
+                    let len = p.numel() as i64;
+                    let view = t.narrow(0, offset, len).view(p.size().as_slice());
+                    offset += len;
+                    view
+                })
+                .collect()
+        };
+        let mut core = Core::new(
+            "adam",
+            vec![ParamGroup::new(Vec::new(), lr)],
+            &["exp_avg", "exp_avg_sq"],
+        );
+        core.state = vec![views(&m)
+            .into_iter()
+            .zip(views(&v))
+            .map(|(m, v)| vec![m, v])
+            .collect()];
+        core.scratch = vec![Vec::new()];
+        core.groups[0].params = params;
+        Adam {
+            core,
+            beta1: b1,
+            beta2: b2,
+            eps,
+            flat: Some(Flat {
+                params: flat.shallow_clone(),
+                grad: flat.detach().zeros_like(),
+                tmp: flat.detach().zeros_like(),
+                m,
+                v,
+            }),
         }
     }
 
@@ -310,6 +383,21 @@ impl Adam {
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        if let Some(flat) = &self.flat {
+            let all = grads.len() == 1 && grads[0].iter().all(Tensor::defined);
+            assert!(
+                all,
+                "adam over a flat tensor: every parameter needs a gradient"
+            );
+            let pieces: Vec<Tensor> = grads[0].iter().map(|g| g.view([-1])).collect();
+            let step_size = self.core.groups[0].lr / bias1;
+            tch::no_grad(|| {
+                let _ = Tensor::cat_out(&flat.grad, &pieces, 0);
+                flat_adam_step(flat, (b1, b2, eps), step_size, bias2_sqrt);
+            });
+            self.core.steps += 1;
+            return;
+        }
         let core = &mut self.core;
         tch::no_grad(|| {
             for (((group, states), scratch), group_grads) in core
@@ -371,6 +459,29 @@ impl Adam {
     }
 }
 
+/// Adam's per-tensor operations of [`Adam::step_with`], once over the flat tensors.
+fn flat_adam_step(f: &Flat, (b1, b2, eps): (f64, f64, f64), step_size: f64, bias2_sqrt: f64) {
+    let (mut m, mut v, mut tmp, mut p) = (
+        f.m.shallow_clone(),
+        f.v.shallow_clone(),
+        f.tmp.shallow_clone(),
+        f.params.shallow_clone(),
+    );
+    let g = &f.grad;
+    let _ = m.g_mul_scalar_(b1);
+    let _ = g.mul_scalar_out(&tmp, 1.0 - b1);
+    let _ = m.g_add_(&tmp);
+    let _ = v.g_mul_scalar_(b2);
+    let _ = g.mul_scalar_out(&tmp, 1.0 - b2);
+    let _ = v.addcmul_(&tmp, g);
+    let _ = v.sqrt_out(&tmp);
+    let _ = tmp.g_div_scalar_(bias2_sqrt);
+    let _ = tmp.g_add_scalar_(eps);
+    let _ = m.div_out(&tmp, &tmp);
+    let _ = tmp.g_mul_scalar_(step_size);
+    let _ = p.g_sub_(&tmp);
+}
+
 /// Scales the gradients of `params` so that their joint L2 norm is at most `max_norm`, as
 /// `torch.nn.utils.clip_grad_norm_` does (factor `max_norm / (norm + 1e-6)` when below 1).
 /// Returns the norm before clipping; parameters without a gradient are skipped.
@@ -427,6 +538,7 @@ impl AdamW {
                 beta1,
                 beta2,
                 eps,
+                flat: None,
             },
             weight_decay: wd,
         }

@@ -17,7 +17,7 @@ use super::actor_critic::{min_q, q_value, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
-use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
+use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
     UpdateSchedule,
@@ -179,6 +179,10 @@ pub struct Sac {
     actor_opt: Adam,
     critic_opt: Adam,
     alpha_opt: Adam,
+    /// The parameters of the critics (all in one) and their targets as flat tensors that the
+    /// networks' weights and biases are views of (the actor's is in `actor_opt`).
+    flat_critics: Tensor,
+    flat_critic_targets: Tensor,
     explore_rng: Rng,
     update_rng: Rng,
     updates: u64,
@@ -210,12 +214,12 @@ impl Sac {
             s
         };
         // One output layer for both heads: the same as two Linear(h, A) heads.
-        let actor = Mlp::new(
+        let mut actor = Mlp::new(
             &sizes(input, 2 * action_dim),
             |_| Init::TorchDefault,
             &mut stream(seed, "sac/init", 0),
         );
-        let critics: Vec<Mlp> = (0..cfg.n_critics)
+        let mut critics: Vec<Mlp> = (0..cfg.n_critics)
             .map(|i| {
                 Mlp::new(
                     &sizes(input + action_dim, 1),
@@ -224,7 +228,11 @@ impl Sac {
                 )
             })
             .collect();
-        let critic_targets = critics.iter().map(Mlp::frozen_copy).collect();
+        let mut critic_targets: Vec<Mlp> = critics.iter().map(Mlp::frozen_copy).collect();
+        let flat_actor = flatten_parameters(&mut [&mut actor]);
+        let flat_critics = flatten_parameters(&mut critics.iter_mut().collect::<Vec<_>>());
+        let flat_critic_targets =
+            flatten_parameters(&mut critic_targets.iter_mut().collect::<Vec<_>>());
         let init_alpha = match cfg.ent_coef {
             AutoOr::Auto(_) => cfg.ent_coef_init,
             AutoOr::Value(v) => v,
@@ -242,10 +250,18 @@ impl Sac {
                 cfg.adam_eps,
             )
         };
+        let flat_adam = |flat: &Tensor, params: Vec<Tensor>| {
+            Adam::over_flat(flat, params, cfg.lr, 0.9, 0.999, cfg.adam_eps)
+        };
         Ok(Sac {
-            actor_opt: adam(actor.parameters()),
-            critic_opt: adam(critics.iter().flat_map(Mlp::parameters).collect()),
+            actor_opt: flat_adam(&flat_actor, actor.parameters()),
+            critic_opt: flat_adam(
+                &flat_critics,
+                critics.iter().flat_map(Mlp::parameters).collect(),
+            ),
             alpha_opt: adam(vec![log_alpha.shallow_clone()]),
+            flat_critics,
+            flat_critic_targets,
             obs_dim,
             goal_dim,
             action_dim,
@@ -345,11 +361,10 @@ impl Sac {
         // (2) the entropy coefficient.
         let alpha = self.ent_coef();
         if self.learns_alpha() {
+            // alpha loss -(log alpha * err): its gradient is -err (autograd's bits, no graph).
             let err = (log_pi.detach() + self.target_entropy).mean(Kind::Float);
-            let alpha_loss = -(&self.log_alpha * err).sum(Kind::Float);
-            self.alpha_opt.zero_grad();
-            alpha_loss.backward();
-            self.alpha_opt.step();
+            let grad = err.neg().reshape(&[1]);
+            self.alpha_opt.step_with(&[vec![grad]]);
         }
 
         // (3) critics.
@@ -378,18 +393,17 @@ impl Sac {
         // (4) actor, through the updated critics.
         let q_pi = min_q(&self.critics, &bt.x, &a_pi);
         let actor_loss = (log_pi * alpha - q_pi).mean(Kind::Float);
-        self.actor_opt.zero_grad();
-        actor_loss.backward();
-        self.actor_opt.step();
+        // Gradients for the actor only: autograd skips the critics' weight gradients (SB3
+        // computes them and never uses them).
+        let grads = Tensor::run_backward(&[&actor_loss], &self.actor.parameters(), false, false);
+        self.actor_opt.step_with(&[grads]);
 
         // (5) targets.
         if self
             .updates
             .is_multiple_of(self.cfg.target_update_interval as u64)
         {
-            for (t, c) in self.critic_targets.iter().zip(&self.critics) {
-                polyak_update(t, c, self.cfg.tau);
-            }
+            polyak_update_flat(&self.flat_critic_targets, &self.flat_critics, self.cfg.tau);
         }
         let loss = critic_loss.double_value(&[]);
         self.last = Some(SacUpdateInfo {

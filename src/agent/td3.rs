@@ -18,12 +18,12 @@ use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
-use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
+use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
     UpdateSchedule,
 };
-use super::optim::{Adam, ParamGroup};
+use super::optim::Adam;
 use super::saved::{load_learner, load_optimizers, save_learner, Arch};
 use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
@@ -127,9 +127,20 @@ pub struct Td3 {
     critic_targets: Vec<Mlp>,
     actor_opt: Adam,
     critic_opt: Adam,
+    /// The parameters of actor, critics (all in one) and targets, as flat tensors that the
+    /// networks' weights and biases are views of: one pass per optimizer or Polyak step.
+    flat: FlatParams,
     explore_rng: Rng,
     noise_rng: Rng,
     updates: u64,
+}
+
+#[derive(Debug)]
+struct FlatParams {
+    actor: Tensor,
+    actor_target: Tensor,
+    critics: Tensor,
+    critic_targets: Tensor,
 }
 
 impl Td3 {
@@ -156,12 +167,12 @@ impl Td3 {
             s.push(out);
             s
         };
-        let actor = Mlp::new(
+        let mut actor = Mlp::new(
             &sizes(input, action_dim),
             |_| Init::TorchDefault,
             &mut stream(seed, "td3/init", 0),
         );
-        let critics: Vec<Mlp> = (0..cfg.n_critics)
+        let mut critics: Vec<Mlp> = (0..cfg.n_critics)
             .map(|i| {
                 Mlp::new(
                     &sizes(input + action_dim, 1),
@@ -170,18 +181,22 @@ impl Td3 {
                 )
             })
             .collect();
-        let actor_target = actor.frozen_copy();
-        let critic_targets = critics.iter().map(Mlp::frozen_copy).collect();
-        let adam = |params: Vec<Tensor>| {
-            Adam::new(
-                vec![ParamGroup::new(params, cfg.lr)],
-                0.9,
-                0.999,
-                cfg.adam_eps,
-            )
+        let mut actor_target = actor.frozen_copy();
+        let mut critic_targets: Vec<Mlp> = critics.iter().map(Mlp::frozen_copy).collect();
+        let flat = FlatParams {
+            actor: flatten_parameters(&mut [&mut actor]),
+            actor_target: flatten_parameters(&mut [&mut actor_target]),
+            critics: flatten_parameters(&mut critics.iter_mut().collect::<Vec<_>>()),
+            critic_targets: flatten_parameters(&mut critic_targets.iter_mut().collect::<Vec<_>>()),
         };
-        let actor_opt = adam(actor.parameters());
-        let critic_opt = adam(critics.iter().flat_map(Mlp::parameters).collect());
+        let adam = |flat: &Tensor, params: Vec<Tensor>| {
+            Adam::over_flat(flat, params, cfg.lr, 0.9, 0.999, cfg.adam_eps)
+        };
+        let actor_opt = adam(&flat.actor, actor.parameters());
+        let critic_opt = adam(
+            &flat.critics,
+            critics.iter().flat_map(Mlp::parameters).collect(),
+        );
         Ok(Td3 {
             obs_dim,
             goal_dim,
@@ -192,6 +207,7 @@ impl Td3 {
             critic_targets,
             actor_opt,
             critic_opt,
+            flat,
             explore_rng: stream(seed, "td3/explore", 0),
             noise_rng: stream(seed, "td3/target_noise", 0),
             updates: 0,
@@ -289,13 +305,13 @@ impl Td3 {
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
             let pi = self.actor.forward(&bt.x).tanh();
             let actor_loss = -q_value(&self.critics[0], &bt.x, &pi).mean(Kind::Float);
-            self.actor_opt.zero_grad();
-            actor_loss.backward();
-            self.actor_opt.step();
-            for (t, c) in self.critic_targets.iter().zip(&self.critics) {
-                polyak_update(t, c, self.cfg.tau);
-            }
-            polyak_update(&self.actor_target, &self.actor, self.cfg.tau);
+            // Gradients for the actor only: autograd skips Q_1's weight gradients (SB3
+            // computes them and never uses them).
+            let grads =
+                Tensor::run_backward(&[&actor_loss], &self.actor.parameters(), false, false);
+            self.actor_opt.step_with(&[grads]);
+            polyak_update_flat(&self.flat.critic_targets, &self.flat.critics, self.cfg.tau);
+            polyak_update_flat(&self.flat.actor_target, &self.flat.actor, self.cfg.tau);
         }
         Ok(LearnerUpdate {
             loss: critic_loss.double_value(&[]),
