@@ -254,6 +254,11 @@ enum BenchTarget {
         /// that every figure is produced; the goals are for the paper's settings).
         #[arg(long)]
         small: bool,
+        /// td3, sac: stable-baselines3's gradient steps/s measured on this machine
+        /// (scripts/bench_sb3.sh measures it and passes it); the bench prints our ratio to it
+        /// beside the goal (>= 1.5x).
+        #[arg(long)]
+        sb3_steps_per_second: Option<f64>,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -369,7 +374,8 @@ fn main() -> ExitCode {
                 seconds,
                 task,
                 small,
-            } => cli::bench::bench_agent(&learner, seconds, task, small),
+                sb3_steps_per_second,
+            } => cli::bench::bench_agent(&learner, seconds, task, small, sb3_steps_per_second),
             BenchTarget::Env {
                 resets: Some(n),
                 tasks,

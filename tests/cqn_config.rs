@@ -68,9 +68,7 @@ fn presets_fill_the_defaults_and_bad_values_name_their_key() {
 #[test]
 fn shipped_sweeps_have_cqn_and_decqn_variants() {
     use panda_rl::experiment::sweep::Sweep;
-    for (file, cqn, decqn, runs) in [
-        ("baselines.yaml", "cqn", "decqn", 5 * 3 * 6),
-    ] {
+    for (file, cqn, decqn, runs) in [("baselines.yaml", "cqn", "decqn", 5 * 3 * 6)] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("configs")
             .join(file);

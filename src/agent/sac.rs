@@ -423,8 +423,9 @@ impl Sac {
         let fc = self.critics[0].forward_macs(batch) as f64;
         let n = self.critics.len() as f64;
         // Actor on s (forward, later backward); actor on s' and target critics (forward);
-        // critics forward and backward; critics on (s, a_pi) forward and backward.
-        3.0 * fa + (fa + n * fc) + 3.0 * n * fc + 3.0 * n * fc
+        // critics forward and backward; critics on (s, a_pi) forward and backward (their input
+        // gradients only).
+        3.0 * fa + (fa + n * fc) + 3.0 * n * fc + 2.0 * n * fc
     }
 
     pub fn num_parameters(&self) -> usize {

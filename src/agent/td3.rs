@@ -327,8 +327,8 @@ impl Td3 {
         let n = self.critics.len() as f64;
         // Target actor and critics forward, then critics forward and backward.
         let critic_step = fa + n * fc + 3.0 * n * fc;
-        // Actor forward, Q_1 forward, backward through both.
-        let actor_step = 3.0 * (fa + fc);
+        // Actor forward, Q_1 forward, backward through both (Q_1's input gradient only).
+        let actor_step = 3.0 * fa + 2.0 * fc;
         critic_step + actor_step / self.cfg.policy_delay as f64
     }
 

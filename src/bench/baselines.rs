@@ -28,6 +28,8 @@ pub struct BaselineBenchOptions {
     pub seconds: f64,
     /// The task whose observation, goal and action sizes the networks get.
     pub task: String,
+    /// td3, sac: stable-baselines3's gradient steps/s on this machine, for the goal's ratio.
+    pub sb3_steps_per_second: Option<f64>,
 }
 
 impl Default for BaselineBenchOptions {
@@ -35,6 +37,7 @@ impl Default for BaselineBenchOptions {
         BaselineBenchOptions {
             seconds: 3.0,
             task: "push_button".into(),
+            sb3_steps_per_second: None,
         }
     }
 }
@@ -61,6 +64,11 @@ fn random_batch(rng: &mut Rng, size: usize, d: Dims) -> Batch {
 pub fn run(learner: &str, opts: &BaselineBenchOptions, out: &mut dyn Write) -> Result<()> {
     if !(opts.seconds.is_finite() && opts.seconds > 0.0) {
         bail!("--seconds must be a positive number, got {}", opts.seconds);
+    }
+    if let Some(s) = opts.sb3_steps_per_second {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--sb3-steps-per-second must be a positive number, got {s}");
+        }
     }
     if !LEARNERS.contains(&learner) {
         bail!(
@@ -94,8 +102,8 @@ pub fn run(learner: &str, opts: &BaselineBenchOptions, out: &mut dyn Write) -> R
         rate * 1e-9
     )?;
     match learner {
-        "td3" => bench_td3(dims, rate, secs, &mut rng, out),
-        "sac" => bench_sac(dims, rate, secs, &mut rng, out),
+        "td3" => bench_td3(dims, rate, secs, opts.sb3_steps_per_second, &mut rng, out),
+        "sac" => bench_sac(dims, rate, secs, opts.sb3_steps_per_second, &mut rng, out),
         _ => bench_ppo(dims, rate, secs, &mut rng, out),
     }
 }
@@ -145,7 +153,40 @@ fn layer_rate(
     Ok(())
 }
 
-fn bench_td3(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Write) -> Result<()> {
+/// Issue 15's goal for td3 and sac: at least this many times SB3's gradient steps/s.
+pub const SB3_GOAL: f64 = 1.5;
+
+/// The goal line: our steps/s (CPU time) against SB3's when given.
+fn sb3_goal(out: &mut dyn Write, step: Timing, sb3: Option<f64>) -> Result<()> {
+    let ours = 1.0 / step.best();
+    match sb3 {
+        Some(s) => {
+            let ratio = ours / s;
+            writeln!(
+                out,
+                "goal: >= {SB3_GOAL}x stable-baselines3's gradient steps/s: ours {ours:.1}/s, \
+                 SB3 {s:.1}/s (given) = {ratio:.2}x: {}",
+                super::agent::verdict(ratio >= SB3_GOAL)
+            )?;
+        }
+        None => writeln!(
+            out,
+            "goal: >= {SB3_GOAL}x stable-baselines3's gradient steps/s: ours {ours:.1}/s; SB3 \
+             not measured in this run (scripts/bench_sb3.sh measures it and passes \
+             --sb3-steps-per-second)"
+        )?,
+    }
+    Ok(())
+}
+
+fn bench_td3(
+    dims: Dims,
+    rate: f64,
+    secs: f64,
+    sb3: Option<f64>,
+    rng: &mut Rng,
+    out: &mut dyn Write,
+) -> Result<()> {
     let cfg = Td3Config::default();
     writeln!(
         out,
@@ -170,6 +211,7 @@ fn bench_td3(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
         learner.num_parameters(),
         rate,
     )?;
+    sb3_goal(out, step, sb3)?;
     let w = cfg.net_arch.iter().copied().max().unwrap_or(1);
     layer_rate(out, rng, b, w, w, rate, secs)?;
     let input = uniform_vec(rng, dims.obs + dims.goal);
@@ -188,7 +230,14 @@ fn bench_td3(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
     Ok(())
 }
 
-fn bench_sac(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Write) -> Result<()> {
+fn bench_sac(
+    dims: Dims,
+    rate: f64,
+    secs: f64,
+    sb3: Option<f64>,
+    rng: &mut Rng,
+    out: &mut dyn Write,
+) -> Result<()> {
     let cfg = SacConfig::default();
     writeln!(
         out,
@@ -213,6 +262,7 @@ fn bench_sac(dims: Dims, rate: f64, secs: f64, rng: &mut Rng, out: &mut dyn Writ
         learner.num_parameters(),
         rate,
     )?;
+    sb3_goal(out, step, sb3)?;
     let w = cfg.net_arch.iter().copied().max().unwrap_or(1);
     layer_rate(out, rng, b, w, w, rate, secs)?;
     let input = uniform_vec(rng, dims.obs + dims.goal);

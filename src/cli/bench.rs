@@ -5,23 +5,35 @@ use std::process::ExitCode;
 
 /// `runner bench agent LEARNER`.
 /// `small`: rbf_dqn at small sizes (a quick check that every figure is produced).
+/// `sb3`: stable-baselines3's gradient steps/s for td3 and sac (the goal's reference).
 pub fn bench_agent(
     learner: &str,
     seconds: f64,
     task: Option<String>,
     small: bool,
+    sb3: Option<f64>,
 ) -> anyhow::Result<ExitCode> {
-    agent(learner, seconds, task, small).map(|()| ExitCode::SUCCESS)
+    agent(learner, seconds, task, small, sb3).map(|()| ExitCode::SUCCESS)
 }
 
-fn agent(learner: &str, seconds: f64, task: Option<String>, small: bool) -> anyhow::Result<()> {
+fn agent(
+    learner: &str,
+    seconds: f64,
+    task: Option<String>,
+    small: bool,
+    sb3: Option<f64>,
+) -> anyhow::Result<()> {
     let out = &mut std::io::stdout();
     if small && learner != "rbf_dqn" {
         anyhow::bail!("--small applies to rbf_dqn");
     }
+    if sb3.is_some() && !matches!(learner, "td3" | "sac") {
+        anyhow::bail!("--sb3-steps-per-second applies to td3 and sac");
+    }
     if bench::baselines::LEARNERS.contains(&learner) {
         let mut opts = bench::baselines::BaselineBenchOptions {
             seconds,
+            sb3_steps_per_second: sb3,
             ..Default::default()
         };
         if let Some(task) = task {
