@@ -286,15 +286,18 @@ pub struct Adam {
     flat: Option<Flat>,
 }
 
-/// One flat tensor each for the parameters, their gathered gradients, both moments and the
-/// work space; the per-parameter state tensors are views of the moments.
+/// The flat parameter tensor, the moments as host vectors (mirrored into the per-parameter
+/// state tensors only for a checkpoint) and host work space for parameters and gradients.
 #[derive(Debug)]
 struct Flat {
     params: Tensor,
-    grad: Tensor,
-    m: Tensor,
-    v: Tensor,
-    tmp: Tensor,
+    /// exp_avg and exp_avg_sq, flat, whose views are `core.state`.
+    m_tensor: Tensor,
+    v_tensor: Tensor,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    p: Vec<f32>,
+    g: Vec<f32>,
 }
 
 impl Adam {
@@ -359,10 +362,12 @@ impl Adam {
             eps,
             flat: Some(Flat {
                 params: flat.shallow_clone(),
-                grad: flat.detach().zeros_like(),
-                tmp: flat.detach().zeros_like(),
-                m,
-                v,
+                m_tensor: m,
+                v_tensor: v,
+                m: vec![0.0; n],
+                v: vec![0.0; n],
+                p: vec![0.0; n],
+                g: vec![0.0; n],
             }),
         }
     }
@@ -383,17 +388,27 @@ impl Adam {
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
-        if let Some(flat) = &self.flat {
-            let all = grads.len() == 1 && grads[0].iter().all(Tensor::defined);
+        if let Some(flat) = &mut self.flat {
             assert!(
-                all,
+                grads.len() == 1 && grads[0].iter().all(Tensor::defined),
                 "adam over a flat tensor: every parameter needs a gradient"
             );
-            let pieces: Vec<Tensor> = grads[0].iter().map(|g| g.view([-1])).collect();
+            let mut offset = 0;
+            for g in &grads[0] {
+                let len = g.numel();
+                g.contiguous()
+                    .copy_data(&mut flat.g[offset..offset + len], len);
+                offset += len;
+            }
+            assert_eq!(offset, flat.g.len(), "adam: gradients of the wrong sizes");
+            let n = flat.p.len();
+            flat.params.copy_data(&mut flat.p, n);
             let step_size = self.core.groups[0].lr / bias1;
+            fused_adam(flat, (b1, b2, eps), step_size, bias2_sqrt);
             tch::no_grad(|| {
-                let _ = Tensor::cat_out(&flat.grad, &pieces, 0);
-                flat_adam_step(flat, (b1, b2, eps), step_size, bias2_sqrt);
+                flat.params
+                    .shallow_clone()
+                    .copy_(&Tensor::of_slice(&flat.p))
             });
             self.core.steps += 1;
             return;
@@ -451,35 +466,38 @@ impl Adam {
     }
 
     pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        if let Some(f) = &self.flat {
+            tch::no_grad(|| {
+                f.m_tensor.shallow_clone().copy_(&Tensor::of_slice(&f.m));
+                f.v_tensor.shallow_clone().copy_(&Tensor::of_slice(&f.v));
+            });
+        }
         self.core.save(ck, name);
     }
 
     pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
-        self.core.load(ck, name)
+        self.core.load(ck, name)?;
+        if let Some(f) = &mut self.flat {
+            let n = f.m.len();
+            f.m_tensor.copy_data(&mut f.m, n);
+            f.v_tensor.copy_data(&mut f.v, n);
+        }
+        Ok(())
     }
 }
 
-/// Adam's per-tensor operations of [`Adam::step_with`], once over the flat tensors.
-fn flat_adam_step(f: &Flat, (b1, b2, eps): (f64, f64, f64), step_size: f64, bias2_sqrt: f64) {
-    let (mut m, mut v, mut tmp, mut p) = (
-        f.m.shallow_clone(),
-        f.v.shallow_clone(),
-        f.tmp.shallow_clone(),
-        f.params.shallow_clone(),
-    );
-    let g = &f.grad;
-    let _ = m.g_mul_scalar_(b1);
-    let _ = g.mul_scalar_out(&tmp, 1.0 - b1);
-    let _ = m.g_add_(&tmp);
-    let _ = v.g_mul_scalar_(b2);
-    let _ = g.mul_scalar_out(&tmp, 1.0 - b2);
-    let _ = v.addcmul_(&tmp, g);
-    let _ = v.sqrt_out(&tmp);
-    let _ = tmp.g_div_scalar_(bias2_sqrt);
-    let _ = tmp.g_add_scalar_(eps);
-    let _ = m.div_out(&tmp, &tmp);
-    let _ = tmp.g_mul_scalar_(step_size);
-    let _ = p.g_sub_(&tmp);
+/// Adam's per-tensor operations of [`Adam::step_with`] as one pass over the flat vectors, in
+/// f32 with the scalars rounded to f32 as LibTorch rounds them, in the same order:
+/// m <- b1 m + (1 - b1) g; v <- b2 v + ((1 - b2) g) g;
+/// p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps)).
+fn fused_adam(f: &mut Flat, (b1, b2, eps): (f64, f64, f64), step_size: f64, bias2_sqrt: f64) {
+    let (b1, c1, b2, c2) = (b1 as f32, (1.0 - b1) as f32, b2 as f32, (1.0 - b2) as f32);
+    let (eps, step_size, bias2_sqrt) = (eps as f32, step_size as f32, bias2_sqrt as f32);
+    for (((p, m), v), &g) in f.p.iter_mut().zip(&mut f.m).zip(&mut f.v).zip(&f.g) {
+        *m = *m * b1 + g * c1;
+        *v = *v * b2 + (g * c2) * g;
+        *p -= *m / (v.sqrt() / bias2_sqrt + eps) * step_size;
+    }
 }
 
 /// Scales the gradients of `params` so that their joint L2 norm is at most `max_norm`, as

@@ -386,9 +386,14 @@ impl Sac {
             .reduce(|a, b| a + b)
             .expect("at least one critic");
         let critic_loss = critic_loss * 0.5;
-        self.critic_opt.zero_grad();
-        critic_loss.backward();
-        self.critic_opt.step();
+        // Fresh gradients (no zeroing and accumulating into held ones).
+        let grads = Tensor::run_backward(
+            &[&critic_loss],
+            &self.critic_opt.groups()[0].params,
+            false,
+            false,
+        );
+        self.critic_opt.step_with(&[grads]);
 
         // (4) actor, through the updated critics.
         let q_pi = min_q(&self.critics, &bt.x, &a_pi);

@@ -298,9 +298,14 @@ impl Td3 {
             .map(|q| bt.mse(q, &y))
             .reduce(|a, b| a + b)
             .expect("at least one critic");
-        self.critic_opt.zero_grad();
-        critic_loss.backward();
-        self.critic_opt.step();
+        // Fresh gradients (no zeroing and accumulating into held ones).
+        let grads = Tensor::run_backward(
+            &[&critic_loss],
+            &self.critic_opt.groups()[0].params,
+            false,
+            false,
+        );
+        self.critic_opt.step_with(&[grads]);
 
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
             let pi = self.actor.forward(&bt.x).tanh();
