@@ -13,7 +13,7 @@
 //! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
 //! own streams.
 
-use super::actor_critic::{min_q, q_value, uniform_action};
+use super::actor_critic::{min_q, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
@@ -375,10 +375,11 @@ impl Sac {
             let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next) - log_next * alpha;
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
+        let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
         let qs: Vec<Tensor> = self
             .critics
             .iter()
-            .map(|c| q_value(c, &bt.x, &bt.action))
+            .map(|c| c.forward(&xa).reshape(&[-1]))
             .collect();
         let critic_loss = qs
             .iter()

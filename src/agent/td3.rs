@@ -288,10 +288,11 @@ impl Td3 {
             let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next);
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
+        let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
         let qs: Vec<Tensor> = self
             .critics
             .iter()
-            .map(|c| q_value(c, &bt.x, &bt.action))
+            .map(|c| c.forward(&xa).reshape(&[-1]))
             .collect();
         let critic_loss = qs
             .iter()
