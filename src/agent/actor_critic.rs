@@ -26,3 +26,51 @@ pub fn uniform_action(rng: &mut crate::rng::Rng, action_dim: usize) -> Vec<f32> 
         .map(|_| rng.gen_range(-1.0f32..=1.0))
         .collect()
 }
+
+/// The critics' loss `scale * sum_i mse(Q_i(xa), y)` (IS-weighted as `bt.mse`) and its
+/// gradient with respect to every critic parameter, written into `grads` (per critic, weight
+/// then bias per layer: [`Mlp::parameters`] order), by the hand-written passes of
+/// [`super::layers`] instead of autograd: dL/dQ_i = scale 2 w (Q_i - y) / B. Returns the loss
+/// and Q_1 (B values). Builds no autograd graph.
+pub fn critic_loss_and_gradients(
+    critics: &[Mlp],
+    xa: &Tensor,
+    y: &Tensor,
+    bt: &super::batch::BatchTensors,
+    scale: f64,
+    grads: &[Tensor],
+) -> (Tensor, Tensor) {
+    use super::layers::{backward, forward, Precision};
+    let per_critic = grads.len() / critics.len();
+    tch::no_grad(|| {
+        let mut loss: Option<Tensor> = None;
+        let mut q1 = None;
+        for (i, c) in critics.iter().enumerate() {
+            let (q, tape) = forward(c, xa, &[], Precision::F32, true);
+            let q = q.reshape(&[-1]);
+            let mut dq = (&q - y) * (2.0 * scale / bt.size as f64);
+            if let Some(w) = &bt.weights {
+                dq *= w;
+            }
+            let tape = tape.expect("recorded");
+            backward(
+                c,
+                tape,
+                &dq.reshape(&[-1, 1]),
+                &grads[i * per_critic..(i + 1) * per_critic],
+            );
+            let l = bt.mse(&q, y);
+            loss = Some(match loss {
+                Some(sum) => sum + l,
+                None => l,
+            });
+            if i == 0 {
+                q1 = Some(q);
+            }
+        }
+        (
+            loss.expect("at least one critic") * scale,
+            q1.expect("at least one critic"),
+        )
+    })
+}

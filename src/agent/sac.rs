@@ -13,10 +13,11 @@
 //! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
 //! own streams.
 
-use super::actor_critic::{min_q, uniform_action};
+use super::actor_critic::{critic_loss_and_gradients, min_q, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
+use super::layers::gradient_buffers;
 use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -183,6 +184,8 @@ pub struct Sac {
     /// networks' weights and biases are views of (the actor's is in `actor_opt`).
     flat_critics: Tensor,
     flat_critic_targets: Tensor,
+    /// Gradient buffers of the critics' parameters, written by the hand-written backward.
+    critic_grads: Vec<Tensor>,
     explore_rng: Rng,
     update_rng: Rng,
     updates: u64,
@@ -250,6 +253,7 @@ impl Sac {
                 cfg.adam_eps,
             )
         };
+        let critic_grads = critics.iter().flat_map(gradient_buffers).collect();
         let flat_adam = |flat: &Tensor, params: Vec<Tensor>| {
             Adam::over_flat(flat, params, cfg.lr, 0.9, 0.999, cfg.adam_eps)
         };
@@ -262,6 +266,7 @@ impl Sac {
             alpha_opt: adam(vec![log_alpha.shallow_clone()]),
             flat_critics,
             flat_critic_targets,
+            critic_grads,
             obs_dim,
             goal_dim,
             action_dim,
@@ -376,25 +381,13 @@ impl Sac {
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
         let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
-        let qs: Vec<Tensor> = self
-            .critics
+        let (critic_loss, q1) =
+            critic_loss_and_gradients(&self.critics, &xa, &y, &bt, 0.5, &self.critic_grads);
+        self.critic_opt.step_with(&[self
+            .critic_grads
             .iter()
-            .map(|c| c.forward(&xa).reshape(&[-1]))
-            .collect();
-        let critic_loss = qs
-            .iter()
-            .map(|q| bt.mse(q, &y))
-            .reduce(|a, b| a + b)
-            .expect("at least one critic");
-        let critic_loss = critic_loss * 0.5;
-        // Fresh gradients (no zeroing and accumulating into held ones).
-        let grads = Tensor::run_backward(
-            &[&critic_loss],
-            &self.critic_opt.groups()[0].params,
-            false,
-            false,
-        );
-        self.critic_opt.step_with(&[grads]);
+            .map(Tensor::shallow_clone)
+            .collect()]);
 
         // (4) actor, through the updated critics.
         let q_pi = min_q(&self.critics, &bt.x, &a_pi);
@@ -419,7 +412,7 @@ impl Sac {
         });
         Ok(LearnerUpdate {
             loss,
-            td_errors: to_vec(&(&qs[0] - &y).abs()),
+            td_errors: to_vec(&(&q1 - &y).abs()),
         })
     }
 

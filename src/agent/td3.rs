@@ -12,12 +12,13 @@
 //! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
 //! random draw comes from the learner's own streams.
 
-use super::actor_critic::{min_q, q_value, uniform_action};
+use super::actor_critic::{critic_loss_and_gradients, min_q, q_value, uniform_action};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
+use super::layers::gradient_buffers;
 use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -130,6 +131,8 @@ pub struct Td3 {
     /// The parameters of actor, critics (all in one) and targets, as flat tensors that the
     /// networks' weights and biases are views of: one pass per optimizer or Polyak step.
     flat: FlatParams,
+    /// Gradient buffers of the critics' parameters, written by the hand-written backward.
+    critic_grads: Vec<Tensor>,
     explore_rng: Rng,
     noise_rng: Rng,
     updates: u64,
@@ -192,6 +195,7 @@ impl Td3 {
         let adam = |flat: &Tensor, params: Vec<Tensor>| {
             Adam::over_flat(flat, params, cfg.lr, 0.9, 0.999, cfg.adam_eps)
         };
+        let critic_grads = critics.iter().flat_map(gradient_buffers).collect();
         let actor_opt = adam(&flat.actor, actor.parameters());
         let critic_opt = adam(
             &flat.critics,
@@ -208,6 +212,7 @@ impl Td3 {
             actor_opt,
             critic_opt,
             flat,
+            critic_grads,
             explore_rng: stream(seed, "td3/explore", 0),
             noise_rng: stream(seed, "td3/target_noise", 0),
             updates: 0,
@@ -289,24 +294,13 @@ impl Td3 {
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
         let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
-        let qs: Vec<Tensor> = self
-            .critics
+        let (critic_loss, q1) =
+            critic_loss_and_gradients(&self.critics, &xa, &y, &bt, 1.0, &self.critic_grads);
+        self.critic_opt.step_with(&[self
+            .critic_grads
             .iter()
-            .map(|c| c.forward(&xa).reshape(&[-1]))
-            .collect();
-        let critic_loss = qs
-            .iter()
-            .map(|q| bt.mse(q, &y))
-            .reduce(|a, b| a + b)
-            .expect("at least one critic");
-        // Fresh gradients (no zeroing and accumulating into held ones).
-        let grads = Tensor::run_backward(
-            &[&critic_loss],
-            &self.critic_opt.groups()[0].params,
-            false,
-            false,
-        );
-        self.critic_opt.step_with(&[grads]);
+            .map(Tensor::shallow_clone)
+            .collect()]);
 
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
             let pi = self.actor.forward(&bt.x).tanh();
@@ -321,7 +315,7 @@ impl Td3 {
         }
         Ok(LearnerUpdate {
             loss: critic_loss.double_value(&[]),
-            td_errors: to_vec(&(&qs[0] - &y).abs()),
+            td_errors: to_vec(&(&q1 - &y).abs()),
         })
     }
 
