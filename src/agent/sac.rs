@@ -13,7 +13,9 @@
 //! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
 //! own streams.
 
-use super::actor_critic::{critic_loss_and_gradients, min_q, uniform_action};
+use super::actor_critic::{
+    critic_loss_and_gradients, min_q, neg_mean_min_q_and_action_gradient, uniform_action,
+};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
@@ -390,11 +392,14 @@ impl Sac {
             .collect()]);
 
         // (4) actor, through the updated critics.
-        let q_pi = min_q(&self.critics, &bt.x, &a_pi);
-        let actor_loss = (log_pi * alpha - q_pi).mean(Kind::Float);
-        // Gradients for the actor only: autograd skips the critics' weight gradients (SB3
-        // computes them and never uses them).
-        let grads = Tensor::run_backward(&[&actor_loss], &self.actor.parameters(), false, false);
+        // The critics' term by hand (input gradients only; SB3 also computes the critics'
+        // weight gradients and drops them), then autograd through the actor and the squashed
+        // Gaussian from mean(alpha log pi) + sum(a_pi * d(-mean min Q)/da_pi).
+        let (neg_q, d_a) = neg_mean_min_q_and_action_gradient(&self.critics, &bt.x, &a_pi);
+        let entropy_term = (&log_pi * alpha).mean(Kind::Float);
+        let surrogate = &entropy_term + (&a_pi * &d_a).sum(Kind::Float);
+        let actor_loss = entropy_term.detach() + neg_q;
+        let grads = Tensor::run_backward(&[&surrogate], &self.actor.parameters(), false, false);
         self.actor_opt.step_with(&[grads]);
 
         // (5) targets.

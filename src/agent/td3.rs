@@ -12,7 +12,9 @@
 //! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
 //! random draw comes from the learner's own streams.
 
-use super::actor_critic::{critic_loss_and_gradients, min_q, q_value, uniform_action};
+use super::actor_critic::{
+    critic_loss_and_gradients, min_q, neg_mean_min_q_and_action_gradient, uniform_action,
+};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
@@ -303,12 +305,13 @@ impl Td3 {
             .collect()]);
 
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
+            // Actor loss -mean Q_1(x, pi(x)): its gradient with respect to pi by hand through
+            // Q_1 (input gradients only; SB3 also computes Q_1's weight gradients and drops
+            // them), then autograd through the actor from sum(pi * dL/dpi).
             let pi = self.actor.forward(&bt.x).tanh();
-            let actor_loss = -q_value(&self.critics[0], &bt.x, &pi).mean(Kind::Float);
-            // Gradients for the actor only: autograd skips Q_1's weight gradients (SB3
-            // computes them and never uses them).
-            let grads =
-                Tensor::run_backward(&[&actor_loss], &self.actor.parameters(), false, false);
+            let (_, d_pi) = neg_mean_min_q_and_action_gradient(&self.critics[..1], &bt.x, &pi);
+            let surrogate = (&pi * &d_pi).sum(Kind::Float);
+            let grads = Tensor::run_backward(&[&surrogate], &self.actor.parameters(), false, false);
             self.actor_opt.step_with(&[grads]);
             polyak_update_flat(&self.flat.critic_targets, &self.flat.critics, self.cfg.tau);
             polyak_update_flat(&self.flat.actor_target, &self.flat.actor, self.cfg.tau);
