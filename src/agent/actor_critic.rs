@@ -149,3 +149,103 @@ pub fn neg_mean_min_q_and_action_gradient(
         (-q_min.mean(Kind::Float), grad.expect("at least one critic"))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::agent::batch::BatchTensors;
+    use crate::agent::nets::{to_vec, Init};
+    use crate::rng::stream;
+    use rand::Rng as _;
+
+    const B: usize = 9;
+    const X: usize = 4;
+    const A: usize = 3;
+
+    fn draw(rng: &mut crate::rng::Rng, n: usize) -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
+    }
+
+    fn critics() -> Vec<Mlp> {
+        (0..2)
+            .map(|i| {
+                Mlp::new(
+                    &[X + A, 8, 6, 1],
+                    |_| Init::TorchDefault,
+                    &mut stream(5, "ac-test", i),
+                )
+            })
+            .collect()
+    }
+
+    fn rows(v: Vec<f32>, cols: usize) -> Tensor {
+        Tensor::of_slice(&v).reshape(&[B as i64, cols as i64])
+    }
+
+    fn max_rel(got: &[f32], want: &[f32]) -> f32 {
+        let scale = want.iter().fold(0f32, |m, w| m.max(w.abs()));
+        got.iter()
+            .zip(want)
+            .map(|(g, w)| (g - w).abs() / scale)
+            .fold(0f32, f32::max)
+    }
+
+    #[test]
+    fn action_gradient_of_the_min_q_term_is_autograds() {
+        let mut rng = stream(6, "ac-test/data", 0);
+        let cs = critics();
+        let x = rows(draw(&mut rng, B * X), X);
+        let a = rows(draw(&mut rng, B * A), A).set_requires_grad(true);
+        let (value, grad) = neg_mean_min_q_and_action_gradient(&cs, &x, &a);
+        let want = -min_q(&cs, &x, &a).mean(Kind::Float);
+        let want_grad = Tensor::run_backward(&[&want], &[&a], false, false);
+        assert_eq!(
+            value.double_value(&[]),
+            want.double_value(&[]),
+            "forward bits"
+        );
+        let (g, w) = (to_vec(&grad), to_vec(&want_grad[0]));
+        assert!(g.iter().any(|&v| v != 0.0));
+        let err = max_rel(&g, &w);
+        assert!(err < 1e-6, "relative error {err}");
+    }
+
+    #[test]
+    fn critic_loss_gradients_are_autograds_with_and_without_weights() {
+        let mut rng = stream(7, "ac-test/data", 0);
+        let cs = critics();
+        for weighted in [false, true] {
+            let weights: Vec<f32> = (0..B).map(|_| rng.gen_range(0.2f32..1.5)).collect();
+            let bt = BatchTensors {
+                size: B,
+                x: rows(draw(&mut rng, B * X), X),
+                x_next: rows(draw(&mut rng, B * X), X),
+                action: rows(draw(&mut rng, B * A), A),
+                reward: Tensor::of_slice(&draw(&mut rng, B)),
+                done: Tensor::zeros(&[B as i64], (Kind::Float, tch::Device::Cpu)),
+                weights: weighted.then(|| Tensor::of_slice(&weights)),
+            };
+            let y = Tensor::of_slice(&draw(&mut rng, B));
+            let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
+            let grads: Vec<Tensor> = cs
+                .iter()
+                .flat_map(crate::agent::layers::gradient_buffers)
+                .collect();
+            let (loss, q1) = critic_loss_and_gradients(&cs, &xa, &y, &bt, 0.5, &grads);
+            let params: Vec<Tensor> = cs.iter().flat_map(Mlp::parameters).collect();
+            let want = cs
+                .iter()
+                .map(|c| bt.mse(&c.forward(&xa).reshape(&[-1]), &y))
+                .reduce(|a, b| a + b)
+                .unwrap()
+                * 0.5;
+            let want_grads = Tensor::run_backward(&[&want], &params, false, false);
+            assert_eq!(loss.double_value(&[]), want.double_value(&[]), "loss bits");
+            assert_eq!(to_vec(&q1), to_vec(&q_value(&cs[0], &bt.x, &bt.action)));
+            let got: Vec<f32> = grads.iter().flat_map(to_vec).collect();
+            let want: Vec<f32> = want_grads.iter().flat_map(to_vec).collect();
+            let err = max_rel(&got, &want);
+            assert!(err < 1e-6, "weighted {weighted}: relative error {err}");
+        }
+    }
+}
