@@ -132,9 +132,9 @@ pub fn neg_mean_min_q_and_action_gradient(
             .iter()
             .map(|(q, _)| q.eq_tensor(&q_min).to_kind(Kind::Float))
             .collect();
-        let mut ties = hits[0].shallow_clone();
+        let mut ties = hits[0].copy();
         for h in &hits[1..] {
-            ties = ties + h;
+            ties += h;
         }
         let b = x.size()[0] as f64;
         let mut grad: Option<Tensor> = None;
