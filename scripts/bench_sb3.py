@@ -9,7 +9,9 @@ with --json, writes the figures there.
 Two figures per learner, both from this thread's CPU time (time.thread_time, as our bench
 uses the thread's schedstat): train() as SB3 runs it (replay sampling included) and train()
 minus the replay sampling timed alone (what our bench times: its batches are made beforehand).
-The second is the faster SB3 figure and the one our bench's ratio uses.
+The second is the faster SB3 figure and the one our bench's ratio uses. Third: the matrix
+products one of our gradient steps needs at least, timed alone in this torch (the floor a
+step can reach with this BLAS), and its rate as a multiple of SB3's.
 """
 
 import argparse
@@ -76,6 +78,52 @@ def cpu_time_of(fn, seconds, min_runs):
     return runs, (time.perf_counter() - wall0) / runs, (time.thread_time() - cpu0) / runs
 
 
+def layer_products(name, inputs, actions, net_arch, batch):
+    """The matrix products one gradient step of ours needs at least (forward addmm, weight
+    and input gradients; no critic weight gradients in the actor loss), as closures: their
+    time is the step's floor with this BLAS. TD3's actor step counts half (policy_delay 2)."""
+    def sizes(i, o):
+        return list(zip([i] + net_arch, net_arch + [o]))
+    actor = sizes(inputs, actions if name == "td3" else 2 * actions)
+    critic = sizes(inputs + actions, 1)
+    ops = []
+    def fwd(layers):
+        for i, o in layers:
+            x, w, b = torch.randn(batch, i), torch.randn(o, i), torch.randn(o)
+            ops.append(lambda x=x, w=w, b=b: torch.addmm(b, x, w.t()))
+    def weight_grads(layers):
+        for i, o in layers:
+            d, h = torch.randn(batch, o), torch.randn(batch, i)
+            ops.append(lambda d=d, h=h: d.t().mm(h))
+    def input_grads(layers, first):
+        for k, (i, o) in enumerate(layers):
+            if k or first:
+                d, w = torch.randn(batch, o), torch.randn(o, i)
+                ops.append(lambda d=d, w=w: d.mm(w))
+    n = 2  # critics
+    # Critic step: target actor, target critics, critics forward; critics backward.
+    fwd(actor)
+    for _ in range(2 * n):
+        fwd(critic)
+    for _ in range(n):
+        weight_grads(critic)
+        input_grads(critic, False)
+    critic_step = list(ops)
+    ops.clear()
+    # Actor step: actor forward (SAC: also on s'), critic(s) at pi forward and input gradient,
+    # actor backward.
+    fwd(actor)
+    for _ in range(1 if name == "td3" else n):
+        fwd(critic)
+        input_grads(critic, True)
+    weight_grads(actor)
+    input_grads(actor, False)
+    if name == "sac":
+        fwd(actor)
+    actor_step = list(ops)
+    return critic_step, actor_step, 0.5 if name == "td3" else 1.0
+
+
 def bench(name, task, seconds, batch, buffer_size, seed):
     inputs, actions = TASKS[task]
     env = FlatEnv(inputs, actions)
@@ -103,6 +151,13 @@ def bench(name, task, seconds, batch, buffer_size, seed):
     s_runs, s_wall, s_cpu = cpu_time_of(
         lambda: model.replay_buffer.sample(batch, env=model._vec_normalize_env), seconds / 4, 20
     )
+    critic_step, actor_step, actor_share = layer_products(
+        name, inputs, actions, net_arch, batch
+    )
+    run_all = lambda ops: [op() for op in ops]
+    _, _, c_cpu = cpu_time_of(lambda: run_all(critic_step), seconds / 4, 20)
+    _, _, a_cpu = cpu_time_of(lambda: run_all(actor_step), seconds / 4, 20)
+    floor_cpu = c_cpu + actor_share * a_cpu
     step_cpu, step_wall = cpu / steps, wall / steps
     net_cpu = step_cpu - s_cpu
     params = sum(p.numel() for p in model.policy.actor.parameters()) + sum(
@@ -121,6 +176,7 @@ def bench(name, task, seconds, batch, buffer_size, seed):
         "sample_cpu_ms": 1e3 * s_cpu,
         "step_without_sampling_cpu_ms": 1e3 * net_cpu,
         "steps_per_second": 1.0 / net_cpu,
+        "layer_products_cpu_ms": 1e3 * floor_cpu,
     }
 
 
@@ -162,7 +218,9 @@ def main():
             f"{r['train_step_cpu_ms']:.3f} ms CPU per gradient step "
             f"({r['gradient_steps_timed']} steps), {r['train_steps_per_second']:.1f}/s; replay "
             f"sample {r['sample_cpu_ms']:.3f} ms CPU; without it {r['steps_per_second']:.1f} "
-            "gradient steps/s",
+            f"gradient steps/s; the layer products of one step of ours alone "
+            f"{r['layer_products_cpu_ms']:.3f} ms CPU ({1e3 / r['layer_products_cpu_ms']:.1f}/s, "
+            f"{1e3 / r['layer_products_cpu_ms'] / r['steps_per_second']:.2f}x SB3)",
             flush=True,
         )
     if a.json:
