@@ -282,6 +282,22 @@ pub struct Adam {
     pub beta1: f64,
     pub beta2: f64,
     pub eps: f64,
+    /// Set by [`Adam::over_flat`]: the parameters are consecutive views of one tensor.
+    flat: Option<Flat>,
+}
+
+/// The flat parameter tensor, the moments as host vectors (mirrored into the per-parameter
+/// state tensors only for a checkpoint) and host work space for parameters and gradients.
+#[derive(Debug)]
+struct Flat {
+    params: Tensor,
+    /// exp_avg and exp_avg_sq, flat, whose views are `core.state`.
+    m_tensor: Tensor,
+    v_tensor: Tensor,
+    m: Vec<f32>,
+    v: Vec<f32>,
+    p: Vec<f32>,
+    g: Vec<f32>,
 }
 
 impl Adam {
@@ -291,6 +307,68 @@ impl Adam {
             beta1,
             beta2,
             eps,
+            flat: None,
+        }
+    }
+
+    /// Adam over `params`, which must be the consecutive views of `flat` that
+    /// [`super::nets::flatten_parameters`] made, in its order: one group, and a step is one
+    /// pass of each elementwise operation over all parameters (the same arithmetic per
+    /// element as [`Adam::new`]'s per-tensor passes). Saved state has [`Adam::new`]'s layout.
+    pub fn over_flat(
+        flat: &Tensor,
+        params: Vec<Tensor>,
+        lr: f64,
+        b1: f64,
+        b2: f64,
+        eps: f64,
+    ) -> Self {
+        let n: usize = params.iter().map(Tensor::numel).sum();
+        assert_eq!(
+            n,
+            flat.numel(),
+            "adam: the parameters must tile the flat tensor"
+        );
+        let m = flat.detach().zeros_like();
+        let v = flat.detach().zeros_like();
+        let views = |t: &Tensor| -> Vec<Tensor> {
+            let mut offset = 0i64;
+            params
+                .iter()
+                .map(|p| {
+                    let len = p.numel() as i64;
+                    let view = t.narrow(0, offset, len).view(p.size().as_slice());
+                    offset += len;
+                    view
+                })
+                .collect()
+        };
+        let mut core = Core::new(
+            "adam",
+            vec![ParamGroup::new(Vec::new(), lr)],
+            &["exp_avg", "exp_avg_sq"],
+        );
+        core.state = vec![views(&m)
+            .into_iter()
+            .zip(views(&v))
+            .map(|(m, v)| vec![m, v])
+            .collect()];
+        core.scratch = vec![Vec::new()];
+        core.groups[0].params = params;
+        Adam {
+            core,
+            beta1: b1,
+            beta2: b2,
+            eps,
+            flat: Some(Flat {
+                params: flat.shallow_clone(),
+                m_tensor: m,
+                v_tensor: v,
+                m: vec![0.0; n],
+                v: vec![0.0; n],
+                p: vec![0.0; n],
+                g: vec![0.0; n],
+            }),
         }
     }
 
@@ -310,6 +388,31 @@ impl Adam {
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
+        if let Some(flat) = &mut self.flat {
+            assert!(
+                grads.len() == 1 && grads[0].iter().all(Tensor::defined),
+                "adam over a flat tensor: every parameter needs a gradient"
+            );
+            let mut offset = 0;
+            for g in &grads[0] {
+                let len = g.numel();
+                g.contiguous()
+                    .copy_data(&mut flat.g[offset..offset + len], len);
+                offset += len;
+            }
+            assert_eq!(offset, flat.g.len(), "adam: gradients of the wrong sizes");
+            let n = flat.p.len();
+            flat.params.copy_data(&mut flat.p, n);
+            let step_size = self.core.groups[0].lr / bias1;
+            fused_adam(flat, (b1, b2, eps), step_size, bias2_sqrt);
+            tch::no_grad(|| {
+                flat.params
+                    .shallow_clone()
+                    .copy_(&Tensor::of_slice(&flat.p))
+            });
+            self.core.steps += 1;
+            return;
+        }
         let core = &mut self.core;
         tch::no_grad(|| {
             for (((group, states), scratch), group_grads) in core
@@ -363,11 +466,37 @@ impl Adam {
     }
 
     pub fn save(&self, ck: &mut Checkpoint, name: &str) {
+        if let Some(f) = &self.flat {
+            tch::no_grad(|| {
+                f.m_tensor.shallow_clone().copy_(&Tensor::of_slice(&f.m));
+                f.v_tensor.shallow_clone().copy_(&Tensor::of_slice(&f.v));
+            });
+        }
         self.core.save(ck, name);
     }
 
     pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
-        self.core.load(ck, name)
+        self.core.load(ck, name)?;
+        if let Some(f) = &mut self.flat {
+            let n = f.m.len();
+            f.m_tensor.copy_data(&mut f.m, n);
+            f.v_tensor.copy_data(&mut f.v, n);
+        }
+        Ok(())
+    }
+}
+
+/// Adam's per-tensor operations of [`Adam::step_with`] as one pass over the flat vectors, in
+/// f32 with the scalars rounded to f32 as LibTorch rounds them, in the same order:
+/// m <- b1 m + (1 - b1) g; v <- b2 v + ((1 - b2) g) g;
+/// p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps)).
+fn fused_adam(f: &mut Flat, (b1, b2, eps): (f64, f64, f64), step_size: f64, bias2_sqrt: f64) {
+    let (b1, c1, b2, c2) = (b1 as f32, (1.0 - b1) as f32, b2 as f32, (1.0 - b2) as f32);
+    let (eps, step_size, bias2_sqrt) = (eps as f32, step_size as f32, bias2_sqrt as f32);
+    for (((p, m), v), &g) in f.p.iter_mut().zip(&mut f.m).zip(&mut f.v).zip(&f.g) {
+        *m = *m * b1 + g * c1;
+        *v = *v * b2 + (g * c2) * g;
+        *p -= *m / (v.sqrt() / bias2_sqrt + eps) * step_size;
     }
 }
 
@@ -427,6 +556,7 @@ impl AdamW {
                 beta1,
                 beta2,
                 eps,
+                flat: None,
             },
             weight_decay: wd,
         }

@@ -12,18 +12,21 @@
 //! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
 //! random draw comes from the learner's own streams.
 
-use super::actor_critic::{min_q, q_value, uniform_action};
+use super::actor_critic::{
+    critic_loss_and_gradients, min_q, neg_mean_min_q_and_action_gradient, uniform_action,
+};
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
-use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
+use super::layers::gradient_buffers;
+use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
     UpdateSchedule,
 };
-use super::optim::{Adam, ParamGroup};
+use super::optim::Adam;
 use super::saved::{load_learner, load_optimizers, save_learner, Arch};
 use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
 use crate::buffer::Batch;
@@ -127,9 +130,22 @@ pub struct Td3 {
     critic_targets: Vec<Mlp>,
     actor_opt: Adam,
     critic_opt: Adam,
+    /// The parameters of actor, critics (all in one) and targets, as flat tensors that the
+    /// networks' weights and biases are views of: one pass per optimizer or Polyak step.
+    flat: FlatParams,
+    /// Gradient buffers of the critics' parameters, written by the hand-written backward.
+    critic_grads: Vec<Tensor>,
     explore_rng: Rng,
     noise_rng: Rng,
     updates: u64,
+}
+
+#[derive(Debug)]
+struct FlatParams {
+    actor: Tensor,
+    actor_target: Tensor,
+    critics: Tensor,
+    critic_targets: Tensor,
 }
 
 impl Td3 {
@@ -156,12 +172,12 @@ impl Td3 {
             s.push(out);
             s
         };
-        let actor = Mlp::new(
+        let mut actor = Mlp::new(
             &sizes(input, action_dim),
             |_| Init::TorchDefault,
             &mut stream(seed, "td3/init", 0),
         );
-        let critics: Vec<Mlp> = (0..cfg.n_critics)
+        let mut critics: Vec<Mlp> = (0..cfg.n_critics)
             .map(|i| {
                 Mlp::new(
                     &sizes(input + action_dim, 1),
@@ -170,18 +186,23 @@ impl Td3 {
                 )
             })
             .collect();
-        let actor_target = actor.frozen_copy();
-        let critic_targets = critics.iter().map(Mlp::frozen_copy).collect();
-        let adam = |params: Vec<Tensor>| {
-            Adam::new(
-                vec![ParamGroup::new(params, cfg.lr)],
-                0.9,
-                0.999,
-                cfg.adam_eps,
-            )
+        let mut actor_target = actor.frozen_copy();
+        let mut critic_targets: Vec<Mlp> = critics.iter().map(Mlp::frozen_copy).collect();
+        let flat = FlatParams {
+            actor: flatten_parameters(&mut [&mut actor]),
+            actor_target: flatten_parameters(&mut [&mut actor_target]),
+            critics: flatten_parameters(&mut critics.iter_mut().collect::<Vec<_>>()),
+            critic_targets: flatten_parameters(&mut critic_targets.iter_mut().collect::<Vec<_>>()),
         };
-        let actor_opt = adam(actor.parameters());
-        let critic_opt = adam(critics.iter().flat_map(Mlp::parameters).collect());
+        let adam = |flat: &Tensor, params: Vec<Tensor>| {
+            Adam::over_flat(flat, params, cfg.lr, 0.9, 0.999, cfg.adam_eps)
+        };
+        let critic_grads = critics.iter().flat_map(gradient_buffers).collect();
+        let actor_opt = adam(&flat.actor, actor.parameters());
+        let critic_opt = adam(
+            &flat.critics,
+            critics.iter().flat_map(Mlp::parameters).collect(),
+        );
         Ok(Td3 {
             obs_dim,
             goal_dim,
@@ -192,6 +213,8 @@ impl Td3 {
             critic_targets,
             actor_opt,
             critic_opt,
+            flat,
+            critic_grads,
             explore_rng: stream(seed, "td3/explore", 0),
             noise_rng: stream(seed, "td3/target_noise", 0),
             updates: 0,
@@ -272,34 +295,30 @@ impl Td3 {
             let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next);
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
-        let qs: Vec<Tensor> = self
-            .critics
+        let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
+        let (critic_loss, q1) =
+            critic_loss_and_gradients(&self.critics, &xa, &y, &bt, 1.0, &self.critic_grads);
+        self.critic_opt.step_with(&[self
+            .critic_grads
             .iter()
-            .map(|c| q_value(c, &bt.x, &bt.action))
-            .collect();
-        let critic_loss = qs
-            .iter()
-            .map(|q| bt.mse(q, &y))
-            .reduce(|a, b| a + b)
-            .expect("at least one critic");
-        self.critic_opt.zero_grad();
-        critic_loss.backward();
-        self.critic_opt.step();
+            .map(Tensor::shallow_clone)
+            .collect()]);
 
         if self.updates.is_multiple_of(self.cfg.policy_delay as u64) {
+            // Actor loss -mean Q_1(x, pi(x)): its gradient with respect to pi by hand through
+            // Q_1 (input gradients only; SB3 also computes Q_1's weight gradients and drops
+            // them), then autograd through the actor from sum(pi * dL/dpi).
             let pi = self.actor.forward(&bt.x).tanh();
-            let actor_loss = -q_value(&self.critics[0], &bt.x, &pi).mean(Kind::Float);
-            self.actor_opt.zero_grad();
-            actor_loss.backward();
-            self.actor_opt.step();
-            for (t, c) in self.critic_targets.iter().zip(&self.critics) {
-                polyak_update(t, c, self.cfg.tau);
-            }
-            polyak_update(&self.actor_target, &self.actor, self.cfg.tau);
+            let (_, d_pi) = neg_mean_min_q_and_action_gradient(&self.critics[..1], &bt.x, &pi);
+            let surrogate = (&pi * &d_pi).sum(Kind::Float);
+            let grads = Tensor::run_backward(&[&surrogate], &self.actor.parameters(), false, false);
+            self.actor_opt.step_with(&[grads]);
+            polyak_update_flat(&self.flat.critic_targets, &self.flat.critics, self.cfg.tau);
+            polyak_update_flat(&self.flat.actor_target, &self.flat.actor, self.cfg.tau);
         }
         Ok(LearnerUpdate {
             loss: critic_loss.double_value(&[]),
-            td_errors: to_vec(&(&qs[0] - &y).abs()),
+            td_errors: to_vec(&(&q1 - &y).abs()),
         })
     }
 
@@ -311,8 +330,8 @@ impl Td3 {
         let n = self.critics.len() as f64;
         // Target actor and critics forward, then critics forward and backward.
         let critic_step = fa + n * fc + 3.0 * n * fc;
-        // Actor forward, Q_1 forward, backward through both.
-        let actor_step = 3.0 * (fa + fc);
+        // Actor forward, Q_1 forward, backward through both (Q_1's input gradient only).
+        let actor_step = 3.0 * fa + 2.0 * fc;
         critic_step + actor_step / self.cfg.policy_delay as f64
     }
 
