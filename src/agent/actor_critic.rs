@@ -46,7 +46,7 @@ pub fn critic_loss_and_gradients(
         let mut loss: Option<Tensor> = None;
         let mut q1 = None;
         for (i, c) in critics.iter().enumerate() {
-            let (q, tape) = forward(c, xa, &[], Precision::F32, true);
+            let (q, tape) = forward(c, xa, &[], Precision::F32, true, None);
             let q = q.reshape(&[-1]);
             let mut dq = (&q - y) * (2.0 * scale / bt.size as f64);
             if let Some(w) = &bt.weights {
@@ -58,6 +58,7 @@ pub fn critic_loss_and_gradients(
                 tape,
                 &dq.reshape(&[-1, 1]),
                 &grads[i * per_critic..(i + 1) * per_critic],
+                None,
             );
             let l = bt.mse(&q, y);
             loss = Some(match loss {
