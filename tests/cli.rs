@@ -1,6 +1,7 @@
 //! The commands through the built binary (and, where a process-wide setting is the point, the
 //! library's command bodies in-process): `tasks`, `versions`, `--version`, `replay --list` and
-//! `--camera`, `train --out`, `--threads` and SIGHUP, `report` on a partial sweep.
+//! `--camera`, `train --out`, `--threads` and SIGHUP, `report` on a partial sweep,
+//! `scripts/publish-study.sh`.
 
 mod common;
 
@@ -458,4 +459,151 @@ fn train_checkpoints_and_stops_on_sighup_and_resumes_exactly() {
     write(&full.join("run.yaml"), spec);
     train(&full);
     assert_same_run_output(&full, &hung, "after SIGHUP and resume");
+}
+
+#[test]
+fn publish_study_copies_finished_runs_only_and_a_study_resumes_from_the_copy() {
+    let d = scratch("cli_publish_study");
+    let out = d.join("out");
+    let f = d.join("sweep.yaml");
+    write(
+        &f,
+        &format!(
+            "name: published\nout: {}\ntasks: [point_reach]\n\
+             variants:\n  a: {{algorithm: random}}\n  c: {{algorithm: random}}\n\
+             seeds: [0, 1]\nepisodes: 6\nmax_steps: 10\neval: {{every: 2, episodes: 1}}\n\
+             checkpoint_every: 2\nsave_episodes: {{eval: true}}\n\
+             report: {{baseline: a, resamples: 50}}\n",
+            out.display()
+        ),
+    );
+    let sweep = panda_rl::experiment::sweep::Sweep::load(&f, None).unwrap();
+    sweep.materialise().unwrap();
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
+        train(&r.dir);
+    }
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "c") {
+        let o = runner()
+            .args(["train", "--quiet", "--until", "4"])
+            .arg(&r.dir)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
+    }
+    let dest = d.join("results/published");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/publish-study.sh");
+    let o = std::process::Command::new(&script)
+        .arg(&out)
+        .arg(&dest)
+        .env("RUNNER", env!("CARGO_BIN_EXE_runner"))
+        .output()
+        .unwrap();
+    let said = ok(&o);
+    assert!(said.contains("2 of 4 started runs finished"), "{said}");
+
+    // The finished runs' readable files, nothing else; no folder for the unfinished ones.
+    let mut files: Vec<String> = Vec::new();
+    let mut stack = vec![dest.clone()];
+    while let Some(p) = stack.pop() {
+        for e in std::fs::read_dir(&p).unwrap() {
+            let e = e.unwrap().path();
+            if e.is_dir() {
+                stack.push(e);
+            } else {
+                let rel = e
+                    .strip_prefix(&dest)
+                    .unwrap()
+                    .to_string_lossy()
+                    .into_owned();
+                if !rel.starts_with("report/") {
+                    files.push(rel);
+                }
+            }
+        }
+    }
+    files.sort();
+    let mut want = vec!["sweep.yaml".to_string()];
+    for s in ["seed0", "seed1"] {
+        for f in [
+            "eval.csv",
+            "run.yaml",
+            "status.json",
+            "train.csv",
+            "versions.json",
+        ] {
+            want.push(format!("point_reach/a/{s}/{f}"));
+        }
+    }
+    want.sort();
+    assert_eq!(files, want);
+    for s in ["seed0", "seed1"] {
+        let run = format!("point_reach/a/{s}");
+        for f in ["train.csv", "eval.csv", "run.yaml"] {
+            assert_eq!(
+                std::fs::read(out.join(&run).join(f)).unwrap(),
+                std::fs::read(dest.join(&run).join(f)).unwrap(),
+                "{run}/{f}"
+            );
+        }
+    }
+    // The report as the sweep folder's (every run), and rebuilt from the copy alone: the
+    // finished runs' scores are the same.
+    assert_eq!(
+        std::fs::read(out.join("report/summary.md")).unwrap(),
+        std::fs::read(dest.join("report/summary.md")).unwrap()
+    );
+    let scores_of_a = |dir: &Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("report/scores.csv"))
+            .unwrap()
+            .lines()
+            .filter(|l| l.starts_with("point_reach,a,"))
+            .map(str::to_string)
+            .collect()
+    };
+    let published = scores_of_a(&dest);
+    let copy = d.join("copy");
+    std::fs::create_dir_all(&copy).unwrap();
+    for entry in ["sweep.yaml", "point_reach"] {
+        let o = std::process::Command::new("cp")
+            .arg("-r")
+            .arg(dest.join(entry))
+            .arg(&copy)
+            .output()
+            .unwrap();
+        ok(&o);
+    }
+    ok(&runner().arg("report").arg(&copy).output().unwrap());
+    assert_eq!(published.len(), 2);
+    assert_eq!(scores_of_a(&copy), published);
+
+    // A new machine: the sweep resumes from the copy, skips the finished runs (their
+    // train.csv, wall-clock column included, is untouched) and trains the others.
+    let before: Vec<Vec<u8>> = ["seed0", "seed1"]
+        .iter()
+        .map(|s| std::fs::read(copy.join("point_reach/a").join(s).join("train.csv")).unwrap())
+        .collect();
+    ok(&runner()
+        .args(["sweep", "--quiet"])
+        .arg(copy.join("sweep.yaml"))
+        .arg("--out")
+        .arg(&copy)
+        .output()
+        .unwrap());
+    for (s, b) in ["seed0", "seed1"].iter().zip(&before) {
+        let run = copy.join("point_reach/a").join(s);
+        assert_eq!(&std::fs::read(run.join("train.csv")).unwrap(), b, "{s}");
+        // c had no folder in the copy: trained from the start, it is the run the old machine
+        // would have finished.
+        let fresh = copy.join("point_reach/c").join(s);
+        assert_eq!(run_status(&fresh).unwrap().episode, 6, "{s}");
+        let old = out.join("point_reach/c").join(s);
+        train(&old);
+        for f in ["train.csv", "eval.csv"] {
+            assert_eq!(
+                csv_without_wall_clock(&fresh.join(f)),
+                csv_without_wall_clock(&old.join(f)),
+                "{s} {f}"
+            );
+        }
+    }
 }
