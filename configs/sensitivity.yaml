@@ -12,9 +12,9 @@
 # - loss: Huber (delta 1) instead of the squared TD error.
 # Not here: the HER input fix of issue 10 (a code change, not a hyperparameter: run this study
 # before and after it lands to see its effect).
-# Cost: 12 variants x 3 seeds = 36 runs of about 1,200 s each (twice cpu_study's measured
-# 611 s RBF-DQN+HER Reach Target run, README "Configs"), about 12 core-hours, 6 hours on 2
-# cores, resumable over several sittings.
+# Cost: 12 variants x 3 seeds = 36 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
+# runs, 310-350 s at commit 19d0e1b, README "Configs"), about 6.5 core-hours, 3.3 hours on 2
+# cores, resumable over several sittings (scripts/publish-study.sh).
 name: sensitivity
 out: runs/sensitivity
 tasks: [reach_target]

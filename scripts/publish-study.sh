@@ -25,8 +25,9 @@ if [[ -e "$dest" && ! -f "$dest/sweep.yaml" && -n "$(ls -A "$dest")" ]]; then
   echo "publish-study: $dest exists and is not a published study (no sweep.yaml); not touching it" >&2
   exit 1
 fi
-if [[ -f "$dest/sweep.yaml" ]] && ! cmp -s "$out/sweep.yaml" "$dest/sweep.yaml"; then
-  echo "publish-study: $dest/sweep.yaml differs from $out/sweep.yaml: another study" >&2
+study_name() { grep -m1 '^name:' "$1" || true; }
+if [[ -f "$dest/sweep.yaml" && "$(study_name "$out/sweep.yaml")" != "$(study_name "$dest/sweep.yaml")" ]]; then
+  echo "publish-study: $dest holds another study ($(study_name "$dest/sweep.yaml"))" >&2
   exit 1
 fi
 "$runner" report "$out"
