@@ -7,16 +7,17 @@
 # `runner report results/<study>` rebuilds the report from the committed files alone, and a
 # study cut off with its machine resumes from them on another one:
 #   mkdir -p OUT && cp -r results/<study>/. OUT/ && runner sweep FILE --out OUT
-# RUNNER names the binary (default target/release/runner).
+# OUT and the destination are taken relative to the current folder. RUNNER names the binary
+# (default: this checkout's target/release/runner).
 set -euo pipefail
-cd "$(dirname "$0")/.."
+root="$(cd "$(dirname "$0")/.." && pwd)"
 if [[ $# -ne 2 ]]; then
   echo "usage: scripts/publish-study.sh OUT results/<study>" >&2
   exit 2
 fi
 out=${1%/}
 dest=${2%/}
-runner=${RUNNER:-target/release/runner}
+runner=${RUNNER:-$root/target/release/runner}
 if [[ ! -f "$out/sweep.yaml" ]]; then
   echo "publish-study: $out is not a sweep folder (no sweep.yaml)" >&2
   exit 1
