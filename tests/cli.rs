@@ -327,6 +327,24 @@ fn train_threads_sets_libtorch_intra_op_threads() {
     }
 }
 
+/// Materialises the sweep file `f`, trains its variant a's runs to the end and stops variant
+/// c's after episode 4 (`runner train --until 4`, exit code 3); other variants stay unstarted.
+fn train_a_and_stop_c_at_episode_4(f: &Path) {
+    let sweep = panda_rl::experiment::sweep::Sweep::load(f, None).unwrap();
+    sweep.materialise().unwrap();
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
+        train(&r.dir);
+    }
+    for r in sweep.runs.iter().filter(|r| r.spec.variant == "c") {
+        let o = runner()
+            .args(["train", "--quiet", "--until", "4"])
+            .arg(&r.dir)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
+    }
+}
+
 #[test]
 fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
     let d = scratch("cli_report_partial");
@@ -342,21 +360,9 @@ fn report_on_a_partial_sweep_shows_dashes_for_runs_not_started() {
             d.join("out").display()
         ),
     );
-    let sweep = panda_rl::experiment::sweep::Sweep::load(&f, None).unwrap();
-    sweep.materialise().unwrap();
-    // Variant a's runs train; b's are never started (their folders hold only run.yaml).
-    for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
-        train(&r.dir);
-    }
-    // c's runs stop at episode 4 of 6: evaluated, unfinished.
-    for r in sweep.runs.iter().filter(|r| r.spec.variant == "c") {
-        let o = runner()
-            .args(["train", "--quiet", "--until", "4"])
-            .arg(&r.dir)
-            .output()
-            .unwrap();
-        assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
-    }
+    // Variant a's runs train; b's are never started (their folders hold only run.yaml); c's
+    // stop at episode 4 of 6: evaluated, unfinished.
+    train_a_and_stop_c_at_episode_4(&f);
     let out = d.join("out");
     let o = runner().arg("report").arg(&out).output().unwrap();
     let stdout = ok(&o);
@@ -477,19 +483,7 @@ fn publish_study_copies_finished_runs_only_and_a_study_resumes_from_the_copy() {
             out.display()
         ),
     );
-    let sweep = panda_rl::experiment::sweep::Sweep::load(&f, None).unwrap();
-    sweep.materialise().unwrap();
-    for r in sweep.runs.iter().filter(|r| r.spec.variant == "a") {
-        train(&r.dir);
-    }
-    for r in sweep.runs.iter().filter(|r| r.spec.variant == "c") {
-        let o = runner()
-            .args(["train", "--quiet", "--until", "4"])
-            .arg(&r.dir)
-            .output()
-            .unwrap();
-        assert_eq!(o.status.code(), Some(3), "{}", text(&o.stderr));
-    }
+    train_a_and_stop_c_at_episode_4(&f);
     let dest = d.join("results/published");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/publish-study.sh");
     let o = std::process::Command::new(&script)
