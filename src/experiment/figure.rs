@@ -90,18 +90,26 @@ where
             .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
             .map_err(e)?;
         draw_mesh(&mut chart, "episodes".into(), 0, "success rate").map_err(e)?;
-        for (i, variant) in r.variants.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            let Some(curve) = r.curves.get(&(task.clone(), variant.clone())) else {
-                continue;
-            };
-            let points: Vec<_> = curve
-                .iter()
-                .map(|p| (p.episode as f64, p.ci.mean, p.ci.lo, p.ci.hi))
-                .collect();
-            let counts: Vec<(u64, usize)> = curve.iter().map(|p| (p.episode, p.ci.n)).collect();
-            draw_band_series(&mut chart, variant, &points, &counts, color).map_err(e)?;
-        }
+        // A variant keeps its colour in every panel, also where it has no curve yet.
+        let series: Vec<(BandSeries, RGBColor)> = r
+            .variants
+            .iter()
+            .enumerate()
+            .filter_map(|(i, variant)| {
+                let curve = r.curves.get(&(task.clone(), variant.clone()))?;
+                let series = BandSeries {
+                    name: variant.clone(),
+                    points: curve
+                        .iter()
+                        .map(|p| (p.episode as f64, p.ci.mean, p.ci.lo, p.ci.hi))
+                        .collect(),
+                    counts: curve.iter().map(|p| (p.episode, p.ci.n)).collect(),
+                };
+                Some((series, PALETTE[i % PALETTE.len()]))
+            })
+            .collect();
+        let series: Vec<_> = series.iter().map(|(s, c)| (s, *c)).collect();
+        draw_band_series(&mut chart, &series).map_err(e)?;
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
     root.present().map_err(e)?;
@@ -128,34 +136,47 @@ fn draw_mesh<DB: DrawingBackend>(
         .draw()
 }
 
-/// One series: its (x, value) line with a legend entry, the (lo, hi) interval shaded (clipped
-/// to [0, 1], points without one left out) and the marks where its run count changes.
+/// Every series' (lo, hi) interval shaded (clipped to [0, 1], points without one left out),
+/// then every (x, value) line with a legend entry and the marks where its run count changes:
+/// the lines go on top so that no band tints another series' line.
 fn draw_band_series<DB: DrawingBackend>(
     chart: &mut Chart<DB>,
-    name: &str,
-    points: &[(f64, f64, f64, f64)],
-    counts: &[(u64, usize)],
-    color: RGBColor,
+    series: &[(&BandSeries, RGBColor)],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let ok = |p: &&(f64, f64, f64, f64)| !p.2.is_nan() && !p.3.is_nan();
-    let band: Vec<(f64, f64)> = points
-        .iter()
-        .filter(ok)
-        .map(|p| (p.0, p.3.min(1.0)))
-        .chain(points.iter().rev().filter(ok).map(|p| (p.0, p.2.max(0.0))))
-        .collect();
-    if band.len() >= 3 {
-        chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))?;
+    for (s, color) in series {
+        let band: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(ok)
+            .map(|p| (p.0, p.3.min(1.0)))
+            .chain(
+                s.points
+                    .iter()
+                    .rev()
+                    .filter(ok)
+                    .map(|p| (p.0, p.2.max(0.0))),
+            )
+            .collect();
+        if band.len() >= 3 {
+            chart.draw_series(std::iter::once(Polygon::new(band, color.mix(0.18))))?;
+        }
     }
-    chart
-        .draw_series(LineSeries::new(
-            points.iter().map(|p| (p.0, p.1)),
-            color.stroke_width(2),
-        ))?
-        .label(name)
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2)));
-    let xy = points.iter().map(|p| (p.0, p.1)).collect();
-    mark_count_changes(chart, xy, counts, color)
+    for (s, color) in series {
+        let color = *color;
+        chart
+            .draw_series(LineSeries::new(
+                s.points.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))?
+            .label(&s.name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+        let xy = s.points.iter().map(|p| (p.0, p.1)).collect();
+        mark_count_changes(chart, xy, &s.counts, color)?;
+    }
+    Ok(())
 }
 
 /// The legend box, at `position`.
@@ -235,10 +256,13 @@ where
         .map_err(e)?;
     let x_desc = format!("{}    ({})", c.x_desc, c.subtitle);
     draw_mesh(&mut chart, x_desc, c.x_digits, c.y_desc).map_err(e)?;
-    for (i, s) in c.series.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
-        draw_band_series(&mut chart, &s.name, &s.points, &s.counts, color).map_err(e)?;
-    }
+    let series: Vec<_> = c
+        .series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s, PALETTE[i % PALETTE.len()]))
+        .collect();
+    draw_band_series(&mut chart, &series).map_err(e)?;
     draw_legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
@@ -328,4 +352,60 @@ pub fn draw(r: &Report, png: &Path, svg: &Path) -> Result<()> {
         .with_context(|| format!("writing {}", svg.display()))?;
     std::fs::rename(&tmp_svg, svg)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Renders a band chart into memory: (width, RGB bytes).
+    fn render(c: &BandChart) -> (u32, Vec<u8>) {
+        register_font().unwrap();
+        let (w, h) = (400u32, 300u32);
+        let mut buf = vec![0u8; (w * h * 3) as usize];
+        draw_band_chart(
+            BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area(),
+            c,
+        )
+        .unwrap();
+        (w, buf)
+    }
+
+    #[test]
+    fn a_later_series_band_does_not_tint_an_earlier_series_line() {
+        // Series 0: a flat line at 0.5 without a band; series 1: a band over the whole chart.
+        let line = |value: f64, lo: f64, hi: f64| BandSeries {
+            name: format!("at {value}"),
+            points: (0..=10).map(|x| (x as f64, value, lo, hi)).collect(),
+            counts: Vec::new(),
+        };
+        let chart = BandChart {
+            title: "t",
+            subtitle: String::new(),
+            x_desc: "x",
+            y_desc: "y",
+            x_max: 10.0,
+            x_digits: 0,
+            series: vec![line(0.5, f64::NAN, f64::NAN), line(0.9, 0.0, 1.0)],
+        };
+        let (w, buf) = render(&chart);
+        // The column a third of the way across crosses series 0's line, inside series 1's band
+        // and clear of the legend (upper right).
+        let x = (w / 3) as usize;
+        let rows = buf.len() / (w as usize * 3);
+        let pixel = |y: usize| {
+            let i = (y * w as usize + x) * 3;
+            RGBColor(buf[i], buf[i + 1], buf[i + 2])
+        };
+        let pure = (0..rows).filter(|&y| pixel(y) == PALETTE[0]).count();
+        assert!(pure >= 1, "series 0's line is not drawn in its own colour");
+        // And the band is there: series 1's red, faded over white, fills part of the column.
+        assert!(
+            (0..rows).any(|y| {
+                let RGBColor(r, g, b) = pixel(y);
+                r > 240 && g < 235 && g == b
+            }),
+            "series 1's band is missing"
+        );
+    }
 }
