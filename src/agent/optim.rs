@@ -33,6 +33,84 @@ struct Meta {
     shapes: Vec<Vec<Vec<i64>>>,
 }
 
+/// Writes an optimizer's checkpoint sections: `<name>/state` (the named state tensors) and
+/// `<name>/meta` (its kind, step count and parameter shapes).
+pub(crate) fn save_state(
+    ck: &mut Checkpoint,
+    name: &str,
+    kind: &str,
+    steps: u64,
+    shapes: Vec<Vec<Vec<i64>>>,
+    tensors: &[(String, Tensor)],
+) {
+    ck.put_tensors(&format!("{name}/state"), tensors);
+    ck.put_json(
+        &format!("{name}/meta"),
+        &Meta {
+            kind: kind.to_string(),
+            steps,
+            shapes,
+        },
+    );
+}
+
+/// Reads what [`save_state`] wrote and checks it against this optimizer (its kind, parameter
+/// shapes and the (name, shape) of every state tensor, in order) before anything changes:
+/// (step count, the saved state tensors in order).
+pub(crate) fn load_state(
+    ck: &Checkpoint,
+    name: &str,
+    kind: &str,
+    shapes: &[Vec<Vec<i64>>],
+    expected: &[(String, Vec<i64>)],
+) -> Result<(u64, Vec<Tensor>), CheckpointError> {
+    let meta_name = format!("{name}/meta");
+    let err = |section: &str, reason: String| CheckpointError::Section {
+        section: section.to_string(),
+        reason,
+    };
+    let meta: Meta = ck.get_json(&meta_name)?;
+    if meta.kind != kind {
+        return Err(err(
+            &meta_name,
+            format!("holds {} state, this optimizer is {kind}", meta.kind),
+        ));
+    }
+    if meta.shapes != shapes {
+        return Err(err(
+            &meta_name,
+            format!(
+                "parameter shapes {:?} do not match this model's {shapes:?}",
+                meta.shapes
+            ),
+        ));
+    }
+    let state_name = format!("{name}/state");
+    let tensors = ck.get_tensors(&state_name)?;
+    if tensors.len() != expected.len() {
+        return Err(err(
+            &state_name,
+            format!(
+                "{} state tensors, expected {}",
+                tensors.len(),
+                expected.len()
+            ),
+        ));
+    }
+    for ((name, saved), (want, shape)) in tensors.iter().zip(expected) {
+        if name != want || &saved.size() != shape {
+            return Err(err(
+                &state_name,
+                format!(
+                    "found {name} {:?} where {want} {shape:?} was expected",
+                    saved.size()
+                ),
+            ));
+        }
+    }
+    Ok((meta.steps, tensors.into_iter().map(|(_, t)| t).collect()))
+}
+
 /// What both optimizers share: groups, one or two state tensors per parameter, a step count.
 #[derive(Debug)]
 struct Core {
@@ -103,88 +181,39 @@ impl Core {
             .collect()
     }
 
-    fn save(&self, ck: &mut Checkpoint, name: &str) {
-        let mut tensors = Vec::new();
+    /// (name, state tensor) in checkpoint order: group, parameter, state.
+    fn named_state(&self) -> Vec<(String, &Tensor)> {
+        let mut named = Vec::new();
         for (gi, group) in self.state.iter().enumerate() {
             for (pi, states) in group.iter().enumerate() {
                 for (s, t) in self.state_names.iter().zip(states) {
-                    tensors.push((format!("group{gi}/param{pi}/{s}"), t.shallow_clone()));
+                    named.push((format!("group{gi}/param{pi}/{s}"), t));
                 }
             }
         }
-        ck.put_tensors(&format!("{name}/state"), &tensors);
-        ck.put_json(
-            &format!("{name}/meta"),
-            &Meta {
-                kind: self.kind.to_string(),
-                steps: self.steps,
-                shapes: self.shapes(),
-            },
-        );
+        named
+    }
+
+    fn save(&self, ck: &mut Checkpoint, name: &str) {
+        let tensors: Vec<_> = self
+            .named_state()
+            .into_iter()
+            .map(|(n, t)| (n, t.shallow_clone()))
+            .collect();
+        save_state(ck, name, self.kind, self.steps, self.shapes(), &tensors);
     }
 
     fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
-        let meta_name = format!("{name}/meta");
-        let err = |section: &str, reason: String| CheckpointError::Section {
-            section: section.to_string(),
-            reason,
-        };
-        let meta: Meta = ck.get_json(&meta_name)?;
-        if meta.kind != self.kind {
-            return Err(err(
-                &meta_name,
-                format!("holds {} state, this optimizer is {}", meta.kind, self.kind),
-            ));
+        let expected: Vec<_> = self
+            .named_state()
+            .into_iter()
+            .map(|(n, t)| (n, t.size()))
+            .collect();
+        let (steps, saved) = load_state(ck, name, self.kind, &self.shapes(), &expected)?;
+        for (t, saved) in self.state.iter_mut().flatten().flatten().zip(&saved) {
+            t.copy_(saved);
         }
-        if meta.shapes != self.shapes() {
-            return Err(err(
-                &meta_name,
-                format!(
-                    "parameter shapes {:?} do not match this model's {:?}",
-                    meta.shapes,
-                    self.shapes()
-                ),
-            ));
-        }
-        let state_name = format!("{name}/state");
-        let tensors = ck.get_tensors(&state_name)?;
-        let expected: usize =
-            self.state.iter().map(|g| g.len()).sum::<usize>() * self.state_names.len();
-        if tensors.len() != expected {
-            return Err(err(
-                &state_name,
-                format!("{} state tensors, expected {expected}", tensors.len()),
-            ));
-        }
-        // Check everything before changing anything.
-        let mut expected_names = Vec::with_capacity(tensors.len());
-        for (gi, group) in self.state.iter().enumerate() {
-            for (pi, states) in group.iter().enumerate() {
-                for (s, t) in self.state_names.iter().zip(states) {
-                    expected_names.push((format!("group{gi}/param{pi}/{s}"), t.size()));
-                }
-            }
-        }
-        for ((name, saved), (want, shape)) in tensors.iter().zip(&expected_names) {
-            if name != want || &saved.size() != shape {
-                return Err(err(
-                    &state_name,
-                    format!(
-                        "found {name} {:?} where {want} {shape:?} was expected",
-                        saved.size()
-                    ),
-                ));
-            }
-        }
-        let mut saved = tensors.into_iter().map(|(_, t)| t);
-        for group in &mut self.state {
-            for states in group {
-                for t in states {
-                    t.copy_(&saved.next().expect("count checked"));
-                }
-            }
-        }
-        self.steps = meta.steps;
+        self.steps = steps;
         Ok(())
     }
 }

@@ -32,6 +32,13 @@ pub struct RunData {
     pub notes: Vec<String>,
 }
 
+impl RunData {
+    /// Trained its whole budget and has evaluations: the runs the tables and scores count.
+    pub fn finished(&self) -> bool {
+        !self.evals.is_empty() && self.episodes_done >= self.budget
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurvePoint {
     pub episode: u64,
@@ -230,7 +237,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             curves.insert((task.clone(), variant.clone()), curve);
 
             let (seeds, unfinished): (Vec<&RunData>, Vec<&RunData>) =
-                seeds.into_iter().partition(|r| r.episodes_done >= r.budget);
+                seeds.into_iter().partition(|r| r.finished());
             let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
             let reach: Vec<(u64, bool)> = seeds
                 .iter()
@@ -311,7 +318,6 @@ pub fn aggregate(
     resamples: usize,
     seed: u64,
 ) -> AggregateReport {
-    let finished = |r: &&RunData| !r.evals.is_empty() && r.episodes_done >= r.budget;
     // variant -> per task (name, finished runs' final scores), tasks without runs left out.
     let scores = |variant: &str| -> Vec<(String, Vec<f64>)> {
         tasks
@@ -320,7 +326,7 @@ pub fn aggregate(
                 let xs: Vec<f64> = runs
                     .iter()
                     .filter(|r| &r.task == t && r.variant == variant)
-                    .filter(finished)
+                    .filter(|r| r.finished())
                     .map(|r| final_score(r, window))
                     .collect();
                 (t.clone(), xs)

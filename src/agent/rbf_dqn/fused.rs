@@ -13,20 +13,11 @@
 //! `optim::RmsProp` computes p - lr (g / avg) in separate roundings.) Every kernel path gives
 //! the same bits. The checkpoint sections are `optim::RmsProp`'s, so either loads the other's.
 
-use super::super::optim::{Adam, ParamGroup};
+use super::super::optim::{load_state, save_state, Adam, ParamGroup};
 use super::super::rbf_simd::{rmsprop_polyak, KernelPath, RmsPropScalars};
 use super::{OptimizerKind, RbfDqnConfig};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
-use serde::{Deserialize, Serialize};
 use tch::Tensor;
-
-/// `optim`'s checkpoint metadata, field for field.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct Meta {
-    kind: String,
-    steps: u64,
-    shapes: Vec<Vec<Vec<i64>>>,
-}
 
 const KIND: &str = "rmsprop";
 const STATE: &str = "square_avg";
@@ -137,70 +128,17 @@ impl FusedRmsProp {
             .zip(self.square_avg.iter().flatten())
             .map(|((n, _), v)| (n, v.shallow_clone()))
             .collect();
-        ck.put_tensors(&format!("{name}/state"), &tensors);
-        ck.put_json(
-            &format!("{name}/meta"),
-            &Meta {
-                kind: KIND.to_string(),
-                steps: self.steps,
-                shapes: self.shapes(),
-            },
-        );
+        save_state(ck, name, KIND, self.steps, self.shapes(), &tensors);
     }
 
     /// Restores what [`FusedRmsProp::save`] (or `optim::RmsProp::save`) wrote; checks every
     /// section before changing anything.
     pub fn load(&mut self, ck: &Checkpoint, name: &str) -> Result<(), CheckpointError> {
-        let meta_name = format!("{name}/meta");
-        let err = |section: &str, reason: String| CheckpointError::Section {
-            section: section.to_string(),
-            reason,
-        };
-        let meta: Meta = ck.get_json(&meta_name)?;
-        if meta.kind != KIND {
-            return Err(err(
-                &meta_name,
-                format!("holds {} state, this optimizer is {KIND}", meta.kind),
-            ));
-        }
-        if meta.shapes != self.shapes() {
-            return Err(err(
-                &meta_name,
-                format!(
-                    "parameter shapes {:?} do not match this model's {:?}",
-                    meta.shapes,
-                    self.shapes()
-                ),
-            ));
-        }
-        let state_name = format!("{name}/state");
-        let tensors = ck.get_tensors(&state_name)?;
-        let expected = self.state_names();
-        if tensors.len() != expected.len() {
-            return Err(err(
-                &state_name,
-                format!(
-                    "{} state tensors, expected {}",
-                    tensors.len(),
-                    expected.len()
-                ),
-            ));
-        }
-        for ((name, saved), (want, shape)) in tensors.iter().zip(&expected) {
-            if name != want || &saved.size() != shape {
-                return Err(err(
-                    &state_name,
-                    format!(
-                        "found {name} {:?} where {want} {shape:?} was expected",
-                        saved.size()
-                    ),
-                ));
-            }
-        }
-        for (v, (_, saved)) in self.square_avg.iter_mut().flatten().zip(&tensors) {
+        let (steps, saved) = load_state(ck, name, KIND, &self.shapes(), &self.state_names())?;
+        for (v, saved) in self.square_avg.iter_mut().flatten().zip(&saved) {
             v.copy_(saved);
         }
-        self.steps = meta.steps;
+        self.steps = steps;
         Ok(())
     }
 }
