@@ -1,6 +1,6 @@
 # The paper's question at CPU scale (its upper row): does RBF-DQN need fewer episodes than TD3,
-# SAC and PPO? All five tasks, 3 seeds, 500 episodes of at most 100 steps: 75 runs, about 6
-# core-hours (3 hours on 2 cores; README, "Configs", for the measured cost).
+# SAC and PPO? All five tasks, 3 seeds, 500 episodes of at most 100 steps: 75 runs, about 5
+# core-hours (2.5 hours on 2 cores; README, "Configs", for the measured cost).
 # Differences from the paper's protocol, and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget (issue 17: at most 8
 #   core-hours). 100 steps is about twice what the scripted oracles need (Push Button 46,
