@@ -3,17 +3,17 @@
 # as cpu_study's (1000 episodes): the collapse seen before (smoothed success rising, then
 # falling as the TD loss grows) came late, after 600-850 episodes of 100 updates of batch 256
 # (cpu_study before its five-task rework, README "Results"). `base` is cpu_study's
-# rbf_dqn_her exactly; every other variant is a grid over one suspect with everything else as
-# in base:
+# rbf_dqn_her exactly; every other variant changes one suspect with everything else as in base:
 # - lr (value head; base 3e-4) and lr_location (base 3e-5), crossed: 4 variants;
 # - beta, the RBF temperature (base 1): 0.3 and 3;
 # - tau, the Polyak coefficient (base 0.005): 0.001 and 0.02;
 # - max_grad_norm, gradient-norm clipping of both heads (base: none): 1 and 10;
-# - loss: Huber (delta 1) instead of the squared TD error.
-# Not here: the HER input fix of issue 10 (a code change, not a hyperparameter: run this study
-# before and after it lands to see its effect).
-# Cost: 12 variants x 3 seeds = 36 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
-# runs, 310-350 s at commit 19d0e1b, README "Configs"), about 6.5 core-hours, 3.3 hours on 2
+# - loss: Huber (delta 1) instead of the squared TD error;
+# - goal_copy: the input before HER-consistent observations (commit 3cb6611): the
+#   observation ends with a copy of the episode's goal, which a relabelled goal contradicts
+#   (`goal_in_observation: true`; the copy is what Reach Target's observation held then).
+# Cost: 13 variants x 3 seeds = 39 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
+# runs, 310-350 s at commit 19d0e1b, README "Configs"), about 7 core-hours, 3.5 hours on 2
 # cores, resumable over several sittings (scripts/publish-study.sh).
 name: sensitivity
 out: runs/sensitivity
@@ -132,4 +132,22 @@ variants:
       noise_std: 0.2
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
     grid: {loss: [huber]}
+  goal_copy:
+    algorithm: rbf_dqn
+    goal_in_observation: true
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
 report: {threshold: 0.8, baseline: base, window: 5, resamples: 10000, bootstrap_seed: 0}

@@ -140,7 +140,7 @@ fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
     );
     let text = dry_run("configs/sensitivity.yaml");
     assert!(
-        text.contains("1 tasks x 12 variants x 3 seeds = 36 runs"),
+        text.contains("1 tasks x 13 variants x 3 seeds = 39 runs"),
         "{text}"
     );
     for line in [
@@ -176,6 +176,15 @@ fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
     assert_eq!(
         (2 * a.episodes, a.max_steps, a.eps, &a.eval),
         (b.episodes, b.max_steps, b.eps, &b.eval)
+    );
+    assert!(!b.goal_in_observation);
+    // goal_copy is base with the goal copied into the observation, nothing else.
+    let copy = hp(&sens, "goal_copy");
+    assert!(copy.goal_in_observation);
+    assert_eq!(copy.hyperparameters, b.hyperparameters);
+    assert_eq!(
+        (copy.episodes, copy.max_steps, copy.eps),
+        (b.episodes, b.max_steps, b.eps)
     );
     let huber = hp(&sens, "huber__loss_huber").hyperparameters;
     assert_eq!(huber["loss"].as_str(), Some("huber"));

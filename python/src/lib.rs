@@ -87,6 +87,7 @@ impl RawEnv {
                 max_steps,
                 eps,
                 gripper,
+                goal_in_observation: false,
             };
             let env = Env::new(&cfg).map_err(env_err)?;
             Ok(RawEnv {

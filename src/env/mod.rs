@@ -82,6 +82,11 @@ pub struct EnvConfig {
     /// How `a[7]` commands the gripper (tasks that lock the gripper ignore it).
     #[serde(default)]
     pub gripper: Gripper,
+    /// Appends a copy of the desired goal to the observation, as Reach Target's observation
+    /// held its target before commit 3cb6611 (a HER-relabelled goal then contradicts the
+    /// copy). Off by default; for studying what that input did to learning.
+    #[serde(default)]
+    pub goal_in_observation: bool,
 }
 
 /// How the gripper action `a[7]` in [-1, 1] becomes a finger target. Both read it as RLBench's
@@ -110,6 +115,7 @@ impl EnvConfig {
             max_steps: default_max_steps(),
             eps: None,
             gripper: Gripper::default(),
+            goal_in_observation: false,
         }
     }
 }
@@ -199,6 +205,7 @@ pub struct Env {
     action: Vec<f64>,
     last_retries: u32,
     total_retries: u64,
+    goal_in_observation: bool,
 }
 
 /// Attempts of one [`Env::reset`]: the seed itself, then derived seeds (RLBench retries a
@@ -237,7 +244,12 @@ impl Env {
         }
         let mut info = task.info();
         info.eps = goal.eps;
+        if cfg.goal_in_observation {
+            info.obs_dim += info.goal_dim;
+            info.observation_layout.push(("goal_copy", info.goal_dim));
+        }
         Ok(Env {
+            goal_in_observation: cfg.goal_in_observation,
             action: vec![0.0; info.action_dim],
             task,
             data,
@@ -301,7 +313,7 @@ impl Env {
                     self.seed = Some(seed);
                     self.last_retries = attempt;
                     self.total_retries += u64::from(attempt);
-                    return Ok(self.task.observe(&self.data));
+                    return Ok(self.observe());
                 }
                 Err(EnvError::Placement(why)) => last = why,
                 Err(e) => return Err(e),
@@ -336,7 +348,7 @@ impl Env {
             return Err(EnvError::NotReset);
         }
         self.data.set_state(state)?;
-        Ok(self.task.observe(&self.data))
+        Ok(self.observe())
     }
 
     /// Digest of the full simulator state.
@@ -350,7 +362,11 @@ impl Env {
     }
 
     pub fn observe(&self) -> GoalObs {
-        self.task.observe(&self.data)
+        let mut obs = self.task.observe(&self.data);
+        if self.goal_in_observation {
+            obs.observation.extend_from_slice(&obs.desired_goal);
+        }
+        obs
     }
 
     /// The current state with `goal` as its desired goal (see [`Task::set_goal`]).
@@ -366,7 +382,7 @@ impl Env {
         }
         self.task.set_goal(&mut self.data, goal)?;
         self.data.forward()?;
-        Ok(self.task.observe(&self.data))
+        Ok(self.observe())
     }
 
     pub fn step(&mut self, action: &[f32]) -> Result<Step, EnvError> {
@@ -393,7 +409,7 @@ impl Env {
         // mj_step leaves body and site poses one substep behind qpos: bring them up to date.
         self.data.kinematics()?;
         self.steps += 1;
-        let obs = self.task.observe(&self.data);
+        let obs = self.observe();
         let reward = self
             .goal
             .compute_reward(&obs.achieved_goal, &obs.desired_goal);

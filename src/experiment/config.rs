@@ -91,6 +91,10 @@ pub struct RunSpec {
     /// How `a[7]` commands the gripper: continuous (the default) or discrete (RLBench's).
     #[serde(default)]
     pub gripper: crate::env::Gripper,
+    /// The env appends a copy of the desired goal to the observation (default off; written
+    /// into run.yaml only when on, so older runs' specs read and write unchanged).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub goal_in_observation: bool,
     #[serde(default)]
     pub eval: EvalSpec,
     /// Checkpoint after every C training episodes (and at the end, and on a stop signal).
@@ -125,6 +129,7 @@ impl RunSpec {
             max_steps: self.max_steps,
             eps: self.eps,
             gripper: self.gripper,
+            goal_in_observation: self.goal_in_observation,
         }
     }
 

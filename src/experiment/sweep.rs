@@ -17,6 +17,10 @@ pub struct VariantSpec {
     /// Hyperparameter key -> values: one variant per combination (see `grid.rs`).
     #[serde(default)]
     pub grid: Option<serde_yaml::Mapping>,
+    /// The env appends a copy of the desired goal to the observation (`EnvConfig`'s
+    /// `goal_in_observation`), for this variant's runs on every task.
+    #[serde(default)]
+    pub goal_in_observation: bool,
 }
 
 /// Where an expanded variant came from: its sweep-file variant and grid keys.
@@ -272,6 +276,7 @@ impl Sweep {
                         algorithm: vs.algorithm.clone(),
                         hyperparameters: Some(c.hyperparameters),
                         grid: None,
+                        goal_in_observation: vs.goal_in_observation,
                     },
                 ));
             }
@@ -341,6 +346,7 @@ impl Sweep {
                         max_steps: ts.max_steps.unwrap_or(spec.max_steps),
                         eps: ts.eps.or(spec.eps),
                         gripper: ts.gripper.or(spec.gripper).unwrap_or_default(),
+                        goal_in_observation: v.goal_in_observation,
                         eval: spec.eval.clone(),
                         checkpoint_every: spec.checkpoint_every,
                         save_episodes: spec.save_episodes.clone(),
