@@ -108,7 +108,6 @@ where
                 Some((series, PALETTE[i % PALETTE.len()]))
             })
             .collect();
-        let series: Vec<_> = series.iter().map(|(s, c)| (s, *c)).collect();
         draw_band_series(&mut chart, &series).map_err(e)?;
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
@@ -139,12 +138,13 @@ fn draw_mesh<DB: DrawingBackend>(
 /// Every series' (lo, hi) interval shaded (clipped to [0, 1], points without one left out),
 /// then every (x, value) line with a legend entry and the marks where its run count changes:
 /// the lines go on top so that no band tints another series' line.
-fn draw_band_series<DB: DrawingBackend>(
+fn draw_band_series<DB: DrawingBackend, S: std::borrow::Borrow<BandSeries>>(
     chart: &mut Chart<DB>,
-    series: &[(&BandSeries, RGBColor)],
+    series: &[(S, RGBColor)],
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let ok = |p: &&(f64, f64, f64, f64)| !p.2.is_nan() && !p.3.is_nan();
     for (s, color) in series {
+        let s = s.borrow();
         let band: Vec<(f64, f64)> = s
             .points
             .iter()
@@ -163,7 +163,7 @@ fn draw_band_series<DB: DrawingBackend>(
         }
     }
     for (s, color) in series {
-        let color = *color;
+        let (s, color) = (s.borrow(), *color);
         chart
             .draw_series(LineSeries::new(
                 s.points.iter().map(|p| (p.0, p.1)),
