@@ -167,7 +167,7 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
     let d = scratch("report_by_hand");
     let f = sweep_file(
         &d,
-        "name: byhand\nout: OUT\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\nseeds: 3\nepisodes: 40\nmax_steps: 10\neval: {every: 10, episodes: 1}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
+        "name: byhand\nout: OUT\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\n  d: {algorithm: random}\nseeds: 3\nepisodes: 40\nmax_steps: 10\neval: {every: 10, episodes: 1}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
     );
     assert!(runner()
         .args(["sweep", "--quiet"])
@@ -176,7 +176,7 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
         .unwrap()
         .success());
     let out = d.join("out");
-    let curves: [(&str, [[f64; 4]; 3]); 3] = [
+    let curves: [(&str, [[f64; 4]; 3]); 4] = [
         (
             "a",
             [
@@ -194,6 +194,14 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
             ],
         ),
         ("c", [[1.0; 4], [1.0; 4], [1.0; 4]]),
+        (
+            "d",
+            [
+                [1.0, 1.0, 0.2, 0.0],
+                [0.0, 0.6, 0.2, 0.8],
+                [0.8, 0.0, 0.8, 0.4],
+            ],
+        ),
     ];
     for (v, seeds) in &curves {
         for (s, xs) in seeds.iter().enumerate() {
@@ -213,7 +221,8 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
 
     // Smoothed by hand (trailing mean over 2): a = [0, .3, .7, .9], [.2, .6, 1, 1],
     // [0, 0, .3, .8]; first reaches of 0.5: a 30, 20, 40; b 40, 20, never (censored at 40);
-    // c 10, 10, 10.
+    // c 10, 10, 10; d = [1, 1, .6, .1], [0, .3, .4, .5], [.8, .4, .4, .6] reaches at 10, 40, 10.
+    // Largest fall below an earlier smoothed peak: a, b and c never fall; d 0.9, 0, 0.4.
     const T2: f64 = 4.302_652_729_749_464;
     let ci = |xs: &[f64]| -> (f64, f64, f64) {
         let n = xs.len() as f64;
@@ -230,20 +239,37 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
     };
     let (h, summary) = read_csv(&out.join("report/summary.csv")).unwrap();
     let col = |name: &str| h.iter().position(|c| c == name).unwrap();
-    // (variant, final success per seed, episodes to threshold per seed, seeds reached, ratio)
-    type Expected<'a> = (&'a str, [f64; 3], [f64; 3], usize, Option<f64>);
-    let want: [Expected; 3] = [
-        ("a", [0.9, 1.0, 0.8], [30.0, 20.0, 40.0], 3, Some(1.0)),
-        ("b", [0.6, 0.8, 0.0], [40.0, 20.0, 40.0], 2, None),
+    // (variant, final success per seed, episodes to threshold per seed, seeds reached, ratio,
+    // largest fall per seed)
+    type Expected<'a> = (&'a str, [f64; 3], [f64; 3], usize, Option<f64>, [f64; 3]);
+    let want: [Expected; 4] = [
+        (
+            "a",
+            [0.9, 1.0, 0.8],
+            [30.0, 20.0, 40.0],
+            3,
+            Some(1.0),
+            [0.0; 3],
+        ),
+        ("b", [0.6, 0.8, 0.0], [40.0, 20.0, 40.0], 2, None, [0.0; 3]),
         (
             "c",
             [1.0, 1.0, 1.0],
             [10.0, 10.0, 10.0],
             3,
             Some(10.0 / 30.0),
+            [0.0; 3],
+        ),
+        (
+            "d",
+            [0.1, 0.5, 0.6],
+            [10.0, 40.0, 10.0],
+            3,
+            Some(20.0 / 30.0),
+            [0.9, 0.0, 0.4],
         ),
     ];
-    for (v, finals, reach, reached, ratio) in want {
+    for (v, finals, reach, reached, ratio, falls) in want {
         let row = summary.iter().find(|r| r[1] == v).unwrap();
         let (m, lo, hi) = ci(&finals);
         close(&row[col("final_success")], m, "final");
@@ -260,6 +286,12 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
             Some(r) => close(&row[col("ratio_to_baseline")], r, "ratio"),
             None => assert_eq!(row[col("ratio_to_baseline")], "", "{v}: ratio of censored"),
         }
+        let (m, lo, hi) = ci(&falls);
+        close(&row[col("largest_fall")], m, "fall");
+        close(&row[col("fall_ci_low")], lo, "fall lo");
+        close(&row[col("fall_ci_high")], hi, "fall hi");
+        let worst = falls.iter().copied().fold(0.0, f64::max);
+        close(&row[col("worst_fall")], worst, "worst fall");
         // Steps/s and hours from each seed's last train.csv row.
         let last: Vec<(f64, f64)> = (0..3)
             .map(|s| {
@@ -278,6 +310,9 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
             "hours {got} vs {hours}"
         );
     }
+    let md = std::fs::read_to_string(out.join("report/summary.md")).unwrap();
+    let d_row = md.lines().find(|l| l.starts_with("| d | 3 |")).unwrap();
+    assert!(d_row.contains("| 0.43 [0.00, 1.00] (0.90) |"), "{d_row}");
     // The curve of `a` at each evaluation: mean and interval of the smoothed seeds.
     let (_, rows) = read_csv(&out.join("report/curves.csv")).unwrap();
     let smoothed_a = [

@@ -60,6 +60,10 @@ pub struct Summary {
     /// evaluated episode for seeds that never reach it).
     pub to_threshold: MeanCi,
     pub reached: usize,
+    /// Largest fall of each seed's smoothed curve below an earlier peak ([`largest_fall`]),
+    /// across seeds, and the worst seed's (NaN without finished runs).
+    pub fall: MeanCi,
+    pub worst_fall: f64,
     /// to_threshold mean over the baseline's; NaN unless every seed of both reached the
     /// threshold (a ratio of censored values says nothing).
     pub ratio_to_baseline: f64,
@@ -168,6 +172,19 @@ fn first_reach(evals: &[(u64, f64)], window: usize, threshold: f64) -> Option<(u
     evals.last().map(|e| (e.0, false))
 }
 
+/// The largest fall of a smoothed curve below its running peak: max over evaluations of
+/// (highest smoothed value so far - smoothed value here). 0 for a curve that never falls.
+pub fn largest_fall(evals: &[(u64, f64)], window: usize) -> f64 {
+    let xs: Vec<f64> = evals.iter().map(|e| e.1).collect();
+    let mut peak = f64::NEG_INFINITY;
+    let mut fall: f64 = 0.0;
+    for s in rolling_mean(&xs, window) {
+        peak = peak.max(s);
+        fall = fall.max(peak - s);
+    }
+    fall
+}
+
 pub fn build(sweep: &Sweep) -> Result<Report> {
     let window = sweep.spec.report.window;
     let threshold = sweep.spec.report.threshold;
@@ -244,6 +261,10 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 .filter_map(|r| first_reach(&r.evals, window, threshold))
                 .collect();
             let to_threshold = mean_ci(&reach.iter().map(|r| r.0 as f64).collect::<Vec<_>>());
+            let falls: Vec<f64> = seeds
+                .iter()
+                .map(|r| largest_fall(&r.evals, window))
+                .collect();
             let sps: Vec<f64> = seeds
                 .iter()
                 .filter(|r| r.wall_seconds > 0.0)
@@ -258,6 +279,8 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 final_success: mean_ci(&finals),
                 to_threshold,
                 reached: reach.iter().filter(|r| r.1).count(),
+                fall: mean_ci(&falls),
+                worst_fall: falls.iter().copied().fold(f64::NAN, f64::max),
                 ratio_to_baseline: f64::NAN,
                 steps_per_second: mean_ci(&sps).mean,
                 wall_hours: mean_ci(&wall).mean / 3600.0,

@@ -215,11 +215,11 @@ fn summary_csv(r: &Report) -> String {
     let mut s = String::from(
         "task,variant,seeds,final_success,final_ci_low,final_ci_high,episodes_to_threshold,\
          threshold_ci_low,threshold_ci_high,seeds_reached,ratio_to_baseline,steps_per_second,wall_hours,\
-         unfinished\n",
+         unfinished,largest_fall,fall_ci_low,fall_ci_high,worst_fall\n",
     );
     for x in &r.summaries {
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             x.task,
             x.variant,
             x.seeds,
@@ -233,7 +233,11 @@ fn summary_csv(r: &Report) -> String {
             fmt_num(x.ratio_to_baseline),
             fmt_num(x.steps_per_second),
             fmt_num(x.wall_hours),
-            x.unfinished
+            x.unfinished,
+            fmt_num(x.fall.mean),
+            fmt_num(x.fall.lo),
+            fmt_num(x.fall.hi),
+            fmt_num(x.worst_fall)
         ));
     }
     s
@@ -262,7 +266,9 @@ fn summary_md(r: &Report) -> String {
          seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
          curve reaches {}; seeds that never reach it count at their last evaluated episode \
          (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
-         reached it. The tables count finished runs only (\"+k unfinished\": runs still \
+         reached it. Largest fall: how far each seed's smoothed curve fell below its own earlier \
+         peak at its worst (0 if it never fell), across seeds, with the worst seed's in \
+         parentheses: a collapse shows here. The tables count finished runs only (\"+k unfinished\": runs still \
          training, whose last evaluation is not their final one; the curves show them). Intervals in this table are clipped to the possible range; summary.csv \
          has them unclipped.\n\n",
         done,
@@ -275,13 +281,13 @@ fn summary_md(r: &Report) -> String {
     s.push_str("![learning curves](figure.png)\n\n");
     for task in &r.tasks {
         s.push_str(&format!(
-            "## {task}\n\n| variant | seeds | final success | episodes to {} | reached | ratio to {} | steps/s | wall h |\n|---|---|---|---|---|---|---|---|\n",
+            "## {task}\n\n| variant | seeds | final success | episodes to {} | reached | ratio to {} | largest fall (worst seed) | steps/s | wall h |\n|---|---|---|---|---|---|---|---|---|\n",
             r.threshold, r.baseline
         ));
         for x in r.summaries.iter().filter(|x| &x.task == task) {
             let censored = x.reached < x.to_threshold.n;
             s.push_str(&format!(
-                "| {} | {} | {} | {}{} | {}/{} | {} | {} | {} |\n",
+                "| {} | {} | {} | {}{} | {}/{} | {} | {} | {} | {} |\n",
                 x.variant,
                 if x.unfinished > 0 {
                     format!("{} (+{} unfinished)", x.seeds, x.unfinished)
@@ -297,6 +303,11 @@ fn summary_md(r: &Report) -> String {
                     "-".to_string()
                 } else {
                     format!("{:.2}", x.ratio_to_baseline)
+                },
+                if x.fall.n == 0 {
+                    "-".to_string()
+                } else {
+                    format!("{} ({:.2})", fmt_ci(&x.fall, 2, (0.0, 1.0)), x.worst_fall)
                 },
                 dash_or(x.steps_per_second, 0),
                 dash_or(x.wall_hours, 2)
