@@ -1,8 +1,7 @@
 # The paper's ablation (its lower row) at CPU scale: RBF-DQN, +HER (final + future, k = 4),
-# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: about 7 core-hours, 3.5-4 hours
-# on 2 cores (an estimate, not a measured study: 40-episode runs with 80 updates per episode
-# measured against cpu_study's RBF-DQN+HER in one sitting, scaled to 60 updates and by
-# cpu_study's measured 2,050 s per 1000-episode run; README, "Configs").
+# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: about 9 run-hours, 4.5 hours on 2
+# cores (projected from its first two tasks at commit 19d0e1b: Reach Target 2.28 run-hours,
+# Push Button 1.44; README, "Configs").
 # Differences from the paper's protocol (configs/ablation.yaml), and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget.
 # - The small learner of configs/cpu_study.yaml (100 centroids, 256-wide layers; paper 500,
