@@ -1,7 +1,6 @@
 # The paper's ablation (its lower row) at CPU scale: RBF-DQN, +HER (final + future, k = 4),
-# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: about 9 run-hours, 4.5 hours on 2
-# cores (projected from its first two tasks at commit 19d0e1b: Reach Target 2.28 run-hours,
-# Push Button 1.44; README, "Configs").
+# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: 7.95 run-hours measured at commit
+# 19d0e1b, 4.0 hours on 2 cores (README, "Configs"; results in results/cpu_ablation/).
 # Differences from the paper's protocol (configs/ablation.yaml), and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget.
 # - The small learner of configs/cpu_study.yaml (100 centroids, 256-wide layers; paper 500,
