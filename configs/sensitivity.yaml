@@ -14,7 +14,8 @@
 #   (`goal_in_observation: true`; the copy is what Reach Target's observation held then).
 # Cost: 13 variants x 3 seeds = 39 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
 # runs, 310-350 s at commit 19d0e1b, README "Configs"), about 7 core-hours, 3.5 hours on 2
-# cores, resumable over several sittings (scripts/publish-study.sh).
+# cores, resumable over several sittings (scripts/publish-study.sh). Variants run in file order,
+# the one-run suspects first, so a partial study covers as many suspects as it can.
 name: sensitivity
 out: runs/sensitivity
 tasks: [reach_target]
@@ -45,93 +46,6 @@ variants:
       exploration: gaussian
       noise_std: 0.2
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-  lr:
-    algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-    grid: {lr: [1.0e-4, 3.0e-5], lr_location: [1.0e-5, 3.0e-6]}
-  beta:
-    algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-    grid: {beta: [0.3, 3.0]}
-  tau:
-    algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-    grid: {tau: [0.001, 0.02]}
-  clip:
-    algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-    grid: {max_grad_norm: [1.0, 10.0]}
-  huber:
-    algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-    grid: {loss: [huber]}
   goal_copy:
     algorithm: rbf_dqn
     goal_in_observation: true
@@ -150,4 +64,91 @@ variants:
       exploration: gaussian
       noise_std: 0.2
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+  huber:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {loss: [huber]}
+  clip:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {max_grad_norm: [1.0, 10.0]}
+  tau:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {tau: [0.001, 0.02]}
+  beta:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {beta: [0.3, 3.0]}
+  lr:
+    algorithm: rbf_dqn
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    grid: {lr: [1.0e-4, 3.0e-5], lr_location: [1.0e-5, 3.0e-6]}
 report: {threshold: 0.8, baseline: base, window: 5, resamples: 10000, bootstrap_seed: 0}
