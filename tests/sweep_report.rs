@@ -99,6 +99,7 @@ fn tiny_sweep_end_to_end_report_and_replay() {
         "summary.md",
         "figure.png",
         "figure.svg",
+        "seeds.png",
     ] {
         assert!(o.join("report").join(f).exists(), "missing {f}");
     }

@@ -1,6 +1,7 @@
-//! The report figure: one panel per task, one line per variant, shaded 95% intervals.
+//! The report figures: one panel per task, one line per variant, shaded 95% intervals
+//! (figure.png); one panel per task and variant, one line per seed (seeds.png); the aggregates.
 
-use super::report::Report;
+use super::report::{Report, RunData};
 use anyhow::{anyhow, Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -337,6 +338,117 @@ pub fn draw_aggregates(r: &Report, dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// One panel per (task, variant) with runs, in task then variant order: its title and each
+/// run's smoothed success (seed order), the lines of seeds.png.
+fn seed_panels(
+    runs: &[RunData],
+    tasks: &[String],
+    variants: &[String],
+    window: usize,
+) -> Vec<(String, Vec<BandSeries>)> {
+    let mut out = Vec::new();
+    for task in tasks {
+        for variant in variants {
+            let mut mine: Vec<&RunData> = runs
+                .iter()
+                .filter(|r| &r.task == task && &r.variant == variant && !r.evals.is_empty())
+                .collect();
+            if mine.is_empty() {
+                continue;
+            }
+            mine.sort_by_key(|r| r.seed);
+            let series = mine
+                .iter()
+                .map(|r| {
+                    let xs: Vec<f64> = r.evals.iter().map(|e| e.1).collect();
+                    BandSeries {
+                        name: format!("seed {}", r.seed),
+                        points: r
+                            .evals
+                            .iter()
+                            .zip(super::stats::rolling_mean(&xs, window))
+                            .map(|(e, v)| (e.0 as f64, v, f64::NAN, f64::NAN))
+                            .collect(),
+                        counts: Vec::new(),
+                    }
+                })
+                .collect();
+            let title = if tasks.len() == 1 {
+                variant.clone()
+            } else {
+                format!("{task}: {variant}")
+            };
+            out.push((title, series));
+        }
+    }
+    out
+}
+
+/// seeds.png in `dir`: every run's smoothed greedy success, one panel per task and variant, so
+/// that a seed's rise and fall shows where the mean curve would hide it.
+pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
+    register_font()?;
+    let panels = seed_panels(&r.runs, &r.tasks, &r.variants, r.window);
+    let cols = panels.len().clamp(1, 4);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let size = (320 * cols as u32, 50 + 230 * rows as u32);
+    let png = dir.join("seeds.png");
+    let tmp = png.with_extension("png.tmp.png");
+    draw_seeds_on(
+        BitMapBackend::new(&tmp, size).into_drawing_area(),
+        r,
+        &panels,
+        (rows, cols),
+    )
+    .with_context(|| format!("writing {}", png.display()))?;
+    std::fs::rename(&tmp, &png)?;
+    Ok(())
+}
+
+fn draw_seeds_on<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    r: &Report,
+    panels: &[(String, Vec<BandSeries>)],
+    (rows, cols): (usize, usize),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing seeds.png failed: {x:?}");
+    root.fill(&WHITE).map_err(e)?;
+    let (title_area, body) = root.split_vertically(50);
+    title_area
+        .draw(&Text::new(
+            format!(
+                "{}: greedy success rate of every seed, smoothed over {} evaluations",
+                r.name, r.window
+            ),
+            (12, 14),
+            ("sans-serif", 16).into_font().color(&BLACK),
+        ))
+        .map_err(e)?;
+    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    for (area, (title, series)) in body.split_evenly((rows, cols)).iter().zip(panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 14))
+            .margin(6)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
+            .map_err(e)?;
+        draw_mesh(&mut chart, "episodes".into(), 0, "success rate").map_err(e)?;
+        let coloured: Vec<_> = series
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (s, PALETTE[i % PALETTE.len()]))
+            .collect();
+        draw_band_series(&mut chart, &coloured).map_err(e)?;
+        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
 /// Draws the figure as PNG and SVG.
 pub fn draw(r: &Report, png: &Path, svg: &Path) -> Result<()> {
     register_font()?;
@@ -369,6 +481,72 @@ mod tests {
         )
         .unwrap();
         (w, buf)
+    }
+
+    #[test]
+    fn seed_panels_hold_each_runs_smoothed_curve_per_task_and_variant() {
+        let run = |task: &str, variant: &str, seed: u64, xs: &[f64]| RunData {
+            task: task.into(),
+            variant: variant.into(),
+            seed,
+            budget: 30,
+            evals: xs
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (10 * (i as u64 + 1), *x))
+                .collect(),
+            episodes_done: 30,
+            env_steps: 0,
+            wall_seconds: 0.0,
+            notes: Vec::new(),
+        };
+        let runs = [
+            run("t2", "a", 1, &[1.0, 0.0, 0.0]),
+            run("t1", "a", 1, &[0.0, 1.0, 0.5]),
+            run("t1", "a", 0, &[0.25, 0.5, 0.75]),
+            run("t1", "b", 0, &[]),
+        ];
+        let names = |xs: &[&str]| xs.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let panels = seed_panels(&runs, &names(&["t1", "t2"]), &names(&["a", "b"]), 2);
+        // b has no evaluations yet: no panel; t1's seeds in seed order.
+        let titles: Vec<&str> = panels.iter().map(|p| p.0.as_str()).collect();
+        assert_eq!(titles, ["t1: a", "t2: a"]);
+        let lines = |i: usize| -> Vec<(String, Vec<(f64, f64)>)> {
+            panels[i]
+                .1
+                .iter()
+                .map(|s| {
+                    (
+                        s.name.clone(),
+                        s.points.iter().map(|p| (p.0, p.1)).collect(),
+                    )
+                })
+                .collect()
+        };
+        // Trailing means over 2 evaluations, by hand.
+        assert_eq!(
+            lines(0),
+            [
+                (
+                    "seed 0".to_string(),
+                    vec![(10.0, 0.25), (20.0, 0.375), (30.0, 0.625)]
+                ),
+                (
+                    "seed 1".to_string(),
+                    vec![(10.0, 0.0), (20.0, 0.5), (30.0, 0.75)]
+                ),
+            ]
+        );
+        assert_eq!(
+            lines(1),
+            [(
+                "seed 1".to_string(),
+                vec![(10.0, 1.0), (20.0, 0.5), (30.0, 0.0)]
+            )]
+        );
+        // One task: the panels are named by variant alone.
+        let one = seed_panels(&runs[1..3], &names(&["t1"]), &names(&["a"]), 1);
+        assert_eq!(one[0].0, "a");
     }
 
     #[test]

@@ -345,7 +345,8 @@ fn summary_md(r: &Report) -> String {
     s
 }
 
-/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, the
+/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, seeds.png,
+/// the
 /// aggregate statistics (rliable.csv, profiles.csv, iqm_curves.csv, profiles.png,
 /// iqm_curves.png) into
 /// `<sweep>/report/`; returns that folder.
@@ -365,5 +366,6 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     put("iqm_curves.csv", iqm_curves_csv(report))?;
     crate::experiment::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
     crate::experiment::figure::draw_aggregates(report, &dir)?;
+    crate::experiment::figure::draw_seeds(report, &dir)?;
     Ok(dir)
 }
