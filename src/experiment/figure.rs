@@ -180,6 +180,21 @@ fn draw_band_series<DB: DrawingBackend, S: std::borrow::Borrow<BandSeries>>(
     Ok(())
 }
 
+/// `series` coloured by their position in the palette, then the legend at `position`.
+fn draw_in_palette_order<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    series: &[BandSeries],
+    position: SeriesLabelPosition,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let coloured: Vec<_> = series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s, PALETTE[i % PALETTE.len()]))
+        .collect();
+    draw_band_series(chart, &coloured)?;
+    draw_legend(chart, position)
+}
+
 /// The legend box, at `position`.
 fn draw_legend<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
@@ -257,14 +272,7 @@ where
         .map_err(e)?;
     let x_desc = format!("{}    ({})", c.x_desc, c.subtitle);
     draw_mesh(&mut chart, x_desc, c.x_digits, c.y_desc).map_err(e)?;
-    let series: Vec<_> = c
-        .series
-        .iter()
-        .enumerate()
-        .map(|(i, s)| (s, PALETTE[i % PALETTE.len()]))
-        .collect();
-    draw_band_series(&mut chart, &series).map_err(e)?;
-    draw_legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(e)?;
+    draw_in_palette_order(&mut chart, &c.series, SeriesLabelPosition::UpperRight).map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
 }
@@ -437,13 +445,7 @@ where
             .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
             .map_err(e)?;
         draw_mesh(&mut chart, "episodes".into(), 0, "success rate").map_err(e)?;
-        let coloured: Vec<_> = series
-            .iter()
-            .enumerate()
-            .map(|(i, s)| (s, PALETTE[i % PALETTE.len()]))
-            .collect();
-        draw_band_series(&mut chart, &coloured).map_err(e)?;
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
+        draw_in_palette_order(&mut chart, series, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
