@@ -367,18 +367,14 @@ fn seed_panels(
             mine.sort_by_key(|r| r.seed);
             let series = mine
                 .iter()
-                .map(|r| {
-                    let xs: Vec<f64> = r.evals.iter().map(|e| e.1).collect();
-                    BandSeries {
-                        name: format!("seed {}", r.seed),
-                        points: r
-                            .evals
-                            .iter()
-                            .zip(super::stats::rolling_mean(&xs, window))
-                            .map(|(e, v)| (e.0 as f64, v, f64::NAN, f64::NAN))
-                            .collect(),
-                        counts: Vec::new(),
-                    }
+                .map(|r| BandSeries {
+                    name: format!("seed {}", r.seed),
+                    points: r
+                        .smoothed(window)
+                        .into_iter()
+                        .map(|(e, v)| (e as f64, v, f64::NAN, f64::NAN))
+                        .collect(),
+                    counts: Vec::new(),
                 })
                 .collect();
             let title = if tasks.len() == 1 {

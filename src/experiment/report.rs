@@ -37,6 +37,16 @@ impl RunData {
     pub fn finished(&self) -> bool {
         !self.evals.is_empty() && self.episodes_done >= self.budget
     }
+
+    /// (episode, success rate smoothed by a trailing mean over `window` evaluations).
+    pub fn smoothed(&self, window: usize) -> Vec<(u64, f64)> {
+        let xs: Vec<f64> = self.evals.iter().map(|e| e.1).collect();
+        self.evals
+            .iter()
+            .map(|e| e.0)
+            .zip(rolling_mean(&xs, window))
+            .collect()
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -161,24 +171,19 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
 }
 
 /// Episode at which a smoothed curve first reaches `threshold`, or (last episode, false).
-fn first_reach(evals: &[(u64, f64)], window: usize, threshold: f64) -> Option<(u64, bool)> {
-    let xs: Vec<f64> = evals.iter().map(|e| e.1).collect();
-    let smooth = rolling_mean(&xs, window);
-    for (i, s) in smooth.iter().enumerate() {
-        if *s >= threshold {
-            return Some((evals[i].0, true));
-        }
+fn first_reach(smooth: &[(u64, f64)], threshold: f64) -> Option<(u64, bool)> {
+    match smooth.iter().find(|p| p.1 >= threshold) {
+        Some(p) => Some((p.0, true)),
+        None => smooth.last().map(|p| (p.0, false)),
     }
-    evals.last().map(|e| (e.0, false))
 }
 
 /// The largest fall of a smoothed curve below its running peak: max over evaluations of
 /// (highest smoothed value so far - smoothed value here). 0 for a curve that never falls.
-pub fn largest_fall(evals: &[(u64, f64)], window: usize) -> f64 {
-    let xs: Vec<f64> = evals.iter().map(|e| e.1).collect();
+pub fn largest_fall(smooth: &[(u64, f64)]) -> f64 {
     let mut peak = f64::NEG_INFINITY;
     let mut fall: f64 = 0.0;
-    for s in rolling_mean(&xs, window) {
+    for &(_, s) in smooth {
         peak = peak.max(s);
         fall = fall.max(peak - s);
     }
@@ -227,14 +232,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 .collect();
             let smoothed: Vec<BTreeMap<u64, f64>> = seeds
                 .iter()
-                .map(|r| {
-                    let xs: Vec<f64> = r.evals.iter().map(|e| e.1).collect();
-                    r.evals
-                        .iter()
-                        .map(|e| e.0)
-                        .zip(rolling_mean(&xs, window))
-                        .collect()
-                })
+                .map(|r| r.smoothed(window).into_iter().collect())
                 .collect();
             let grid: std::collections::BTreeSet<u64> =
                 smoothed.iter().flat_map(|m| m.keys().copied()).collect();
@@ -256,15 +254,13 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             let (seeds, unfinished): (Vec<&RunData>, Vec<&RunData>) =
                 seeds.into_iter().partition(|r| r.finished());
             let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
-            let reach: Vec<(u64, bool)> = seeds
+            let smooth: Vec<Vec<(u64, f64)>> = seeds.iter().map(|r| r.smoothed(window)).collect();
+            let reach: Vec<(u64, bool)> = smooth
                 .iter()
-                .filter_map(|r| first_reach(&r.evals, window, threshold))
+                .filter_map(|c| first_reach(c, threshold))
                 .collect();
             let to_threshold = mean_ci(&reach.iter().map(|r| r.0 as f64).collect::<Vec<_>>());
-            let falls: Vec<f64> = seeds
-                .iter()
-                .map(|r| largest_fall(&r.evals, window))
-                .collect();
+            let falls: Vec<f64> = smooth.iter().map(|c| largest_fall(c)).collect();
             let sps: Vec<f64> = seeds
                 .iter()
                 .filter(|r| r.wall_seconds > 0.0)
@@ -406,9 +402,8 @@ pub fn aggregate(
         // The IQM curve: at each evaluation episode, every run's smoothed success there.
         let mut at: BTreeMap<u64, BTreeMap<&str, Vec<f64>>> = BTreeMap::new();
         for r in runs.iter().filter(|r| &r.variant == variant) {
-            let xs: Vec<f64> = r.evals.iter().map(|e| e.1).collect();
-            for (e, v) in r.evals.iter().zip(rolling_mean(&xs, window)) {
-                at.entry(e.0)
+            for (e, v) in r.smoothed(window) {
+                at.entry(e)
                     .or_default()
                     .entry(r.task.as_str())
                     .or_default()
