@@ -100,6 +100,7 @@ fn tiny_sweep_end_to_end_report_and_replay() {
         "figure.png",
         "figure.svg",
         "seeds.png",
+        "loss.png",
     ] {
         assert!(o.join("report").join(f).exists(), "missing {f}");
     }

@@ -28,6 +28,9 @@ pub struct RunData {
     pub episodes_done: u64,
     pub env_steps: u64,
     pub wall_seconds: f64,
+    /// (episode, mean training loss) of each train.csv row that has one (learners that update
+    /// after every episode: the TD or critic loss of that episode's updates).
+    pub losses: Vec<(u64, f64)>,
     /// What the report had to leave out of this run (torn rows, unreadable files).
     pub notes: Vec<String>,
 }
@@ -46,6 +49,34 @@ impl RunData {
             .map(|e| e.0)
             .zip(rolling_mean(&xs, window))
             .collect()
+    }
+
+    /// The training loss averaged over consecutive blocks of `block` episodes (1-`block`,
+    /// `block`+1-2`block`, ...), each at the last episode in it that has a loss.
+    pub fn loss_blocks(&self, block: u64) -> Vec<(u64, f64)> {
+        let block = block.max(1);
+        let mut out: Vec<(u64, f64)> = Vec::new();
+        let mut current: Option<(u64, u64, f64, usize)> = None; // (block index, last episode, sum, n)
+        for &(episode, loss) in &self.losses {
+            let index = episode.saturating_sub(1) / block;
+            match &mut current {
+                Some((i, last, sum, n)) if *i == index => {
+                    *last = episode;
+                    *sum += loss;
+                    *n += 1;
+                }
+                _ => {
+                    if let Some((_, last, sum, n)) = current {
+                        out.push((last, sum / n as f64));
+                    }
+                    current = Some((index, episode, loss, 1));
+                }
+            }
+        }
+        if let Some((_, last, sum, n)) = current {
+            out.push((last, sum / n as f64));
+        }
+        out
     }
 }
 
@@ -138,6 +169,7 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
         episodes_done: 0,
         env_steps: 0,
         wall_seconds: 0.0,
+        losses: Vec::new(),
         notes: Vec::new(),
     };
     if crate::store::files::present(&rd.eval_csv())? {
@@ -160,6 +192,14 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
     if crate::store::files::present(&rd.train_csv())? {
         let (h, rows, torn) = read_csv_whole_rows(&rd.train_csv())?;
         data.notes.extend(torn);
+        let column = |name: &str| h.iter().position(|c| c == name);
+        if let (Some(ep), Some(loss)) = (column("episode"), column("mean_loss")) {
+            data.losses = rows
+                .iter()
+                .filter_map(|r| Some((r[ep].parse().ok()?, r[loss].parse::<f64>().ok()?)))
+                .filter(|(_, l): &(u64, f64)| l.is_finite())
+                .collect();
+        }
         if let Some(last) = rows.last() {
             let col = |name: &str| h.iter().position(|c| c == name).map(|i| last[i].as_str());
             data.episodes_done = col("episode").and_then(|s| s.parse().ok()).unwrap_or(0);
@@ -218,6 +258,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             episodes_done: 0,
             env_steps: 0,
             wall_seconds: 0.0,
+            losses: Vec::new(),
             notes: vec![format!("{}: left out: {e:#}", r.dir.display())],
         });
         runs.push(data);

@@ -346,7 +346,7 @@ fn summary_md(r: &Report) -> String {
 }
 
 /// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, seeds.png,
-/// the
+/// loss.png (when a run has a training loss), the
 /// aggregate statistics (rliable.csv, profiles.csv, iqm_curves.csv, profiles.png,
 /// iqm_curves.png) into
 /// `<sweep>/report/`; returns that folder.
@@ -367,5 +367,6 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     crate::experiment::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
     crate::experiment::figure::draw_aggregates(report, &dir)?;
     crate::experiment::figure::draw_seeds(report, &dir)?;
+    crate::experiment::figure::draw_losses(report, &dir)?;
     Ok(dir)
 }
