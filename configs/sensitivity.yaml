@@ -12,9 +12,9 @@
 # - goal_copy: the input before HER-consistent observations (commit 3cb6611): the
 #   observation ends with a copy of the episode's goal, which a relabelled goal contradicts
 #   (`goal_in_observation: true`; the copy is what Reach Target's observation held then).
-# Cost: 13 variants x 3 seeds = 39 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
-# runs, 310-350 s at commit 19d0e1b, README "Configs"), about 7 core-hours, 3.5 hours on 2
-# cores, resumable over several sittings (scripts/publish-study.sh). Variants run in file order,
+# Cost: 13 variants x 3 seeds = 39 runs, measured 545-834 s each, 6.90 run-hours, about 3.6
+# hours on 2 cores (commit 89d46ef, 2026-12-18, results/sensitivity/), resumable over several
+# sittings (scripts/publish-study.sh). Variants run in file order,
 # the one-run suspects first, so a partial study covers as many suspects as it can.
 name: sensitivity
 out: runs/sensitivity
