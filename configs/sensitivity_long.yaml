@@ -5,8 +5,8 @@
 # episodes after a run first reached 1.0, so one as late would fall near episode 1000. This runs the
 # same variant (same name, seeds and settings) for 2000 episodes; nothing depends on the
 # budget, so its first 1000 episodes are those of sensitivity's runs.
-# Cost: 3 runs of about 1200 s (twice sensitivity's 545-590 s for tau 0.001), about 1 core-hour,
-# 40 minutes on 2 cores.
+# Cost: 3 runs, measured 1093-1315 s each, 1.03 run-hours, 41 minutes on 2 cores (commit
+# 89d46ef, 2026-12-18, results/sensitivity_long/).
 name: sensitivity_long
 out: runs/sensitivity_long
 tasks: [reach_target]
