@@ -1,0 +1,333 @@
+//! seeds.png and loss.png: a grid of panels, one per task and variant, one line per seed.
+
+use super::{draw_in_palette_order, draw_mesh, register_font, BandSeries};
+use crate::experiment::report::{Report, RunData};
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::Path;
+
+/// One panel per (task, variant) whose runs have a line, in task then variant order: its title
+/// and each such run's line (seed order).
+fn per_seed_panels(
+    runs: &[RunData],
+    tasks: &[String],
+    variants: &[String],
+    line: impl Fn(&RunData) -> Vec<(f64, f64)>,
+) -> Vec<(String, Vec<BandSeries>)> {
+    let mut out = Vec::new();
+    for task in tasks {
+        for variant in variants {
+            let mut mine: Vec<(u64, Vec<(f64, f64)>)> = runs
+                .iter()
+                .filter(|r| &r.task == task && &r.variant == variant)
+                .map(|r| (r.seed, line(r)))
+                .filter(|(_, points)| !points.is_empty())
+                .collect();
+            if mine.is_empty() {
+                continue;
+            }
+            mine.sort_by_key(|m| m.0);
+            let series = mine
+                .into_iter()
+                .map(|(seed, points)| BandSeries {
+                    name: format!("seed {seed}"),
+                    points: points
+                        .into_iter()
+                        .map(|(x, y)| (x, y, f64::NAN, f64::NAN))
+                        .collect(),
+                    counts: Vec::new(),
+                })
+                .collect();
+            let title = if tasks.len() == 1 {
+                variant.clone()
+            } else {
+                format!("{task}: {variant}")
+            };
+            out.push((title, series));
+        }
+    }
+    out
+}
+
+/// The panels of seeds.png: each run's smoothed success.
+fn seed_panels(
+    runs: &[RunData],
+    tasks: &[String],
+    variants: &[String],
+    window: usize,
+) -> Vec<(String, Vec<BandSeries>)> {
+    per_seed_panels(runs, tasks, variants, |r| {
+        r.smoothed(window)
+            .into_iter()
+            .map(|(e, v)| (e as f64, v))
+            .collect()
+    })
+}
+
+/// The panels of loss.png: log10 of each run's training loss averaged over blocks of `block`
+/// episodes. Runs without a loss (a random policy) or with a negative one (PPO's clipped
+/// objective, not an error to put on a log scale) have no line; a block whose loss is 0 has
+/// no log and no point.
+fn loss_panels(
+    runs: &[RunData],
+    tasks: &[String],
+    variants: &[String],
+    block: u64,
+) -> Vec<(String, Vec<BandSeries>)> {
+    per_seed_panels(runs, tasks, variants, |r| {
+        if r.losses.iter().any(|(_, l)| *l < 0.0) {
+            return Vec::new();
+        }
+        r.loss_blocks(block)
+            .into_iter()
+            .filter(|(_, l)| *l > 0.0)
+            .map(|(e, l)| (e as f64, l.log10()))
+            .collect()
+    })
+}
+
+/// A grid of panels, one line per seed: seeds.png and loss.png.
+struct SeedGrid<'a> {
+    title: String,
+    y_range: std::ops::Range<f64>,
+    y_desc: &'a str,
+    panels: Vec<(String, Vec<BandSeries>)>,
+}
+
+fn write_seed_grid(png: &Path, r: &Report, grid: &SeedGrid) -> Result<()> {
+    let cols = grid.panels.len().clamp(1, 4);
+    let rows = grid.panels.len().div_ceil(cols).max(1);
+    let size = (320 * cols as u32, 50 + 230 * rows as u32);
+    let tmp = png.with_extension("png.tmp.png");
+    draw_seed_grid_on(
+        BitMapBackend::new(&tmp, size).into_drawing_area(),
+        r,
+        grid,
+        (rows, cols),
+    )
+    .with_context(|| format!("writing {}", png.display()))?;
+    std::fs::rename(&tmp, png)?;
+    Ok(())
+}
+
+/// seeds.png in `dir`: every run's smoothed greedy success, one panel per task and variant, so
+/// that a seed's rise and fall shows where the mean curve would hide it.
+pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
+    register_font()?;
+    let grid = SeedGrid {
+        title: format!(
+            "{}: greedy success rate of every seed, smoothed over {} evaluations",
+            r.name, r.window
+        ),
+        y_range: 0.0..1.0,
+        y_desc: "success rate",
+        panels: seed_panels(&r.runs, &r.tasks, &r.variants, r.window),
+    };
+    write_seed_grid(&dir.join("seeds.png"), r, &grid)
+}
+
+/// Episodes per point of loss.png: about 20 points over the longest budget.
+fn loss_block(r: &Report) -> u64 {
+    (r.runs.iter().map(|x| x.budget).max().unwrap_or(1) / 20).max(1)
+}
+
+/// loss.png in `dir`: every run's training loss (log10 of block means), one panel per task and
+/// variant, beside seeds.png (in the sensitivity study a collapse comes with a growing loss).
+/// Not written when no run has a loss. Returns whether it was written.
+pub fn draw_losses(r: &Report, dir: &Path) -> Result<bool> {
+    register_font()?;
+    let block = loss_block(r);
+    let panels = loss_panels(&r.runs, &r.tasks, &r.variants, block);
+    let ys = || {
+        panels
+            .iter()
+            .flat_map(|p| &p.1)
+            .flat_map(|s| &s.points)
+            .map(|p| p.1)
+    };
+    let (Some(lo), Some(hi)) = (ys().min_by(f64::total_cmp), ys().max_by(f64::total_cmp)) else {
+        return Ok(false);
+    };
+    let (lo, hi) = (lo.floor(), hi.ceil());
+    let grid = SeedGrid {
+        title: format!(
+            "{}: training loss of every seed (train.csv mean_loss, means over {block} episodes)",
+            r.name
+        ),
+        y_range: lo..hi.max(lo + 1.0),
+        y_desc: "log10 of the loss",
+        panels,
+    };
+    write_seed_grid(&dir.join("loss.png"), r, &grid)?;
+    Ok(true)
+}
+
+fn draw_seed_grid_on<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    r: &Report,
+    grid: &SeedGrid,
+    (rows, cols): (usize, usize),
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let e =
+        |x: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing {} failed: {x:?}", grid.title);
+    root.fill(&WHITE).map_err(e)?;
+    let (title_area, body) = root.split_vertically(50);
+    title_area
+        .draw(&Text::new(
+            grid.title.clone(),
+            (12, 14),
+            ("sans-serif", 16).into_font().color(&BLACK),
+        ))
+        .map_err(e)?;
+    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    for (area, (title, series)) in body.split_evenly((rows, cols)).iter().zip(&grid.panels) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(title, ("sans-serif", 14))
+            .margin(6)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0f64..max_episode, grid.y_range.clone())
+            .map_err(e)?;
+        draw_mesh(&mut chart, "episodes".into(), 0, grid.y_desc).map_err(e)?;
+        draw_in_palette_order(&mut chart, series, SeriesLabelPosition::UpperLeft).map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn seed_panels_hold_each_runs_smoothed_curve_per_task_and_variant() {
+        let run = |task: &str, variant: &str, seed: u64, xs: &[f64]| RunData {
+            task: task.into(),
+            variant: variant.into(),
+            seed,
+            budget: 30,
+            evals: xs
+                .iter()
+                .enumerate()
+                .map(|(i, x)| (10 * (i as u64 + 1), *x))
+                .collect(),
+            episodes_done: 30,
+            env_steps: 0,
+            wall_seconds: 0.0,
+            losses: Vec::new(),
+            notes: Vec::new(),
+        };
+        let runs = [
+            run("t2", "a", 1, &[1.0, 0.0, 0.0]),
+            run("t1", "a", 1, &[0.0, 1.0, 0.5]),
+            run("t1", "a", 0, &[0.25, 0.5, 0.75]),
+            run("t1", "b", 0, &[]),
+        ];
+        let names = |xs: &[&str]| xs.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let panels = seed_panels(&runs, &names(&["t1", "t2"]), &names(&["a", "b"]), 2);
+        // b has no evaluations yet: no panel; t1's seeds in seed order.
+        let titles: Vec<&str> = panels.iter().map(|p| p.0.as_str()).collect();
+        assert_eq!(titles, ["t1: a", "t2: a"]);
+        let lines = |i: usize| -> Vec<(String, Vec<(f64, f64)>)> {
+            panels[i]
+                .1
+                .iter()
+                .map(|s| {
+                    (
+                        s.name.clone(),
+                        s.points.iter().map(|p| (p.0, p.1)).collect(),
+                    )
+                })
+                .collect()
+        };
+        // Trailing means over 2 evaluations, by hand.
+        assert_eq!(
+            lines(0),
+            [
+                (
+                    "seed 0".to_string(),
+                    vec![(10.0, 0.25), (20.0, 0.375), (30.0, 0.625)]
+                ),
+                (
+                    "seed 1".to_string(),
+                    vec![(10.0, 0.0), (20.0, 0.5), (30.0, 0.75)]
+                ),
+            ]
+        );
+        assert_eq!(
+            lines(1),
+            [(
+                "seed 1".to_string(),
+                vec![(10.0, 1.0), (20.0, 0.5), (30.0, 0.0)]
+            )]
+        );
+        // One task: the panels are named by variant alone.
+        let one = seed_panels(&runs[1..3], &names(&["t1"]), &names(&["a"]), 1);
+        assert_eq!(one[0].0, "a");
+    }
+
+    #[test]
+    fn loss_panels_hold_log10_of_block_means_and_skip_runs_without_a_loss() {
+        let run = |variant: &str, seed: u64, losses: &[(u64, f64)]| RunData {
+            task: "t".into(),
+            variant: variant.into(),
+            seed,
+            budget: 7,
+            evals: vec![(7, 0.0)],
+            episodes_done: 7,
+            env_steps: 0,
+            wall_seconds: 0.0,
+            losses: losses.to_vec(),
+            notes: Vec::new(),
+        };
+        // Episodes 1-3 have no loss yet (learning starts); blocks of 3 episodes: 4-6, 7.
+        let a = run(
+            "a",
+            0,
+            &[(4, 1.0), (5, 10.0), (6, 100.0 - 11.0), (7, 1000.0)],
+        );
+        // A loss of 0 has no log and is left out; the block 1-3 holds 0.5 and 1.5.
+        let b = run("a", 1, &[(1, 0.5), (3, 1.5), (4, 0.0), (5, 0.0)]);
+        let none = run("b", 0, &[]);
+        // One negative loss, though its block mean (1.5) is positive.
+        let negative = run("b", 1, &[(1, 2.0), (2, 3.0), (3, -0.5)]);
+        assert_eq!(a.loss_blocks(3), [(6, 100.0 / 3.0), (7, 1000.0)]);
+        assert_eq!(b.loss_blocks(3), [(3, 1.0), (5, 0.0)]);
+        let names = |xs: &[&str]| xs.iter().map(|x| x.to_string()).collect::<Vec<_>>();
+        let panels = loss_panels(
+            &[b, none, negative, a],
+            &names(&["t"]),
+            &names(&["a", "b"]),
+            3,
+        );
+        assert_eq!(
+            panels.len(),
+            1,
+            "variant b has no loss or a negative one: no panel"
+        );
+        assert_eq!(panels[0].0, "a");
+        let lines: Vec<(String, Vec<(f64, f64)>)> = panels[0]
+            .1
+            .iter()
+            .map(|s| {
+                (
+                    s.name.clone(),
+                    s.points.iter().map(|p| (p.0, p.1)).collect(),
+                )
+            })
+            .collect();
+        assert_eq!(
+            lines,
+            [
+                (
+                    "seed 0".to_string(),
+                    vec![(6.0, (100.0f64 / 3.0).log10()), (7.0, 3.0)]
+                ),
+                ("seed 1".to_string(), vec![(3.0, 0.0)]),
+            ]
+        );
+    }
+}
