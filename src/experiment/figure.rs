@@ -85,7 +85,7 @@ where
     let cols = r.tasks.len().clamp(1, 3);
     let rows = r.tasks.len().div_ceil(cols);
     let panels = body.split_evenly((rows, cols));
-    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    let max_episode = longest_budget(r) as f64;
     for (panel, task) in panels.iter().zip(&r.tasks) {
         let mut chart = ChartBuilder::on(panel)
             .caption(task, ("sans-serif", 18))
@@ -117,6 +117,21 @@ where
         draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
     root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The longest episode budget of the report's runs (at least 1): the x range of the figures.
+fn longest_budget(r: &Report) -> u64 {
+    r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1)
+}
+
+/// Writes `path` through a temporary name beside it ("x.png" via "x.png.tmp.png"): `draw`
+/// renders into the name it is given, which then replaces `path`.
+fn draw_to(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("out");
+    let tmp = path.with_extension(format!("{ext}.tmp.{ext}"));
+    draw(&tmp).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::rename(&tmp, path)?;
     Ok(())
 }
 
@@ -282,11 +297,9 @@ where
 }
 
 fn write_png(png: &Path, c: &BandChart) -> Result<()> {
-    let tmp = png.with_extension("png.tmp.png");
-    draw_band_chart(BitMapBackend::new(&tmp, (760, 480)).into_drawing_area(), c)
-        .with_context(|| format!("writing {}", png.display()))?;
-    std::fs::rename(&tmp, png)?;
-    Ok(())
+    draw_to(png, |tmp| {
+        draw_band_chart(BitMapBackend::new(tmp, (760, 480)).into_drawing_area(), c)
+    })
 }
 
 /// profiles.png (performance profiles) and iqm_curves.png (IQM over training) in `dir`.
@@ -320,7 +333,7 @@ pub fn draw_aggregates(r: &Report, dir: &Path) -> Result<()> {
             .collect(),
     };
     write_png(&dir.join("profiles.png"), &profiles)?;
-    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    let max_episode = longest_budget(r) as f64;
     let curves = BandChart {
         title: &format!("{}: IQM of the smoothed success over all tasks", r.name),
         subtitle: format!(
@@ -356,15 +369,12 @@ pub fn draw(r: &Report, png: &Path, svg: &Path) -> Result<()> {
     let cols = r.tasks.len().clamp(1, 3) as u32;
     let rows = r.tasks.len().div_ceil(cols as usize).max(1) as u32;
     let size = ((420 * cols).max(640), 50 + 320 * rows);
-    let tmp_png = png.with_extension("png.tmp.png");
-    draw_on(BitMapBackend::new(&tmp_png, size).into_drawing_area(), r)
-        .with_context(|| format!("writing {}", png.display()))?;
-    std::fs::rename(&tmp_png, png)?;
-    let tmp_svg = svg.with_extension("svg.tmp.svg");
-    draw_on(SVGBackend::new(&tmp_svg, size).into_drawing_area(), r)
-        .with_context(|| format!("writing {}", svg.display()))?;
-    std::fs::rename(&tmp_svg, svg)?;
-    Ok(())
+    draw_to(png, |tmp| {
+        draw_on(BitMapBackend::new(tmp, size).into_drawing_area(), r)
+    })?;
+    draw_to(svg, |tmp| {
+        draw_on(SVGBackend::new(tmp, size).into_drawing_area(), r)
+    })
 }
 
 #[cfg(test)]

@@ -54,29 +54,14 @@ impl RunData {
     /// The training loss averaged over consecutive blocks of `block` episodes (1-`block`,
     /// `block`+1-2`block`, ...), each at the last episode in it that has a loss.
     pub fn loss_blocks(&self, block: u64) -> Vec<(u64, f64)> {
-        let block = block.max(1);
-        let mut out: Vec<(u64, f64)> = Vec::new();
-        let mut current: Option<(u64, u64, f64, usize)> = None; // (block index, last episode, sum, n)
-        for &(episode, loss) in &self.losses {
-            let index = episode.saturating_sub(1) / block;
-            match &mut current {
-                Some((i, last, sum, n)) if *i == index => {
-                    *last = episode;
-                    *sum += loss;
-                    *n += 1;
-                }
-                _ => {
-                    if let Some((_, last, sum, n)) = current {
-                        out.push((last, sum / n as f64));
-                    }
-                    current = Some((index, episode, loss, 1));
-                }
-            }
-        }
-        if let Some((_, last, sum, n)) = current {
-            out.push((last, sum / n as f64));
-        }
-        out
+        let index = |episode: u64| episode.saturating_sub(1) / block.max(1);
+        self.losses
+            .chunk_by(|a, b| index(a.0) == index(b.0))
+            .map(|c| {
+                let sum: f64 = c.iter().map(|x| x.1).sum();
+                (c[c.len() - 1].0, sum / c.len() as f64)
+            })
+            .collect()
     }
 }
 
@@ -201,7 +186,7 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
                 .collect();
         }
         if let Some(last) = rows.last() {
-            let col = |name: &str| h.iter().position(|c| c == name).map(|i| last[i].as_str());
+            let col = |name: &str| column(name).map(|i| last[i].as_str());
             data.episodes_done = col("episode").and_then(|s| s.parse().ok()).unwrap_or(0);
             data.env_steps = col("env_steps").and_then(|s| s.parse().ok()).unwrap_or(0);
             data.wall_seconds = col("wall_seconds").map(parse_f).unwrap_or(f64::NAN);

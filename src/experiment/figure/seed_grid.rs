@@ -1,8 +1,8 @@
 //! seeds.png and loss.png: a grid of panels, one per task and variant, one line per seed.
 
-use super::{draw_in_palette_order, draw_mesh, register_font, BandSeries};
+use super::{draw_in_palette_order, draw_mesh, draw_to, longest_budget, register_font, BandSeries};
 use crate::experiment::report::{Report, RunData};
-use anyhow::{anyhow, Context, Result};
+use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::Path;
@@ -96,25 +96,23 @@ struct SeedGrid<'a> {
 }
 
 fn write_seed_grid(png: &Path, r: &Report, grid: &SeedGrid) -> Result<()> {
+    register_font()?;
     let cols = grid.panels.len().clamp(1, 4);
     let rows = grid.panels.len().div_ceil(cols).max(1);
     let size = (320 * cols as u32, 50 + 230 * rows as u32);
-    let tmp = png.with_extension("png.tmp.png");
-    draw_seed_grid_on(
-        BitMapBackend::new(&tmp, size).into_drawing_area(),
-        r,
-        grid,
-        (rows, cols),
-    )
-    .with_context(|| format!("writing {}", png.display()))?;
-    std::fs::rename(&tmp, png)?;
-    Ok(())
+    draw_to(png, |tmp| {
+        draw_seed_grid_on(
+            BitMapBackend::new(tmp, size).into_drawing_area(),
+            r,
+            grid,
+            (rows, cols),
+        )
+    })
 }
 
 /// seeds.png in `dir`: every run's smoothed greedy success, one panel per task and variant, so
 /// that a seed's rise and fall shows where the mean curve would hide it.
 pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
-    register_font()?;
     let grid = SeedGrid {
         title: format!(
             "{}: greedy success rate of every seed, smoothed over {} evaluations",
@@ -129,14 +127,13 @@ pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
 
 /// Episodes per point of loss.png: about 20 points over the longest budget.
 fn loss_block(r: &Report) -> u64 {
-    (r.runs.iter().map(|x| x.budget).max().unwrap_or(1) / 20).max(1)
+    (longest_budget(r) / 20).max(1)
 }
 
 /// loss.png in `dir`: every run's training loss (log10 of block means), one panel per task and
 /// variant, beside seeds.png (in the sensitivity study a collapse comes with a growing loss).
 /// Not written when no run has a loss. Returns whether it was written.
 pub fn draw_losses(r: &Report, dir: &Path) -> Result<bool> {
-    register_font()?;
     let block = loss_block(r);
     let panels = loss_panels(&r.runs, &r.tasks, &r.variants, block);
     let ys = || {
@@ -183,7 +180,7 @@ where
             ("sans-serif", 16).into_font().color(&BLACK),
         ))
         .map_err(e)?;
-    let max_episode = r.runs.iter().map(|x| x.budget).max().unwrap_or(1).max(1) as f64;
+    let max_episode = longest_budget(r) as f64;
     for (area, (title, series)) in body.split_evenly((rows, cols)).iter().zip(&grid.panels) {
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 14))
