@@ -11,7 +11,7 @@ use crate::rng::derive_seed;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
-use crate::store::files::{present, truncate_file, write_atomic};
+use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{write_status, RunDir, RunState, Session, Status};
 use anyhow::{bail, Context, Result};
@@ -223,10 +223,10 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
                 rd.checkpoint().display()
             )
         })?;
-        truncate_file(&rd.train_csv(), state.train_csv_len)?;
-        truncate_file(&rd.eval_csv(), state.eval_csv_len)?;
+        cut_back(&rd.train_csv(), state.train_csv_len)?;
+        cut_back(&rd.eval_csv(), state.eval_csv_len)?;
         if state.episodes_len > 0 || present(&rd.episodes())? {
-            truncate_file(&rd.episodes(), state.episodes_len)?;
+            cut_back(&rd.episodes(), state.episodes_len)?;
         }
         state
     } else {
@@ -414,8 +414,22 @@ impl Run {
         let mut ck = Checkpoint::new();
         ck.put_json("run", &self.state);
         self.agent.save(&mut ck);
-        ck.write_atomic(&self.rd.checkpoint())
-            .with_context(|| format!("cannot write {}", self.rd.checkpoint().display()))
+        let path = self.rd.checkpoint();
+        let cannot = || format!("cannot write {}", path.display());
+        let tmp = write_temp(&path, &ck.to_bytes()).with_context(cannot)?;
+        // Saving can take long enough for the lock to be broken meanwhile: look again before
+        // the new holder's checkpoint could be replaced.
+        if let Err(e) = self.guard() {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+        rename_into_place(&tmp, &path).with_context(cannot)
+    }
+
+    /// Writes status.json unless this process has lost the lock.
+    fn record_status(&self, status: &Status) -> Result<()> {
+        self.guard()?;
+        write_status(&self.rd, status)
     }
 
     fn evaluate(&mut self) -> Result<()> {
@@ -435,10 +449,12 @@ impl Run {
             ret += r.ret;
             len += r.length as u64;
             if let Some(s) = r.saved {
+                self.guard()?;
                 self.episode_log.append(&s)?;
             }
         }
         let n = k.max(1) as f64;
+        self.guard()?;
         self.eval_log.append(&[
             self.state.episode.to_string(),
             self.state.env_steps.to_string(),
@@ -510,7 +526,7 @@ impl Run {
             100.0 * status.recent_success,
             sps
         ));
-        write_status(&self.rd, &status)
+        self.record_status(&status)
     }
 
     fn train_loop(&mut self, opts: &TrainOptions) -> Result<Outcome> {
@@ -532,8 +548,7 @@ impl Run {
             self.spec.task, self.spec.variant, self.spec.seed
         ));
         bar.set_position(self.state.episode);
-        self.guard()?;
-        write_status(&self.rd, &self.status(RunState::Running, 0.0, None))?;
+        self.record_status(&self.status(RunState::Running, 0.0, None))?;
 
         let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
         if let Some(stop) = &opts.stop {
@@ -541,7 +556,7 @@ impl Run {
         }
         let stopped = |run: &mut Run| -> Result<Outcome> {
             run.checkpoint()?;
-            write_status(&run.rd, &run.status(RunState::Stopped, 0.0, None))?;
+            run.record_status(&run.status(RunState::Stopped, 0.0, None))?;
             bar.abandon_with_message("stopped (checkpointed)");
             Ok(Outcome::Stopped {
                 episode: run.state.episode,
@@ -593,7 +608,7 @@ impl Run {
             }
             self.finish_episode(acted, stats, 0.0, &bar)?;
         }
-        write_status(&self.rd, &self.status(RunState::Done, 0.0, None))?;
+        self.record_status(&self.status(RunState::Done, 0.0, None))?;
         bar.finish_with_message("done");
         Ok(Outcome::Done)
     }

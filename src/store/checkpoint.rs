@@ -4,7 +4,6 @@
 //! (each length-prefixed), then a 64-bit hash of everything before it.
 
 use super::codec::{hash_bytes, Dec, Enc};
-use super::files::write_atomic;
 use std::collections::BTreeMap;
 use std::path::Path;
 use tch::{Kind, Tensor};
@@ -146,11 +145,6 @@ impl Checkpoint {
         }
         d.finish().map_err(corrupt)?;
         Ok(Checkpoint { sections })
-    }
-
-    /// Writes to `<path>.tmp`, syncs, then renames over `path`.
-    pub fn write_atomic(&self, path: &Path) -> std::io::Result<()> {
-        write_atomic(path, &self.to_bytes())
     }
 
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {

@@ -2,28 +2,49 @@
 //! checkpoint, and an existence check that never mistakes an I/O error for "absent".
 
 use anyhow::{Context, Result};
-use std::fs::{File, OpenOptions};
-use std::io::{self, Write};
-use std::path::Path;
+use std::fs::File;
+use std::io::{self, Read, Write};
+use std::path::{Path, PathBuf};
+
+/// `<name>.<host>.<pid>.tmp`: a temporary name beside `path` that no other process uses.
+fn temp_name(path: &Path) -> PathBuf {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(format!(".{}.tmp", super::lock::process_suffix()));
+    PathBuf::from(tmp)
+}
 
 /// Writes a file under a temporary name of this process's own (`<name>.<host>.<pid>.tmp`),
 /// syncs it and renames it into place. On failure the temporary file is removed.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(format!(".{}.tmp", super::lock::process_suffix()));
-    let tmp = std::path::PathBuf::from(tmp);
-    let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
+    let tmp = write_temp(path, bytes)?;
+    rename_into_place(&tmp, path)
+}
+
+/// The first half of [`write_atomic`]: `bytes` written and synced under `path`'s temporary
+/// name, which is returned (removed again on failure).
+pub fn write_temp(path: &Path, bytes: &[u8]) -> io::Result<PathBuf> {
+    let tmp = temp_name(path);
+    let written = File::create(&tmp).and_then(|mut f| {
         f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if let Err(e) = written {
-        let _ = std::fs::remove_file(&tmp);
+        f.sync_all()
+    });
+    match written {
+        Ok(()) => Ok(tmp),
+        Err(e) => {
+            let _ = std::fs::remove_file(&tmp);
+            Err(e)
+        }
+    }
+}
+
+/// The second half of [`write_atomic`]: renames `tmp` to `path` and syncs the folder.
+pub fn rename_into_place(tmp: &Path, path: &Path) -> io::Result<()> {
+    if let Err(e) = std::fs::rename(tmp, path) {
+        let _ = std::fs::remove_file(tmp);
         return Err(e);
     }
     if let Some(dir) = path.parent() {
-        if let Ok(d) = std::fs::File::open(dir) {
+        if let Ok(d) = File::open(dir) {
             let _ = d.sync_all();
         }
     }
@@ -84,9 +105,12 @@ pub fn check_length(file: &File, path: &Path, expected: u64) -> io::Result<()> {
     Ok(())
 }
 
-/// Cuts a file back to `len` bytes (resume drops rows written after the checkpoint).
-pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
-    let f = OpenOptions::new().write(true).open(path).map_err(|e| {
+/// Cuts a file back to its first `len` bytes (resume drops rows written after the
+/// checkpoint). The kept bytes go to a new file renamed into place, so a process that still has
+/// the old file open (a frozen former lock holder waking up) writes only into a file nobody
+/// reads any more.
+pub fn cut_back(path: &Path, len: u64) -> io::Result<()> {
+    let mut old = File::open(path).map_err(|e| {
         io::Error::new(
             e.kind(),
             format!(
@@ -96,7 +120,7 @@ pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
             ),
         )
     })?;
-    let now = f.metadata()?.len();
+    let now = old.metadata()?.len();
     if now < len {
         return Err(io::Error::new(
             io::ErrorKind::InvalidData,
@@ -106,6 +130,60 @@ pub fn truncate_file(path: &Path, len: u64) -> io::Result<()> {
             ),
         ));
     }
-    f.set_len(len)?;
-    f.sync_data()
+    let tmp = temp_name(path);
+    let copied = File::create(&tmp).and_then(|mut new| {
+        let n = io::copy(&mut (&mut old).take(len), &mut new)?;
+        if n != len {
+            return Err(io::Error::new(
+                io::ErrorKind::UnexpectedEof,
+                format!("{} ended after {n} of {len} bytes", path.display()),
+            ));
+        }
+        new.sync_all()
+    });
+    if let Err(e) = copied {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(io::Error::new(e.kind(), format!("{}: {e}", tmp.display())));
+    }
+    rename_into_place(&tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::fs::OpenOptions;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("panda_rl_files_{name}_{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn cut_back_keeps_the_prefix_and_fences_off_an_old_writer() {
+        let d = scratch("cut_back");
+        let p = d.join("log.csv");
+        std::fs::write(&p, b"h\n1\n2\n3\n").unwrap();
+        let mut stale = OpenOptions::new().append(true).open(&p).unwrap();
+        cut_back(&p, 4).unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"h\n1\n");
+        // The old descriptor's late row lands in the replaced file, not in the live one.
+        stale.write_all(b"9\n").unwrap();
+        let mut live = OpenOptions::new().append(true).open(&p).unwrap();
+        live.write_all(b"2\n").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"h\n1\n2\n");
+        assert_eq!(
+            std::fs::read_dir(&d).unwrap().count(),
+            1,
+            "a temporary file stayed"
+        );
+        let err = cut_back(&p, 7).unwrap_err().to_string();
+        assert!(
+            err.contains("has 6 bytes but the checkpoint recorded 7"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read(&p).unwrap(), b"h\n1\n2\n");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
 }

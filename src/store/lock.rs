@@ -6,7 +6,9 @@
 //! reply is caught by the link count). The file records host, boot id, pid, process start
 //! time, Slurm job and a heartbeat (Unix seconds) that a thread of the holder rewrites in place
 //! every [`Timing::heartbeat`]. The holder checks before each write that `train.lock` is still
-//! its own inode. Another process breaks the lock only when the holder is provably gone: its
+//! its own inode, and a resumer cuts the logs back into new files, so that a holder frozen
+//! between its check and its write (SIGSTOP, a suspended VM) appends only to files nobody
+//! reads any more. Another process breaks the lock only when the holder is provably gone: its
 //! pid no longer runs on the same host and boot, its Slurm job is no longer running (asked
 //! from a task of the same cluster), or its
 //! heartbeat is older than [`Timing::stale`] (`PANDA_RL_LOCK_STALE_SECONDS`, default 600).
