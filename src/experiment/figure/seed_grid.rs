@@ -95,15 +95,26 @@ struct SeedGrid<'a> {
     panels: Vec<(String, Vec<BandSeries>)>,
 }
 
-fn write_seed_grid(png: &Path, r: &Report, grid: &SeedGrid) -> Result<()> {
+const TITLE_X: i32 = 12;
+
+fn title_font() -> FontDesc<'static> {
+    ("sans-serif", 16).into_font()
+}
+
+/// Draws `grid` to `png`, x from 0 to `max_episode`.
+fn write_seed_grid(png: &Path, max_episode: u64, grid: &SeedGrid) -> Result<()> {
     register_font()?;
     let cols = grid.panels.len().clamp(1, 4);
     let rows = grid.panels.len().div_ceil(cols).max(1);
-    let size = (320 * cols as u32, 50 + 230 * rows as u32);
+    // Wide enough for the title (a one-panel grid would cut it off).
+    let title_width = title_font()
+        .box_size(&grid.title)
+        .map_or(0, |(w, _)| w + 2 * TITLE_X as u32);
+    let size = ((320 * cols as u32).max(title_width), 50 + 230 * rows as u32);
     draw_to(png, |tmp| {
         draw_seed_grid_on(
             BitMapBackend::new(tmp, size).into_drawing_area(),
-            r,
+            max_episode as f64,
             grid,
             (rows, cols),
         )
@@ -122,7 +133,7 @@ pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
         y_desc: "success rate",
         panels: seed_panels(&r.runs, &r.tasks, &r.variants, r.window),
     };
-    write_seed_grid(&dir.join("seeds.png"), r, &grid)
+    write_seed_grid(&dir.join("seeds.png"), longest_budget(r), &grid)
 }
 
 /// Episodes per point of loss.png: about 20 points over the longest budget.
@@ -156,13 +167,13 @@ pub fn draw_losses(r: &Report, dir: &Path) -> Result<bool> {
         y_desc: "log10 of the loss",
         panels,
     };
-    write_seed_grid(&dir.join("loss.png"), r, &grid)?;
+    write_seed_grid(&dir.join("loss.png"), longest_budget(r), &grid)?;
     Ok(true)
 }
 
 fn draw_seed_grid_on<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
-    r: &Report,
+    max_episode: f64,
     grid: &SeedGrid,
     (rows, cols): (usize, usize),
 ) -> Result<()>
@@ -176,11 +187,10 @@ where
     title_area
         .draw(&Text::new(
             grid.title.clone(),
-            (12, 14),
-            ("sans-serif", 16).into_font().color(&BLACK),
+            (TITLE_X, 14),
+            title_font().color(&BLACK),
         ))
         .map_err(e)?;
-    let max_episode = longest_budget(r) as f64;
     for (area, (title, series)) in body.split_evenly((rows, cols)).iter().zip(&grid.panels) {
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 14))
@@ -199,6 +209,39 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_one_panel_grid_is_wide_enough_for_its_title() {
+        let dir = std::env::temp_dir().join(format!("panda_rl_seed_grid_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let png_path = dir.join("grid.png");
+        let grid = SeedGrid {
+            title: format!("study: {}", "a long title ".repeat(8)),
+            y_range: 0.0..1.0,
+            y_desc: "y",
+            panels: vec![("task: variant".into(), Vec::new())],
+        };
+        write_seed_grid(&png_path, 100, &grid).unwrap();
+        let decoder = png::Decoder::new(std::fs::File::open(&png_path).unwrap());
+        let mut reader = decoder.read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size()];
+        let frame = reader.next_frame(&mut buf).unwrap();
+        assert_eq!(frame.color_type, png::ColorType::Rgb);
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        assert_eq!(h, 50 + 230);
+        // The rightmost inked pixel of the title band keeps a margin to the right edge.
+        let rightmost = (0..40)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| buf[3 * (y * w + x)..3 * (y * w + x) + 3] != [255, 255, 255])
+            .map(|(x, _)| x)
+            .max()
+            .expect("the title is drawn");
+        assert!(
+            w > 320 && rightmost + 8 < w,
+            "width {w}, title ends at {rightmost}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
     #[test]
     fn seed_panels_hold_each_runs_smoothed_curve_per_task_and_variant() {
         let run = |task: &str, variant: &str, seed: u64, xs: &[f64]| RunData {
