@@ -4,7 +4,9 @@
 # did; sensitivity_long then found tau 0.001 only postponed the collapse (seed 0 fell after
 # episode 1620). This runs sensitivity's two lr 1e-4 variants (same names, seeds and settings)
 # for 2000 episodes; nothing depends on the budget, so their first 1000 episodes are those of
-# sensitivity's runs. lr_location 3e-6 (the steadier at 1000 episodes) runs first.
+# sensitivity's runs where OpenBLAS uses the same kernels: sensitivity ran on an AVX2 CPU, so
+# on an AVX-512 one run this with OPENBLAS_CORETYPE=Haswell (results/sensitivity_long_lr/ did).
+# lr_location 3e-6 (the steadier at 1000 episodes) runs first.
 # Cost: 6 runs, each expected to take about as long as sensitivity_long's (1093-1315 s).
 name: sensitivity_long_lr
 out: runs/sensitivity_long_lr

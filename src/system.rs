@@ -91,14 +91,25 @@ pub fn versions() -> Versions {
     }
 }
 
-/// "rbf kernel <path>; bf16 <hardware>; blas threads <n>": what a run's arithmetic ran on.
+/// "rbf kernel <path>; bf16 <hardware>; blas threads <n>; blas core <core>": what a run's
+/// arithmetic ran on.
 pub fn cpu_paths() -> String {
     format!(
-        "rbf kernel {}; bf16 {}; blas threads {}",
+        "rbf kernel {}; bf16 {}; blas threads {}; blas core {}",
         crate::agent::rbf_kernel::KernelPath::detect().name(),
         bf16_hardware(),
-        blas_threads()
+        blas_threads(),
+        blas_core()
     )
+}
+
+/// The environment variable that makes OpenBLAS use one CPU's kernels instead of the widest
+/// this CPU has; they round differently, so it changes a run's bytes.
+pub const BLAS_CORE_VAR: &str = "OPENBLAS_CORETYPE";
+
+/// "blas core NAME" as this process's environment forced it ("auto" when OpenBLAS picks).
+pub fn blas_core() -> String {
+    std::env::var(BLAS_CORE_VAR).unwrap_or_else(|_| "auto".into())
 }
 
 /// The CPU's bf16 matrix support LibTorch's oneDNN can use: "AMX-BF16", "AVX512-BF16" or

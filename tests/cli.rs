@@ -140,6 +140,31 @@ fn versions_and_dash_dash_version_print_what_a_run_records() {
     assert_eq!(lines[4], format!("CPU {}", s("cpu")));
 }
 
+/// OpenBLAS's forced core (which changes the bytes on a CPU wider than that core) is part of
+/// what a run records; unset, OpenBLAS picks and the record says so.
+#[test]
+fn a_forced_blas_core_is_recorded() {
+    let cpu_line = |core: Option<&str>| {
+        let mut cmd = runner();
+        cmd.arg("versions").env_remove("OPENBLAS_CORETYPE");
+        if let Some(c) = core {
+            cmd.env("OPENBLAS_CORETYPE", c);
+        }
+        let out = ok(&cmd.output().unwrap());
+        out.lines().nth(4).unwrap().to_string()
+    };
+    assert!(
+        cpu_line(None).ends_with("; blas core auto"),
+        "{}",
+        cpu_line(None)
+    );
+    let forced = cpu_line(Some("Haswell"));
+    assert!(
+        forced.contains("; blas threads 1; blas core Haswell"),
+        "{forced}"
+    );
+}
+
 /// A short reach_target run that saves its episodes (rendering needs a Panda scene).
 fn panda_run(name: &str) -> std::path::PathBuf {
     let d = scratch(name);
