@@ -94,7 +94,7 @@ where
             .y_label_area_size(45)
             .build_cartesian_2d(0f64..max_episode, 0f64..1.0)
             .map_err(e)?;
-        draw_mesh(&mut chart, "episodes".into(), 0, "success rate").map_err(e)?;
+        draw_mesh(&mut chart, "episodes".into(), (0, X_LABELS), "success rate").map_err(e)?;
         // A variant keeps its colour in every panel, also where it has no curve yet.
         let series: Vec<(BandSeries, RGBColor)> = r
             .variants
@@ -137,11 +137,14 @@ fn draw_to(path: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
 
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// The grid, axis descriptions and tick labels every chart here has.
+/// plotters' default number of x tick labels, at most.
+const X_LABELS: usize = 11;
+
+/// The grid, axis descriptions and tick labels (at most `x_labels` on x) every chart here has.
 fn draw_mesh<DB: DrawingBackend>(
     chart: &mut Chart<DB>,
     x_desc: String,
-    x_digits: usize,
+    (x_digits, x_labels): (usize, usize),
     y_desc: &str,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     chart
@@ -149,6 +152,7 @@ fn draw_mesh<DB: DrawingBackend>(
         .light_line_style(WHITE)
         .bold_line_style(BLACK.mix(0.12))
         .x_desc(x_desc)
+        .x_labels(x_labels)
         .x_label_formatter(&|x| format!("{x:.*}", x_digits))
         .y_desc(y_desc)
         .label_style(("sans-serif", 12))
@@ -290,7 +294,7 @@ where
         .build_cartesian_2d(0f64..c.x_max.max(1e-9), 0f64..1.0)
         .map_err(e)?;
     let x_desc = format!("{}    ({})", c.x_desc, c.subtitle);
-    draw_mesh(&mut chart, x_desc, c.x_digits, c.y_desc).map_err(e)?;
+    draw_mesh(&mut chart, x_desc, (c.x_digits, X_LABELS), c.y_desc).map_err(e)?;
     draw_in_palette_order(&mut chart, &c.series, SeriesLabelPosition::UpperRight).map_err(e)?;
     root.present().map_err(e)?;
     Ok(())

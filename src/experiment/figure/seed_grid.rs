@@ -1,6 +1,8 @@
 //! seeds.png and loss.png: a grid of panels, one per task and variant, one line per seed.
 
-use super::{draw_in_palette_order, draw_mesh, draw_to, longest_budget, register_font, BandSeries};
+use super::{
+    draw_in_palette_order, draw_mesh, draw_to, longest_budget, register_font, BandSeries, X_LABELS,
+};
 use crate::experiment::report::{Report, RunData};
 use anyhow::{anyhow, Result};
 use plotters::coord::Shift;
@@ -121,6 +123,20 @@ fn write_seed_grid(png: &Path, max_episode: u64, grid: &SeedGrid) -> Result<()> 
     })
 }
 
+fn tick_font() -> FontDesc<'static> {
+    ("sans-serif", 12).into_font()
+}
+
+/// At most as many x tick labels as fit side by side in `plot_width` pixels, each as wide as
+/// the widest ("2000" for 2000 episodes) plus a gap; plotters' default where all fit.
+fn x_label_count(plot_width: u32, max_episode: f64) -> usize {
+    const GAP: u32 = 6;
+    let widest = tick_font()
+        .box_size(&format!("{max_episode:.0}"))
+        .map_or(0, |(w, _)| w);
+    ((plot_width / (widest + GAP)) as usize).clamp(2, X_LABELS)
+}
+
 /// seeds.png in `dir`: every run's smoothed greedy success, one panel per task and variant, so
 /// that a seed's rise and fall shows where the mean curve would hide it.
 pub fn draw_seeds(r: &Report, dir: &Path) -> Result<()> {
@@ -199,7 +215,8 @@ where
             .y_label_area_size(40)
             .build_cartesian_2d(0f64..max_episode, grid.y_range.clone())
             .map_err(e)?;
-        draw_mesh(&mut chart, "episodes".into(), 0, grid.y_desc).map_err(e)?;
+        let x_labels = x_label_count(chart.plotting_area().dim_in_pixel().0, max_episode);
+        draw_mesh(&mut chart, "episodes".into(), (0, x_labels), grid.y_desc).map_err(e)?;
         draw_in_palette_order(&mut chart, series, SeriesLabelPosition::UpperLeft).map_err(e)?;
     }
     root.present().map_err(e)?;
@@ -209,6 +226,30 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The labels plotters places over 0..max in a 320-pixel panel's plot never overlap, and a
+    /// panel with room keeps the default count.
+    #[test]
+    fn tick_labels_fit_their_panel() {
+        use plotters::coord::ranged1d::Ranged;
+        use plotters::coord::types::RangedCoordf64;
+        register_font().unwrap();
+        let plot_width = 320 - 40 - 2 * 6;
+        for max in [100.0, 500.0, 1000.0, 2000.0, 30000.0] {
+            let n = x_label_count(plot_width, max);
+            let ticks = RangedCoordf64::from(0.0..max).key_points(n);
+            let widest = tick_font().box_size(&format!("{max:.0}")).unwrap().0;
+            assert!(ticks.len() >= 2, "{max}: {ticks:?}");
+            assert!(
+                ticks.len() as u32 * widest < plot_width,
+                "{max}: {} labels of {widest} px in {plot_width} px",
+                ticks.len()
+            );
+        }
+        assert_eq!(x_label_count(plot_width, 100.0), X_LABELS);
+        assert!(x_label_count(plot_width, 2000.0) < X_LABELS);
+        assert_eq!(x_label_count(4 * plot_width, 2000.0), X_LABELS);
+    }
 
     #[test]
     fn a_one_panel_grid_is_wide_enough_for_its_title() {
