@@ -235,7 +235,7 @@ mod tests {
         use plotters::coord::types::RangedCoordf64;
         register_font().unwrap();
         let plot_width = 320 - 40 - 2 * 6;
-        for max in [100.0, 500.0, 1000.0, 2000.0, 30000.0] {
+        for max in [50.0, 100.0, 500.0, 1000.0, 2000.0, 30000.0] {
             let n = x_label_count(plot_width, max);
             let ticks = RangedCoordf64::from(0.0..max).key_points(n);
             let widest = tick_font().box_size(&format!("{max:.0}")).unwrap().0;
@@ -246,7 +246,7 @@ mod tests {
                 ticks.len()
             );
         }
-        assert_eq!(x_label_count(plot_width, 100.0), X_LABELS);
+        assert_eq!(x_label_count(plot_width, 50.0), X_LABELS);
         assert!(x_label_count(plot_width, 2000.0) < X_LABELS);
         assert_eq!(x_label_count(4 * plot_width, 2000.0), X_LABELS);
     }
