@@ -153,11 +153,8 @@ fn a_forced_blas_core_is_recorded() {
         let out = ok(&cmd.output().unwrap());
         out.lines().nth(4).unwrap().to_string()
     };
-    assert!(
-        cpu_line(None).ends_with("; blas core auto"),
-        "{}",
-        cpu_line(None)
-    );
+    let auto = cpu_line(None);
+    assert!(auto.ends_with("; blas core auto"), "{auto}");
     let forced = cpu_line(Some("Haswell"));
     assert!(
         forced.contains("; blas threads 1; blas core Haswell"),

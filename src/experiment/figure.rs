@@ -140,6 +140,11 @@ type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoor
 /// plotters' default number of x tick labels, at most.
 const X_LABELS: usize = 11;
 
+/// The font of every chart's tick labels.
+fn tick_font() -> FontDesc<'static> {
+    ("sans-serif", 12).into_font()
+}
+
 /// The grid, axis descriptions and tick labels (at most `x_labels` on x) every chart here has.
 fn draw_mesh<DB: DrawingBackend>(
     chart: &mut Chart<DB>,
@@ -155,7 +160,7 @@ fn draw_mesh<DB: DrawingBackend>(
         .x_labels(x_labels)
         .x_label_formatter(&|x| format!("{x:.*}", x_digits))
         .y_desc(y_desc)
-        .label_style(("sans-serif", 12))
+        .label_style(tick_font())
         .draw()
 }
 

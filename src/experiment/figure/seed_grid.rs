@@ -1,7 +1,8 @@
 //! seeds.png and loss.png: a grid of panels, one per task and variant, one line per seed.
 
 use super::{
-    draw_in_palette_order, draw_mesh, draw_to, longest_budget, register_font, BandSeries, X_LABELS,
+    draw_in_palette_order, draw_mesh, draw_to, longest_budget, register_font, tick_font,
+    BandSeries, X_LABELS,
 };
 use crate::experiment::report::{Report, RunData};
 use anyhow::{anyhow, Result};
@@ -121,10 +122,6 @@ fn write_seed_grid(png: &Path, max_episode: u64, grid: &SeedGrid) -> Result<()> 
             (rows, cols),
         )
     })
-}
-
-fn tick_font() -> FontDesc<'static> {
-    ("sans-serif", 12).into_font()
 }
 
 /// At most as many x tick labels as fit side by side in `plot_width` pixels, each as wide as
