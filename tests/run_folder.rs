@@ -1,5 +1,5 @@
-//! Run-folder reliability: transient errors never delete a run, logs without a checkpoint are
-//! not silently wiped.
+//! Run-folder reliability: transient errors never delete a run, logs whose checkpoint was lost
+//! are not silently wiped, a run that never checkpointed starts over by itself.
 
 mod common;
 
@@ -85,6 +85,8 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
     let d = scratch("restart_missing_ckpt");
     write(&d.join("run.yaml"), &spec(20));
     until(&d, 10);
+    // A run that has checkpointed no longer says it never did.
+    assert!(!d.join("checkpoint.none").exists());
     std::fs::remove_file(d.join("checkpoint.bin")).unwrap();
     let before = snapshot(&d);
     let (code, err) = train_err(&d);
@@ -97,6 +99,61 @@ fn logs_without_a_checkpoint_are_refused_unless_restart() {
     assert_eq!(before, snapshot(&d));
     common::succeeds(runner().args(["train", "--quiet", "--restart"]).arg(&d));
     assert_same_run_output(&full, &d, "resumed run");
+}
+
+/// `runner train` with `PANDA_RL_KILL_AT=kill_at`, which must SIGKILL it.
+fn killed_at(d: &Path, kill_at: &str) {
+    use std::os::unix::process::ExitStatusExt;
+    let out = runner()
+        .args(["train", "--quiet"])
+        .arg(d)
+        .env("PANDA_RL_KILL_AT", kill_at)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.signal(), Some(9), "{kill_at}: {:?}", out.status);
+}
+
+/// Killed before its first checkpoint, a run holds `checkpoint.none` beside its logs and starts
+/// over by itself; killed right after the first checkpoint's rename it resumes from that
+/// checkpoint (and drops the marker); both end with the uninterrupted run's bytes.
+#[test]
+fn a_run_killed_before_its_first_checkpoint_starts_over_by_itself() {
+    let full = scratch("never_ckpt_full");
+    write(&full.join("run.yaml"), &spec(20));
+    train(&full);
+    assert!(!full.join("checkpoint.none").exists());
+
+    let d = scratch("never_ckpt_killed");
+    write(&d.join("run.yaml"), &spec(20));
+    killed_at(&d, "append:train.csv:3");
+    assert!(d.join("checkpoint.none").exists() && !d.join("checkpoint.bin").exists());
+    assert!(
+        std::fs::read_to_string(d.join("train.csv"))
+            .unwrap()
+            .lines()
+            .count()
+            >= 3
+    );
+    let out = common::succeeds(runner().args(["train", "--quiet"]).arg(&d));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("stopped before its first checkpoint"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_same_run_output(&full, &d, "started over");
+    assert!(!d.join("checkpoint.none").exists());
+
+    let d = scratch("first_ckpt_renamed");
+    write(&d.join("run.yaml"), &spec(20));
+    killed_at(&d, "checkpoint_renamed:1");
+    assert!(d.join("checkpoint.none").exists() && d.join("checkpoint.bin").exists());
+    train(&d);
+    assert!(!d.join("checkpoint.none").exists());
+    assert_same_run_output(&full, &d, "resumed after the first checkpoint");
+    let sessions: Vec<Session> =
+        serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
+    let starts: Vec<u64> = sessions.iter().map(|s| s.from_episode).collect();
+    assert_eq!(starts, vec![0, 5]);
 }
 
 /// The run's train command with `PANDA_RL_MJCF_DIR` set: (exit code, stderr).

@@ -418,6 +418,59 @@ fn rejected_submission_records_no_job_and_leaves_folders_consistent() {
     assert!(stdout.contains("2 in this array (--array=0-1)"), "{stdout}");
 }
 
+/// A trainer SIGKILLed with no signal before it, inside its first checkpoint interval (an OOM
+/// kill, a dead node): the resubmitted task starts the run over by itself and finishes it with
+/// the local backend's bytes.
+#[test]
+fn a_task_killed_before_its_first_checkpoint_is_resubmitted_and_finishes() {
+    let d = scratch("slurm_first_interval");
+    let variants = ["k"];
+    let episodes = 1500;
+    write(
+        &d.join("sweep.yaml"),
+        &sweep_yaml("first", &variants, "[4]", episodes, 1000),
+    );
+    local_sweep(&d, "local");
+    submit(&d, "cluster", &[]);
+    let out = d.join("cluster");
+    let runs = run_dirs(&out, &variants, &[4]);
+    let run = &runs[0];
+    poll(
+        "the run to start",
+        Duration::from_secs(120),
+        || diagnose(&out, &runs),
+        || status(run).is_some_and(|s| s.state == RunState::Running && s.episode >= 5),
+    );
+    let pid = status(run).unwrap().pid;
+    let kill = Command::new("kill")
+        .args(["-KILL", &pid.to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    assert!(
+        !run.join("checkpoint.bin").exists() && run.join("checkpoint.none").exists(),
+        "the kill must land before the first checkpoint"
+    );
+    poll(
+        "the killed task to end",
+        Duration::from_secs(60),
+        || diagnose(&out, &runs),
+        || no_active_task(&out),
+    );
+    assert!(!finished(run, episodes));
+    let stdout = submit(&d, "cluster", &[]);
+    assert!(stdout.contains("(--array=0)"), "{stdout}");
+    wait_finished(&out, &runs, episodes);
+    same_results(run, &run_dirs(&d.join("local"), &variants, &[4])[0]);
+    let second = submissions(&out)[1].job_id.clone();
+    let log = std::fs::read_to_string(out.join(format!("slurm/logs/first_{second}_0.out")));
+    let log = log.unwrap();
+    assert!(
+        log.contains("stopped before its first checkpoint") && log.contains("exit code 0"),
+        "{log}"
+    );
+}
+
 /// The runner with the cluster's SLURM_CONF in `dir`, `PATH` starting with `first` if given.
 fn runner_with_path(dir: &Path, first: Option<&Path>) -> Command {
     let mut c = runner_in(dir);

@@ -11,6 +11,7 @@ use crate::rng::derive_seed;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
+use crate::store::fault;
 use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{write_status, RunDir, RunState, Session, Status};
@@ -126,6 +127,8 @@ struct Run {
     eval_log: CsvLog,
     episode_log: EpisodeLog,
     lock: Option<RunLock>,
+    /// `checkpoint.none` is in the folder: the first checkpoint removes it.
+    first_checkpoint_pending: bool,
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
@@ -186,7 +189,8 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         }
     };
 
-    let state = if present(&rd.checkpoint())? {
+    let first_checkpoint_pending = !present(&rd.checkpoint())?;
+    let state = if !first_checkpoint_pending {
         if let Some(last) = sessions.last() {
             if last.mjcf != mjcf {
                 bail!(
@@ -228,8 +232,11 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         if state.episodes_len > 0 || present(&rd.episodes())? {
             cut_back(&rd.episodes(), state.episodes_len)?;
         }
+        // Left by a process killed between its first checkpoint's rename and the removal.
+        remove_if_present(&rd.no_checkpoint_yet())?;
         state
     } else {
+        let never_checkpointed = present(&rd.no_checkpoint_yet())?;
         let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
         let mut found = Vec::new();
         for p in &logs {
@@ -242,7 +249,7 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
                 );
             }
         }
-        if !found.is_empty() && !restart {
+        if !found.is_empty() && !restart && !never_checkpointed {
             bail!(
                 "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
                  restore the checkpoint, or pass --restart to delete them and start at episode 0",
@@ -250,12 +257,20 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
                 found.join(", ")
             );
         }
+        if !found.is_empty() && never_checkpointed {
+            eprintln!(
+                "note: {} stopped before its first checkpoint: starting over at episode 0 \
+                 (its seed writes the same rows again)",
+                rd.root.display()
+            );
+        }
+        // Before any log row: from here until the first checkpoint, logs may be regenerated.
+        if !never_checkpointed {
+            write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
+                .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
+        }
         for p in &logs {
-            match std::fs::remove_file(p) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(e) => return Err(e).with_context(|| format!("cannot delete {}", p.display())),
-            }
+            remove_if_present(p)?;
         }
         LoopState {
             episode: 0,
@@ -293,7 +308,20 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         eval_log,
         episode_log,
         lock: None,
+        first_checkpoint_pending,
     })
+}
+
+/// What `checkpoint.none` says to a person who finds it.
+const NO_CHECKPOINT_YET: &str = "This run has not written its first checkpoint yet. If it \
+    stops before then, it starts over at episode 0 (its seed writes the same rows again).\n";
+
+fn remove_if_present(p: &Path) -> Result<()> {
+    match std::fs::remove_file(p) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("cannot delete {}", p.display())),
+    }
 }
 
 /// Runs one episode; returns (return, length, success, stats, saved episode if recording).
@@ -341,6 +369,7 @@ fn run_episode(
             s.achieved_goals.extend_from_slice(&step.obs.achieved_goal);
         }
         if explore {
+            fault::point("train_step");
             stats.add(agent.observe(&Transition {
                 obs: &obs,
                 action: &action,
@@ -423,7 +452,14 @@ impl Run {
             let _ = std::fs::remove_file(&tmp);
             return Err(e);
         }
-        rename_into_place(&tmp, &path).with_context(cannot)
+        fault::point("checkpoint_written");
+        rename_into_place(&tmp, &path).with_context(cannot)?;
+        fault::point("checkpoint_renamed");
+        if self.first_checkpoint_pending {
+            remove_if_present(&self.rd.no_checkpoint_yet())?;
+            self.first_checkpoint_pending = false;
+        }
+        Ok(())
     }
 
     /// Writes status.json unless this process has lost the lock.
@@ -444,6 +480,7 @@ impl Run {
                     .eval
                     .then_some((EpisodeKind::Eval, self.state.episode, i));
             let r = run_episode(&mut self.eval_env, self.agent.as_mut(), seed, false, record)?;
+            fault::point("eval_episode");
             self.state.reset_retries += u64::from(self.eval_env.last_reset_retries());
             successes += r.success as u64;
             ret += r.ret;

@@ -80,6 +80,9 @@ pub fn append_whole(
     bytes: &[u8],
     expected: &mut u64,
 ) -> io::Result<()> {
+    super::fault::torn_append(path, bytes, |half| {
+        let _ = file.write_all(half).and_then(|()| file.flush());
+    });
     match file.write_all(bytes).and_then(|()| file.flush()) {
         Ok(()) => {
             *expected += bytes.len() as u64;

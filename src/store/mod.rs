@@ -4,6 +4,7 @@
 //! - [`codec`]: the little-endian binary encoding of checkpoints and saved episodes.
 //! - [`checkpoint`]: the checkpoint file (named sections, checksummed).
 //! - [`files`]: atomic writes, whole appends, cut-backs, existence checks.
+//! - [`fault`]: kill points for crash tests (`PANDA_RL_KILL_AT`).
 //! - [`csv`]: the append-only CSV logs (`train.csv`, `eval.csv`) and their reader.
 //! - [`episodes`]: the saved-episode file (`episodes.bin`).
 //! - [`lock`]: the run folder's lock (`train.lock`).
@@ -13,6 +14,7 @@ pub mod checkpoint;
 pub mod codec;
 pub mod csv;
 pub mod episodes;
+pub mod fault;
 pub mod files;
 pub mod lock;
 pub mod run_folder;

@@ -3,7 +3,9 @@
 //!
 //! The folder holds `run.yaml` (the resolved spec, the only input), `status.json`,
 //! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin`, `episodes.bin`, `train.log`
-//! and, while a process trains it, `train.lock`.
+//! and, while a process trains it, `train.lock`. From a fresh start until its first checkpoint
+//! it also holds `checkpoint.none`, which tells "never checkpointed" (start over: the seed
+//! writes the same rows again) from "checkpoint lost" (refuse).
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -37,6 +39,10 @@ impl RunDir {
     }
     pub fn checkpoint(&self) -> PathBuf {
         self.root.join("checkpoint.bin")
+    }
+    /// Present from a fresh start until the first checkpoint is in place.
+    pub fn no_checkpoint_yet(&self) -> PathBuf {
+        self.root.join("checkpoint.none")
     }
     pub fn episodes(&self) -> PathBuf {
         self.root.join("episodes.bin")
