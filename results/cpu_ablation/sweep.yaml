@@ -1,12 +1,12 @@
 # The paper's ablation (its lower row) at CPU scale: RBF-DQN, +HER (final + future, k = 4),
-# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: about 9 run-hours, 4.5 hours on 2
-# cores (projected from its first two tasks at commit 19d0e1b: Reach Target 2.28 run-hours,
-# Push Button 1.44; README, "Configs").
+# +PER, +HER+PER on all five tasks, 3 seeds: 60 runs. Cost: 7.95 run-hours measured at commit
+# 19d0e1b, 4.0 hours on 2 cores (README, "Configs"; results in results/cpu_ablation/).
+# (This header was corrected after the run, as configs/cpu_ablation.yaml's was; the settings
+# below are those the study ran.)
 # Differences from the paper's protocol (configs/ablation.yaml), and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget.
 # - The small learner of configs/cpu_study.yaml (100 centroids, 256-wide layers; paper 500,
-#   512), with 60 updates of batch 128 per episode (cpu_study: 100 of 256; paper 1000 of 256):
-#   under a third of cpu_study's update compute per episode, to fit the budget.
+#   512), with cpu_study's 60 updates of batch 128 per episode (paper 1000 of 256): the budget.
 # - cpu_study's RBF-DQN settings otherwise (beta 1, lr 3e-4 / 3e-5, gamma 0.95, double-Q
 #   target, Gaussian exploration std 0.2, 1000 warm-up transitions): the paper's settings cost
 #   about 130 s per episode here, and cpu_study's are the ones measured to learn on this
