@@ -1,5 +1,5 @@
-# The paper's question at CPU scale (its upper row): does RBF-DQN need fewer episodes than TD3,
-# SAC and PPO? All five tasks, 3 seeds, 500 episodes of at most 100 steps: 75 runs, 5.5
+# With HER for every off-policy learner, at CPU scale: does RBF-DQN+HER need fewer episodes than
+# TD3+HER, SAC+HER and PPO? (Not the paper's upper row, where no learner has HER.) All five tasks, 3 seeds, 500 episodes of at most 100 steps: 75 runs, 5.5
 # run-hours measured at commit 19d0e1b (2.8 hours on 2 cores; README, "Configs").
 # Differences from the paper's protocol, and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget (issue 17: at most 8
@@ -18,7 +18,8 @@
 #   normalisation its Q-values diverged in our trials) and uses beta 1, lr 3e-4 / 3e-5 and a
 #   double-Q target.
 # - Two RBF-DQN variants: rbf_dqn_her explores with Gaussian noise (std 0.2), tuned here;
-#   rbf_dqn_her_epsilon keeps the paper's epsilon-greedy schedule, epsilon = 1/episode^(1/5)
+#   rbf_dqn_her_epsilon explores epsilon-greedily, epsilon = 1/episode^(1/5) (our schedule, see
+#   README)
 #   (still 0.29 at episode 500).
 # - PPO: stable-baselines3 defaults with input normalisation (no HER: it is on-policy).
 # - CQN and DecQN are not in this study (they are in configs/baselines.yaml): at this budget

@@ -13,7 +13,7 @@
 #   observation ends with a copy of the episode's goal, which a relabelled goal contradicts
 #   (`goal_in_observation: true`; the copy is what Reach Target's observation held then).
 # Cost: 13 variants x 3 seeds = 39 runs of about 650 s each (twice cpu_study's RBF-DQN+HER
-# runs, 310-350 s at commit 19d0e1b, README "Configs"), about 7 core-hours, 3.5 hours on 2
+# runs on Push Button, 302-370 s at commit 19d0e1b, README "Configs"), about 7 core-hours, 3.5 hours on 2
 # cores, resumable over several sittings (scripts/publish-study.sh). Variants run in file order,
 # the one-run suspects first, so a partial study covers as many suspects as it can.
 name: sensitivity

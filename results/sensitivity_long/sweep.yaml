@@ -1,8 +1,8 @@
 # Is the slower target network's stability lasting or only later? (issue 17, after
 # configs/sensitivity.yaml.) There, tau 0.001 kept all 3 seeds of RBF-DQN+HER stable on Reach
 # Target for 1000 episodes, but it also learned slower: its smoothed success first reached 1.0
-# at episodes 580-680 (base's seeds: 400-580), and the collapses seen began up to about 340
-# episodes after a run first reached 1.0, so one as late would fall near episode 1000. This runs the
+# at episodes 580-680 (base's seeds: 400-580), and the collapses seen began (last evaluation within
+# 0.05 of the peak) up to 300 episodes after a run first reached 1.0 (results/check_claims.txt), so one as late would fall near episode 1000. This runs the
 # same variant (same name, seeds and settings) for 2000 episodes; nothing depends on the
 # budget, so its first 1000 episodes are those of sensitivity's runs.
 # Cost: 3 runs of about 1200 s (twice sensitivity's 545-590 s for tau 0.001), about 1 core-hour,
