@@ -41,6 +41,13 @@ pub fn write_temp(path: &Path, bytes: &[u8]) -> io::Result<PathBuf> {
 pub fn rename_into_place(tmp: &Path, path: &Path) -> io::Result<()> {
     if let Err(e) = std::fs::rename(tmp, path) {
         let _ = std::fs::remove_file(tmp);
+        // A filesystem that cannot rename over a file at all is named (with what the run
+        // needs); any other error stays as it is (ENOSPC is recognised by its errno).
+        if super::fs_caps::is_unsupported(&e) {
+            let existing = std::fs::symlink_metadata(path).is_ok();
+            let why = super::fs_caps::rename_message(tmp, path, existing, &e);
+            return Err(io::Error::new(e.kind(), why));
+        }
         return Err(e);
     }
     if let Some(dir) = path.parent() {

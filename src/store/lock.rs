@@ -12,7 +12,13 @@
 //! pid no longer runs on the same host and boot, its Slurm job is no longer running (asked
 //! from a task of the same cluster), or its
 //! heartbeat is older than [`Timing::stale`] (`PANDA_RL_LOCK_STALE_SECONDS`, default 600).
+//!
+//! Taking the lock also checks that the filesystem has what this needs ([`fs_caps`]): rename
+//! over an existing file, hard links, and one device and inode number with a link count of 2
+//! for the two names of the linked file. A filesystem without them (sshfs, some FUSE and
+//! cluster filesystems) fails the run before anything is written, naming the call that failed.
 
+use super::fs_caps;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::fs::File;
@@ -314,6 +320,11 @@ impl RunLock {
             let _ = std::fs::remove_file(&tmp);
             e
         };
+        // What the run needs from the filesystem besides the link, asked before anything is
+        // written: rename over an existing file.
+        let mut probe = lock.as_os_str().to_owned();
+        probe.push(format!(".{}.probe", process_suffix()));
+        fs_caps::check_rename(dir, Path::new(&probe), &tmp)?;
         for _ in 0..10 {
             let file = std::fs::OpenOptions::new()
                 .create(true)
@@ -331,17 +342,20 @@ impl RunLock {
                 // A link whose reply was lost still counts (NFS).
                 Err(_) if file.metadata().is_ok_and(|m| m.nlink() == 2) => true,
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => false,
-                Err(e) => {
-                    return Err(cleanup(anyhow::Error::new(e).context(format!(
-                        "cannot create {} (the filesystem must support hard links)",
-                        lock.display()
-                    ))))
-                }
+                Err(e) => return Err(cleanup(fs_caps::link_failed(dir, &tmp, lock, &e))),
             };
-            let _ = std::fs::remove_file(&tmp);
             if linked {
+                // A filesystem whose link is not one file (sshfs numbers each name apart) would
+                // leave every later check failing: say so now, and take the new name back (it
+                // is ours: the link made it).
+                if let Err(e) = fs_caps::check_link(dir, &file, &tmp, lock) {
+                    let _ = std::fs::remove_file(lock);
+                    return Err(cleanup(e));
+                }
+                let _ = std::fs::remove_file(&tmp);
                 return Ok(RunLock::start(lock, shown, file, info, timing));
             }
+            let _ = std::fs::remove_file(&tmp);
             let held = match read(lock, 3) {
                 Ok(Some(h)) => h,
                 Ok(None) => continue, // released meanwhile

@@ -7,6 +7,7 @@
 //! - [`csv`]: the append-only CSV logs (`train.csv`, `eval.csv`) and their reader.
 //! - [`episodes`]: the saved-episode file (`episodes.bin`).
 //! - [`lock`]: the run folder's lock (`train.lock`).
+//! - [`fs_caps`]: what the run folder needs from its filesystem, checked when the lock is taken.
 //! - [`run_folder`]: the run-folder contract: file names, `status.json`, `versions.json`.
 
 pub mod checkpoint;
@@ -14,5 +15,6 @@ pub mod codec;
 pub mod csv;
 pub mod episodes;
 pub mod files;
+pub mod fs_caps;
 pub mod lock;
 pub mod run_folder;
