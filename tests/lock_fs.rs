@@ -209,7 +209,12 @@ fn trains_locally(back: &Path) {
     let (code, err) = train(&back.join("run"));
     assert_eq!(code, Some(0), "{err}");
     assert!(back.join("run/train.csv").exists());
-    assert!(!back.join("run/train.lock").exists());
+    let left: Vec<_> = snapshot(&back.join("run"))
+        .into_iter()
+        .map(|(n, _)| n)
+        .filter(|n| n.starts_with("train.lock"))
+        .collect();
+    assert!(left.is_empty(), "lock files left behind: {left:?}");
 }
 
 #[test]
