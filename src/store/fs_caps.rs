@@ -220,17 +220,27 @@ fn rename_failed(dir: &Path, from: &Path, to: &Path, e: &io::Error) -> anyhow::E
     anyhow::anyhow!(
         "cannot lock the run folder {}: {}",
         dir.display(),
-        rename_text(from, to, true, e, "nothing was trained or changed: ")
+        rename_text(from, to, true, e, "", "nothing was trained or changed: ")
     )
 }
 
 /// "rename(2) of A over the existing B failed: ...", with what the run needs when the filesystem
 /// cannot do it at all (`existing`: B was there; a rename to a new name says only what failed).
 pub fn rename_message(from: &Path, to: &Path, existing: bool, e: &io::Error) -> String {
-    rename_text(from, to, existing, e, "")
+    // Not a probe of this process's own files: EPERM may also be a sticky folder's doing.
+    let or = " (or, in a folder with the sticky bit, the file is another user's)";
+    rename_text(from, to, existing, e, or, "")
 }
 
-fn rename_text(from: &Path, to: &Path, existing: bool, e: &io::Error, note: &str) -> String {
+/// `or`: another cause of the error; `note`: what became of the run.
+fn rename_text(
+    from: &Path,
+    to: &Path,
+    existing: bool,
+    e: &io::Error,
+    or: &str,
+    note: &str,
+) -> String {
     let call = format!(
         "rename(2) of {} {} {} failed: {}",
         from.display(),
@@ -245,7 +255,7 @@ fn rename_text(from: &Path, to: &Path, existing: bool, e: &io::Error, note: &str
     format!(
         "{call}. The run needs rename over an existing file (rename(2)) in the run folder's \
          filesystem: checkpoint.bin, status.json, run.yaml, versions.json and the logs a resume \
-         cuts back are replaced that way, and this one{} refuses it; {note}{ADVICE}",
+         cuts back are replaced that way, and this one{} refuses it{or}; {note}{ADVICE}",
         filesystem_of(dir)
     )
 }
