@@ -148,7 +148,7 @@ fn old_folder(d: &Path) -> std::path::PathBuf {
     std::fs::create_dir_all(&out).unwrap();
     write(
         &out.join("sweep.yaml"),
-        "name: old\nout: out\ntasks: [point_reach, reach_target]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\nseeds: 3\nepisodes: 30\nmax_steps: 10\neval: {every: 10, episodes: 1}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
+        "name: old\nout: out\ntasks: [point_reach, reach_target]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\nseeds: 3\nepisodes: 30\nmax_steps: 10\neval: {every: 10, episodes: 10}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
     );
     // (task, variant, seed, final score, finished)
     let runs: [(&str, &str, u64, f64, bool); 9] = [

@@ -84,6 +84,11 @@ fn bad_sweep_files_give_clear_errors_and_write_nothing() {
             &["report.threshold: must be in (0, 1]"],
         ),
         (
+            "threshold decimals",
+            &format!("{GOOD}report: {{threshold: 0.8000001}}\n"),
+            &["report.threshold: must have at most 6 decimals"],
+        ),
+        (
             "missing tasks",
             &GOOD.replace("tasks: [point_reach]\n", ""),
             &["missing field `tasks`"],

@@ -169,7 +169,7 @@ fn report_matches_a_hand_computation_on_chosen_curves() {
     let d = scratch("report_by_hand");
     let f = sweep_file(
         &d,
-        "name: byhand\nout: OUT\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\n  d: {algorithm: random}\nseeds: 3\nepisodes: 40\nmax_steps: 10\neval: {every: 10, episodes: 1}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
+        "name: byhand\nout: OUT\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\n  d: {algorithm: random}\nseeds: 3\nepisodes: 40\nmax_steps: 10\neval: {every: 10, episodes: 5}\nreport: {threshold: 0.5, baseline: a, window: 2}\n",
     );
     assert!(runner()
         .args(["sweep", "--quiet"])

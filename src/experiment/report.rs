@@ -2,10 +2,12 @@
 //!
 //! Per task and variant: each seed's greedy-evaluation success rate is smoothed by a trailing
 //! rolling mean, then seeds are aggregated on the common evaluation grid (mean and 95%
-//! Student-t interval). Partial sweeps report what they have.
+//! Student-t interval). Partial sweeps report what they have. Every threshold decision uses
+//! the evaluations' integer success counts: a window reaches the threshold when its summed
+//! successes are at least threshold x its summed episodes.
 
 use super::rliable::{self, Interval};
-use super::stats::{mean_ci, rolling_mean, MeanCi};
+use super::stats::{mean_ci, rolling_mean, MeanCi, Threshold};
 use super::sweep::Sweep;
 use crate::store::csv::read_csv_whole_rows;
 use crate::store::run_folder::RunDir;
@@ -25,6 +27,9 @@ pub struct RunData {
     pub budget: u64,
     /// (episode, success rate) of each evaluation.
     pub evals: Vec<(u64, f64)>,
+    /// Successes of each evaluation (as `evals`), out of `eval_episodes` episodes each.
+    pub successes: Vec<u64>,
+    pub eval_episodes: u64,
     pub episodes_done: u64,
     pub env_steps: u64,
     pub wall_seconds: f64,
@@ -48,6 +53,23 @@ impl RunData {
             .iter()
             .map(|e| e.0)
             .zip(rolling_mean(&xs, window))
+            .collect()
+    }
+
+    /// (episode, successes, episodes) summed over the trailing `window` evaluations (fewer at
+    /// the start): the smoothed curve as exact fractions.
+    pub fn window_counts(&self, window: usize) -> Vec<(u64, u64, u64)> {
+        let w = window.max(1);
+        (0..self.evals.len())
+            .map(|i| {
+                let lo = (i + 1).saturating_sub(w);
+                let successes = self.successes[lo..=i].iter().sum();
+                (
+                    self.evals[i].0,
+                    successes,
+                    (i + 1 - lo) as u64 * self.eval_episodes,
+                )
+            })
             .collect()
     }
 
@@ -82,8 +104,8 @@ pub struct Summary {
     pub unfinished: usize,
     /// Mean over each seed's last `window` evaluations, then across seeds.
     pub final_success: MeanCi,
-    /// Episodes until the smoothed curve first reaches the threshold (censored at the last
-    /// evaluated episode for seeds that never reach it).
+    /// Episodes until the smoothed curve first reaches the threshold; seeds that never reach it
+    /// count at their last evaluated episode.
     pub to_threshold: MeanCi,
     pub reached: usize,
     /// Largest fall of each seed's smoothed curve below an earlier peak ([`largest_fall`]),
@@ -142,8 +164,20 @@ fn parse_f(s: &str) -> f64 {
     s.parse().unwrap_or(f64::NAN)
 }
 
-/// Reads one run's logs; a run that has not started yet has no evaluations.
-pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -> Result<RunData> {
+/// The successes behind a success rate of `n` episodes, if it is a whole number of them.
+fn success_count(rate: f64, n: u64) -> Option<u64> {
+    let k = (rate * n as f64).round();
+    ((0.0..=1.0).contains(&rate) && (rate * n as f64 - k).abs() <= 1e-6).then_some(k as u64)
+}
+
+/// Reads one run's logs; a run that has not started yet has no evaluations. Each evaluation's
+/// success rate must be a whole number of successes out of `eval_episodes`.
+pub fn read_run(
+    dir: &Path,
+    (task, variant, seed): (&str, &str, u64),
+    budget: u64,
+    eval_episodes: u64,
+) -> Result<RunData> {
     let rd = RunDir::new(dir);
     let mut data = RunData {
         task: task.into(),
@@ -151,6 +185,8 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
         seed,
         budget,
         evals: Vec::new(),
+        successes: Vec::new(),
+        eval_episodes,
         episodes_done: 0,
         env_steps: 0,
         wall_seconds: 0.0,
@@ -171,7 +207,17 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
             let e: u64 = r[ep]
                 .parse()
                 .with_context(|| format!("{}: bad episode '{}'", rd.eval_csv().display(), r[ep]))?;
-            data.evals.push((e, parse_f(&r[sr])));
+            let rate = parse_f(&r[sr]);
+            let Some(k) = success_count(rate, eval_episodes) else {
+                anyhow::bail!(
+                    "{}: episode {e}: success_rate '{}' is not a whole number of successes out \
+                     of eval.episodes = {eval_episodes}",
+                    rd.eval_csv().display(),
+                    r[sr]
+                );
+            };
+            data.evals.push((e, rate));
+            data.successes.push(k);
         }
     }
     if crate::store::files::present(&rd.train_csv())? {
@@ -195,29 +241,41 @@ pub fn read_run(dir: &Path, task: &str, variant: &str, seed: u64, budget: u64) -
     Ok(data)
 }
 
-/// Episode at which a smoothed curve first reaches `threshold`, or (last episode, false).
-fn first_reach(smooth: &[(u64, f64)], threshold: f64) -> Option<(u64, bool)> {
-    match smooth.iter().find(|p| p.1 >= threshold) {
-        Some(p) => Some((p.0, true)),
-        None => smooth.last().map(|p| (p.0, false)),
+/// Episode at which a smoothed curve ([`RunData::window_counts`]) first reaches `threshold`,
+/// or (last episode, false).
+pub fn first_reach(counts: &[(u64, u64, u64)], threshold: Threshold) -> Option<(u64, bool)> {
+    match counts.iter().find(|c| threshold.reached_by(c.1, c.2)) {
+        Some(c) => Some((c.0, true)),
+        None => counts.last().map(|c| (c.0, false)),
     }
 }
 
-/// The largest fall of a smoothed curve below its running peak: max over evaluations of
-/// (highest smoothed value so far - smoothed value here). 0 for a curve that never falls.
-pub fn largest_fall(smooth: &[(u64, f64)]) -> f64 {
-    let mut peak = f64::NEG_INFINITY;
-    let mut fall: f64 = 0.0;
-    for &(_, s) in smooth {
-        peak = peak.max(s);
-        fall = fall.max(peak - s);
+/// The largest fall of a smoothed curve ([`RunData::window_counts`]) below its running peak:
+/// max over evaluations of (highest smoothed value so far - smoothed value here), found in
+/// exact fractions and rounded once. 0 for a curve that never falls.
+pub fn largest_fall(counts: &[(u64, u64, u64)]) -> f64 {
+    // Fractions as (numerator, denominator); a/b >= c/d when a d >= c b.
+    let at_least = |a: (u128, u128), c: (u128, u128)| a.0 * c.1 >= c.0 * a.1;
+    let mut peak: Option<(u128, u128)> = None;
+    let mut fall = (0u128, 1u128);
+    for &(_, k, n) in counts.iter().filter(|c| c.2 > 0) {
+        let here = (u128::from(k), u128::from(n));
+        let top = peak.filter(|&p| at_least(p, here)).unwrap_or(here);
+        peak = Some(top);
+        let drop = (top.0 * here.1 - here.0 * top.1, top.1 * here.1);
+        if !at_least(fall, drop) {
+            fall = drop;
+        }
     }
-    fall
+    fall.0 as f64 / fall.1 as f64
 }
 
 pub fn build(sweep: &Sweep) -> Result<Report> {
     let window = sweep.spec.report.window;
     let threshold = sweep.spec.report.threshold;
+    let exact = Threshold::exact(threshold).with_context(|| {
+        format!("report.threshold {threshold}: must lie in [0, 1] with at most 6 decimals")
+    })?;
     let baseline = sweep
         .spec
         .report
@@ -229,10 +287,9 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
         // A run that cannot be read is left out with its reason; the others are reported.
         let data = read_run(
             &r.dir,
-            &r.spec.task,
-            &r.spec.variant,
-            r.spec.seed,
+            (&r.spec.task, &r.spec.variant, r.spec.seed),
             r.spec.episodes,
+            r.spec.eval.episodes,
         )
         .unwrap_or_else(|e| RunData {
             task: r.spec.task.clone(),
@@ -240,6 +297,8 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             seed: r.spec.seed,
             budget: r.spec.episodes,
             evals: Vec::new(),
+            successes: Vec::new(),
+            eval_episodes: r.spec.eval.episodes,
             episodes_done: 0,
             env_steps: 0,
             wall_seconds: 0.0,
@@ -280,10 +339,11 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             let (seeds, unfinished): (Vec<&RunData>, Vec<&RunData>) =
                 seeds.into_iter().partition(|r| r.finished());
             let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
-            let smooth: Vec<Vec<(u64, f64)>> = seeds.iter().map(|r| r.smoothed(window)).collect();
+            let smooth: Vec<Vec<(u64, u64, u64)>> =
+                seeds.iter().map(|r| r.window_counts(window)).collect();
             let reach: Vec<(u64, bool)> = smooth
                 .iter()
-                .filter_map(|c| first_reach(c, threshold))
+                .filter_map(|c| first_reach(c, exact))
                 .collect();
             let to_threshold = mean_ci(&reach.iter().map(|r| r.0 as f64).collect::<Vec<_>>());
             let falls: Vec<f64> = smooth.iter().map(|c| largest_fall(c)).collect();
@@ -346,10 +406,11 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
     })
 }
 
-/// Each run's final score: the mean of its last `window` evaluations.
+/// Each run's final score: its successes over its episodes in its last `window` evaluations
+/// (one exact fraction, rounded once).
 fn final_score(r: &RunData, window: usize) -> f64 {
-    let tail = &r.evals[r.evals.len().saturating_sub(window)..];
-    tail.iter().map(|e| e.1).sum::<f64>() / tail.len() as f64
+    let tail = &r.successes[r.successes.len().saturating_sub(window)..];
+    tail.iter().sum::<u64>() as f64 / (tail.len() as u64 * r.eval_episodes) as f64
 }
 
 /// The rliable statistics: final scores of finished runs; curves over every run's smoothed
@@ -474,4 +535,105 @@ pub fn run_count_changes(points: &[(u64, usize)]) -> Vec<(u64, usize)> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A finished run whose evaluations (every 10 episodes) had these successes out of `n`.
+    fn run(successes: &[u64], n: u64) -> RunData {
+        let episodes = 10 * successes.len() as u64;
+        RunData {
+            task: "t".into(),
+            variant: "v".into(),
+            seed: 0,
+            budget: episodes,
+            evals: (1..=successes.len() as u64)
+                .zip(successes)
+                .map(|(i, k)| (10 * i, *k as f64 / n as f64))
+                .collect(),
+            successes: successes.to_vec(),
+            eval_episodes: n,
+            episodes_done: episodes,
+            env_steps: 0,
+            wall_seconds: 0.0,
+            losses: Vec::new(),
+            notes: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn a_window_summing_to_exactly_the_threshold_reaches_it() {
+        let t = Threshold::exact(0.8).unwrap();
+        // 7 + 6 + 8 + 10 + 9 = 40 of 50: exactly 0.8 at episode 50. The float mean of the rates
+        // is 0.7999999999999999 there, which the old comparison counted as not reached.
+        let exact = run(&[7, 6, 8, 10, 9, 9], 10);
+        assert_eq!(
+            exact.window_counts(5),
+            [
+                (10, 7, 10),
+                (20, 13, 20),
+                (30, 21, 30),
+                (40, 31, 40),
+                (50, 40, 50),
+                (60, 42, 50)
+            ]
+        );
+        assert!(exact.smoothed(5)[4].1 < 0.8);
+        assert_eq!(first_reach(&exact.window_counts(5), t), Some((50, true)));
+        // A hair below: 39 of 50, then 6 + 8 + 10 + 8 + 7 = 39 of 50 again.
+        let below = run(&[7, 6, 8, 10, 8, 7], 10);
+        assert_eq!(first_reach(&below.window_counts(5), t), Some((60, false)));
+        // And with 1000 episodes per evaluation, 3999 of 5000 (0.7998) is still below.
+        let fine = run(&[700, 600, 800, 1000, 899], 1000);
+        assert_eq!(first_reach(&fine.window_counts(5), t), Some((50, false)));
+        assert_eq!(first_reach(&[], t), None);
+    }
+
+    #[test]
+    fn largest_fall_is_exact() {
+        // Smoothed 0.7, 0.65, 0.7, 0.775, 0.8, 0.84: the one fall, 0.7 - 0.65, is 1/20 exactly
+        // (in floats 0.7 - (0.7 + 0.6) / 2 is 0.05000000000000004).
+        assert_eq!(
+            largest_fall(&run(&[7, 6, 8, 10, 9, 9], 10).window_counts(5)),
+            0.05
+        );
+        // Window 2 over 9, 10, 1, 2, 10, 10 (of 10): 0.9, 0.95, 0.55, 0.15, 0.6, 1: peak 0.95,
+        // largest fall 0.8 (to 0.15).
+        let r = run(&[9, 10, 1, 2, 10, 10], 10);
+        assert_eq!(largest_fall(&r.window_counts(2)), 0.8);
+        assert_eq!(largest_fall(&run(&[1, 2, 3], 10).window_counts(1)), 0.0);
+        assert_eq!(largest_fall(&[]), 0.0);
+    }
+
+    #[test]
+    fn a_rate_that_is_not_a_count_of_the_episodes_is_refused() {
+        assert_eq!(success_count(0.7, 10), Some(7));
+        assert_eq!(success_count(1.0 / 3.0, 3), Some(1));
+        assert_eq!(success_count(0.0, 4), Some(0));
+        assert_eq!(success_count(0.25, 10), None);
+        assert_eq!(success_count(1.1, 10), None);
+        assert_eq!(success_count(f64::NAN, 10), None);
+        let dir = std::env::temp_dir().join(format!("report_rate_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("eval.csv"),
+            "episode,env_steps,success_rate\n10,0,0.5\n20,0,0.25\n",
+        )
+        .unwrap();
+        let e = read_run(&dir, ("t", "v", 0), 20, 10)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.ends_with(
+                "eval.csv: episode 20: success_rate '0.25' is not a whole number of \
+                         successes out of eval.episodes = 10"
+            ),
+            "{e}"
+        );
+        let ok = read_run(&dir, ("t", "v", 0), 20, 4).unwrap();
+        assert_eq!((ok.successes, ok.eval_episodes), (vec![2, 1], 4));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -1,4 +1,5 @@
-//! Small statistics for reports: smoothing and Student-t intervals across seeds.
+//! Small statistics for reports: smoothing, Student-t intervals across seeds and exact
+//! thresholds.
 
 /// Trailing rolling mean over up to `window` points (the first points use what exists).
 pub fn rolling_mean(xs: &[f64], window: usize) -> Vec<f64> {
@@ -10,6 +11,28 @@ pub fn rolling_mean(xs: &[f64], window: usize) -> Vec<f64> {
             s.iter().sum::<f64>() / s.len() as f64
         })
         .collect()
+}
+
+/// A success-rate threshold as an exact decimal, in millionths (0.8: 800000), so that a
+/// window's success count is compared with it in integers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Threshold {
+    millionths: u64,
+}
+
+impl Threshold {
+    /// None unless `t` lies in [0, 1] and has at most 6 decimals.
+    pub fn exact(t: f64) -> Option<Threshold> {
+        let m = (t * 1e6).round();
+        (t.is_finite() && (0.0..=1e6).contains(&m) && m / 1e6 == t).then_some(Threshold {
+            millionths: m as u64,
+        })
+    }
+
+    /// successes / episodes >= the threshold, exactly.
+    pub fn reached_by(self, successes: u64, episodes: u64) -> bool {
+        u128::from(successes) * 1_000_000 >= u128::from(self.millionths) * u128::from(episodes)
+    }
 }
 
 const T975: [f64; 30] = [
@@ -87,5 +110,23 @@ mod tests {
         assert!((t975(60) - 2.0003).abs() < 1e-3);
         assert!((t975(120) - 1.9799).abs() < 1e-3);
         assert!(mean_ci(&[1.0]).lo.is_nan());
+    }
+
+    #[test]
+    fn thresholds_compare_counts_exactly() {
+        let t = Threshold::exact(0.8).unwrap();
+        // 40 of 50 is 0.8 exactly (as a float mean of 0.7, 0.6, 0.8, 1.0 and 0.9 it is
+        // 0.7999999999999999); 39 of 50 and 799999 of 1000000 are below.
+        assert!(t.reached_by(40, 50));
+        assert!(!t.reached_by(39, 50));
+        assert!(!t.reached_by(799_999, 1_000_000));
+        assert!(t.reached_by(800_000, 1_000_000));
+        // A hair above 0.8: 40 of 50 no longer reaches it.
+        assert!(!Threshold::exact(0.800_001).unwrap().reached_by(40, 50));
+        assert!(Threshold::exact(1.0).unwrap().reached_by(5, 5));
+        // More than 6 decimals, or outside [0, 1]: not a threshold the report can compare.
+        assert_eq!(Threshold::exact(0.8 + 1e-9), None);
+        assert_eq!(Threshold::exact(1.5), None);
+        assert_eq!(Threshold::exact(f64::NAN), None);
     }
 }

@@ -298,6 +298,13 @@ impl Sweep {
         if !(r.threshold > 0.0 && r.threshold <= 1.0) {
             return Err(err(shown, "report.threshold", "must be in (0, 1]"));
         }
+        if super::stats::Threshold::exact(r.threshold).is_none() {
+            return Err(err(
+                shown,
+                "report.threshold",
+                "must have at most 6 decimals (the report compares it exactly)",
+            ));
+        }
         if r.window == 0 {
             return Err(err(shown, "report.window", "must be at least 1"));
         }

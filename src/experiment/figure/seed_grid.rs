@@ -292,6 +292,8 @@ mod tests {
                 .enumerate()
                 .map(|(i, x)| (10 * (i as u64 + 1), *x))
                 .collect(),
+            successes: xs.iter().map(|x| (4.0 * x) as u64).collect(),
+            eval_episodes: 4,
             episodes_done: 30,
             env_steps: 0,
             wall_seconds: 0.0,
@@ -355,6 +357,8 @@ mod tests {
             seed,
             budget: 7,
             evals: vec![(7, 0.0)],
+            successes: vec![0],
+            eval_episodes: 1,
             episodes_done: 7,
             env_steps: 0,
             wall_seconds: 0.0,

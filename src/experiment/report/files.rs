@@ -264,7 +264,8 @@ fn summary_md(r: &Report) -> String {
          is smoothed by a trailing rolling mean over {} evaluations; intervals are 95% Student-t \
          intervals across seeds (n = seeds with data; none for n = 1). Final success: mean of each \
          seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
-         curve reaches {}; seeds that never reach it count at their last evaluated episode \
+         curve reaches {} (its window's successes at least the threshold times its episodes, \
+         compared exactly); seeds that never reach it count at their last evaluated episode \
          (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
          reached it. Largest fall: how far each seed's smoothed curve fell below its own earlier \
          peak at its worst (0 if it never fell), across seeds, with the worst seed's in \
