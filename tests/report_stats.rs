@@ -1,5 +1,6 @@
 //! The report's aggregate statistics (rliable's definitions) against values computed by hand,
-//! and `runner report` on a sweep folder as the earlier code wrote it.
+//! `runner report` on a sweep folder as the earlier code wrote it, and its exact thresholds and
+//! time-to-event statistics on a folder with chosen success counts.
 
 mod common;
 
@@ -329,4 +330,154 @@ fn sweep_file_sets_resamples_and_rejects_bad_ones() {
         e.contains("sweep.yaml: report.resamples: must be between 1 and 1000000"),
         "{e}"
     );
+}
+
+/// Success counts (of 10 per evaluation, every 10 episodes, window 5, threshold 0.8) and where
+/// each first reaches 0.8: 40 of 50 at 50 exactly (the float mean of its rates is
+/// 0.7999999999999999), or a hair below (39 of 50) and never.
+const EXACT: [u64; 6] = [7, 6, 8, 10, 9, 9];
+const BELOW: [u64; 6] = [7, 6, 8, 10, 8, 7];
+
+fn counts_folder(d: &Path) -> std::path::PathBuf {
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    write(
+        &out.join("sweep.yaml"),
+        "name: tte\nout: out\ntasks: [point_reach]\nvariants:\n  a: {algorithm: random}\n  b: {algorithm: random}\n  c: {algorithm: random}\nseeds: 4\nepisodes: 60\nmax_steps: 10\neval: {every: 10, episodes: 10}\nreport: {threshold: 0.8, baseline: a, window: 5, resamples: 500, bootstrap_seed: 1}\n",
+    );
+    // a reaches 0.8 at 10, 30 (5, 15 and 25 of 10, 20, 30), 50 (EXACT) and never (BELOW);
+    // b at 20 (16 of 20), 50 (EXACT) and twice never.
+    let runs: [(&str, u64, [u64; 6]); 8] = [
+        ("a", 0, [10; 6]),
+        ("a", 1, [5, 10, 10, 10, 10, 10]),
+        ("a", 2, EXACT),
+        ("a", 3, BELOW),
+        ("b", 0, [6, 10, 10, 10, 10, 10]),
+        ("b", 1, EXACT),
+        ("b", 2, [0; 6]),
+        ("b", 3, BELOW),
+    ];
+    for (v, seed, counts) in runs {
+        let dir = out.join(format!("point_reach/{v}/seed{seed}"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let evals: Vec<(u64, f64)> = (1..=6)
+            .zip(counts)
+            .map(|(i, k)| (10 * i, k as f64 / 10.0))
+            .collect();
+        write(&dir.join("eval.csv"), &eval_csv(&evals));
+        write(&dir.join("train.csv"), &train_csv(60));
+    }
+    // c's only run logged a rate that is no count of 10 episodes.
+    let dir = out.join("point_reach/c/seed0");
+    std::fs::create_dir_all(&dir).unwrap();
+    write(&dir.join("eval.csv"), &eval_csv(&[(10, 0.25)]));
+    write(&dir.join("train.csv"), &train_csv(60));
+    out
+}
+
+#[test]
+fn report_thresholds_are_exact_and_unreached_seeds_are_censored() {
+    let d = scratch("report_stats_counts");
+    let out = counts_folder(&d);
+    common::succeeds(runner().arg("report").arg(&out));
+    let dir = out.join("report");
+    for f in ["km.png", "km.svg"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let (h, summary) = read_csv(&dir.join("summary.csv")).unwrap();
+    // The old columns keep their place; the new ones follow.
+    assert_eq!(h[17], "worst_fall");
+    assert_eq!(h.len(), 30);
+    let col = |name: &str| h.iter().position(|c| c == name).unwrap();
+    let row = |v: &str| summary.iter().find(|r| r[1] == v).unwrap().clone();
+    let (a, b) = (row("a"), row("b"));
+    // Unreached seeds counted at 60: a (10 + 30 + 50 + 60) / 4, b (20 + 50 + 60 + 60) / 4.
+    // With the float comparison EXACT would have counted at 60: 40 and 50.
+    assert_eq!(a[col("episodes_to_threshold")], "37.5");
+    assert_eq!(b[col("episodes_to_threshold")], "47.5");
+    assert_eq!(
+        (&*a[col("seeds_reached")], &*b[col("seeds_reached")]),
+        ("3", "2")
+    );
+    // EXACT and BELOW fall from 0.7 to 0.65 (13 of 20): 1/20 exactly, rounded once.
+    assert_eq!(a[col("worst_fall")], "0.05");
+    // Kaplan-Meier, a: S = 3/4 at 10 (4 at risk), 1/2 at 30 (3), 1/4 at 50 (2); median 30. Its
+    // interval: the log-log band's lower edge at 10 is 0.75^exp(1.96 * sqrt(1/12) / 0.287682)
+    // = 0.1279 <= 0.5; the upper edges 0.9605, 0.8449 (at 30: sqrt(1/4) / ln 2 = 0.721348,
+    // 0.5^exp(-1.413811)) and 0.6653 (at 50) stay above 0.5: no upper end.
+    // b: S = 3/4 at 20, 1/2 at 50: median 50 [20, none].
+    let median = |r: &[String]| {
+        [
+            "km_median_to_threshold",
+            "km_median_ci_low",
+            "km_median_ci_high",
+        ]
+        .map(|c| r[col(c)].clone())
+    };
+    assert_eq!(median(&a), ["30", "10", ""]);
+    assert_eq!(median(&b), ["50", "20", ""]);
+    // Restricted means to tau = 60: a 10 + 0.75 * 20 + 0.5 * 20 + 0.25 * 10 = 37.5, b 20 + 0.75
+    // * 30 + 0.5 * 10 = 47.5 (every censored seed was seen to 60: the means above).
+    assert_eq!(a[col("restricted_mean_to_threshold")], "37.5");
+    assert_eq!(b[col("restricted_mean_to_threshold")], "47.5");
+    assert_eq!(a[col("restricted_mean_tau")], "60");
+    for r in [&a, &b] {
+        let (p, lo, hi) = (
+            num(&r[col("restricted_mean_to_threshold")]),
+            num(&r[col("restricted_mean_ci_low")]),
+            num(&r[col("restricted_mean_ci_high")]),
+        );
+        assert!(
+            10.0 <= lo && lo < p && p < hi && hi <= 60.0,
+            "{lo} {p} {hi}"
+        );
+    }
+    assert_eq!(a[col("restricted_mean_ratio_to_baseline")], "");
+    assert!((num(&b[col("restricted_mean_ratio_to_baseline")]) - 47.5 / 37.5).abs() < 1e-12);
+    // Log-rank of b against a over the event times 10, 20, 30, 50: (n_b, n_a, d, d_b) = (4, 4,
+    // 1, 0), (4, 3, 1, 1), (3, 3, 1, 0), (3, 2, 2, 1). E_b = 1/2 + 4/7 + 1/2 + 6/5, O_b = 2,
+    // O - E = -27/35; V = 1/4 + 12/49 + 1/4 + 9/25 = 2707/2450; chi2 = 1458/2707.
+    assert_eq!(a[col("logrank_chi2")], "");
+    assert!((num(&b[col("logrank_chi2")]) - 1458.0 / 2707.0).abs() < 1e-12);
+    // p = erfc(sqrt(chi2 / 2)) (Python: math.erfc(math.sqrt(729 / 2707))).
+    assert!((num(&b[col("logrank_p")]) - 0.463_012_008_276_302_2).abs() < 1e-12);
+    // c's only run is left out with its reason: no data.
+    let c = row("c");
+    assert_eq!(
+        (&*c[col("seeds")], &*c[col("km_median_to_threshold")]),
+        ("0", "")
+    );
+    assert_eq!(c[col("restricted_mean_tau")], "");
+
+    let md = std::fs::read_to_string(dir.join("summary.md")).unwrap();
+    assert!(!md.contains("NaN"), "{md}");
+    assert!(
+        md.contains("| mean episodes to 0.8 (unreached seeds counted at their last evaluation) |"),
+        "{md}"
+    );
+    assert!(md.contains("## Episodes to 0.8 as a time to event"), "{md}");
+    assert!(
+        md.contains("restricted mean episodes to 0.8 (tau 60)"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| a | 4 | 3/4 | 30 [10, not reached] | 38 ["),
+        "{md}"
+    );
+    assert!(
+        md.contains("| b | 4 | 2/4 | 50 [20, not reached] |"),
+        "{md}"
+    );
+    assert!(md.contains("| chi2 0.54, p = 0.463 |"), "{md}");
+    assert!(md.contains("| c | 0 | 0/0 | - | - | - | - |"), "{md}");
+    assert!(
+        md.contains(
+            "success_rate '0.25' is not a whole number of successes out of eval.episodes = 10"
+        ),
+        "{md}"
+    );
+    // Seeded: the same folder gives the same bytes.
+    let first = std::fs::read(dir.join("summary.csv")).unwrap();
+    common::succeeds(runner().arg("report").arg(&out));
+    assert_eq!(std::fs::read(dir.join("summary.csv")).unwrap(), first);
 }

@@ -1,6 +1,7 @@
 //! The report figures: one panel per task, one line per variant, shaded 95% intervals
 //! (figure.png); one panel per task and variant, one line per seed (seed_grid: seeds.png, success;
-//! loss.png: training loss); the aggregates.
+//! loss.png: training loss); the aggregates; km.png and km.svg (episodes to threshold as a time to
+//! event).
 
 use super::report::Report;
 use anyhow::{anyhow, Context, Result};
@@ -10,7 +11,9 @@ use plotters::prelude::*;
 use std::path::Path;
 use std::sync::OnceLock;
 
+mod km;
 mod seed_grid;
+pub use km::draw_km;
 pub use seed_grid::{draw_losses, draw_seeds};
 
 const FONT_FILES: &[&str] = &[

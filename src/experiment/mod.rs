@@ -12,4 +12,5 @@ pub mod run;
 pub mod slurm;
 pub mod stats;
 pub mod status;
+pub mod survival;
 pub mod sweep;

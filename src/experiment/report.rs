@@ -8,6 +8,7 @@
 
 use super::rliable::{self, Interval};
 use super::stats::{mean_ci, rolling_mean, MeanCi, Threshold};
+use super::survival::Observation;
 use super::sweep::Sweep;
 use crate::store::csv::read_csv_whole_rows;
 use crate::store::run_folder::RunDir;
@@ -16,7 +17,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 mod files;
+mod time_to_event;
 pub use files::write;
+use time_to_event::time_to_event;
+pub use time_to_event::TimeToEvent;
 
 /// What one run has logged so far.
 #[derive(Debug, Clone, PartialEq)]
@@ -117,6 +121,8 @@ pub struct Summary {
     pub ratio_to_baseline: f64,
     pub steps_per_second: f64,
     pub wall_hours: f64,
+    /// The same episodes to threshold as a time to event (unreached seeds censored).
+    pub time_to_event: TimeToEvent,
 }
 
 #[derive(Debug, Clone)]
@@ -128,6 +134,8 @@ pub struct Report {
     pub tasks: Vec<String>,
     pub variants: Vec<String>,
     pub runs: Vec<RunData>,
+    /// Tasks whose finished runs have different budgets (their tau is the shortest).
+    pub mixed_budgets: Vec<String>,
     /// (task, variant) -> curve
     pub curves: BTreeMap<(String, String), Vec<CurvePoint>>,
     pub summaries: Vec<Summary>,
@@ -366,6 +374,12 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 ratio_to_baseline: f64::NAN,
                 steps_per_second: mean_ci(&sps).mean,
                 wall_hours: mean_ci(&wall).mean / 3600.0,
+                time_to_event: TimeToEvent::of(
+                    reach
+                        .iter()
+                        .map(|&(episode, reached)| Observation { episode, reached })
+                        .collect(),
+                ),
             });
         }
     }
@@ -383,6 +397,13 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
             f64::NAN
         };
     }
+    let mixed_budgets = time_to_event(
+        &mut summaries,
+        &runs,
+        &baseline,
+        sweep.spec.report.resamples,
+        sweep.spec.report.bootstrap_seed,
+    );
     let stats = aggregate(
         &runs,
         &sweep.spec.tasks,
@@ -401,6 +422,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
         tasks: sweep.spec.tasks.clone(),
         variants: sweep.variants.clone(),
         runs,
+        mixed_budgets,
         curves,
         summaries,
     })

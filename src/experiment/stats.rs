@@ -1,5 +1,5 @@
-//! Small statistics for reports: smoothing, Student-t intervals across seeds and exact
-//! thresholds.
+//! Small statistics for reports: smoothing, Student-t intervals across seeds and the chi-square
+//! tail of the log-rank test.
 
 /// Trailing rolling mean over up to `window` points (the first points use what exists).
 pub fn rolling_mean(xs: &[f64], window: usize) -> Vec<f64> {
@@ -93,6 +93,43 @@ pub fn mean_ci(xs: &[f64]) -> MeanCi {
     }
 }
 
+/// The complementary error function: 1 - erf(x) from a series of positive terms below 1, a
+/// continued fraction (200 terms) from 1 on; relative error below 1e-14 either way.
+pub fn erfc(x: f64) -> f64 {
+    if x < 0.0 {
+        return 2.0 - erfc(-x);
+    }
+    let scale = (-x * x).exp() / std::f64::consts::PI.sqrt();
+    if x < 1.0 {
+        // erf(x) = 2 / sqrt(pi) e^(-x^2) sum_n 2^n x^(2n+1) / (1 * 3 * ... * (2n+1))
+        let (mut term, mut sum) = (x, x);
+        for n in 1..200 {
+            term *= 2.0 * x * x / (2 * n + 1) as f64;
+            sum += term;
+            if term < 1e-17 * sum {
+                break;
+            }
+        }
+        1.0 - 2.0 * scale * sum
+    } else {
+        // erfc(x) = e^(-x^2) / sqrt(pi) / (x + (1/2) / (x + (2/2) / (x + (3/2) / (x + ...))))
+        let mut f = x;
+        for k in (1..=200).rev() {
+            f = x + (k as f64 / 2.0) / f;
+        }
+        scale / f
+    }
+}
+
+/// P(X >= x) for X chi-square with one degree of freedom: erfc(sqrt(x / 2)).
+pub fn chi_square_1_sf(x: f64) -> f64 {
+    if x <= 0.0 {
+        1.0
+    } else {
+        erfc((x / 2.0).sqrt())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -110,6 +147,30 @@ mod tests {
         assert!((t975(60) - 2.0003).abs() < 1e-3);
         assert!((t975(120) - 1.9799).abs() < 1e-3);
         assert!(mean_ci(&[1.0]).lo.is_nan());
+    }
+
+    #[test]
+    fn erfc_and_chi_square_tail_match_reference_values() {
+        // Reference values: Python's math.erfc (glibc).
+        let cases = [
+            (0.1, 0.887_537_083_981_715_2),
+            (1.0, 0.157_299_207_050_285_13),
+            (2.5, 0.000_406_952_017_444_958_9),
+            (3.0, 2.209_049_699_858_543_8e-5),
+            (5.0, 1.537_459_794_428_035_1e-12),
+        ];
+        for (x, want) in cases {
+            let got = erfc(x);
+            assert!(
+                (got - want).abs() <= 1e-12 * want,
+                "erfc({x}) = {got}, not {want}"
+            );
+            assert!((erfc(-x) - (2.0 - want)).abs() <= 1e-15, "erfc(-{x})");
+        }
+        assert_eq!(erfc(0.0), 1.0);
+        // 3.841458820694124 is the 0.95 quantile of chi-square with 1 degree of freedom.
+        assert!((chi_square_1_sf(3.841_458_820_694_124) - 0.05).abs() < 1e-13);
+        assert_eq!(chi_square_1_sf(0.0), 1.0);
     }
 
     #[test]

@@ -9,13 +9,28 @@ use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+/// `x` with `digits` decimals, a half rounded away from zero. A value within 1e-9 of a half
+/// counts as one: an exact fraction such as 3/40 is a half at 2 decimals, but its nearest float
+/// lies just below 0.075 and would print as 0.07.
+fn fixed(x: f64, digits: usize) -> String {
+    let scale = 10f64.powi(digits as i32);
+    let y = x * scale;
+    if ((y - y.trunc()).abs() - 0.5).abs() < 1e-9 {
+        format!("{:.*}", digits, (y.trunc() + y.signum()) / scale)
+    } else {
+        format!("{x:.digits$}")
+    }
+}
+
 fn fmt_interval(i: &Interval, digits: usize) -> String {
     if i.lo.is_nan() {
-        format!("{:.*}", digits, i.point)
+        fixed(i.point, digits)
     } else {
         format!(
-            "{:.*} [{:.*}, {:.*}]",
-            digits, i.point, digits, i.lo, digits, i.hi
+            "{} [{}, {}]",
+            fixed(i.point, digits),
+            fixed(i.lo, digits),
+            fixed(i.hi, digits)
         )
     }
 }
@@ -158,12 +173,14 @@ fn fmt_ci(c: &MeanCi, digits: usize, range: (f64, f64)) -> String {
     if c.n == 0 {
         "-".into()
     } else if c.lo.is_nan() {
-        format!("{:.*}", digits, c.mean)
+        fixed(c.mean, digits)
     } else {
         let (lo, hi) = (c.lo.max(range.0), c.hi.min(range.1));
         format!(
-            "{:.*} [{:.*}, {:.*}]",
-            digits, c.mean, digits, lo, digits, hi
+            "{} [{}, {}]",
+            fixed(c.mean, digits),
+            fixed(lo, digits),
+            fixed(hi, digits)
         )
     }
 }
@@ -215,11 +232,25 @@ fn summary_csv(r: &Report) -> String {
     let mut s = String::from(
         "task,variant,seeds,final_success,final_ci_low,final_ci_high,episodes_to_threshold,\
          threshold_ci_low,threshold_ci_high,seeds_reached,ratio_to_baseline,steps_per_second,wall_hours,\
-         unfinished,largest_fall,fall_ci_low,fall_ci_high,worst_fall\n",
+         unfinished,largest_fall,fall_ci_low,fall_ci_high,worst_fall,\
+         km_median_to_threshold,km_median_ci_low,km_median_ci_high,\
+         restricted_mean_to_threshold,restricted_mean_ci_low,restricted_mean_ci_high,\
+         restricted_mean_tau,restricted_mean_ratio_to_baseline,restricted_mean_ratio_ci_low,\
+         restricted_mean_ratio_ci_high,logrank_chi2,logrank_p\n",
     );
+    let episode = |e: Option<u64>| e.map_or_else(String::new, |e| e.to_string());
     for x in &r.summaries {
+        let t = &x.time_to_event;
+        let nan = Interval {
+            point: f64::NAN,
+            lo: f64::NAN,
+            hi: f64::NAN,
+        };
+        let ratio = t.ratio_to_baseline.unwrap_or(nan);
+        let (chi2, p) = t.log_rank.map_or((f64::NAN, f64::NAN), |l| (l.chi2, l.p));
         s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},\
+             {},{},{},{},{},{},{},{},{},{},{},{}\n",
             x.task,
             x.variant,
             x.seeds,
@@ -237,7 +268,19 @@ fn summary_csv(r: &Report) -> String {
             fmt_num(x.fall.mean),
             fmt_num(x.fall.lo),
             fmt_num(x.fall.hi),
-            fmt_num(x.worst_fall)
+            fmt_num(x.worst_fall),
+            episode(t.median.point),
+            episode(t.median.lo),
+            episode(t.median.hi),
+            fmt_num(t.restricted_mean.point),
+            fmt_num(t.restricted_mean.lo),
+            fmt_num(t.restricted_mean.hi),
+            episode((x.seeds > 0).then_some(t.tau)),
+            fmt_num(ratio.point),
+            fmt_num(ratio.lo),
+            fmt_num(ratio.hi),
+            fmt_num(chi2),
+            fmt_num(p)
         ));
     }
     s
@@ -248,7 +291,7 @@ fn dash_or(x: f64, digits: usize) -> String {
     if x.is_nan() {
         "-".into()
     } else {
-        format!("{x:.digits$}")
+        fixed(x, digits)
     }
 }
 
@@ -266,7 +309,7 @@ fn summary_md(r: &Report) -> String {
          seed's last {} evaluations. Episodes to threshold: first evaluation at which the smoothed \
          curve reaches {} (its window's successes at least the threshold times its episodes, \
          compared exactly); seeds that never reach it count at their last evaluated episode \
-         (marked with >=). Ratio: episodes to threshold over {}'s, when every seed of both \
+         (marked with >=; the time-to-event tables below censor them instead). Ratio: episodes to threshold over {}'s, when every seed of both \
          reached it. Largest fall: how far each seed's smoothed curve fell below its own earlier \
          peak at its worst (0 if it never fell), across seeds, with the worst seed's in \
          parentheses: a collapse shows here. The tables count finished runs only (\"+k unfinished\": runs still \
@@ -282,7 +325,7 @@ fn summary_md(r: &Report) -> String {
     s.push_str("![learning curves](figure.png)\n\n");
     for task in &r.tasks {
         s.push_str(&format!(
-            "## {task}\n\n| variant | seeds | final success | episodes to {} | reached | ratio to {} | largest fall (worst seed) | steps/s | wall h |\n|---|---|---|---|---|---|---|---|---|\n",
+            "## {task}\n\n| variant | seeds | final success | mean episodes to {} (unreached seeds counted at their last evaluation) | reached | ratio to {} | largest fall (worst seed) | steps/s | wall h |\n|---|---|---|---|---|---|---|---|---|\n",
             r.threshold, r.baseline
         ));
         for x in r.summaries.iter().filter(|x| &x.task == task) {
@@ -303,12 +346,16 @@ fn summary_md(r: &Report) -> String {
                 if x.ratio_to_baseline.is_nan() {
                     "-".to_string()
                 } else {
-                    format!("{:.2}", x.ratio_to_baseline)
+                    fixed(x.ratio_to_baseline, 2)
                 },
                 if x.fall.n == 0 {
                     "-".to_string()
                 } else {
-                    format!("{} ({:.2})", fmt_ci(&x.fall, 2, (0.0, 1.0)), x.worst_fall)
+                    format!(
+                        "{} ({})",
+                        fmt_ci(&x.fall, 2, (0.0, 1.0)),
+                        fixed(x.worst_fall, 2)
+                    )
                 },
                 dash_or(x.steps_per_second, 0),
                 dash_or(x.wall_hours, 2)
@@ -316,6 +363,7 @@ fn summary_md(r: &Report) -> String {
         }
         s.push('\n');
     }
+    s.push_str(&time_to_event_md(r));
     s.push_str(&rliable_md(r));
     s.push('\n');
     let mut changes = String::new();
@@ -346,8 +394,86 @@ fn summary_md(r: &Report) -> String {
     s
 }
 
-/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, seeds.png,
-/// loss.png (when a run has a training loss), the
+/// An episode, or what stands for one that does not exist.
+fn episode_or(e: Option<u64>, none: &str) -> String {
+    e.map_or_else(|| none.to_string(), |e| e.to_string())
+}
+
+fn time_to_event_md(r: &Report) -> String {
+    let t = r.threshold;
+    let mut s = format!(
+        "## Episodes to {t} as a time to event\n\n\
+         The mean episodes to {t} above counts a seed that never reaches {t} at its last \
+         evaluation, which biases it low and gives its t-interval no meaning. Here such a seed \
+         is censored there: known only not to have reached {t} by then. Finished runs only. \
+         Kaplan-Meier estimate of the fraction of seeds that have reached {t} by each episode \
+         (km.png; shaded: pointwise 95% interval on the log-log scale). Median: the first \
+         evaluation episode where that fraction is at least one half, with a 95% interval \
+         (Brookmeyer-Crowley, from the log-log interval); \"not reached\" where the estimate or \
+         an interval edge never gets there. Restricted mean: the area under the fraction not yet \
+         reached from 0 to tau, the budget (the mean of min(episodes to {t}, tau); for seeds \
+         evaluated up to the budget it equals the mean above, with an interval that means \
+         something), with a 95% bootstrap percentile interval over seeds ({} resamples, seed {}; with few \
+         seeds such an interval is too narrow). Ratio: restricted mean over {}'s, both resampled independently. Log-rank: chi-square (1 \
+         degree of freedom) and p-value of the test that the variant reaches {t} at {}'s rate \
+         (the chi-square approximation is rough with few seeds).\n\n\
+         ![fraction of seeds reaching the threshold](km.png)\n\n",
+        r.stats.resamples, r.stats.seed, r.baseline, r.baseline
+    );
+    if !r.mixed_budgets.is_empty() {
+        s.push_str(&format!(
+            "Finished runs of {} have different budgets: tau is the shortest.\n\n",
+            r.mixed_budgets.join(", ")
+        ));
+    }
+    for task in &r.tasks {
+        let mine: Vec<_> = r.summaries.iter().filter(|x| &x.task == task).collect();
+        let tau = mine
+            .iter()
+            .find(|x| x.seeds > 0)
+            .map_or_else(|| "-".into(), |x| x.time_to_event.tau.to_string());
+        s.push_str(&format!(
+            "### {task}\n\n| variant | seeds | reached | median episodes to {t} | restricted mean \
+             episodes to {t} (tau {tau}) | ratio to {} | log-rank vs {} |\n\
+             |---|---|---|---|---|---|---|\n",
+            r.baseline, r.baseline
+        ));
+        for x in mine {
+            let e = &x.time_to_event;
+            let nr = |e: Option<u64>| episode_or(e, "not reached");
+            let median = match e.median {
+                _ if x.seeds == 0 => "-".to_string(),
+                m if m.lo.is_none() => "not reached".to_string(),
+                m => format!("{} [{}, {}]", nr(m.point), nr(m.lo), nr(m.hi)),
+            };
+            let rmst = if x.seeds == 0 {
+                "-".to_string()
+            } else {
+                fmt_interval(&e.restricted_mean, 0)
+            };
+            let ratio = match &e.ratio_to_baseline {
+                _ if x.variant == r.baseline => "baseline".to_string(),
+                Some(i) => fmt_interval(i, 2),
+                None => "-".to_string(),
+            };
+            let log_rank = match &e.log_rank {
+                _ if x.variant == r.baseline => "baseline".to_string(),
+                Some(l) if l.p < 0.001 => format!("chi2 {}, p < 0.001", fixed(l.chi2, 2)),
+                Some(l) => format!("chi2 {}, p = {}", fixed(l.chi2, 2), fixed(l.p, 3)),
+                None => "-".to_string(),
+            };
+            s.push_str(&format!(
+                "| {} | {} | {}/{} | {median} | {rmst} | {ratio} | {log_rank} |\n",
+                x.variant, x.seeds, x.reached, x.seeds
+            ));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes curves.csv, scores.csv, summary.csv, summary.md, figure.png and figure.svg, km.png and
+/// km.svg, seeds.png, loss.png (when a run has a training loss), the
 /// aggregate statistics (rliable.csv, profiles.csv, iqm_curves.csv, profiles.png,
 /// iqm_curves.png) into
 /// `<sweep>/report/`; returns that folder.
@@ -366,8 +492,31 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     put("profiles.csv", profiles_csv(report))?;
     put("iqm_curves.csv", iqm_curves_csv(report))?;
     crate::experiment::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
+    crate::experiment::figure::draw_km(report, &dir)?;
     crate::experiment::figure::draw_aggregates(report, &dir)?;
     crate::experiment::figure::draw_seeds(report, &dir)?;
     crate::experiment::figure::draw_losses(report, &dir)?;
     Ok(dir)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fixed;
+
+    #[test]
+    fn halves_round_away_from_zero_also_when_their_float_lies_below_them() {
+        // 3/40 = 0.075, 0.055 and 0.015 lie just below their halves as floats (format! prints
+        // 0.07, 0.05 and 0.01); 0.125 and 37.5 are exact halves (format!: 0.12 and 38).
+        assert_eq!(fixed(3.0 / 40.0, 2), "0.08");
+        assert_eq!(fixed(0.055, 2), "0.06");
+        assert_eq!(fixed(0.05499999999999999, 2), "0.06");
+        assert_eq!(fixed(0.015, 2), "0.02");
+        assert_eq!(fixed(0.125, 2), "0.13");
+        assert_eq!(fixed(37.5, 0), "38");
+        assert_eq!(fixed(-0.075, 2), "-0.08");
+        // Away from a half: as format! rounds.
+        assert_eq!(fixed(0.0749, 2), "0.07");
+        assert_eq!(fixed(393.333, 0), "393");
+        assert_eq!(fixed(0.5, 2), "0.50");
+    }
 }
