@@ -2,8 +2,8 @@
 //! finished seeds whose smoothed success has reached the threshold by each episode.
 
 use super::{
-    draw_band_series, draw_legend, draw_mesh, draw_to, longest_budget, register_font, BandSeries,
-    PALETTE, X_LABELS,
+    draw_band_series, draw_legend, draw_mesh, draw_to, longest_budget, register_font, tick_font,
+    BandSeries, PALETTE, X_LABELS,
 };
 use crate::experiment::report::{Report, TimeToEvent};
 use crate::experiment::survival::band;
@@ -60,13 +60,7 @@ where
         ))
         .map_err(e)?;
     title_area
-        .draw(&centre(
-            "Kaplan-Meier, finished runs; a seed that never reached it is censored at its last \
-             evaluation; shaded: pointwise 95% log-log interval"
-                .into(),
-            30,
-            12,
-        ))
+        .draw(&centre(SUBTITLE.into(), 30, 12))
         .map_err(e)?;
     let cols = r.tasks.len().clamp(1, 3);
     let rows = r.tasks.len().div_ceil(cols);
@@ -112,12 +106,17 @@ where
     Ok(())
 }
 
+const SUBTITLE: &str = "Kaplan-Meier, finished runs; a seed that never reached it is censored \
+                        at its last evaluation; shaded: pointwise 95% log-log interval";
+
 /// Draws km.png and km.svg into `dir`.
 pub fn draw_km(r: &Report, dir: &Path) -> Result<()> {
     register_font()?;
     let cols = r.tasks.len().clamp(1, 3) as u32;
     let rows = r.tasks.len().div_ceil(cols as usize).max(1) as u32;
-    let size = ((420 * cols).max(640), 50 + 320 * rows);
+    // Wide enough for the subtitle (one panel alone would cut it off).
+    let subtitle = tick_font().box_size(SUBTITLE).map_or(0, |(w, _)| w + 24);
+    let size = ((420 * cols).max(640).max(subtitle), 50 + 320 * rows);
     draw_to(&dir.join("km.png"), |tmp| {
         draw_on(BitMapBackend::new(tmp, size).into_drawing_area(), r)
     })?;
