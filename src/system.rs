@@ -88,6 +88,7 @@ pub fn versions() -> Versions {
         libtorch: libtorch_version(),
         blas: blas_library(),
         cpu: cpu_paths(),
+        python: None,
     }
 }
 

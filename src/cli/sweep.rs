@@ -3,7 +3,7 @@
 
 use super::{emit, note, report, say};
 use crate::experiment::slurm::SlurmOptions;
-use crate::experiment::{pool, run, slurm, sweep};
+use crate::experiment::{pool, run, sb3, slurm, sweep};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -70,6 +70,10 @@ pub fn sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
     if args.dry_run {
         emit(&sweep::dry_run_listing(&sw))?;
         return Ok(ExitCode::SUCCESS);
+    }
+    // SB3 variants need their Python environment: refuse before any run starts.
+    if sb3::any_sb3(sw.runs.iter().map(|r| &r.spec)) {
+        sb3::preflight()?;
     }
     if args.backend == Backend::Slurm {
         let emit_only = args.emit_only;

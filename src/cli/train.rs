@@ -35,7 +35,7 @@ pub fn train(a: &TrainArgs) -> anyhow::Result<ExitCode> {
         stop: Some(stop),
         restart: a.restart,
     };
-    match run::train(&dir, &opts)? {
+    match crate::experiment::sb3::train_any(&dir, &opts)? {
         run::Outcome::Done => {
             say(&format!("done: {}", dir.display()));
             Ok(ExitCode::SUCCESS)

@@ -79,6 +79,9 @@ pub struct RunSpec {
     #[serde(default)]
     pub variant: String,
     pub algorithm: String,
+    /// Whose learner trains: ours, or stable-baselines3's (`sb3`; written only then).
+    #[serde(default, skip_serializing_if = "Implementation::is_ours")]
+    pub implementation: Implementation,
     pub seed: u64,
     /// Training episodes.
     pub episodes: u64,
@@ -104,6 +107,22 @@ pub struct RunSpec {
     pub save_episodes: SaveEpisodesSpec,
     #[serde(default = "default_hyperparameters")]
     pub hyperparameters: serde_yaml::Value,
+}
+
+/// Whose learner trains a run: ours (`panda_rl`) or stable-baselines3's (`sb3`, through the
+/// `panda_rl` Python package: see `experiment::sb3`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Implementation {
+    #[default]
+    PandaRl,
+    Sb3,
+}
+
+impl Implementation {
+    pub fn is_ours(&self) -> bool {
+        *self == Implementation::PandaRl
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -212,14 +231,18 @@ impl RunSpec {
             crate::env::EnvError::Invalid(m) if m.contains("eps") => invalid("eps", m),
             e => invalid("task", format!("{} cannot be built: {e}", self.task)),
         })?;
-        self.hyperparameters = crate::agent::resolve_hyperparameters(
-            &self.algorithm,
-            &self.hyperparameters,
-            crate::agent::RunLength {
-                episodes: self.episodes,
-                max_steps: self.max_steps,
-            },
-        )
+        let run = crate::agent::RunLength {
+            episodes: self.episodes,
+            max_steps: self.max_steps,
+        };
+        self.hyperparameters = match self.implementation {
+            Implementation::PandaRl => {
+                crate::agent::resolve_hyperparameters(&self.algorithm, &self.hyperparameters, run)
+            }
+            Implementation::Sb3 => {
+                super::sb3::keys::resolve(&self.algorithm, &self.hyperparameters, run)
+            }
+        }
         .map_err(|e| invalid(&e.key, e.message))?;
         Ok(self)
     }

@@ -9,6 +9,7 @@ pub mod replay;
 pub mod report;
 pub mod rliable;
 pub mod run;
+pub mod sb3;
 pub mod slurm;
 pub mod stats;
 pub mod status;

@@ -12,6 +12,9 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct VariantSpec {
     pub algorithm: String,
+    /// `sb3`: stable-baselines3's learner instead of ours (see `config::Implementation`).
+    #[serde(default)]
+    pub implementation: super::config::Implementation,
     #[serde(default)]
     pub hyperparameters: Option<serde_yaml::Value>,
     /// Hyperparameter key -> values: one variant per combination (see `grid.rs`).
@@ -274,6 +277,7 @@ impl Sweep {
                     c.name,
                     VariantSpec {
                         algorithm: vs.algorithm.clone(),
+                        implementation: vs.implementation,
                         hyperparameters: Some(c.hyperparameters),
                         grid: None,
                         goal_in_observation: vs.goal_in_observation,
@@ -341,6 +345,7 @@ impl Sweep {
                         task: task.clone(),
                         variant: vname.clone(),
                         algorithm: v.algorithm.clone(),
+                        implementation: v.implementation,
                         seed,
                         episodes: ts.episodes.unwrap_or(spec.episodes),
                         max_steps: ts.max_steps.unwrap_or(spec.max_steps),
@@ -387,7 +392,10 @@ impl Sweep {
                             )
                         } else if let Some(o) = origin {
                             anyhow::anyhow!("{shown}: variants.{}.{rest} (in {vname})", o.variant)
-                        } else if key.starts_with("hyperparameters") || key == "algorithm" {
+                        } else if key.starts_with("hyperparameters")
+                            || key == "algorithm"
+                            || key == "implementation"
+                        {
                             anyhow::anyhow!("{shown}: variants.{vname}.{rest}")
                         } else if from_task {
                             anyhow::anyhow!("{shown}: task_settings.{task}.{rest}")

@@ -157,4 +157,8 @@ pub struct Versions {
     /// whose learner has a `precision` adds "; layers f32" or "; layers bf16".
     #[serde(default)]
     pub cpu: String,
+    /// A stable-baselines3 run's Python side: Python, stable-baselines3, torch, gymnasium,
+    /// numpy and panda_rl versions (absent for our learners' runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub python: Option<std::collections::BTreeMap<String, String>>,
 }

@@ -116,7 +116,7 @@ pub fn run_task(sweep_file: &Path, index: usize, digest: Option<&str>) -> Result
         stop: Some(stop),
         restart: false,
     };
-    let result = run::train(&run.dir, &opts);
+    let result = crate::experiment::sb3::train_any(&run.dir, &opts);
     if let Some(e) = result.as_ref().err() {
         let holder = if let Some(busy) = e.downcast_ref::<crate::store::lock::RunBusy>() {
             Some(busy.holder.clone())

@@ -1,0 +1,339 @@
+//! `implementation: sb3`: stable-baselines3's learners as sweep variants (issue 30, item 1).
+//! The validation tests need no Python; the others need SB3's environment
+//! (`scripts/setup.sh --sb3`, which scripts/test.sh runs).
+
+mod common;
+
+use common::{runner, scratch, succeeds, sweep_file, write};
+use panda_rl::experiment::sb3::keys;
+use panda_rl::store::run_folder::{RunState, Session, Status};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A small sweep: SB3 TD3 with HerReplayBuffer and SB3 PPO on point_reach.
+const SWEEP: &str = "\
+name: sb3_small
+out: OUT
+tasks: [point_reach]
+seeds: 1
+episodes: 6
+max_steps: 20
+eval: {every: 2, episodes: 2}
+checkpoint_every: 2
+variants:
+  sb3_td3_her:
+    algorithm: td3
+    implementation: sb3
+    hyperparameters:
+      learning_starts: 20
+      buffer_size: 1000
+      batch_size: 32
+      gamma: 0.95
+      action_noise: {type: normal, sigma: 0.1}
+      replay_buffer_class: HerReplayBuffer
+      replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}
+      policy_kwargs: {net_arch: [16, 16]}
+      normalize: true
+  sb3_ppo:
+    algorithm: ppo
+    implementation: sb3
+    hyperparameters:
+      n_steps: 32
+      batch_size: 16
+      n_epochs: 2
+      policy_kwargs: {net_arch: [16, 16]}
+report: {threshold: 0.8, window: 2, resamples: 100}
+";
+
+/// The run spec of one SB3 TD3+HER run (6 episodes, checkpoints every 2).
+const RUN: &str = "\
+task: point_reach
+algorithm: td3
+implementation: sb3
+seed: 3
+episodes: 6
+max_steps: 20
+eval: {every: 2, episodes: 2}
+checkpoint_every: 2
+hyperparameters:
+  learning_starts: 20
+  buffer_size: 1000
+  batch_size: 32
+  replay_buffer_class: HerReplayBuffer
+  policy_kwargs: {net_arch: [16, 16]}
+";
+
+fn stderr_of(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    assert!(!out.status.success(), "expected a failure");
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn dry_run_error(name: &str, text: &str) -> String {
+    let d = scratch(name);
+    let f = sweep_file(&d, text);
+    stderr_of(runner().args(["sweep", "--dry-run"]).arg(&f))
+}
+
+#[test]
+fn bad_sb3_hyperparameters_name_the_key_before_anything_starts() {
+    let e = dry_run_error(
+        "sb3_unknown_key",
+        &SWEEP.replace("learning_starts: 20", "learning_start: 20"),
+    );
+    assert!(
+        e.contains("variants.sb3_td3_her.hyperparameters.learning_start: unknown key for SB3 TD3 2.4.1 (valid: learning_rate, buffer_size, learning_starts,"),
+        "{e}"
+    );
+    let e = dry_run_error(
+        "sb3_bad_strategy",
+        &SWEEP.replace(
+            "goal_selection_strategy: future",
+            "goal_selection_strategy: final_future",
+        ),
+    );
+    assert!(
+        e.contains("hyperparameters.replay_buffer_kwargs.goal_selection_strategy: 'final_future' is not a strategy of SB3's HerReplayBuffer (valid: future, final, episode)"),
+        "{e}"
+    );
+    let e = dry_run_error(
+        "sb3_her_starts",
+        &SWEEP.replace("learning_starts: 20", "learning_starts: 5"),
+    );
+    assert!(
+        e.contains("hyperparameters.learning_starts: is 5, below max_steps 20"),
+        "{e}"
+    );
+    let e = dry_run_error("sb3_seed_key", &SWEEP.replace("n_epochs: 2", "seed: 2"));
+    assert!(
+        e.contains("variants.sb3_ppo.hyperparameters.seed: is set by the runner"),
+        "{e}"
+    );
+    let e = dry_run_error(
+        "sb3_algorithm",
+        &SWEEP.replace("algorithm: ppo", "algorithm: rbf_dqn"),
+    );
+    assert!(e.contains("variants.sb3_ppo.algorithm: 'rbf_dqn' is not an algorithm stable-baselines3 trains here"), "{e}");
+    let e = dry_run_error(
+        "sb3_implementation",
+        &SWEEP.replace(
+            "implementation: sb3\n    hyperparameters:\n      n_steps",
+            "implementation: sb4\n    hyperparameters:\n      n_steps",
+        ),
+    );
+    assert!(e.contains("variants.sb3_ppo") && e.contains("sb4"), "{e}");
+}
+
+#[test]
+fn a_missing_sb3_environment_fails_before_the_sweep_starts() {
+    let d = scratch("sb3_missing_env");
+    let f = sweep_file(&d, SWEEP);
+    let e = stderr_of(
+        runner()
+            .args(["sweep", "--quiet"])
+            .arg(&f)
+            .env("PANDA_RL_SB3_PYTHON", d.join("no/python")),
+    );
+    assert!(
+        e.contains("does not exist: make it with `scripts/setup.sh --sb3`"),
+        "{e}"
+    );
+    assert!(
+        !d.join("out").exists(),
+        "the sweep wrote {}",
+        d.join("out").display()
+    );
+    // `runner train` on such a run says the same before it takes the folder.
+    write(&d.join("run.yaml"), RUN);
+    let e = stderr_of(
+        runner()
+            .args(["train", "--quiet"])
+            .arg(&d)
+            .env("PANDA_RL_SB3_PYTHON", d.join("no/python")),
+    );
+    assert!(e.contains("scripts/setup.sh --sb3"), "{e}");
+    assert!(!d.join("train.csv").exists() && !d.join("status.json").exists());
+}
+
+#[test]
+fn the_key_table_is_the_installed_sb3s() {
+    let check =
+        panda_rl::experiment::sb3::preflight().expect("SB3's environment (scripts/setup.sh --sb3)");
+    for algo in keys::ALGORITHMS {
+        let installed = &check.arguments[*algo];
+        let names: Vec<&str> = installed.iter().map(|(n, _)| n.as_str()).collect();
+        let mut ours: Vec<&str> = keys::valid_keys(algo)
+            .into_iter()
+            .filter(|k| !keys::EXTRAS.contains(k))
+            .collect();
+        ours.extend(keys::RUNNER_SET.iter().filter(|k| names.contains(k)));
+        let mut theirs = names.clone();
+        ours.sort();
+        theirs.sort();
+        assert_eq!(ours, theirs, "{algo}: SB3's arguments");
+        for (k, v) in keys::defaults(algo) {
+            let Some((_, d)) = installed.iter().find(|(n, _)| n == k) else {
+                continue;
+            };
+            let want: serde_json::Value = serde_json::to_value(&v).unwrap();
+            let same = match (want.as_f64(), d.as_f64()) {
+                (Some(a), Some(b)) => a == b,
+                _ => want == *d || (want == serde_json::json!({}) && d.is_null()),
+            };
+            assert!(same, "{algo}.{k}: table default {want}, SB3's {d}");
+        }
+    }
+}
+
+fn episodes_of(csv: &Path) -> Vec<u64> {
+    let (_, rows) = panda_rl::store::csv::read_csv(csv).unwrap();
+    rows.iter().map(|r| r[0].parse().unwrap()).collect()
+}
+
+fn sessions(run: &Path) -> Vec<Session> {
+    serde_json::from_slice(&std::fs::read(run.join("versions.json")).unwrap()).unwrap()
+}
+
+/// The folder holds a finished run of `episodes` episodes, every row once.
+fn assert_finished(run: &Path, episodes: u64, every: u64) {
+    let s = Status::read(&run.join("status.json")).unwrap();
+    assert_eq!(
+        (s.state, s.episode),
+        (RunState::Done, episodes),
+        "{}",
+        run.display()
+    );
+    assert_eq!(
+        episodes_of(&run.join("train.csv")),
+        (1..=episodes).collect::<Vec<_>>()
+    );
+    let evals: Vec<u64> = (1..=episodes).filter(|e| e % every == 0).collect();
+    assert_eq!(episodes_of(&run.join("eval.csv")), evals);
+    assert!(!run.join("checkpoint.none").exists() && run.join("checkpoint.bin").exists());
+    assert!(!run.join("train.lock").exists());
+    for s in sessions(run) {
+        let py = s.versions.python.expect("the Python side's versions");
+        assert_eq!(py["stable_baselines3"], keys::SB3_VERSION);
+        for k in ["python", "torch", "gymnasium"] {
+            assert!(!py[k].is_empty(), "{k}");
+        }
+    }
+}
+
+#[test]
+fn an_sb3_sweep_trains_reports_and_keeps_the_run_folder_contract() {
+    let d = scratch("sb3_sweep");
+    let f = sweep_file(&d, SWEEP);
+    succeeds(runner().args(["sweep", "--quiet", "--jobs", "2"]).arg(&f));
+    let out = d.join("out");
+    for v in ["sb3_td3_her", "sb3_ppo"] {
+        let run = out.join("point_reach").join(v).join("seed0");
+        assert_finished(&run, 6, 2);
+        let spec = std::fs::read_to_string(run.join("run.yaml")).unwrap();
+        assert!(spec.contains("implementation: sb3"), "{spec}");
+    }
+    let td3 = out.join("point_reach/sb3_td3_her/seed0/run.yaml");
+    let spec = std::fs::read_to_string(td3).unwrap();
+    // Every default is written out.
+    assert!(
+        spec.contains("policy_delay: 2") && spec.contains("copy_info_dict: false"),
+        "{spec}"
+    );
+    let (_, rows) =
+        panda_rl::store::csv::read_csv(&out.join("point_reach/sb3_td3_her/seed0/train.csv"))
+            .unwrap();
+    let grads: Vec<u64> = rows.iter().map(|r| r[7].parse().unwrap()).collect();
+    assert!(
+        grads.last().unwrap() > &0 && grads.windows(2).all(|w| w[0] <= w[1]),
+        "{grads:?}"
+    );
+    succeeds(runner().arg("report").arg(&out));
+    let summary = std::fs::read_to_string(out.join("report/summary.csv")).unwrap();
+    assert!(
+        summary.contains("sb3_td3_her") && summary.contains("sb3_ppo"),
+        "{summary}"
+    );
+    let status = succeeds(runner().args(["sweep", "status"]).arg(&out));
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(text.contains("sb3_ppo"), "{text}");
+}
+
+fn wait_for(what: &str, child: &mut std::process::Child, mut ready: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(90);
+    while !ready() {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before {what}"
+        );
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn an_sb3_run_resumes_after_sigkill_and_stops_on_sigterm() {
+    // The Python trainer killed in episode 3 (after the checkpoint of episode 2).
+    let d = scratch("sb3_kill_python");
+    write(&d.join("run.yaml"), RUN);
+    let out = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .env("PANDA_RL_KILL_AT", "train_step:50")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let s = Status::read(&d.join("status.json")).unwrap();
+    assert_eq!(s.state, RunState::Failed, "{s:?}");
+    assert!(s.reason.unwrap().contains("its last checkpoint stands"));
+    assert!(d.join("checkpoint.bin").exists() && !d.join("train.lock").exists());
+    let before = episodes_of(&d.join("train.csv"));
+    assert!(before.len() >= 2, "{before:?}");
+    succeeds(runner().args(["train", "--quiet"]).arg(&d));
+    assert_finished(&d, 6, 2);
+    assert!(sessions(&d)[1].from_episode >= 2);
+
+    // The whole process group (runner and trainer) SIGKILLed once a checkpoint exists.
+    let d = scratch("sb3_kill_group");
+    write(&d.join("run.yaml"), RUN);
+    use std::os::unix::process::CommandExt;
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .process_group(0)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for("episode 3", &mut child, || {
+        Status::read(&d.join("status.json")).is_some_and(|s| s.episode >= 3)
+    });
+    let pgid = nix::unistd::Pid::from_raw(child.id() as i32);
+    nix::sys::signal::killpg(pgid, nix::sys::signal::Signal::SIGKILL).unwrap();
+    child.wait().unwrap();
+    succeeds(runner().args(["train", "--quiet"]).arg(&d));
+    assert_finished(&d, 6, 2);
+
+    // SIGTERM to `runner train`: the trainer checkpoints at the end of its episode, exit 3.
+    let d = scratch("sb3_sigterm");
+    write(&d.join("run.yaml"), RUN);
+    let mut child = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for("episode 1", &mut child, || {
+        Status::read(&d.join("status.json")).is_some_and(|s| s.episode >= 1)
+    });
+    let pid = nix::unistd::Pid::from_raw(child.id() as i32);
+    nix::sys::signal::kill(pid, nix::sys::signal::Signal::SIGTERM).unwrap();
+    let code = child.wait().unwrap().code();
+    let s = Status::read(&d.join("status.json")).unwrap();
+    if s.state != RunState::Done {
+        assert_eq!(code, Some(3));
+        assert_eq!(s.state, RunState::Stopped);
+        assert_eq!(episodes_of(&d.join("train.csv")).len() as u64, s.episode);
+        succeeds(runner().args(["train", "--quiet"]).arg(&d));
+    }
+    assert_finished(&d, 6, 2);
+}
