@@ -2,9 +2,21 @@
 # Installs what panda-rl needs on Debian 12, only what is missing. Idempotent.
 #   scripts/setup.sh            build and run dependencies
 #   scripts/setup.sh --slurm    also a one-node Slurm (for the Slurm backend's tests)
+#   scripts/setup.sh --sb3      also stable-baselines3 2.4.1 in .venv-sb3 (implementation: sb3)
+# The flags combine (scripts/setup.sh --slurm --sb3).
 # Also builds the panda_rl Python package (python/) into the virtualenv .venv (see README).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+slurm=0
+sb3=0
+for arg in "$@"; do
+  case "$arg" in
+    --slurm) slurm=1 ;;
+    --sb3) sb3=1 ;;
+    *) echo "setup: unknown option $arg (valid: --slurm, --sb3)" >&2; exit 2 ;;
+  esac
+done
 
 packages=(
   build-essential pkg-config git
@@ -17,8 +29,13 @@ packages=(
   fonts-dejavu-core            # text in report figures
   python3 python3-venv         # the panda_rl Python package (python/), in .venv
 )
-if [[ "${1:-}" == "--slurm" ]]; then
+if ((slurm)); then
   packages+=(slurmctld slurmd slurm-client munge)
+fi
+# SB3 2.4.1 accepts torch >= 1.13 and gymnasium 1.0. PyPI's torch wheels pull in CUDA (GBs), so
+# PyTorch and numpy come from Debian; the venv .venv-sb3 sees them.
+if ((sb3)); then
+  packages+=(python3-torch python3-numpy python3-typing-extensions)
 fi
 
 missing=()
@@ -86,3 +103,32 @@ echo "setup: building the panda_rl Python package (python/) into $venv"
 rm -rf target/wheels
 "$venv/bin/maturin" build --release --quiet --auditwheel skip -m python/Cargo.toml -i "$venv/bin/python" --out target/wheels
 "$venv/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/panda_rl-*.whl
+
+if ((sb3)); then
+  # python3-torch brings libopenblas0-pthread, whose BLAS outranks the OpenMP one LibTorch is
+  # measured with: keep the OpenMP OpenBLAS the one the runtime links resolve to.
+  for alt in libblas.so.3 liblapack.so.3 libopenblas.so.0; do
+    want=$(update-alternatives --list "$alt-x86_64-linux-gnu" 2>/dev/null | grep /openblas-openmp/ || true)
+    have=$(readlink -f "/etc/alternatives/$alt-x86_64-linux-gnu" 2>/dev/null || true)
+    if [[ -n "$want" && "$have" != "$want" ]]; then
+      sudo=""
+      [[ $(id -u) -ne 0 ]] && sudo="sudo"
+      $sudo update-alternatives --quiet --set "$alt-x86_64-linux-gnu" "$want"
+    fi
+  done
+  venv_sb3=.venv-sb3
+  if [[ ! -x "$venv_sb3/bin/python" ]]; then
+    echo "setup: making the SB3 virtualenv $venv_sb3"
+    /usr/bin/python3 -m venv --system-site-packages "$venv_sb3"
+  fi
+  # --no-deps: Debian's torch calls itself 1.13.0a0, which pip does not count as >= 1.13.
+  sb3_pins=(stable-baselines3==2.4.1 gymnasium==1.0.0 farama-notifications==0.0.4 cloudpickle==3.1.3)
+  installed=$("$venv_sb3/bin/python" -m pip freeze 2>/dev/null | tr "[:upper:]_" "[:lower:]-" | grep -cxF -f <(printf '%s\n' "${sb3_pins[@]}") || true)
+  if [[ "$installed" -ne ${#sb3_pins[@]} ]]; then
+    echo "setup: installing ${sb3_pins[*]} into $venv_sb3"
+    "$venv_sb3/bin/python" -m pip install -q --disable-pip-version-check --no-deps "${sb3_pins[@]}"
+  fi
+  "$venv_sb3/bin/python" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps target/wheels/panda_rl-*.whl
+  "$venv_sb3/bin/python" -m panda_rl.sb3_train --check >/dev/null
+  echo "setup: stable-baselines3 ready in $venv_sb3"
+fi

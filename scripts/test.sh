@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Sets up the machine (scripts/setup.sh --slurm: build dependencies and a one-node Slurm), starts
-# that Slurm for the Slurm backend's tests unless it runs already (and stops it afterwards), and
-# runs the whole test suite in release mode, then the panda_rl Python package's tests (pytest, in
-# the .venv that setup.sh builds the package into).
+# Sets up the machine (scripts/setup.sh --slurm --sb3: build dependencies, a one-node Slurm and
+# stable-baselines3 in .venv-sb3 for tests/sb3.rs), starts that Slurm for the Slurm backend's
+# tests unless it runs already (and stops it afterwards), and runs the whole test suite in
+# release mode, then the panda_rl Python package's tests (pytest, in the .venv that setup.sh
+# builds the package into).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh --slurm
+scripts/setup.sh --slurm --sb3
 export PATH="$HOME/.cargo/bin:$PATH"  # where setup puts rustup's toolchain
 if ! scripts/slurm-local.sh status >/dev/null 2>&1; then
   trap 'scripts/slurm-local.sh down' EXIT
