@@ -154,6 +154,30 @@ fn a_missing_sb3_environment_fails_before_the_sweep_starts() {
     );
     assert!(e.contains("scripts/setup.sh --sb3"), "{e}");
     assert!(!d.join("train.csv").exists() && !d.join("status.json").exists());
+    // A Python without SB3 and panda_rl: the sweep's check names the fix, and so does a run.
+    let e = stderr_of(
+        runner()
+            .args(["sweep", "--quiet"])
+            .arg(&f)
+            .env("PANDA_RL_SB3_PYTHON", "/usr/bin/python3"),
+    );
+    assert!(
+        e.contains("cannot train stable-baselines3 runs")
+            && e.contains("make its environment with `scripts/setup.sh --sb3`"),
+        "{e}"
+    );
+    assert!(!d.join("out").exists());
+    let e = stderr_of(
+        runner()
+            .args(["train", "--quiet"])
+            .arg(&d)
+            .env("PANDA_RL_SB3_PYTHON", "/usr/bin/python3"),
+    );
+    assert!(
+        e.contains("could not start the SB3 trainer") && e.contains("scripts/setup.sh --sb3"),
+        "{e}"
+    );
+    assert!(!d.join("train.lock").exists());
 }
 
 #[test]

@@ -126,7 +126,8 @@ def main(argv):
 
     try:
         if start.get("protocol") != PROTOCOL:
-            raise ValueError(f"protocol {start.get('protocol')} (this side speaks {PROTOCOL})")
+            raise ValueError(f"the runner speaks protocol {start.get('protocol')}, this panda_rl "
+                             f"package {PROTOCOL}: rebuild it with `scripts/setup.sh --sb3`")
         from panda_rl.sb3_run import Trainer
 
         state = Trainer(start, send, lambda: _stop, kill_point, Finished).run(versions())

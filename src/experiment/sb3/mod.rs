@@ -53,9 +53,8 @@ pub struct Check {
     pub arguments: BTreeMap<String, Vec<(String, serde_json::Value)>>,
 }
 
-/// Makes sure SB3's environment is there and is the one this runner speaks to; the error says
-/// which command installs it.
-pub fn preflight() -> Result<Check> {
+/// The interpreter, or an error naming the command that installs it.
+pub fn require_python() -> Result<PathBuf> {
     let py = python();
     let from = if std::env::var_os(PYTHON_VAR).is_some_and(|v| !v.is_empty()) {
         format!("${PYTHON_VAR}")
@@ -71,6 +70,13 @@ pub fn preflight() -> Result<Check> {
             keys::SB3_VERSION
         );
     }
+    Ok(py)
+}
+
+/// Makes sure SB3's environment is there and is the one this runner speaks to; the error says
+/// which command installs it.
+pub fn preflight() -> Result<Check> {
+    let py = require_python()?;
     let out = Command::new(&py)
         .args(["-m", "panda_rl.sb3_train", "--check"])
         .stdin(Stdio::null())

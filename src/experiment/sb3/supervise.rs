@@ -1,6 +1,6 @@
 //! The run loop of an SB3 run: this process writes the folder, the Python child learns.
 
-use super::{preflight, python, PROTOCOL};
+use super::{keys, python, require_python, INSTALL, PROTOCOL};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::experiment::config::RunSpec;
 use crate::experiment::run::{Outcome, TrainOptions};
@@ -107,10 +107,12 @@ struct Run {
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
-    let check = preflight()?;
+    // The full check (`preflight`) costs a Python start; the sweep did it. Here the trainer's
+    // `ready` line tells its versions, and a trainer that cannot start names the fix.
+    require_python()?;
     let lock = RunLock::acquire(&rd.root, &rd.lock())?;
     let (mut run, resume) = open(spec, rd, lock, opts.restart)?;
-    let result = run.supervise(resume.as_deref(), &check.versions, opts);
+    let result = run.supervise(resume.as_deref(), opts);
     if let Some(p) = resume {
         let _ = std::fs::remove_file(p);
     }
@@ -349,12 +351,7 @@ impl Run {
         Ok(())
     }
 
-    fn supervise(
-        &mut self,
-        resume: Option<&Path>,
-        python_versions: &BTreeMap<String, String>,
-        opts: &TrainOptions,
-    ) -> Result<Outcome> {
+    fn supervise(&mut self, resume: Option<&Path>, opts: &TrainOptions) -> Result<Outcome> {
         let py = python();
         let mut child = spawn(&py)?;
         let start = Start {
@@ -376,6 +373,7 @@ impl Run {
         self.record_status(&self.status(RunState::Running, 0.0, None))?;
         let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
         let mut forwarded = false;
+        let mut ready = false;
         loop {
             let text = match child.lines.recv_timeout(Duration::from_millis(100)) {
                 Ok(line) => line.context("cannot read the SB3 trainer's output")?,
@@ -390,6 +388,13 @@ impl Run {
                 }
                 Err(mpsc::RecvTimeoutError::Disconnected) => {
                     let status = child.child.wait()?;
+                    if !ready {
+                        bail!(
+                            "{} could not start the SB3 trainer ({status}; its error is above, \
+                             or in train.log): make its environment with `{INSTALL}`",
+                            py.display()
+                        );
+                    }
                     bail!(
                         "the SB3 trainer ({} pid {}) ended before the run did ({status}); \
                          its last checkpoint stands: run again to resume",
@@ -402,7 +407,21 @@ impl Run {
                 anyhow!("the SB3 trainer wrote a line this runner cannot read ({e}): {text}")
             })?;
             match msg {
-                Message::Ready { versions } => self.record_session(python_versions, versions)?,
+                Message::Ready { versions } => {
+                    let have = versions
+                        .get("stable_baselines3")
+                        .map_or("none", String::as_str);
+                    if have != keys::SB3_VERSION {
+                        bail!(
+                            "{} has stable-baselines3 {have}, this runner's keys are {}'s: \
+                             reinstall it with `{INSTALL}`",
+                            py.display(),
+                            keys::SB3_VERSION
+                        );
+                    }
+                    ready = true;
+                    self.record_session(versions)?;
+                }
                 Message::Train {
                     episode,
                     success,
@@ -516,14 +535,7 @@ impl Run {
     }
 
     /// Appends this session to versions.json: ours, with the Python side's versions.
-    fn record_session(
-        &self,
-        checked: &BTreeMap<String, String>,
-        reported: BTreeMap<String, String>,
-    ) -> Result<()> {
-        if &reported != checked {
-            eprintln!("warning: the SB3 trainer reports other versions than its check did");
-        }
+    fn record_session(&self, reported: BTreeMap<String, String>) -> Result<()> {
         let mut sessions = read_sessions(&self.rd)?;
         let mut versions = crate::system::versions();
         versions.python = Some(reported);
