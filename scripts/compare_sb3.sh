@@ -8,29 +8,17 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 config=${1:-configs/quickstart.yaml}
 out=runs/compare_sb3
-scripts/setup.sh  # our toolchain and the panda_rl wheel in target/wheels
+# Our toolchain, Debian's python3-torch and SB3 2.4.1 in .venv-sb3 with the panda_rl wheel.
+scripts/setup.sh --sb3
 export PATH="$HOME/.cargo/bin:$PATH"
-
-# SB3 2.4.1 accepts torch >= 1.13 and gymnasium 1.0. PyPI's torch wheels pull in CUDA (GBs),
-# so PyTorch, numpy, pandas and matplotlib come from Debian; the venv sees them.
-debs=(python3-torch python3-numpy python3-pandas python3-matplotlib python3-yaml python3-typing-extensions)
-missing=()
-for p in "${debs[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if ((${#missing[@]})); then
+venv=.venv-sb3
+# This script's own summary code reads the sweep file with PyYAML.
+if ! dpkg-query -W -f='${Status}' python3-yaml 2>/dev/null | grep -q "install ok installed"; then
   sudo=""
   [[ $(id -u) -ne 0 ]] && sudo="sudo"
   $sudo apt-get update -q
-  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends "${missing[@]}"
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -q --no-install-recommends python3-yaml
 fi
-venv=.venv-sb3
-[[ -x "$venv/bin/python" ]] || /usr/bin/python3 -m venv --system-site-packages "$venv"
-# --no-deps: Debian's torch calls itself 1.13.0a0, which pip does not count as >= 1.13.
-"$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps \
-  stable-baselines3==2.4.1 gymnasium==1.0.0 farama-notifications==0.0.4 cloudpickle==3.1.3
-"$venv/bin/python" -m pip install -q --disable-pip-version-check --no-deps --force-reinstall \
-  target/wheels/panda_rl-*.whl
 
 # Ours: the config's td3_her and sac_her variants only, one run at a time (as SB3's runs).
 mkdir -p "$out"
