@@ -281,6 +281,21 @@ fn an_sb3_sweep_trains_reports_and_keeps_the_run_folder_contract() {
     let status = succeeds(runner().args(["sweep", "status"]).arg(&out));
     let text = String::from_utf8_lossy(&status.stdout);
     assert!(text.contains("sb3_ppo"), "{text}");
+    // publish-study.sh copies the SB3 runs as any other, and the copy reports by itself.
+    let published = d.join("published");
+    succeeds(
+        Command::new(Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/publish-study.sh"))
+            .arg(&out)
+            .arg(&published)
+            .env("RUNNER", env!("CARGO_BIN_EXE_runner")),
+    );
+    assert!(published
+        .join("point_reach/sb3_ppo/seed0/versions.json")
+        .exists());
+    assert!(!published
+        .join("point_reach/sb3_ppo/seed0/checkpoint.bin")
+        .exists());
+    succeeds(runner().arg("report").arg(&published));
 }
 
 fn wait_for(what: &str, child: &mut std::process::Child, mut ready: impl FnMut() -> bool) {
