@@ -376,3 +376,26 @@ fn an_sb3_run_resumes_after_sigkill_and_stops_on_sigterm() {
     }
     assert_finished(&d, 6, 2);
 }
+
+#[test]
+fn a_slurm_array_task_trains_an_sb3_run() {
+    // What the array script runs on a node: `runner sweep-task <out>/sweep.yaml --index I`.
+    let d = scratch("sb3_sweep_task");
+    let out = d.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    write(
+        &out.join("sweep.yaml"),
+        &SWEEP.replace("OUT", &out.display().to_string()),
+    );
+    succeeds(
+        runner()
+            .args(["sweep-task", "--index", "1"])
+            .arg(out.join("sweep.yaml")),
+    );
+    assert_finished(&out.join("point_reach/sb3_ppo/seed0"), 6, 2);
+    let log = std::fs::read_to_string(out.join("point_reach/sb3_ppo/seed0/train.log")).unwrap();
+    assert!(
+        log.contains("array index 1 -> point_reach sb3_ppo seed 0"),
+        "{log}"
+    );
+}
