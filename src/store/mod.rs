@@ -8,6 +8,7 @@
 //! - [`csv`]: the append-only CSV logs (`train.csv`, `eval.csv`) and their reader.
 //! - [`episodes`]: the saved-episode file (`episodes.bin`).
 //! - [`lock`]: the run folder's lock (`train.lock`).
+//! - [`tensorboard`]: TensorBoard event files (`tb/`), written as the run goes.
 //! - [`run_folder`]: the run-folder contract: file names, `status.json`, `versions.json`.
 
 pub mod checkpoint;
@@ -18,3 +19,4 @@ pub mod fault;
 pub mod files;
 pub mod lock;
 pub mod run_folder;
+pub mod tensorboard;
