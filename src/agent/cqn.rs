@@ -388,6 +388,7 @@ impl Cqn {
         Ok(LearnerUpdate {
             loss: loss.double_value(&[]),
             td_errors: to_vec(&per_row(&err.detach().abs())),
+            diagnostics: Vec::new(),
         })
     }
 

@@ -36,6 +36,30 @@ impl UpdateStats {
     }
 }
 
+/// A learner's diagnostics summed since they were last taken: (name, sum, count).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Diagnostics(Vec<(&'static str, f64, u64)>);
+
+impl Diagnostics {
+    pub fn add(&mut self, name: &'static str, value: f64) {
+        match self.0.iter_mut().find(|d| d.0 == name) {
+            Some(d) => {
+                d.1 += value;
+                d.2 += 1;
+            }
+            None => self.0.push((name, value, 1)),
+        }
+    }
+
+    /// Each name's mean, in the order first added; empties the sums.
+    pub fn take(&mut self) -> Vec<(&'static str, f64)> {
+        std::mem::take(&mut self.0)
+            .into_iter()
+            .map(|(n, sum, count)| (n, sum / count as f64))
+            .collect()
+    }
+}
+
 /// A learner. It owns its networks, optimizers, buffer and random generators; everything it
 /// owns goes into [`Agent::save`] so that a resumed run continues exactly.
 pub trait Agent: Send {
@@ -57,6 +81,11 @@ pub trait Agent: Send {
     }
     fn finish_end_episode(&mut self) -> anyhow::Result<UpdateStats> {
         Ok(UpdateStats::default())
+    }
+    /// The learner's own diagnostics since the last call (name, mean over its updates), for
+    /// TensorBoard. Reading them must not change what the learner computes.
+    fn take_diagnostics(&mut self) -> Vec<(&'static str, f64)> {
+        Vec::new()
     }
     /// The exploration parameter in effect (epsilon or noise scale), for the CSV.
     fn exploration(&self) -> f64;

@@ -6,7 +6,10 @@
 //! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
 
 use super::normalizer::{NormalizeConfig, Normalizer};
-use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength, Transition, UpdateStats};
+use super::{
+    Agent, BuildContext, Diagnostics, HyperError, Hyperparameters, RunLength, Transition,
+    UpdateStats,
+};
 use crate::buffer::{Batch, BufferConfig, BufferError, ReplayBuffer};
 use crate::env::GoalObs;
 use crate::rng::stream;
@@ -33,6 +36,8 @@ pub struct UpdateSchedule {
 pub struct LearnerUpdate {
     pub loss: f64,
     pub td_errors: Vec<f32>,
+    /// The learner's own diagnostics of this update (name, value), for TensorBoard.
+    pub diagnostics: Vec<(&'static str, f64)>,
 }
 
 /// What an off-policy learner provides.
@@ -150,6 +155,8 @@ pub struct OffPolicyAgent<L: OffPolicyLearner> {
     /// n-step returns (n, gamma) when the learner asked for them.
     n_step: Option<(usize, f64)>,
     discount: Vec<f32>,
+    /// Not checkpointed: an episode resumed mid-update reports its later updates only.
+    diagnostics: Diagnostics,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -207,6 +214,7 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             batch: Batch::default(),
             n_step: None,
             discount: Vec::new(),
+            diagnostics: Diagnostics::default(),
         })
     }
 
@@ -255,6 +263,9 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             self.buffer
                 .update_priorities(&self.batch.indices, &out.td_errors)
                 .context("updating priorities")?;
+        }
+        for &(name, value) in &out.diagnostics {
+            self.diagnostics.add(name, value);
         }
         Ok(out.loss)
     }
@@ -348,6 +359,10 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
 
     fn exploration(&self) -> f64 {
         self.learner.exploration(self.episodes + 1, self.env_steps)
+    }
+
+    fn take_diagnostics(&mut self) -> Vec<(&'static str, f64)> {
+        self.diagnostics.take()
     }
 
     fn layer_precision(&self) -> Option<&'static str> {

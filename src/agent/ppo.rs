@@ -26,7 +26,9 @@ use super::nets::{named_values, to_vec, Init, Mlp};
 use super::normalizer::Normalizer;
 use super::optim::{clip_grad_norm, Adam, ParamGroup};
 use super::saved::{copy_saved, read_networks, read_state, Arch};
-use super::{Agent, BuildContext, Dims, HyperError, Hyperparameters, Transition, UpdateStats};
+use super::{
+    Agent, BuildContext, Diagnostics, Dims, HyperError, Hyperparameters, Transition, UpdateStats,
+};
 use crate::env::GoalObs;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -80,6 +82,8 @@ pub struct Ppo {
     /// V of the last non-terminal next observation, reused when the next act sees the same
     /// input (the same network and normaliser give the same bits).
     next_value_cache: Option<(Vec<f32>, f32)>,
+    /// KL and clip fraction of the minibatches since last taken (not checkpointed).
+    diagnostics: Diagnostics,
     /// The raw input (observation ++ goal) of a continuing episode's next observation, already
     /// added to the normaliser by `observe`, so that the following `act` does not add it again.
     counted: Option<Vec<f32>>,
@@ -148,6 +152,7 @@ impl Ppo {
             rollout: Rollout::default(),
             pending: None,
             next_value_cache: None,
+            diagnostics: Diagnostics::default(),
             counted: None,
             env_steps: 0,
             rollouts: 0,
@@ -278,6 +283,14 @@ impl Ppo {
                     adv_b = (adv_b - m) / (s + 1e-8);
                 }
                 let ratio = (log_prob - pick(&logp_all)).exp();
+                tch::no_grad(|| {
+                    // SB3's approx_kl and clip_fraction, read off the ratio.
+                    let kl = (&ratio - 1.0 - ratio.log()).mean(Kind::Float);
+                    let clipped = (&ratio - 1.0).abs().gt(c).to_kind(Kind::Float);
+                    self.diagnostics.add("approx_kl", kl.double_value(&[]));
+                    let fraction = clipped.mean(Kind::Float).double_value(&[]);
+                    self.diagnostics.add("clip_fraction", fraction);
+                });
                 let surrogate =
                     (&adv_b * &ratio).min_other(&(&adv_b * ratio.clamp(1.0 - c, 1.0 + c)));
                 let policy_loss = -surrogate.mean(Kind::Float);
@@ -433,6 +446,10 @@ impl Agent for Ppo {
     }
 
     /// The mean std of the policy.
+    fn take_diagnostics(&mut self) -> Vec<(&'static str, f64)> {
+        self.diagnostics.take()
+    }
+
     fn exploration(&self) -> f64 {
         let s = self.std();
         s.iter().map(|&x| f64::from(x)).sum::<f64>() / s.len() as f64

@@ -20,6 +20,7 @@ impl OffPolicyLearner for RbfDqn {
         Ok(LearnerUpdate {
             loss: out.loss,
             td_errors: out.td_errors,
+            diagnostics: vec![("mean_q", out.mean_q)],
         })
     }
 

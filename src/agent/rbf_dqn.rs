@@ -39,6 +39,8 @@ pub struct UpdateOutput {
     pub loss: f64,
     /// |y - Q(s, a)| per transition, for PER priority updates.
     pub td_errors: Vec<f32>,
+    /// The batch's mean Q(s, a).
+    pub mean_q: f64,
 }
 
 /// What [`RbfDqn::loss_and_output_grads`] computes.
@@ -461,6 +463,7 @@ impl RbfDqn {
         Ok(UpdateOutput {
             loss: head.loss.double_value(&[]),
             td_errors: to_vec(&head.error.abs()),
+            mean_q: (&head.error + &y).mean(Kind::Float).double_value(&[]),
         })
     }
 

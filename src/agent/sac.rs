@@ -418,6 +418,11 @@ impl Sac {
         Ok(LearnerUpdate {
             loss,
             td_errors: to_vec(&(&q1 - &y).abs()),
+            diagnostics: vec![
+                ("mean_q", q1.mean(Kind::Float).double_value(&[])),
+                ("actor_loss", actor_loss.double_value(&[])),
+                ("entropy_coefficient", alpha),
+            ],
         })
     }
 

@@ -319,6 +319,7 @@ impl Td3 {
         Ok(LearnerUpdate {
             loss: critic_loss.double_value(&[]),
             td_errors: to_vec(&(&q1 - &y).abs()),
+            diagnostics: vec![("mean_q", q1.mean(Kind::Float).double_value(&[]))],
         })
     }
 
