@@ -62,6 +62,38 @@ impl Default for SaveEpisodesSpec {
 
 use crate::env::default_max_steps;
 
+/// Watching a run while it trains: TensorBoard event files and the collapse warning.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MonitorSpec {
+    /// Write TensorBoard event files to `<run>/tb/`.
+    #[serde(default = "default_true")]
+    pub tensorboard: bool,
+    /// Warn when a 50-episode block of the training loss is more than this factor above the
+    /// lowest block while the smoothed evaluation success is high.
+    #[serde(default = "default_collapse_factor")]
+    pub collapse_factor: f64,
+}
+
+fn default_collapse_factor() -> f64 {
+    2.0
+}
+
+impl Default for MonitorSpec {
+    fn default() -> Self {
+        MonitorSpec {
+            tensorboard: true,
+            collapse_factor: default_collapse_factor(),
+        }
+    }
+}
+
+impl MonitorSpec {
+    pub fn is_default(&self) -> bool {
+        *self == MonitorSpec::default()
+    }
+}
+
 pub(crate) fn default_checkpoint_every() -> u64 {
     50
 }
@@ -102,6 +134,9 @@ pub struct RunSpec {
     pub checkpoint_every: u64,
     #[serde(default)]
     pub save_episodes: SaveEpisodesSpec,
+    /// Written into run.yaml only when not the default, so older runs' specs are unchanged.
+    #[serde(default, skip_serializing_if = "MonitorSpec::is_default")]
+    pub monitor: MonitorSpec,
     #[serde(default = "default_hyperparameters")]
     pub hyperparameters: serde_yaml::Value,
 }
@@ -206,6 +241,13 @@ impl RunSpec {
         }
         if self.checkpoint_every == 0 {
             return Err(invalid("checkpoint_every", "must be at least 1".into()));
+        }
+        let f = self.monitor.collapse_factor;
+        if !(f.is_finite() && f > 1.0) {
+            return Err(invalid(
+                "monitor.collapse_factor",
+                format!("must be a number above 1, got {f}"),
+            ));
         }
         // The task checks its own settings (eps ranges, its scene files) before any work.
         crate::env::Env::new(&self.env_config()).map_err(|e| match e {

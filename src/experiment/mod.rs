@@ -1,9 +1,11 @@
 //! Experiments: run specs, the training run, sweeps, reports and replays (what they store is
 //! in [`crate::store`]).
 
+pub mod collapse;
 pub mod config;
 pub mod figure;
 pub mod grid;
+pub mod monitor;
 pub mod pool;
 pub mod replay;
 pub mod report;

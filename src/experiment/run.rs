@@ -3,14 +3,17 @@
 //! so a resumed run cuts the logs back and continues exactly as if it had never stopped.
 
 use super::config::RunSpec;
+use super::monitor::{Monitor, TrainScalars};
+use episode::run_episode;
+
+mod episode;
 use crate::agent::{self, Agent, BuildContext, Dims, UpdateStats};
-use crate::buffer::Transition;
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
-use crate::env::{Env, GoalObs};
+use crate::env::Env;
 use crate::rng::derive_seed;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
-use crate::store::episodes::{EpisodeKind, EpisodeLog, SavedEpisode};
+use crate::store::episodes::{EpisodeKind, EpisodeLog};
 use crate::store::fault;
 use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
@@ -46,6 +49,9 @@ struct LoopState {
     /// Placement retries of every reset so far (see `Env::reset`).
     #[serde(default)]
     reset_retries: u64,
+    /// Length of `tb/`'s event file (0: none, or a checkpoint from before it existed).
+    #[serde(default)]
+    events_len: u64,
 }
 
 /// What the row of a training episode needs from its acting phase.
@@ -126,6 +132,7 @@ struct Run {
     train_log: CsvLog,
     eval_log: CsvLog,
     episode_log: EpisodeLog,
+    monitor: Monitor,
     lock: Option<RunLock>,
     /// `checkpoint.none` is in the folder: the first checkpoint removes it.
     first_checkpoint_pending: bool,
@@ -232,6 +239,9 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         if state.episodes_len > 0 || present(&rd.episodes())? {
             cut_back(&rd.episodes(), state.episodes_len)?;
         }
+        if present(&rd.events())? {
+            cut_back(&rd.events(), state.events_len)?;
+        }
         // Left by a process killed between its first checkpoint's rename and the removal.
         remove_if_present(&rd.no_checkpoint_yet())?;
         state
@@ -269,7 +279,7 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
             write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
                 .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
         }
-        for p in &logs {
+        for p in logs.iter().chain([&rd.events()]) {
             remove_if_present(p)?;
         }
         LoopState {
@@ -284,11 +294,13 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
             spec_yaml,
             unfinished: None,
             reset_retries: 0,
+            events_len: 0,
         }
     };
     let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
     let eval_log = CsvLog::open(&rd.eval_csv(), EVAL_COLUMNS)?;
     let episode_log = EpisodeLog::open(&rd.episodes())?;
+    let monitor = Monitor::open(&rd, &spec)?;
 
     sessions.push(Session {
         from_episode: state.episode,
@@ -307,9 +319,23 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         train_log,
         eval_log,
         episode_log,
+        monitor,
         lock: None,
         first_checkpoint_pending,
     })
+}
+
+fn collapse_note(spec: &RunSpec, w: super::collapse::Warning) -> String {
+    format!(
+        "warning: {} {} seed {}: the training loss of episodes {}-{} is x{:.1} its lowest \
+         50-episode block while the success is high: a collapse may follow",
+        spec.task,
+        spec.variant,
+        spec.seed,
+        w.episode + 1 - super::collapse::BLOCK,
+        w.episode,
+        w.ratio
+    )
 }
 
 /// What `checkpoint.none` says to a person who finds it.
@@ -321,78 +347,6 @@ fn remove_if_present(p: &Path) -> Result<()> {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
         Err(e) => Err(e).with_context(|| format!("cannot delete {}", p.display())),
-    }
-}
-
-/// Runs one episode; returns (return, length, success, stats, saved episode if recording).
-struct EpisodeResult {
-    ret: f64,
-    length: usize,
-    success: bool,
-    stats: UpdateStats,
-    saved: Option<SavedEpisode>,
-}
-
-fn run_episode(
-    env: &mut Env,
-    agent: &mut dyn Agent,
-    seed: u64,
-    explore: bool,
-    record: Option<(EpisodeKind, u64, u64)>,
-) -> Result<EpisodeResult> {
-    let mut obs: GoalObs = env.reset(seed)?;
-    let mut saved = record.map(|(kind, episode, eval_index)| SavedEpisode {
-        kind,
-        episode,
-        eval_index,
-        task: env.info().name.to_string(),
-        seed,
-        initial_state: env.sim_state(),
-        action_dim: env.action_dim(),
-        actions: Vec::new(),
-        rewards: Vec::new(),
-        digests: Vec::new(),
-        goal_dim: env.goal_dim(),
-        achieved_goals: Vec::new(),
-        success: false,
-    });
-    let mut stats = UpdateStats::default();
-    let mut ret = 0.0;
-    loop {
-        let action = agent.act(&obs, explore);
-        let step = env.step(&action)?;
-        ret += f64::from(step.reward);
-        if let Some(s) = saved.as_mut() {
-            s.actions.extend_from_slice(&action);
-            s.rewards.push(step.reward);
-            s.digests.push(env.state_digest());
-            s.achieved_goals.extend_from_slice(&step.obs.achieved_goal);
-        }
-        if explore {
-            fault::point("train_step");
-            stats.add(agent.observe(&Transition {
-                obs: &obs,
-                action: &action,
-                reward: step.reward,
-                next_obs: &step.obs,
-                terminated: step.terminated,
-                truncated: step.truncated,
-            })?);
-        }
-        let end = step.terminated || step.truncated;
-        obs = step.obs;
-        if end {
-            if let Some(s) = saved.as_mut() {
-                s.success = step.success;
-            }
-            return Ok(EpisodeResult {
-                ret,
-                length: env.steps(),
-                success: step.success,
-                stats,
-                saved,
-            });
-        }
     }
 }
 
@@ -421,6 +375,8 @@ impl Run {
             reason,
             pid: std::process::id(),
             reset_retries: s.reset_retries,
+            loss_ratio: self.monitor.watch.ratio,
+            collapse_warning: self.monitor.watch.warning,
         }
     }
 
@@ -440,6 +396,7 @@ impl Run {
         self.state.train_csv_len = self.train_log.len()?;
         self.state.eval_csv_len = self.eval_log.len()?;
         self.state.episodes_len = self.episode_log.len()?;
+        self.state.events_len = self.monitor.len()?;
         let mut ck = Checkpoint::new();
         ck.put_json("run", &self.state);
         self.agent.save(&mut ck);
@@ -500,7 +457,8 @@ impl Run {
             fmt_num(len as f64 / n),
             fmt_num(self.state.wall_seconds),
         ])?;
-        Ok(())
+        let episode = self.state.episode;
+        (self.monitor).eval(episode, successes as f64 / n, ret / n, len as f64 / n)
     }
 
     /// Writes the row of an episode whose updates are done, evaluates and checkpoints on
@@ -547,6 +505,20 @@ impl Run {
             st.gradient_steps.to_string(),
             fmt_num(st.wall_seconds),
         ])?;
+        let sps = acted.length as f64 / seconds.max(1e-9);
+        let raised = self.monitor.train(&TrainScalars {
+            episode,
+            success: acted.success,
+            ret: acted.ret,
+            length: acted.length,
+            exploration: acted.exploration,
+            mean_loss: stats.mean_loss(),
+            steps_per_second: sps,
+            diagnostics: self.agent.take_diagnostics(),
+        })?;
+        if let Some(w) = raised {
+            bar.println(collapse_note(&self.spec, w));
+        }
         if episode.is_multiple_of(self.spec.eval.every) {
             let t = Instant::now();
             self.evaluate()?;
@@ -555,11 +527,15 @@ impl Run {
         if episode.is_multiple_of(self.spec.checkpoint_every) || episode == self.spec.episodes {
             self.checkpoint()?;
         }
-        let sps = acted.length as f64 / seconds.max(1e-9);
         let status = self.status(RunState::Running, sps, None);
         bar.set_position(episode);
+        let warned = if status.collapse_warning.is_some() {
+            "  COLLAPSE WARNING"
+        } else {
+            ""
+        };
         bar.set_message(format!(
-            "success {:.0}%  {:.0} steps/s",
+            "success {:.0}%  {:.0} steps/s{warned}",
             100.0 * status.recent_success,
             sps
         ));

@@ -81,6 +81,9 @@ pub struct SweepSpec {
     pub checkpoint_every: u64,
     #[serde(default)]
     pub save_episodes: SaveEpisodesSpec,
+    /// TensorBoard files and the collapse warning, for every run.
+    #[serde(default)]
+    pub monitor: super::config::MonitorSpec,
     /// Overrides per task name.
     #[serde(default)]
     pub task_settings: std::collections::BTreeMap<String, TaskSettings>,
@@ -350,6 +353,7 @@ impl Sweep {
                         eval: spec.eval.clone(),
                         checkpoint_every: spec.checkpoint_every,
                         save_episodes: spec.save_episodes.clone(),
+                        monitor: spec.monitor.clone(),
                         hyperparameters: v
                             .hyperparameters
                             .clone()

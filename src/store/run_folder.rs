@@ -2,7 +2,8 @@
 //! people poll) and `versions.json` (one [`Session`] per start or resume).
 //!
 //! The folder holds `run.yaml` (the resolved spec, the only input), `status.json`,
-//! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin`, `episodes.bin`, `train.log`
+//! `train.csv`, `eval.csv`, `versions.json`, `checkpoint.bin`, `episodes.bin`, `train.log`,
+//! `tb/` (TensorBoard's event file)
 //! and, while a process trains it, `train.lock`. From a fresh start until its first checkpoint
 //! it also holds `checkpoint.none`, which tells "never checkpointed" (start over: the seed
 //! writes the same rows again) from "checkpoint lost" (refuse).
@@ -53,6 +54,13 @@ impl RunDir {
     pub fn lock(&self) -> PathBuf {
         self.root.join("train.lock")
     }
+    /// TensorBoard's folder for this run (unless the spec turns it off).
+    pub fn tb(&self) -> PathBuf {
+        self.root.join("tb")
+    }
+    pub fn events(&self) -> PathBuf {
+        self.tb().join(super::tensorboard::EVENTS_FILE)
+    }
 }
 
 /// Who holds a lock: the Slurm task if any, the pid and the host.
@@ -98,6 +106,21 @@ pub struct Status {
     /// Placement retries the resets of this run needed (training and evaluation envs).
     #[serde(default)]
     pub reset_retries: u64,
+    /// The last closed 50-episode block's training loss over the lowest block so far.
+    #[serde(default)]
+    pub loss_ratio: Option<f64>,
+    /// Raised once the loss grew past the run's collapse factor while success was high.
+    #[serde(default)]
+    pub collapse_warning: Option<CollapseWarning>,
+}
+
+/// The collapse warning as status.json records it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CollapseWarning {
+    /// The last episode of the loss block that raised it.
+    pub episode: u64,
+    /// That block's loss over the lowest block.
+    pub ratio: f64,
 }
 
 impl Status {
