@@ -76,7 +76,7 @@ if [[ ! -x "$venv/bin/python" ]]; then
   echo "setup: making the Python virtualenv $venv"
   /usr/bin/python3 -m venv "$venv"
 fi
-python_pins=(maturin==1.16.0 gymnasium==1.0.0 numpy==1.26.4 pytest==8.3.5)
+python_pins=(maturin==1.16.0 gymnasium==1.0.0 numpy==1.26.4 pytest==8.3.5 tensorboard==2.20.0 protobuf==7.37.1)
 installed=$("$venv/bin/python" -m pip freeze 2>/dev/null | grep -cxF -f <(printf '%s\n' "${python_pins[@]}") || true)
 if [[ "$installed" -ne ${#python_pins[@]} ]]; then
   echo "setup: installing ${python_pins[*]} into $venv"
