@@ -91,6 +91,16 @@ enum Command {
         #[arg(long)]
         bootstrap_seed: Option<u64>,
     },
+    /// Replay the collapse warning over finished runs (<folder>/<task>/<variant>/seed<k>):
+    /// collapses flagged, how early, and runs flagged that did not collapse, per factor.
+    CollapseCheck {
+        /// Sweep folders.
+        #[arg(required = true)]
+        folders: Vec<PathBuf>,
+        /// Loss growth factors to try (repeatable; default 1.5, 2, 3, 5).
+        #[arg(long = "factor")]
+        factors: Vec<f64>,
+    },
     /// Speed measurements, reported as ratios measured in one run.
     Bench {
         #[command(subcommand)]
@@ -368,6 +378,14 @@ fn main() -> ExitCode {
             resamples,
             bootstrap_seed,
         } => cli::report::report(&folder, resamples, bootstrap_seed),
+        Command::CollapseCheck { folders, factors } => {
+            let factors = if factors.is_empty() {
+                vec![1.5, 2.0, 3.0, 5.0]
+            } else {
+                factors
+            };
+            cli::collapse_check::collapse_check(&folders, &factors)
+        }
         Command::Bench { target } => match target {
             BenchTarget::Agent {
                 learner,

@@ -4,6 +4,7 @@
 //! call it in-process as well as through the binary.
 
 pub mod bench;
+pub mod collapse_check;
 pub mod replay;
 pub mod report;
 pub mod sweep;

@@ -16,6 +16,17 @@ pub const WINDOW: usize = 5;
 /// Smoothed success that counts as high (the report's default threshold).
 pub const HIGH: f64 = 0.8;
 
+/// What a raised warning says, for displays and logs.
+pub fn describe(w: &Warning) -> String {
+    format!(
+        "collapse warning: the training loss of episodes {}-{} is x{:.1} its lowest \
+         {BLOCK}-episode block while the success is high",
+        w.episode + 1 - BLOCK,
+        w.episode,
+        w.ratio
+    )
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct CollapseWatch {
     factor: f64,
@@ -100,6 +111,60 @@ pub fn replay(factor: f64, train: &[(u64, f64)], evals: &[(u64, f64)]) -> Collap
         }
     }
     w
+}
+
+/// What happened to a finished run, by results/sensitivity/collapse_table.py's definitions,
+/// and when the warning was raised.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunCheck {
+    /// The largest fall of the smoothed success below an earlier peak.
+    pub fall: f64,
+    /// The last evaluation up to the fall's low where the smoothed success stood within 0.05 of
+    /// the peak: where the success left its peak.
+    pub left_peak: Option<u64>,
+    pub warning: Option<Warning>,
+}
+
+/// A fall of more than this is a collapse (collapse_table.py, check_claims.py).
+pub const COLLAPSE_FALL: f64 = 0.5;
+
+impl RunCheck {
+    pub fn collapsed(&self) -> bool {
+        self.fall > COLLAPSE_FALL
+    }
+    /// Episodes from the warning to the success leaving its peak (negative: after).
+    pub fn lead(&self) -> Option<i64> {
+        Some(self.left_peak? as i64 - self.warning?.episode as i64)
+    }
+}
+
+/// Checks one run's rows (see [`replay`]) with `factor`.
+pub fn check(factor: f64, train: &[(u64, f64)], evals: &[(u64, f64)]) -> RunCheck {
+    let mut smooth = Vec::new();
+    let mut w = CollapseWatch::new(factor);
+    for &(episode, s) in evals {
+        w.eval(s);
+        smooth.push((episode, w.smoothed_success().unwrap_or(s)));
+    }
+    let (mut peak, mut best) = (f64::NEG_INFINITY, (0.0, f64::NAN, 0u64));
+    for &(e, s) in &smooth {
+        peak = peak.max(s);
+        if peak - s > best.0 {
+            best = (peak - s, peak, e);
+        }
+    }
+    let (fall, top, low_at) = best;
+    let left_peak = smooth
+        .iter()
+        .take_while(|(e, _)| *e <= low_at)
+        .filter(|(_, s)| *s >= top - 0.05 - 1e-9)
+        .map(|(e, _)| *e)
+        .last();
+    RunCheck {
+        fall,
+        left_peak: (fall > 0.0).then_some(left_peak).flatten(),
+        warning: replay(factor, train, evals).warning,
+    }
 }
 
 #[cfg(test)]

@@ -157,12 +157,16 @@ fn describe(s: &Option<Status>, total: u64) -> String {
     match s {
         None => format!("starting  0/{total}"),
         Some(s) => format!(
-            "{}/{}  success {:>3.0}%  {:>6.0} steps/s  ETA {}",
+            "{}/{}  success {:>3.0}%  {:>6.0} steps/s  ETA {}{}",
             s.episode,
             total,
             100.0 * s.recent_success,
             s.steps_per_second,
-            fmt_duration(s.eta_seconds)
+            fmt_duration(s.eta_seconds),
+            s.collapse_warning.map_or(String::new(), |w| format!(
+                "  COLLAPSE WARNING: loss x{:.1} at episode {}",
+                w.ratio, w.episode
+            ))
         ),
     }
 }

@@ -327,14 +327,11 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
 
 fn collapse_note(spec: &RunSpec, w: super::collapse::Warning) -> String {
     format!(
-        "warning: {} {} seed {}: the training loss of episodes {}-{} is x{:.1} its lowest \
-         50-episode block while the success is high: a collapse may follow",
+        "warning: {} {} seed {}: {}",
         spec.task,
         spec.variant,
         spec.seed,
-        w.episode + 1 - super::collapse::BLOCK,
-        w.episode,
-        w.ratio
+        super::collapse::describe(&w)
     )
 }
 

@@ -79,8 +79,8 @@ fn summary(m: &BTreeMap<String, usize>) -> String {
 /// Per-run state from the run folders only.
 fn folder_table(sweep: &Sweep) -> String {
     let mut out = format!(
-        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
-        "#", "task", "variant", "seed", "state", "episode", "success", "reset retries"
+        "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>8}  {:>13}\n",
+        "#", "task", "variant", "seed", "state", "episode", "success", "loss/low", "reset retries"
     );
     let mut counts = BTreeMap::new();
     for r in &sweep.runs {
@@ -88,7 +88,7 @@ fn folder_table(sweep: &Sweep) -> String {
         let state = state_name(&s);
         *counts.entry(state.clone()).or_insert(0usize) += 1;
         out.push_str(&format!(
-            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>13}\n",
+            "{:>4}  {:<18} {:<22} {:>5}  {:<8} {:>14}  {:>8}  {:>8}  {:>13}\n",
             r.index,
             r.spec.task,
             r.spec.variant,
@@ -102,6 +102,7 @@ fn folder_table(sweep: &Sweep) -> String {
             s.as_ref()
                 .map(|s| format!("{:.0}%", 100.0 * s.recent_success))
                 .unwrap_or_else(|| "-".into()),
+            loss_ratio(&s),
             s.as_ref()
                 .map_or_else(|| "-".into(), |s| s.reset_retries.to_string())
         ));
@@ -217,7 +218,20 @@ pub fn lock_holder(r: &GridRun) -> Option<(LockInfo, Option<String>)> {
     Some((info, gone))
 }
 
-/// Lines for `sweep status`: who holds each locked run, and each failed run's reason.
+/// The last loss block over the lowest (`x1.3`, a `!` once the collapse warning is raised).
+fn loss_ratio(s: &Option<Status>) -> String {
+    let Some(s) = s else { return "-".into() };
+    let mark = if s.collapse_warning.is_some() {
+        "!"
+    } else {
+        ""
+    };
+    s.loss_ratio
+        .map_or_else(|| "-".into(), |r| format!("x{r:.1}{mark}"))
+}
+
+/// Lines for `sweep status`: who holds each locked run, each failed run's reason, and each
+/// collapse warning.
 pub fn run_notes(sweep: &Sweep) -> String {
     let mut out = String::new();
     for r in &sweep.runs {
@@ -231,6 +245,16 @@ pub fn run_notes(sweep: &Sweep) -> String {
                     " (its holder is gone: {g}; the next trainer breaks the lock)"
                 ))
                 .unwrap_or_default()
+            ));
+        }
+        if let Some(w) = Sweep::run_state(r).and_then(|s| s.collapse_warning) {
+            out.push_str(&format!(
+                "#{} {} {} seed {}: {}\n",
+                r.index,
+                r.spec.task,
+                r.spec.variant,
+                r.spec.seed,
+                super::collapse::describe(&w)
             ));
         }
         if let Some(s) = Sweep::run_state(r).filter(|s| s.state == RunState::Failed) {

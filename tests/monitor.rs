@@ -1,0 +1,116 @@
+//! The collapse warning over run folders (`runner collapse-check`) and live (status.json and
+//! the TensorBoard scalars agree with a replay of the run's CSVs).
+
+mod common;
+
+use common::*;
+use panda_rl::experiment::collapse;
+use panda_rl::experiment::monitor::read_rows;
+use panda_rl::store::run_folder::RunDir;
+use panda_rl::store::tensorboard::{read_events, What};
+use std::path::Path;
+
+fn write_run(dir: &Path, loss: impl Fn(u64) -> f64, success: impl Fn(u64) -> f64) {
+    std::fs::create_dir_all(dir).unwrap();
+    let mut train = String::from(
+        "episode,env_steps,success,return,length,exploration,mean_loss,gradient_steps,wall_seconds\n",
+    );
+    for e in 1..=600 {
+        train.push_str(&format!("{e},{e},0,0,1,0,{},1,0\n", loss(e)));
+    }
+    let mut eval =
+        String::from("episode,env_steps,success_rate,mean_return,mean_length,wall_seconds\n");
+    for e in (10..=600).step_by(10) {
+        eval.push_str(&format!("{e},{e},{},0,1,0\n", success(e)));
+    }
+    write(&dir.join("train.csv"), &train);
+    write(&dir.join("eval.csv"), &eval);
+}
+
+#[test]
+fn collapse_check_counts_collapses_leads_and_false_alarms() {
+    let d = scratch("collapse_check");
+    let high = |e: u64| if e >= 250 { 1.0 } else { 0.0 };
+    // Loss x3 from episode 301; success 1.0 from 250 to 400, then 0: a collapse, flagged at
+    // the end of block 301-350, 50 episodes before the success left its peak (400).
+    write_run(
+        &d.join("t/v/seed0"),
+        |e| if e <= 300 { 1.0 } else { 3.0 },
+        |e| if (250..=400).contains(&e) { 1.0 } else { 0.0 },
+    );
+    // The same loss, success held: flagged without a collapse.
+    write_run(
+        &d.join("t/v/seed1"),
+        |e| if e <= 300 { 1.0 } else { 3.0 },
+        high,
+    );
+    // A flat loss, success held: neither.
+    write_run(&d.join("t/v/seed2"), |_| 1.0, high);
+    let out = succeeds(
+        runner()
+            .args(["collapse-check", "--factor", "2", "--factor", "4"])
+            .arg(&d),
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[2], "| 2 | 1 of 1 | 1 | 50 | 1 of 2 |", "{text}");
+    assert_eq!(lines[3], "| 4 | 0 of 1 | 0 | - | 0 of 2 |", "{text}");
+    let seed0 = format!(
+        "{}/t/v/seed0: collapsed, fall 1.00, left its peak at 400; x2: 350 (x3.0), x4: -",
+        d.display()
+    );
+    assert!(lines.contains(&seed0.as_str()), "{text}");
+}
+
+#[test]
+fn status_and_events_carry_the_replayed_loss_ratio_after_a_kill_and_resume() {
+    let spec = "task: point_reach\nalgorithm: rbf_dqn\nseed: 5\nepisodes: 300\nmax_steps: 10\n\
+        eval: {every: 10, episodes: 1}\ncheckpoint_every: 20\n\
+        save_episodes: {train_every: 0, eval: false}\n\
+        hyperparameters: {num_centroids: 8, value_hidden: [16], location_hidden: [16], \
+        updates_per_episode: 2, batch_size: 16, learning_starts: 16}\n";
+    let d = scratch("monitor_live");
+    write(&d.join("run.yaml"), spec);
+    // Killed in episode 290's evaluation (after the checkpoint at 280), then resumed.
+    let killed = runner()
+        .args(["train", "--quiet"])
+        .arg(&d)
+        .env("PANDA_RL_KILL_AT", "eval_episode:29")
+        .output()
+        .unwrap();
+    assert_eq!(
+        killed.status.code(),
+        None,
+        "{}",
+        String::from_utf8_lossy(&killed.stderr)
+    );
+    train(&d);
+    let (train_rows, evals) = read_rows(&RunDir::new(&d)).unwrap();
+    let watch = collapse::replay(2.0, &train_rows, &evals);
+    let ratio = watch.ratio.expect("a block after episode 200 closed");
+    let status = run_status(&d).unwrap();
+    assert_eq!(status.loss_ratio, Some(ratio));
+    assert_eq!(status.collapse_warning, watch.warning);
+    // TensorBoard: one loss ratio per closed block, the last equal to the replay's.
+    let mut ratios = Vec::new();
+    for e in read_events(&d.join("tb").join("events.out.tfevents.0.panda-rl")).unwrap() {
+        if let Some(What::Summary(s)) = e.what {
+            for v in s.value {
+                if v.tag == "point_reach/collapse/loss_ratio" {
+                    ratios.push((e.step, v.simple_value));
+                }
+            }
+        }
+    }
+    assert_eq!(ratios, [(250, Some(1.0)), (300, Some(ratio as f32))]);
+    let mean = |a: u64, b: u64| {
+        let xs: Vec<f64> = train_rows
+            .iter()
+            .filter(|r| (a..=b).contains(&r.0) && r.1.is_finite())
+            .map(|r| r.1)
+            .collect();
+        xs.iter().sum::<f64>() / xs.len() as f64
+    };
+    let (b250, b300) = (mean(201, 250), mean(251, 300));
+    assert_eq!(ratio, b300 / b250.min(b300));
+}
