@@ -114,3 +114,40 @@ fn status_and_events_carry_the_replayed_loss_ratio_after_a_kill_and_resume() {
     let (b250, b300) = (mean(201, 250), mean(251, 300));
     assert_eq!(ratio, b300 / b250.min(b300));
 }
+
+#[test]
+fn sweep_status_shows_the_loss_ratio_and_each_warning() {
+    use panda_rl::store::run_folder::{write_status, CollapseWarning};
+    let d = scratch("monitor_status");
+    let file = sweep_file(
+        &d,
+        "name: s\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {algorithm: random}\n\
+         seeds: 2\nepisodes: 2\nmax_steps: 5\neval: {every: 1, episodes: 1}\n",
+    );
+    succeeds(runner().args(["sweep", "--quiet"]).arg(&file));
+    let run = d.join("out/point_reach/r/seed0");
+    let mut s = run_status(&run).unwrap();
+    assert_eq!((s.loss_ratio, s.collapse_warning), (None, None));
+    s.loss_ratio = Some(2.44);
+    s.collapse_warning = Some(CollapseWarning {
+        episode: 650,
+        ratio: 2.26,
+    });
+    write_status(&RunDir::new(&run), &s).unwrap();
+    let out = succeeds(runner().args(["sweep", "status"]).arg(d.join("out")));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        lines[0].contains("success  loss/low  reset retries"),
+        "{text}"
+    );
+    assert!(lines[1].ends_with("0%     x2.4!              0"), "{text}");
+    assert!(lines[2].ends_with("0%         -              0"), "{text}");
+    assert!(
+        lines.contains(
+            &"#0 point_reach r seed 0: collapse warning: the training loss of episodes 601-650 \
+              is x2.3 its lowest 50-episode block while the success is high"
+        ),
+        "{text}"
+    );
+}

@@ -15,24 +15,6 @@ fn spec(episodes: u64) -> String {
     )
 }
 
-/// Every file of a folder with its bytes (symlinks as their target), sorted.
-fn snapshot(d: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = std::fs::read_dir(d)
-        .unwrap()
-        .map(|e| e.unwrap())
-        .map(|e| {
-            let p = e.path();
-            let bytes = match std::fs::read_link(&p) {
-                Ok(t) => t.to_string_lossy().as_bytes().to_vec(),
-                Err(_) => std::fs::read(&p).unwrap(),
-            };
-            (e.file_name().to_string_lossy().into_owned(), bytes)
-        })
-        .collect();
-    v.sort();
-    v
-}
-
 fn until(d: &Path, n: u64) {
     let out = runner()
         .args(["train", "--quiet", "--until", &n.to_string()])

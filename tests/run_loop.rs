@@ -85,20 +85,6 @@ fn corrupt_or_truncated_checkpoint_is_refused_and_files_untouched() {
     assert_eq!(out.status.code(), Some(3));
     let ck = d.join("checkpoint.bin");
     let bytes = std::fs::read(&ck).unwrap();
-    let snapshot = |d: &Path| -> Vec<(String, Vec<u8>)> {
-        let mut v: Vec<_> = std::fs::read_dir(d)
-            .unwrap()
-            .map(|e| e.unwrap())
-            .map(|e| {
-                (
-                    e.file_name().to_string_lossy().into_owned(),
-                    std::fs::read(e.path()).unwrap(),
-                )
-            })
-            .collect();
-        v.sort();
-        v
-    };
     for (label, broken) in [
         ("truncated", bytes[..bytes.len() / 2].to_vec()),
         ("flipped", {

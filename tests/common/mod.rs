@@ -37,6 +37,30 @@ pub fn csv_without_wall_clock(path: &Path) -> String {
     out
 }
 
+/// Every file of a folder and its subfolders (`tb/`) with its bytes (symlinks as their
+/// target), sorted.
+pub fn snapshot(d: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v = Vec::new();
+    for e in std::fs::read_dir(d).unwrap() {
+        let e = e.unwrap();
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if std::fs::read_link(&p).is_err() && p.is_dir() {
+            for (sub, bytes) in snapshot(&p) {
+                v.push((format!("{name}/{sub}"), bytes));
+            }
+            continue;
+        }
+        let bytes = match std::fs::read_link(&p) {
+            Ok(t) => t.to_string_lossy().as_bytes().to_vec(),
+            Err(_) => std::fs::read(&p).unwrap(),
+        };
+        v.push((name, bytes));
+    }
+    v.sort();
+    v
+}
+
 pub fn write(path: &Path, text: &str) {
     std::fs::write(path, text).unwrap();
 }
@@ -161,6 +185,33 @@ pub fn assert_same_run_output(a: &Path, b: &Path, what: &str) {
         std::fs::read(b.join("episodes.bin")).unwrap(),
         "{what}: saved episodes differ"
     );
+    assert_eq!(
+        event_scalars(a),
+        event_scalars(b),
+        "{what}: TensorBoard scalars differ"
+    );
+}
+
+/// (step, tag, value) of every scalar in a run's TensorBoard event file (none without one),
+/// leaving out steps/s (wall clock) and the learners' diagnostics (not checkpointed: an
+/// episode resumed after a stop inside its updates reports its later updates only).
+pub fn event_scalars(run: &Path) -> Vec<(i64, String, Option<f32>)> {
+    use panda_rl::store::tensorboard::{read_events, What, EVENTS_FILE};
+    let p = run.join("tb").join(EVENTS_FILE);
+    if !p.exists() {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    for e in read_events(&p).unwrap() {
+        if let Some(What::Summary(s)) = e.what {
+            for v in s.value {
+                if !v.tag.contains("/perf/") && !v.tag.contains("/learner/") {
+                    out.push((e.step, v.tag, v.simple_value));
+                }
+            }
+        }
+    }
+    out
 }
 
 pub mod task_env;
