@@ -4,9 +4,6 @@
 
 use super::config::RunSpec;
 use super::monitor::{Monitor, TrainScalars};
-use episode::run_episode;
-
-mod episode;
 use crate::agent::{self, Agent, BuildContext, Dims, UpdateStats};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::env::Env;
@@ -26,6 +23,9 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
+
+mod episode;
+use episode::run_episode;
 
 /// Successes over this many recent training episodes are shown in progress displays.
 const RECENT: usize = 20;
