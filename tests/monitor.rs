@@ -151,3 +151,39 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
         "{text}"
     );
 }
+
+#[test]
+fn a_checkpoint_from_before_event_files_resumes_with_a_new_one() {
+    use panda_rl::store::checkpoint::Checkpoint;
+    let spec = "task: point_reach\nalgorithm: random\nseed: 2\nepisodes: 20\nmax_steps: 10\n\
+        eval: {every: 5, episodes: 1}\ncheckpoint_every: 10\nhyperparameters: {}\n";
+    let full = scratch("monitor_old_full");
+    write(&full.join("run.yaml"), spec);
+    train(&full);
+    let d = scratch("monitor_old");
+    write(&d.join("run.yaml"), spec);
+    let out = runner()
+        .args(["train", "--quiet", "--until", "10"])
+        .arg(&d)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3));
+    // As an older build left it: no tb/ and no events_len in the loop state.
+    std::fs::remove_dir_all(d.join("tb")).unwrap();
+    let ck_path = d.join("checkpoint.bin");
+    let mut ck = Checkpoint::read(&ck_path).unwrap();
+    let mut state: serde_json::Value = ck.get_json("run").unwrap();
+    assert!(state["events_len"].as_u64().unwrap() > 0);
+    state.as_object_mut().unwrap().remove("events_len");
+    ck.put_json("run", &state);
+    std::fs::write(&ck_path, ck.to_bytes()).unwrap();
+    train(&d);
+    let csvs = |d: &Path| ["train.csv", "eval.csv"].map(|f| csv_without_wall_clock(&d.join(f)));
+    assert_eq!(csvs(&d), csvs(&full));
+    // The new file holds episodes 11-20 only, as the uninterrupted run's holds them.
+    let later: Vec<_> = event_scalars(&full)
+        .into_iter()
+        .filter(|e| e.0 > 10)
+        .collect();
+    assert_eq!(event_scalars(&d), later);
+}
