@@ -9,6 +9,7 @@
 //! - [`episodes`]: the saved-episode file (`episodes.bin`).
 //! - [`lock`]: the run folder's lock (`train.lock`).
 //! - [`fs_caps`]: what the run folder needs from its filesystem, checked when the lock is taken.
+//! - [`tensorboard`]: TensorBoard event files (`tb/`), written as the run goes.
 //! - [`run_folder`]: the run-folder contract: file names, `status.json`, `versions.json`.
 
 pub mod checkpoint;
@@ -20,3 +21,4 @@ pub mod files;
 pub mod fs_caps;
 pub mod lock;
 pub mod run_folder;
+pub mod tensorboard;
