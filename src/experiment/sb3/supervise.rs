@@ -310,6 +310,9 @@ impl Run {
             reason,
             pid: std::process::id(),
             reset_retries: 0,
+            // The TensorBoard files and collapse watch are run.rs's: not wired for SB3 runs yet.
+            loss_ratio: None,
+            collapse_warning: None,
         }
     }
 
