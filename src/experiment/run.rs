@@ -14,7 +14,7 @@ use crate::store::episodes::{EpisodeKind, EpisodeLog};
 use crate::store::fault;
 use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
-use crate::store::run_folder::{write_status, RunDir, RunState, Session, Status};
+use crate::store::run_folder::{write_status, Progress, RunDir, RunState, Session, Status};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -350,30 +350,18 @@ fn remove_if_present(p: &Path) -> Result<()> {
 impl Run {
     fn status(&self, state: RunState, steps_per_second: f64, reason: Option<String>) -> Status {
         let s = &self.state;
-        let recent = if s.recent.is_empty() {
-            0.0
-        } else {
-            s.recent.iter().filter(|&&x| x).count() as f64 / s.recent.len() as f64
-        };
-        let per_episode = if s.episode > 0 {
-            s.wall_seconds / s.episode as f64
-        } else {
-            0.0
-        };
-        Status {
-            state,
+        let progress = Progress {
             episode: s.episode,
             episodes: self.spec.episodes,
             env_steps: s.env_steps,
-            recent_success: recent,
-            steps_per_second,
-            eta_seconds: per_episode * self.spec.episodes.saturating_sub(s.episode) as f64,
             wall_seconds: s.wall_seconds,
-            reason,
-            pid: std::process::id(),
+            recent: &s.recent,
+        };
+        Status {
             reset_retries: s.reset_retries,
             loss_ratio: self.monitor.watch.ratio,
             collapse_warning: self.monitor.watch.warning,
+            ..Status::of(state, progress, steps_per_second, reason)
         }
     }
 

@@ -10,6 +10,7 @@
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 /// File names inside a run folder.
@@ -123,7 +124,52 @@ pub struct CollapseWarning {
     pub ratio: f64,
 }
 
+/// Where a run stands: what [`Status::of`] derives status.json's numbers from.
+pub struct Progress<'a> {
+    pub episode: u64,
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub wall_seconds: f64,
+    /// Success of the most recent training episodes.
+    pub recent: &'a VecDeque<bool>,
+}
+
 impl Status {
+    /// The status of a run at `p`: its recent success rate, and the ETA at its mean episode
+    /// time so far (no reset retries, no loss watch: callers that have them set them).
+    pub fn of(
+        state: RunState,
+        p: Progress,
+        steps_per_second: f64,
+        reason: Option<String>,
+    ) -> Status {
+        let recent = if p.recent.is_empty() {
+            0.0
+        } else {
+            p.recent.iter().filter(|&&x| x).count() as f64 / p.recent.len() as f64
+        };
+        let per_episode = if p.episode > 0 {
+            p.wall_seconds / p.episode as f64
+        } else {
+            0.0
+        };
+        Status {
+            state,
+            episode: p.episode,
+            episodes: p.episodes,
+            env_steps: p.env_steps,
+            recent_success: recent,
+            steps_per_second,
+            eta_seconds: per_episode * p.episodes.saturating_sub(p.episode) as f64,
+            wall_seconds: p.wall_seconds,
+            reason,
+            pid: std::process::id(),
+            reset_retries: 0,
+            loss_ratio: None,
+            collapse_warning: None,
+        }
+    }
+
     pub fn read(path: &Path) -> Option<Status> {
         serde_json::from_slice(&std::fs::read(path).ok()?).ok()
     }

@@ -9,7 +9,7 @@ use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::fault;
 use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
-use crate::store::run_folder::{write_status, RunDir, RunState, Session, Status};
+use crate::store::run_folder::{write_status, Progress, RunDir, RunState, Session, Status};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
@@ -288,32 +288,15 @@ impl Drop for Child_ {
 impl Run {
     fn status(&self, state: RunState, steps_per_second: f64, reason: Option<String>) -> Status {
         let s = &self.state;
-        let recent = if s.recent.is_empty() {
-            0.0
-        } else {
-            s.recent.iter().filter(|&&x| x).count() as f64 / s.recent.len() as f64
-        };
-        let per_episode = if s.episode > 0 {
-            s.wall_seconds / s.episode as f64
-        } else {
-            0.0
-        };
-        Status {
-            state,
+        let progress = Progress {
             episode: s.episode,
             episodes: self.spec.episodes,
             env_steps: s.env_steps,
-            recent_success: recent,
-            steps_per_second,
-            eta_seconds: per_episode * self.spec.episodes.saturating_sub(s.episode) as f64,
             wall_seconds: s.wall_seconds,
-            reason,
-            pid: std::process::id(),
-            reset_retries: 0,
-            // The TensorBoard files and collapse watch are run.rs's: not wired for SB3 runs yet.
-            loss_ratio: None,
-            collapse_warning: None,
-        }
+            recent: &s.recent,
+        };
+        // The TensorBoard files and collapse watch are run.rs's: not wired for SB3 runs yet.
+        Status::of(state, progress, steps_per_second, reason)
     }
 
     fn record_status(&self, status: &Status) -> Result<()> {
