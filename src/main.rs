@@ -269,6 +269,12 @@ enum BenchTarget {
         /// beside the goal (>= 1.5x).
         #[arg(long)]
         sb3_steps_per_second: Option<f64>,
+        /// rbf_dqn, td3, sac, cqn, decqn or all: the gradient step at the sizes the CPU
+        /// studies run (configs/cpu_study.yaml, CQN and DecQN as configs/long_her.yaml), its
+        /// layer products' share of the f32 matmul rate (goal >= 75%) and alone, and a training
+        /// episode's time split into env, acting, sampling and updates.
+        #[arg(long)]
+        study_sizes: bool,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -393,7 +399,15 @@ fn main() -> ExitCode {
                 task,
                 small,
                 sb3_steps_per_second,
-            } => cli::bench::bench_agent(&learner, seconds, task, small, sb3_steps_per_second),
+                study_sizes,
+            } => cli::bench::bench_agent(
+                &learner,
+                seconds,
+                task,
+                small,
+                sb3_steps_per_second,
+                study_sizes,
+            ),
             BenchTarget::Env {
                 resets: Some(n),
                 tasks,

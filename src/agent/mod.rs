@@ -36,6 +36,14 @@ impl UpdateStats {
     }
 }
 
+/// Wall seconds an agent spent sampling batches (with their normalisation) and in gradient
+/// steps (with priority updates) since it was built; for benches, not saved.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LearningTime {
+    pub sampling: f64,
+    pub updates: f64,
+}
+
 /// A learner's diagnostics summed since they were last taken: (name, sum, count).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Diagnostics(Vec<(&'static str, f64, u64)>);
@@ -94,6 +102,10 @@ pub trait Agent: Send {
     /// The number format of the layer products (recorded with the run's versions), for
     /// learners that have a choice.
     fn layer_precision(&self) -> Option<&'static str> {
+        None
+    }
+    /// Where learning's time went, for agents that measure it.
+    fn learning_time(&self) -> Option<LearningTime> {
         None
     }
 }

@@ -7,8 +7,8 @@
 
 use super::normalizer::{NormalizeConfig, Normalizer};
 use super::{
-    Agent, BuildContext, Diagnostics, HyperError, Hyperparameters, RunLength, Transition,
-    UpdateStats,
+    Agent, BuildContext, Diagnostics, HyperError, Hyperparameters, LearningTime, RunLength,
+    Transition, UpdateStats,
 };
 use crate::buffer::{Batch, BufferConfig, BufferError, ReplayBuffer};
 use crate::env::GoalObs;
@@ -18,6 +18,7 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::time::Instant;
 
 /// When gradient steps happen.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -157,6 +158,8 @@ pub struct OffPolicyAgent<L: OffPolicyLearner> {
     discount: Vec<f32>,
     /// Not checkpointed: an episode resumed mid-update reports its later updates only.
     diagnostics: Diagnostics,
+    /// Not checkpointed; read by benches only.
+    time: LearningTime,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -215,6 +218,7 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             n_step: None,
             discount: Vec::new(),
             diagnostics: Diagnostics::default(),
+            time: LearningTime::default(),
         })
     }
 
@@ -234,6 +238,7 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
 
     /// One gradient step on a sampled batch; returns the loss.
     fn gradient_step(&mut self) -> Result<f64> {
+        let start = Instant::now();
         match self.n_step {
             Some((n, gamma)) => self.buffer.sample_n_step_into(
                 self.schedule.batch_size,
@@ -253,6 +258,7 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
             on.apply(&mut self.batch.next_obs);
             gn.apply(&mut self.batch.desired_goal);
         }
+        let sampled = Instant::now();
         let out = match self.n_step {
             Some(_) => self
                 .learner
@@ -267,6 +273,8 @@ impl<L: OffPolicyLearner> OffPolicyAgent<L> {
         for &(name, value) in &out.diagnostics {
             self.diagnostics.add(name, value);
         }
+        self.time.sampling += (sampled - start).as_secs_f64();
+        self.time.updates += sampled.elapsed().as_secs_f64();
         Ok(out.loss)
     }
 
@@ -367,6 +375,10 @@ impl<L: OffPolicyLearner> Agent for OffPolicyAgent<L> {
 
     fn layer_precision(&self) -> Option<&'static str> {
         self.learner.layer_precision()
+    }
+
+    fn learning_time(&self) -> Option<LearningTime> {
+        Some(self.time)
     }
 
     fn save(&self, ck: &mut Checkpoint) {

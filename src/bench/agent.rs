@@ -69,7 +69,7 @@ fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, Tim
 
 /// The f32 product the learner benches compare against (256x512 @ 512x4000, the paper's
 /// location-head shape), measured and printed; returns FLOP/s.
-fn paper_matmul_rate(secs: f64, out: &mut dyn Write) -> Result<f64> {
+pub(super) fn paper_matmul_rate(secs: f64, out: &mut dyn Write) -> Result<f64> {
     let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
     writeln!(
         out,
@@ -81,7 +81,7 @@ fn paper_matmul_rate(secs: f64, out: &mut dyn Write) -> Result<f64> {
 }
 
 /// One warm-up update, then updates over `batches` in turn for at least `secs`.
-fn time_updates<T, E>(
+pub(super) fn time_updates<T, E>(
     secs: f64,
     batches: &[Batch],
     mut update: impl FnMut(&Batch) -> Result<T, E>,

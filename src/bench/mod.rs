@@ -4,6 +4,7 @@ pub mod agent;
 pub mod baselines;
 pub mod buffer;
 pub mod env;
+pub mod study;
 
 use crate::rng::Rng;
 use rand::Rng as _;

@@ -6,13 +6,22 @@ use std::process::ExitCode;
 /// `runner bench agent LEARNER`.
 /// `small`: rbf_dqn at small sizes (a quick check that every figure is produced).
 /// `sb3`: stable-baselines3's gradient steps/s for td3 and sac (the goal's reference).
+/// `study_sizes`: the off-policy learners at the CPU studies' sizes (`learner` may be `all`).
 pub fn bench_agent(
     learner: &str,
     seconds: f64,
     task: Option<String>,
     small: bool,
     sb3: Option<f64>,
+    study_sizes: bool,
 ) -> anyhow::Result<ExitCode> {
+    if study_sizes {
+        if small || sb3.is_some() || task.is_some() {
+            anyhow::bail!("--study-sizes takes no --small, --task or --sb3-steps-per-second");
+        }
+        return bench::study::run(learner, seconds, &mut std::io::stdout())
+            .map(|()| ExitCode::SUCCESS);
+    }
     agent(learner, seconds, task, small, sb3).map(|()| ExitCode::SUCCESS)
 }
 
