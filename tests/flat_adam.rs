@@ -1,9 +1,11 @@
 //! Adam over flat parameters (`Adam::over_flat`, the fused pass TD3 and SAC use) against the
 //! per-tensor Adam and an f64 hand computation of PyTorch's rule; its checkpoint resumes bit
 //! for bit; the flattened networks' weights are views of the flat tensor.
+//! The per-tensor Adam and AdamW, whose step on plain tensors is one pass (`rbf_simd::step`),
+//! have the bits of the LibTorch operations they run on other layouts.
 
 use panda_rl::agent::nets::{flatten_parameters, to_vec, Init, Mlp};
-use panda_rl::agent::optim::{Adam, ParamGroup};
+use panda_rl::agent::optim::{Adam, AdamW, ParamGroup};
 use panda_rl::rng::stream;
 use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;
@@ -131,4 +133,99 @@ fn flat_adam_checkpoint_resumes_bit_for_bit() {
         fb.step_with(&[as_tensors(&b, g)]);
     }
     assert_eq!(values(&a), values(&b));
+}
+
+/// Parameters of 3 x 5 and 7 with the same values twice: plain tensors (the one-pass step) and
+/// strided views (not contiguous: LibTorch's per-tensor operations).
+fn plain_and_strided() -> (Vec<Tensor>, Vec<Tensor>) {
+    let mut rng = stream(4, "adam-layouts", 0);
+    let a: Vec<f32> = (0..15).map(|_| rng.gen_range(-1.0f32..1.0)).collect();
+    let b: Vec<f32> = (0..7).map(|_| rng.gen_range(-1.0f32..1.0)).collect();
+    let plain = vec![Tensor::of_slice(&a).reshape(&[3, 5]), Tensor::of_slice(&b)];
+    let strided = vec![
+        Tensor::of_slice(&a).reshape(&[3, 5]).tr().contiguous().tr(),
+        Tensor::of_slice(&b.iter().flat_map(|&x| [x, 0.0]).collect::<Vec<f32>>())
+            .reshape(&[7, 2])
+            .select(1, 0),
+    ];
+    assert_eq!(strided[0].stride(), vec![1, 3]);
+    assert_eq!(strided[1].stride(), vec![2]);
+    (plain, strided)
+}
+
+fn handles(ts: &[Tensor]) -> Vec<Tensor> {
+    ts.iter().map(Tensor::shallow_clone).collect()
+}
+
+fn bits(ts: &[Tensor]) -> Vec<u32> {
+    ts.iter().flat_map(to_vec).map(f32::to_bits).collect()
+}
+
+#[test]
+fn one_pass_adam_and_adamw_have_the_bits_of_the_tensor_operations() {
+    let mut rng = stream(5, "adam-layouts/grads", 0);
+    let grads: Vec<Vec<Vec<f32>>> = (0..4)
+        .map(|_| {
+            [15, 7]
+                .iter()
+                .map(|&n| (0..n).map(|_| rng.gen_range(-2.0f32..2.0)).collect())
+                .collect()
+        })
+        .collect();
+    let shaped = |g: &[Vec<f32>]| {
+        vec![
+            Tensor::of_slice(&g[0]).reshape(&[3, 5]),
+            Tensor::of_slice(&g[1]),
+        ]
+    };
+    // Adam from given gradients.
+    let (plain, strided) = plain_and_strided();
+    let mut a = Adam::new(vec![ParamGroup::new(handles(&plain), LR)], 0.9, 0.999, 1e-8);
+    let mut b = Adam::new(
+        vec![ParamGroup::new(handles(&strided), LR)],
+        0.9,
+        0.999,
+        1e-8,
+    );
+    let start = bits(&plain);
+    for g in &grads {
+        a.step_with(&[shaped(g)]);
+        b.step_with(&[shaped(g)]);
+    }
+    assert_ne!(bits(&plain), start);
+    assert_eq!(bits(&plain), bits(&strided));
+    // AdamW from the gradients the parameters hold, with weight decay.
+    let (plain, strided) = plain_and_strided();
+    let leaves = |ts: Vec<Tensor>| -> Vec<Tensor> {
+        ts.into_iter().map(|t| t.set_requires_grad(true)).collect()
+    };
+    let (plain, strided) = (leaves(plain), leaves(strided));
+    let mut a = AdamW::new(
+        vec![ParamGroup::new(handles(&plain), LR)],
+        0.9,
+        0.999,
+        1e-8,
+        0.1,
+    );
+    let mut b = AdamW::new(
+        vec![ParamGroup::new(handles(&strided), LR)],
+        0.9,
+        0.999,
+        1e-8,
+        0.1,
+    );
+    for g in &grads {
+        for (opt, ps) in [(&mut a, &plain), (&mut b, &strided)] {
+            opt.zero_grad();
+            let loss = ps
+                .iter()
+                .zip(shaped(g))
+                .map(|(p, w)| (p * w).sum(tch::Kind::Float))
+                .reduce(|x, y| x + y)
+                .unwrap();
+            loss.backward();
+            opt.step();
+        }
+    }
+    assert_eq!(bits(&plain), bits(&strided));
 }

@@ -1,6 +1,7 @@
 //! Pieces only the actor-critic baselines (TD3, SAC) share: critics on (input, action) and
 //! uniform warm-up actions.
 
+use super::layers::{backward, forward, Precision, Workspace};
 use super::nets::Mlp;
 use tch::{Kind, Tensor};
 
@@ -19,6 +20,30 @@ pub fn min_q(critics: &[Mlp], x: &Tensor, a: &Tensor) -> Tensor {
     q
 }
 
+/// [`min_q`] with each critic's layer outputs in its own reused buffers (the same bits); `work`
+/// holds one workspace per critic.
+pub fn min_q_with(critics: &[Mlp], x: &Tensor, a: &Tensor, work: &mut [Workspace]) -> Tensor {
+    assert_eq!(work.len(), critics.len(), "one workspace per critic");
+    tch::no_grad(|| {
+        let xa = Tensor::cat(&[x, a], 1);
+        let mut q: Option<Tensor> = None;
+        for (c, ws) in critics.iter().zip(work.iter_mut()) {
+            let (out, _) = forward(c, &xa, &[], Precision::F32, false, Some(ws));
+            let out = out.reshape(&[-1]);
+            q = Some(match q {
+                Some(m) => m.minimum(&out),
+                None => out.copy(),
+            });
+        }
+        q.expect("at least one critic")
+    })
+}
+
+/// Workspaces for `n` critics.
+pub fn workspaces(n: usize) -> Vec<Workspace> {
+    (0..n).map(|_| Workspace::default()).collect()
+}
+
 /// Uniform actions in [-1, 1]^A.
 pub fn uniform_action(rng: &mut crate::rng::Rng, action_dim: usize) -> Vec<f32> {
     use rand::Rng as _;
@@ -31,7 +56,8 @@ pub fn uniform_action(rng: &mut crate::rng::Rng, action_dim: usize) -> Vec<f32> 
 /// gradient with respect to every critic parameter, written into `grads` (per critic, weight
 /// then bias per layer: [`Mlp::parameters`] order), by the hand-written passes of
 /// [`super::layers`] instead of autograd: dL/dQ_i = scale 2 w (Q_i - y) / B. Returns the loss
-/// and Q_1 (B values). Builds no autograd graph.
+/// and Q_1 (B values, valid until the next pass through `work`). Builds no autograd graph.
+/// Each critic's passes use its workspace in `work` (the same bits as without).
 pub fn critic_loss_and_gradients(
     critics: &[Mlp],
     xa: &Tensor,
@@ -39,14 +65,15 @@ pub fn critic_loss_and_gradients(
     bt: &super::batch::BatchTensors,
     scale: f64,
     grads: &[Tensor],
+    work: &mut [Workspace],
 ) -> (Tensor, Tensor) {
-    use super::layers::{backward, forward, Precision};
+    assert_eq!(work.len(), critics.len(), "one workspace per critic");
     let per_critic = grads.len() / critics.len();
     tch::no_grad(|| {
         let mut loss: Option<Tensor> = None;
         let mut q1 = None;
-        for (i, c) in critics.iter().enumerate() {
-            let (q, tape) = forward(c, xa, &[], Precision::F32, true, None);
+        for (i, (c, ws)) in critics.iter().zip(work.iter_mut()).enumerate() {
+            let (q, tape) = forward(c, xa, &[], Precision::F32, true, Some(&mut *ws));
             let q = q.reshape(&[-1]);
             let mut dq = (&q - y) * (2.0 * scale / bt.size as f64);
             if let Some(w) = &bt.weights {
@@ -58,7 +85,7 @@ pub fn critic_loss_and_gradients(
                 tape,
                 &dq.reshape(&[-1, 1]),
                 &grads[i * per_critic..(i + 1) * per_critic],
-                None,
+                Some(ws),
             );
             let l = bt.mse(&q, y);
             loss = Some(match loss {
@@ -232,7 +259,8 @@ mod tests {
                 .iter()
                 .flat_map(crate::agent::layers::gradient_buffers)
                 .collect();
-            let (loss, q1) = critic_loss_and_gradients(&cs, &xa, &y, &bt, 0.5, &grads);
+            let mut work = workspaces(cs.len());
+            let (loss, q1) = critic_loss_and_gradients(&cs, &xa, &y, &bt, 0.5, &grads, &mut work);
             let params: Vec<Tensor> = cs.iter().flat_map(Mlp::parameters).collect();
             let want = cs
                 .iter()

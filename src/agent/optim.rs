@@ -7,6 +7,7 @@
 //!       p <- p - (lr / (1 - b1^t)) m / (sqrt(v) / sqrt(1 - b2^t) + eps).
 //! Parameters without a gradient are skipped, as PyTorch does.
 
+use super::rbf_simd::{adam_flat, adam_tensor, is_plain_f32, AdamScalars, AdamTensorScalars};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
@@ -315,8 +316,8 @@ pub struct Adam {
     flat: Option<Flat>,
 }
 
-/// The flat parameter tensor, the moments as host vectors (mirrored into the per-parameter
-/// state tensors only for a checkpoint) and host work space for parameters and gradients.
+/// The flat parameter tensor (updated in place) and the moments as host vectors (mirrored into
+/// the per-parameter state tensors only for a checkpoint).
 #[derive(Debug)]
 struct Flat {
     params: Tensor,
@@ -325,8 +326,6 @@ struct Flat {
     v_tensor: Tensor,
     m: Vec<f32>,
     v: Vec<f32>,
-    p: Vec<f32>,
-    g: Vec<f32>,
 }
 
 impl Adam {
@@ -395,8 +394,6 @@ impl Adam {
                 v_tensor: v,
                 m: vec![0.0; n],
                 v: vec![0.0; n],
-                p: vec![0.0; n],
-                g: vec![0.0; n],
             }),
         }
     }
@@ -413,32 +410,39 @@ impl Adam {
 
     /// One update from `grads[group][param]` (shaped as the parameters; undefined = skip).
     pub fn step_with(&mut self, grads: &[Vec<Tensor>]) {
+        self.step_decayed(grads, 0.0)
+    }
+
+    /// [`Adam::step_with`] after AdamW's decay p <- p (1 - lr wd) of every parameter with a
+    /// gradient (none for `wd` 0).
+    fn step_decayed(&mut self, grads: &[Vec<Tensor>], wd: f64) {
         let (b1, b2, eps) = (self.beta1, self.beta2, self.eps);
         let t = (self.core.steps + 1) as i32;
         let bias1 = 1.0 - b1.powi(t);
         let bias2_sqrt = (1.0 - b2.powi(t)).sqrt();
         if let Some(flat) = &mut self.flat {
+            assert_eq!(wd, 0.0, "adam over a flat tensor has no weight decay");
             assert!(
                 grads.len() == 1 && grads[0].iter().all(Tensor::defined),
                 "adam over a flat tensor: every parameter needs a gradient"
             );
-            let mut offset = 0;
-            for g in &grads[0] {
-                let len = g.numel();
-                g.contiguous()
-                    .copy_data(&mut flat.g[offset..offset + len], len);
-                offset += len;
-            }
-            assert_eq!(offset, flat.g.len(), "adam: gradients of the wrong sizes");
-            let n = flat.p.len();
-            flat.params.copy_data(&mut flat.p, n);
             let step_size = self.core.groups[0].lr / bias1;
-            fused_adam(flat, (b1, b2, eps), step_size, bias2_sqrt);
-            tch::no_grad(|| {
-                flat.params
-                    .shallow_clone()
-                    .copy_(&Tensor::of_slice(&flat.p))
-            });
+            let grads: Vec<Tensor> = grads[0].iter().map(Tensor::contiguous).collect();
+            adam_flat(
+                &flat.params,
+                &grads,
+                &mut flat.m,
+                &mut flat.v,
+                AdamScalars {
+                    beta1: b1 as f32,
+                    one_minus_beta1: (1.0 - b1) as f32,
+                    beta2: b2 as f32,
+                    one_minus_beta2: (1.0 - b2) as f32,
+                    eps: eps as f32,
+                    step_size: step_size as f32,
+                    bias2_sqrt: bias2_sqrt as f32,
+                },
+            );
             self.core.steps += 1;
             return;
         }
@@ -452,6 +456,19 @@ impl Adam {
                 .zip(grads)
             {
                 let step_size = group.lr / bias1;
+                let keep = 1.0 - group.lr * wd;
+                let fused = AdamTensorScalars {
+                    adam: AdamScalars {
+                        beta1: b1 as f32,
+                        one_minus_beta1: (1.0 - b1) as f32,
+                        beta2: b2 as f32,
+                        one_minus_beta2: (1.0 - b2) as f32,
+                        eps: eps as f32,
+                        step_size: step_size as f32,
+                        bias2_sqrt: bias2_sqrt as f32,
+                    },
+                    keep: (wd != 0.0).then_some(keep as f32),
+                };
                 for (((p, st), tmp), g) in group
                     .params
                     .iter_mut()
@@ -462,9 +479,17 @@ impl Adam {
                     if !g.defined() {
                         continue;
                     }
-                    let mut tmp = tmp.shallow_clone();
                     let (m, v) = st.split_at_mut(1);
                     let (m, v) = (&mut m[0], &mut v[0]);
+                    if [&*p, g, &*m, &*v].into_iter().all(is_plain_f32) {
+                        // The operations below in one pass, with their bits.
+                        adam_tensor(p, g, m, v, fused);
+                        continue;
+                    }
+                    if wd != 0.0 {
+                        let _ = p.g_mul_scalar_(keep);
+                    }
+                    let mut tmp = tmp.shallow_clone();
                     // m <- b1 m + (1 - b1) g
                     let _ = m.g_mul_scalar_(b1);
                     let _ = g.mul_scalar_out(&tmp, 1.0 - b1);
@@ -512,20 +537,6 @@ impl Adam {
             f.v_tensor.copy_data(&mut f.v, n);
         }
         Ok(())
-    }
-}
-
-/// Adam's per-tensor operations of [`Adam::step_with`] as one pass over the flat vectors, in
-/// f32 with the scalars rounded to f32 as LibTorch rounds them, in the same order:
-/// m <- b1 m + (1 - b1) g; v <- b2 v + ((1 - b2) g) g;
-/// p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps)).
-fn fused_adam(f: &mut Flat, (b1, b2, eps): (f64, f64, f64), step_size: f64, bias2_sqrt: f64) {
-    let (b1, c1, b2, c2) = (b1 as f32, (1.0 - b1) as f32, b2 as f32, (1.0 - b2) as f32);
-    let (eps, step_size, bias2_sqrt) = (eps as f32, step_size as f32, bias2_sqrt as f32);
-    for (((p, m), v), &g) in f.p.iter_mut().zip(&mut f.m).zip(&mut f.v).zip(&f.g) {
-        *m = *m * b1 + g * c1;
-        *v = *v * b2 + (g * c2) * g;
-        *p -= *m / (v.sqrt() / bias2_sqrt + eps) * step_size;
     }
 }
 
@@ -596,20 +607,8 @@ impl AdamW {
     }
 
     pub fn step(&mut self) {
-        let wd = self.weight_decay;
-        if wd != 0.0 {
-            tch::no_grad(|| {
-                for group in &mut self.adam.core.groups {
-                    let keep = 1.0 - group.lr * wd;
-                    for p in &mut group.params {
-                        if p.grad().defined() {
-                            let _ = p.g_mul_scalar_(keep);
-                        }
-                    }
-                }
-            });
-        }
-        self.adam.step();
+        let grads = self.adam.core.held_grads();
+        self.adam.step_decayed(&grads, self.weight_decay);
     }
 
     pub fn steps(&self) -> u64 {

@@ -9,14 +9,18 @@
 //! baseline through `f32::mul_add`, in software where the CPU has no FMA: slow but exact), so
 //! all paths give the same bits.
 //!
-//! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused`, the one
-//! place that reads and writes tensor memory as Rust slices (checked shapes, disjoint ranges).
+//! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused` and the flat
+//! Adam pass of TD3 and SAC (`optim::Adam::over_flat`), the one place that reads and writes
+//! tensor memory as Rust slices (checked shapes, disjoint ranges).
 #![allow(unsafe_code)]
 
 use std::sync::OnceLock;
 
 mod step;
-pub(crate) use step::{rmsprop_polyak, RmsPropScalars};
+pub(crate) use step::{
+    adam_flat, adam_tensor, is_plain_f32, rmsprop_polyak, AdamScalars, AdamTensorScalars,
+    RmsPropScalars,
+};
 
 /// Centroids per chunk of the pair loop.
 pub(super) const CHUNK: usize = 16;

@@ -14,12 +14,13 @@
 //! own streams.
 
 use super::actor_critic::{
-    critic_loss_and_gradients, min_q, neg_mean_min_q_and_action_gradient, uniform_action,
+    critic_loss_and_gradients, min_q_with, neg_mean_min_q_and_action_gradient, uniform_action,
+    workspaces,
 };
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, squashed_sample};
 use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
-use super::layers::gradient_buffers;
+use super::layers::{gradient_buffers, Workspace};
 use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -188,6 +189,9 @@ pub struct Sac {
     flat_critic_targets: Tensor,
     /// Gradient buffers of the critics' parameters, written by the hand-written backward.
     critic_grads: Vec<Tensor>,
+    /// Reused layer buffers of the critics' and the target critics' passes.
+    critic_work: Vec<Workspace>,
+    target_work: Vec<Workspace>,
     explore_rng: Rng,
     update_rng: Rng,
     updates: u64,
@@ -269,6 +273,8 @@ impl Sac {
             flat_critics,
             flat_critic_targets,
             critic_grads,
+            critic_work: workspaces(cfg.n_critics),
+            target_work: workspaces(cfg.n_critics),
             obs_dim,
             goal_dim,
             action_dim,
@@ -379,12 +385,24 @@ impl Sac {
         let y = tch::no_grad(|| {
             let (m, s) = self.policy(&bt.x_next);
             let (a_next, log_next) = squashed_sample(&m, &s, &noise_next);
-            let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next) - log_next * alpha;
+            let q_next = min_q_with(
+                &self.critic_targets,
+                &bt.x_next,
+                &a_next,
+                &mut self.target_work,
+            ) - log_next * alpha;
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
         let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
-        let (critic_loss, q1) =
-            critic_loss_and_gradients(&self.critics, &xa, &y, &bt, 0.5, &self.critic_grads);
+        let (critic_loss, q1) = critic_loss_and_gradients(
+            &self.critics,
+            &xa,
+            &y,
+            &bt,
+            0.5,
+            &self.critic_grads,
+            &mut self.critic_work,
+        );
         self.critic_opt.step_with(&[self
             .critic_grads
             .iter()

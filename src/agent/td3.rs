@@ -13,14 +13,15 @@
 //! random draw comes from the learner's own streams.
 
 use super::actor_critic::{
-    critic_loss_and_gradients, min_q, neg_mean_min_q_and_action_gradient, uniform_action,
+    critic_loss_and_gradients, min_q_with, neg_mean_min_q_and_action_gradient, uniform_action,
+    workspaces,
 };
 use super::batch::{row, BatchError, BatchTensors};
 use super::gaussian::{normal_tensor, standard_normal};
 use super::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
 };
-use super::layers::gradient_buffers;
+use super::layers::{gradient_buffers, Workspace};
 use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
 use super::off_policy::{
     parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
@@ -135,6 +136,9 @@ pub struct Td3 {
     flat: FlatParams,
     /// Gradient buffers of the critics' parameters, written by the hand-written backward.
     critic_grads: Vec<Tensor>,
+    /// Reused layer buffers of the critics' and the target critics' passes.
+    critic_work: Vec<Workspace>,
+    target_work: Vec<Workspace>,
     explore_rng: Rng,
     noise_rng: Rng,
     updates: u64,
@@ -215,6 +219,8 @@ impl Td3 {
             critic_opt,
             flat,
             critic_grads,
+            critic_work: workspaces(cfg.n_critics),
+            target_work: workspaces(cfg.n_critics),
             explore_rng: stream(seed, "td3/explore", 0),
             noise_rng: stream(seed, "td3/target_noise", 0),
             updates: 0,
@@ -292,12 +298,24 @@ impl Td3 {
         self.updates += 1;
         let a_next = self.target_actions(&bt.x_next);
         let y = tch::no_grad(|| {
-            let q_next = min_q(&self.critic_targets, &bt.x_next, &a_next);
+            let q_next = min_q_with(
+                &self.critic_targets,
+                &bt.x_next,
+                &a_next,
+                &mut self.target_work,
+            );
             &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
         });
         let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
-        let (critic_loss, q1) =
-            critic_loss_and_gradients(&self.critics, &xa, &y, &bt, 1.0, &self.critic_grads);
+        let (critic_loss, q1) = critic_loss_and_gradients(
+            &self.critics,
+            &xa,
+            &y,
+            &bt,
+            1.0,
+            &self.critic_grads,
+            &mut self.critic_work,
+        );
         self.critic_opt.step_with(&[self
             .critic_grads
             .iter()

@@ -333,6 +333,26 @@ fn load_average() -> String {
         .unwrap_or_else(|_| "unknown".into())
 }
 
+/// Only the gradient steps of `learner` at its study sizes, for at least `secs` (for profiling
+/// them apart from the rest of the bench).
+pub fn time_updates_only(learner: &str, secs: f64) -> Result<Timing> {
+    crate::system::configure_torch_threads(None);
+    let info = crate::env::tasks::info(TASK)?;
+    let dims = Dims {
+        obs: info.obs_dim,
+        goal: info.goal_dim,
+        action: info.action_dim,
+    };
+    let run = RunLength {
+        episodes: EPISODES,
+        max_steps: MAX_STEPS,
+    };
+    let (mut l, b) = Learner::new(learner, dims, run)?;
+    let mut rng = stream(0, "bench/study", 0);
+    let batches: Vec<Batch> = (0..4).map(|_| random_batch(&mut rng, b, dims)).collect();
+    time_updates(secs, &batches, |batch| l.update(batch))
+}
+
 /// The gradient step of `learner` at its study sizes: time, share of `rate`, and its products
 /// alone. Returns the step's share of the rate.
 fn study_update(

@@ -160,3 +160,244 @@ pub(crate) fn rmsprop_polyak(
     let ts = t.map(|_| unsafe { std::slice::from_raw_parts_mut(at(3), len) });
     rmsprop_polyak_slices(path, ps, gs, vs, ts, c);
 }
+
+/// The scalars of one Adam step over flat parameters (`optim::Adam::over_flat`), each rounded
+/// to f32 as LibTorch rounds them.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AdamScalars {
+    pub beta1: f32,
+    pub one_minus_beta1: f32,
+    pub beta2: f32,
+    pub one_minus_beta2: f32,
+    pub eps: f32,
+    pub step_size: f32,
+    pub bias2_sqrt: f32,
+}
+
+/// Adam's per-tensor operations as one pass, in separate roundings (no fused multiply-adds,
+/// so every vector width gives the same bits):
+/// m <- b1 m + (1 - b1) g; v <- b2 v + ((1 - b2) g) g;
+/// p <- p - step_size (m / (sqrt(v) / sqrt(1 - b2^t) + eps)).
+#[inline(always)]
+fn adam_loop(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: AdamScalars) {
+    for (((p, m), v), &g) in p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(g) {
+        *m = *m * c.beta1 + g * c.one_minus_beta1;
+        *v = *v * c.beta2 + (g * c.one_minus_beta2) * g;
+        *p -= *m / (v.sqrt() / c.bias2_sqrt + c.eps) * c.step_size;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn adam_avx2(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: AdamScalars) {
+    adam_loop(p, g, m, v, c)
+}
+
+/// [`adam_loop`] on slices, vectorised for AVX2 where the CPU has it (the same bits).
+pub(crate) fn adam_slices(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: AdamScalars) {
+    assert!(g.len() == p.len() && m.len() == p.len() && v.len() == p.len());
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked), the function's only requirement.
+        unsafe { adam_avx2(p, g, m, v, c) };
+        return;
+    }
+    adam_loop(p, g, m, v, c)
+}
+
+/// One Adam step in place on the flat parameter tensor `flat` (contiguous f32 CPU) from
+/// `grads`, contiguous f32 CPU tensors that tile it in order and share no memory with it;
+/// `m` and `v` are the flat state (checked; panics otherwise).
+pub(crate) fn adam_flat(
+    flat: &tch::Tensor,
+    grads: &[tch::Tensor],
+    m: &mut [f32],
+    v: &mut [f32],
+    c: AdamScalars,
+) {
+    let (p_at, len) = f32_extent(flat, "parameter");
+    assert!(
+        m.len() == len && v.len() == len,
+        "adam: state of the wrong size"
+    );
+    let extents: Vec<(usize, usize)> = grads.iter().map(|g| f32_extent(g, "gradient")).collect();
+    assert_eq!(
+        extents.iter().map(|e| e.1).sum::<usize>(),
+        len,
+        "adam: gradients of the wrong sizes"
+    );
+    for &(g_at, n) in &extents {
+        assert!(
+            n == 0 || g_at + 4 * n <= p_at || p_at + 4 * len <= g_at,
+            "adam: a gradient shares memory with the parameters"
+        );
+    }
+    if len == 0 {
+        return;
+    }
+    // SAFETY: `p_at` is the first element of a live, contiguous f32 CPU tensor of `len`
+    // elements (checked) that `flat` keeps allocated for this call; no gradient overlaps it
+    // (checked) and nothing else reads or writes it while the slice exists (LibTorch ops on
+    // CPU are synchronous and the learner's update is single-threaded).
+    let ps = unsafe { std::slice::from_raw_parts_mut(p_at as *mut f32, len) };
+    let mut offset = 0;
+    for &(g_at, n) in &extents {
+        if n == 0 {
+            continue;
+        }
+        // SAFETY: as above: a live contiguous f32 tensor of `n` elements, only read here and
+        // disjoint from the parameters.
+        let gs = unsafe { std::slice::from_raw_parts(g_at as *const f32, n) };
+        let r = offset..offset + n;
+        adam_slices(&mut ps[r.clone()], gs, &mut m[r.clone()], &mut v[r], c);
+        offset += n;
+    }
+}
+
+/// The scalars of one per-tensor Adam or AdamW step (`optim::Adam`, `optim::AdamW`), each
+/// rounded to f32 as LibTorch rounds them; `keep` = 1 - lr wd for AdamW's decay.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct AdamTensorScalars {
+    pub adam: AdamScalars,
+    pub keep: Option<f32>,
+}
+
+/// LibTorch's per-tensor Adam operations (`p.mul_(keep)` for AdamW; `m.mul_(b1).add_(g * (1 -
+/// b1))`; `v.mul_(b2).addcmul_(g * (1 - b2), g)`; `p.sub_(m / (v.sqrt() / sqrt(1 - b2^t) +
+/// eps) * step_size)`) as one pass with their roundings: only `addcmul_`'s multiply-add is
+/// fused, as Debian's LibTorch fuses it (see `rbf_dqn::fused`).
+#[inline(always)]
+fn adam_tensor_loop(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: AdamTensorScalars) {
+    let a = c.adam;
+    for (((p, m), v), &g) in p.iter_mut().zip(m.iter_mut()).zip(v.iter_mut()).zip(g) {
+        if let Some(keep) = c.keep {
+            *p *= keep;
+        }
+        *m = *m * a.beta1 + g * a.one_minus_beta1;
+        *v = (g * a.one_minus_beta2).mul_add(g, *v * a.beta2);
+        *p -= *m / (v.sqrt() / a.bias2_sqrt + a.eps) * a.step_size;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn adam_tensor_fma(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: AdamTensorScalars) {
+    adam_tensor_loop(p, g, m, v, c)
+}
+
+/// Whether `t` is a contiguous f32 CPU tensor (what [`adam_tensor`] takes).
+pub(crate) fn is_plain_f32(t: &tch::Tensor) -> bool {
+    if !(t.defined() && t.kind() == tch::Kind::Float && t.device() == tch::Device::Cpu) {
+        return false;
+    }
+    let mut expected = 1i64;
+    for (&n, &s) in t.size().iter().zip(&t.stride()).rev() {
+        if n != 1 && s != expected {
+            return false;
+        }
+        expected *= n;
+    }
+    true
+}
+
+/// One per-tensor Adam (or AdamW) step in one pass over parameter `p`, gradient `g` and the
+/// moments `m`, `v`: contiguous f32 CPU tensors of one length, no two sharing memory (checked;
+/// panics otherwise). The bits of LibTorch's operations on every path (fma is exact).
+pub(crate) fn adam_tensor(
+    p: &tch::Tensor,
+    g: &tch::Tensor,
+    m: &tch::Tensor,
+    v: &tch::Tensor,
+    c: AdamTensorScalars,
+) {
+    let extents = [
+        f32_extent(p, "parameter"),
+        f32_extent(g, "gradient"),
+        f32_extent(m, "first moment"),
+        f32_extent(v, "second moment"),
+    ];
+    let len = extents[0].1;
+    assert!(
+        extents.iter().all(|&(_, n)| n == len),
+        "adam: parameter, gradient and moment lengths differ"
+    );
+    if len == 0 {
+        return;
+    }
+    for (i, &(a, _)) in extents.iter().enumerate() {
+        for &(b, _) in &extents[i + 1..] {
+            assert!(
+                a + 4 * len <= b || b + 4 * len <= a,
+                "adam: two of its tensors share memory"
+            );
+        }
+    }
+    let at = |i: usize| extents[i].0 as *mut f32;
+    // SAFETY: each pointer is the first element of a live, contiguous f32 CPU tensor of `len`
+    // elements (checked) that the borrowed handles keep allocated for this call; the four
+    // ranges are disjoint (checked); nothing else touches them while the slices exist
+    // (LibTorch ops on CPU are synchronous and the update is single-threaded).
+    let (ps, gs, ms, vs) = unsafe {
+        (
+            std::slice::from_raw_parts_mut(at(0), len),
+            std::slice::from_raw_parts(at(1) as *const f32, len),
+            std::slice::from_raw_parts_mut(at(2), len),
+            std::slice::from_raw_parts_mut(at(3), len),
+        )
+    };
+    #[cfg(target_arch = "x86_64")]
+    if KernelPath::Avx2Fma.is_available() {
+        // SAFETY: the CPU has AVX2 and FMA (checked), the function's only requirement.
+        unsafe { adam_tensor_fma(ps, gs, ms, vs, c) };
+        return;
+    }
+    adam_tensor_loop(ps, gs, ms, vs, c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng as _;
+
+    fn draw(rng: &mut crate::rng::Rng, n: usize, lo: f32, hi: f32) -> Vec<f32> {
+        (0..n).map(|_| rng.gen_range(lo..hi)).collect()
+    }
+
+    const C: AdamScalars = AdamScalars {
+        beta1: 0.9,
+        one_minus_beta1: 0.1,
+        beta2: 0.999,
+        one_minus_beta2: 0.001,
+        eps: 1e-8,
+        step_size: 1e-3,
+        bias2_sqrt: 0.0447,
+    };
+
+    /// The vectorised Adam pass, on tensors, has the bits of one scalar element at a time.
+    #[test]
+    fn flat_adam_has_the_bits_of_the_scalar_formula() {
+        let mut rng = crate::rng::stream(3, "adam-step-test", 0);
+        let n = 1003;
+        let (p0, g) = (draw(&mut rng, n, -1.0, 1.0), draw(&mut rng, n, -2.0, 2.0));
+        let (m0, v0) = (draw(&mut rng, n, -0.1, 0.1), draw(&mut rng, n, 0.0, 0.01));
+        let (mut p, mut m, mut v) = (p0.clone(), m0.clone(), v0.clone());
+        for i in 0..n {
+            let mut one = [p[i]];
+            adam_loop(&mut one, &g[i..=i], &mut m[i..=i], &mut v[i..=i], C);
+            p[i] = one[0];
+        }
+        let flat = tch::Tensor::of_slice(&p0);
+        let grads = [
+            tch::Tensor::of_slice(&g[..400]).reshape(&[20, 20]),
+            tch::Tensor::of_slice(&g[400..]),
+        ];
+        let (mut tm, mut tv) = (m0, v0);
+        adam_flat(&flat, &grads, &mut tm, &mut tv, C);
+        let got = crate::agent::nets::to_vec(&flat);
+        let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_ne!(bits(&got), bits(&p0));
+        assert_eq!(bits(&got), bits(&p));
+        assert_eq!(bits(&tm), bits(&m));
+        assert_eq!(bits(&tv), bits(&v));
+    }
+}
