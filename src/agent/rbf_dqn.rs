@@ -312,7 +312,8 @@ impl RbfDqn {
     }
 
     /// (values B x N, tanh of the location output B x N.A, centroids B x N x A) from the raw
-    /// outputs of the value and location heads.
+    /// outputs of the value and location heads. The tanh is taken in place: `loc` holds it
+    /// afterwards (the same bits, one B x N.A tensor fewer).
     fn head_outputs(&self, out: &Tensor, loc: &Tensor) -> (Tensor, Tensor, Tensor) {
         let n = self.cfg.num_centroids as i64;
         let values = if self.cfg.dueling {
@@ -324,7 +325,8 @@ impl RbfDqn {
             out.shallow_clone()
         };
         let batch = loc.size()[0];
-        let unit = loc.tanh();
+        let mut unit = loc.shallow_clone();
+        let _ = unit.tanh_();
         let centroids = if self.cfg.action_bound == 1.0 {
             unit.shallow_clone()
         } else {
@@ -472,7 +474,8 @@ impl RbfDqn {
     /// with respect to those outputs:
     /// dL/dq_b = w_b l'(q_b - y_b) / B (l' = 2e squared, clamp(e, -delta, delta) Huber); dL/dv_i = dq w_i; dL/dz_i = dq w_i (v_i - q) for the
     /// logits z_i = -beta d_i; d d_i / d c_i = (c_i - a) / d_i; d tanh = 1 - tanh^2. The
-    /// forward ops are `q_at_actions`'s, so the loss has its bits.
+    /// forward ops are `q_at_actions`'s, so the loss has its bits. `out_l` holds its tanh
+    /// afterwards.
     fn loss_and_output_grads(
         &self,
         out_v: &Tensor,
@@ -519,7 +522,9 @@ impl RbfDqn {
             }
             let dv = &w * dq.unsqueeze(1);
             let coef = (&dv * (&values - q.unsqueeze(1))) * -beta / dist;
-            let mut dc = (diff * coef.unsqueeze(2)).reshape(&[bsz, n * a]);
+            let mut dc = diff;
+            dc *= coef.unsqueeze(2);
+            let mut dc = dc.reshape(&[bsz, n * a]);
             if bound != 1.0 {
                 dc *= bound;
             }

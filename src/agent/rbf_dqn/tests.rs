@@ -37,10 +37,12 @@ fn head_gradients_match_autograd() {
         let actions = draw(b * a, -0.7, 0.7).reshape(&[b, a]);
         let y = draw(b, -1.0, 1.0);
         let weights = weighted.then(|| draw(b, 0.2, 1.0));
-        let got = l.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
-
         let ov = out_v.copy().set_requires_grad(true);
         let ol = out_l.copy().set_requires_grad(true);
+        // It takes the tanh of `out_l` in place.
+        let got = l.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
+        assert_eq!(to_vec(&out_l), to_vec(&ol.detach().tanh()));
+
         let values = if dueling {
             let adv = ov.narrow(1, 1, n);
             ov.narrow(1, 0, 1) + &adv - adv.mean_dim(&[1i64][..], true, Kind::Float)
