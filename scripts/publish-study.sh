@@ -7,7 +7,8 @@
 # `runner report results/<study>` rebuilds the report from the committed files alone, and a
 # study cut off with its machine resumes from them on another one:
 #   mkdir -p OUT && cp -r results/<study>/. OUT/ && runner sweep FILE --out OUT
-# OUT and the destination are taken relative to the current folder. RUNNER names the binary
+# The destination's Markdown files (a PLAN.md written before the first run, a README.md) are
+# kept. OUT and the destination are taken relative to the current folder. RUNNER names the binary
 # (default: this checkout's target/release/runner).
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -22,8 +23,10 @@ if [[ ! -f "$out/sweep.yaml" ]]; then
   echo "publish-study: $out is not a sweep folder (no sweep.yaml)" >&2
   exit 1
 fi
-if [[ -e "$dest" && ! -f "$dest/sweep.yaml" && -n "$(ls -A "$dest")" ]]; then
-  echo "publish-study: $dest exists and is not a published study (no sweep.yaml); not touching it" >&2
+# A study's folder may hold its PLAN.md (and README.md) before its first publication.
+if [[ -e "$dest" && ! -f "$dest/sweep.yaml" ]] &&
+  find "$dest" -mindepth 1 -maxdepth 1 ! -name '*.md' | grep -q .; then
+  echo "publish-study: $dest exists and is not a published study (no sweep.yaml, and more than Markdown files); not touching it" >&2
   exit 1
 fi
 study_name() { grep -m1 '^name:' "$1" || true; }

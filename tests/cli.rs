@@ -506,15 +506,34 @@ fn publish_study_copies_finished_runs_only_and_a_study_resumes_from_the_copy() {
         ),
     );
     train_a_and_stop_c_at_episode_4(&f);
-    let dest = d.join("results/published");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/publish-study.sh");
-    let o = std::process::Command::new(&script)
-        .arg(&out)
-        .arg(&dest)
-        .env("RUNNER", env!("CARGO_BIN_EXE_runner"))
-        .output()
-        .unwrap();
-    let said = ok(&o);
+    let publish = |dest: &Path| {
+        std::process::Command::new(&script)
+            .arg(&out)
+            .arg(dest)
+            .env("RUNNER", env!("CARGO_BIN_EXE_runner"))
+            .output()
+            .unwrap()
+    };
+    // A folder holding more than Markdown files and no sweep.yaml is not a study: untouched.
+    let other = d.join("results/other");
+    std::fs::create_dir_all(&other).unwrap();
+    write(&other.join("PLAN.md"), "plan\n");
+    write(&other.join("data.csv"), "a,b\n");
+    let o = publish(&other);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not a published study"),
+        "{o:?}"
+    );
+    assert_eq!(std::fs::read_dir(&other).unwrap().count(), 2);
+    // A study's plan is written before its first run; publishing keeps it.
+    let dest = d.join("results/published");
+    let plan = "# published: plan\n";
+    std::fs::create_dir_all(&dest).unwrap();
+    write(&dest.join("PLAN.md"), plan);
+    let said = ok(&publish(&dest));
+    assert_eq!(std::fs::read_to_string(dest.join("PLAN.md")).unwrap(), plan);
     assert!(said.contains("2 of 4 started runs finished"), "{said}");
 
     // The finished runs' readable files, nothing else; no folder for the unfinished ones.
@@ -538,7 +557,7 @@ fn publish_study_copies_finished_runs_only_and_a_study_resumes_from_the_copy() {
         }
     }
     files.sort();
-    let mut want = vec!["sweep.yaml".to_string()];
+    let mut want = vec!["PLAN.md".to_string(), "sweep.yaml".to_string()];
     for s in ["seed0", "seed1"] {
         for f in [
             "eval.csv",
@@ -579,7 +598,7 @@ fn publish_study_copies_finished_runs_only_and_a_study_resumes_from_the_copy() {
     let published = scores_of_a(&dest);
     let copy = d.join("copy");
     std::fs::create_dir_all(&copy).unwrap();
-    for entry in ["sweep.yaml", "point_reach"] {
+    for entry in ["PLAN.md", "sweep.yaml", "point_reach"] {
         let o = std::process::Command::new("cp")
             .arg("-r")
             .arg(dest.join(entry))
