@@ -6,10 +6,12 @@
 #   batch of 128 (500 per episode of 100 steps).
 # - td3_her_x1, sac_her_x1: cpu_study's TD3+HER and SAC+HER at SB3's default ratio, one update
 #   of batch 128 per env step (train_freq 1, gradient_steps 1).
-# - rbf_dqn_her, td3_her, sac_her: cpu_study's variants at its shared budget (0.6 updates per
-#   env step), key for key: their runs must equal the first 1000 episodes of
-#   results/long_her/push_button/<variant>/seed0-2 byte for byte (train.csv and eval.csv
-#   without wall_seconds), with OPENBLAS_CORETYPE=Haswell as there.
+# - rbf_dqn_her: cpu_study's RBF-DQN+HER at its shared budget (0.6 updates per env step), key
+#   for key, so the report's ratios to rbf_dqn_her_x5 include what the extra updates buy
+#   RBF-DQN; its runs must equal the first 1000 episodes of
+#   results/long_her/push_button/rbf_dqn_her/seed0-2 byte for byte (train.csv and eval.csv
+#   without wall_seconds), with OPENBLAS_CORETYPE=Haswell as there. TD3+HER and SAC+HER at the
+#   shared budget are long_her's push_button runs (5 seeds, 1500 episodes): not rerun.
 name: update_ratio
 out: runs/update_ratio
 tasks: [push_button]
@@ -79,29 +81,4 @@ variants:
       exploration: gaussian
       noise_std: 0.2
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-  td3_her:
-    algorithm: td3
-    hyperparameters:
-      gamma: 0.95
-      batch_size: 128
-      train_freq: 5
-      gradient_steps: 3
-      learning_starts: 1000
-      net_arch: [256, 256]
-      tau: 0.05
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-      normalize: {enabled: true}
-  sac_her:
-    algorithm: sac
-    hyperparameters:
-      gamma: 0.95
-      lr: 1.0e-3
-      batch_size: 128
-      train_freq: 5
-      gradient_steps: 3
-      learning_starts: 1000
-      net_arch: [256, 256]
-      tau: 0.05
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
-      normalize: {enabled: true}
 report: {threshold: 0.8, baseline: rbf_dqn_her_x5, window: 5, resamples: 10000, bootstrap_seed: 0}
