@@ -683,3 +683,54 @@ fn held_tasks_are_shown_with_the_release_command_and_not_submitted_again() {
     slurm_ok("scontrol", &["release", &job]);
     wait_finished(&out, &run_dirs(&out, &["a"], &[0, 1]), 10);
 }
+
+#[test]
+fn an_sb3_run_trains_as_a_slurm_array_task_beside_one_of_ours() {
+    // SB3's Python child must find its environment inside a Slurm job as it does locally.
+    let d = scratch("slurm_sb3");
+    write(
+        &d.join("sweep.yaml"),
+        "name: sb3_array\nout: unused\ntasks: [point_reach]\nseeds: [0]\nepisodes: 6\n\
+         max_steps: 20\neval: {every: 2, episodes: 2}\ncheckpoint_every: 2\nvariants:\n  \
+         sb3_ppo:\n    algorithm: ppo\n    implementation: sb3\n    hyperparameters:\n      \
+         n_steps: 32\n      batch_size: 16\n      n_epochs: 2\n      \
+         policy_kwargs: {net_arch: [16, 16]}\n  ours: {algorithm: random}\n",
+    );
+    let stdout = submit(&d, "array", &["--time", "10"]);
+    assert!(stdout.contains("2 in this array (--array=0-1)"), "{stdout}");
+    let out = d.join("array");
+    let job = submissions(&out)[0].job_id.clone();
+    let runs = vec![
+        out.join("point_reach/sb3_ppo/seed0"),
+        out.join("point_reach/ours/seed0"),
+    ];
+    poll(
+        "the SB3 array to finish",
+        Duration::from_secs(240),
+        || diagnose(&out, &runs),
+        || runs.iter().all(|r| finished(r, 6)) && no_active_task(&out),
+    );
+    for r in &runs {
+        let (_, rows) = panda_rl::store::csv::read_csv(&r.join("train.csv")).unwrap();
+        let episodes: Vec<String> = rows.iter().map(|row| row[0].clone()).collect();
+        assert_eq!(episodes, ["1", "2", "3", "4", "5", "6"], "{}", r.display());
+    }
+    let sessions: Vec<Session> =
+        serde_json::from_slice(&std::fs::read(runs[0].join("versions.json")).unwrap()).unwrap();
+    let python = sessions[0]
+        .versions
+        .python
+        .as_ref()
+        .expect("SB3's versions");
+    assert_eq!(
+        python["stable_baselines3"],
+        panda_rl::experiment::sb3::keys::SB3_VERSION
+    );
+    let log = out.join(format!("slurm/logs/sb3_array_{job}_0.out"));
+    let text = std::fs::read_to_string(&log).unwrap_or_else(|e| panic!("{}: {e}", log.display()));
+    assert!(
+        text.contains("array index 0 -> point_reach sb3_ppo seed 0")
+            && text.contains("exit code 0"),
+        "{text}"
+    );
+}
