@@ -384,6 +384,32 @@ fn report_thresholds_are_exact_and_unreached_seeds_are_censored() {
     for f in ["km.png", "km.svg"] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
+    // km.svg's legend entries sit right of the plot's last x tick (episode 60), not over it.
+    let svg = std::fs::read_to_string(dir.join("km.svg")).unwrap();
+    let texts: Vec<(f64, String)> = svg
+        .split("<text x=\"")
+        .skip(1)
+        .map(|t| {
+            let x: f64 = t[..t.find('"').unwrap()].parse().unwrap();
+            let body = &t[t.find('>').unwrap() + 1..t.find("</text>").unwrap()];
+            (x, body.trim().to_string())
+        })
+        .collect();
+    let last_tick = texts
+        .iter()
+        .filter(|(_, t)| t == "60")
+        .map(|(x, _)| *x)
+        .fold(f64::NAN, f64::max);
+    let legend: Vec<f64> = texts
+        .iter()
+        .filter(|(_, t)| t.starts_with("a (") || t.starts_with("b ("))
+        .map(|(x, _)| *x)
+        .collect();
+    assert_eq!(legend.len(), 2, "{texts:?}");
+    assert!(
+        legend.iter().all(|&x| x > last_tick),
+        "legend at {legend:?}, last tick at {last_tick}"
+    );
     let (h, summary) = read_csv(&dir.join("summary.csv")).unwrap();
     // The old columns keep their place; the new ones follow.
     assert_eq!(h[17], "worst_fall");

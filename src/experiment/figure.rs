@@ -21,7 +21,8 @@ const FONT_FILES: &[&str] = &[
     "/usr/share/fonts/TTF/DejaVuSans.ttf",
 ];
 
-const PALETTE: [RGBColor; 8] = [
+/// A variant's colour by its position; 16 distinct ones (sensitivity has 13 variants).
+const PALETTE: [RGBColor; 16] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
@@ -30,6 +31,14 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(23, 190, 207),
+    RGBColor(188, 189, 34),
+    RGBColor(99, 99, 99),
+    RGBColor(0, 0, 128),
+    RGBColor(128, 0, 0),
+    RGBColor(0, 128, 128),
+    RGBColor(0, 0, 0),
+    RGBColor(204, 163, 0),
+    RGBColor(110, 210, 60),
 ];
 
 fn register_font() -> Result<()> {
@@ -89,8 +98,11 @@ where
     let rows = r.tasks.len().div_ceil(cols);
     let panels = body.split_evenly((rows, cols));
     let max_episode = longest_budget(r) as f64;
+    let legend_width = legend_width(&r.variants);
     for (panel, task) in panels.iter().zip(&r.tasks) {
-        let mut chart = ChartBuilder::on(panel)
+        let (w, _) = panel.dim_in_pixel();
+        let (plot, legend) = panel.split_horizontally(w.saturating_sub(legend_width));
+        let mut chart = ChartBuilder::on(&plot)
             .caption(task, ("sans-serif", 18))
             .margin(8)
             .x_label_area_size(35)
@@ -117,7 +129,7 @@ where
             })
             .collect();
         draw_band_series(&mut chart, &series).map_err(e)?;
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
+        draw_legend_column(&legend, &series).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
@@ -224,6 +236,49 @@ fn draw_in_palette_order<'a, DB: DrawingBackend + 'a>(
         .collect();
     draw_band_series(chart, &coloured)?;
     draw_legend(chart, position)
+}
+
+/// The legend column's layout in pixels: first row's centre, row pitch, line length, gap to
+/// the text, and the margin right of the longest label.
+const LEGEND_TOP: i32 = 40;
+const LEGEND_ROW: i32 = 16;
+const LEGEND_LINE: i32 = 18;
+const LEGEND_GAP: i32 = 6;
+const LEGEND_MARGIN: u32 = 10;
+
+/// Wide enough for the line, the gap and the widest of `labels` in the tick font.
+fn legend_width(labels: &[String]) -> u32 {
+    let text = labels
+        .iter()
+        .map(|l| tick_font().box_size(l).map_or(0, |(w, _)| w))
+        .max()
+        .unwrap_or(0);
+    (LEGEND_LINE + LEGEND_GAP) as u32 + text + LEGEND_MARGIN
+}
+
+/// The height a panel needs for a legend column of `entries` rows.
+fn legend_height(entries: usize) -> u32 {
+    (LEGEND_TOP + LEGEND_ROW * entries as i32) as u32
+}
+
+/// One row per series beside the plot, not over it (curves fill any corner a box could take).
+fn draw_legend_column<DB: DrawingBackend, S: std::borrow::Borrow<BandSeries>>(
+    area: &DrawingArea<DB, Shift>,
+    series: &[(S, RGBColor)],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    for (row, (s, color)) in series.iter().enumerate() {
+        let y = LEGEND_TOP + LEGEND_ROW * row as i32;
+        area.draw(&PathElement::new(
+            vec![(0, y), (LEGEND_LINE, y)],
+            color.stroke_width(2),
+        ))?;
+        area.draw(&Text::new(
+            s.borrow().name.clone(),
+            (LEGEND_LINE + LEGEND_GAP, y - 7),
+            tick_font(),
+        ))?;
+    }
+    Ok(())
 }
 
 /// The legend box, at `position`.
@@ -380,7 +435,11 @@ pub fn draw(r: &Report, png: &Path, svg: &Path) -> Result<()> {
     register_font()?;
     let cols = r.tasks.len().clamp(1, 3) as u32;
     let rows = r.tasks.len().div_ceil(cols as usize).max(1) as u32;
-    let size = ((420 * cols).max(640), 50 + 320 * rows);
+    let panel = 420 + legend_width(&r.variants);
+    let size = (
+        (panel * cols).max(640),
+        50 + 320.max(legend_height(r.variants.len())) * rows,
+    );
     draw_to(png, |tmp| {
         draw_on(BitMapBackend::new(tmp, size).into_drawing_area(), r)
     })?;
@@ -404,6 +463,15 @@ mod tests {
         )
         .unwrap();
         (w, buf)
+    }
+
+    #[test]
+    fn no_two_variants_share_a_colour() {
+        for (i, a) in PALETTE.iter().enumerate() {
+            for b in &PALETTE[i + 1..] {
+                assert_ne!(a, b);
+            }
+        }
     }
 
     #[test]

@@ -2,8 +2,8 @@
 //! finished seeds whose smoothed success has reached the threshold by each episode.
 
 use super::{
-    draw_band_series, draw_legend, draw_mesh, draw_to, longest_budget, register_font, tick_font,
-    BandSeries, PALETTE, X_LABELS,
+    draw_band_series, draw_legend_column, draw_mesh, draw_to, legend_height, legend_width,
+    longest_budget, register_font, tick_font, BandSeries, PALETTE, X_LABELS,
 };
 use crate::experiment::report::{Report, TimeToEvent};
 use crate::experiment::survival::band;
@@ -65,8 +65,11 @@ where
     let cols = r.tasks.len().clamp(1, 3);
     let rows = r.tasks.len().div_ceil(cols);
     let max_episode = longest_budget(r);
+    let legend_width = legend_width(&legend_labels(r));
     for (panel, task) in body.split_evenly((rows, cols)).iter().zip(&r.tasks) {
-        let mut chart = ChartBuilder::on(panel)
+        let (w, _) = panel.dim_in_pixel();
+        let (plot, legend) = panel.split_horizontally(w.saturating_sub(legend_width));
+        let mut chart = ChartBuilder::on(&plot)
             .caption(task, ("sans-serif", 18))
             .margin(8)
             .x_label_area_size(35)
@@ -92,7 +95,7 @@ where
                     .find(|s| &s.task == task && &s.variant == variant)
                     .filter(|s| s.seeds > 0)?;
                 let series = BandSeries {
-                    name: format!("{variant} ({}/{})", s.reached, s.seeds),
+                    name: label(variant, s.reached, s.seeds),
                     points: fraction_reached(&s.time_to_event, max_episode),
                     counts: Vec::new(),
                 };
@@ -100,10 +103,20 @@ where
             })
             .collect();
         draw_band_series(&mut chart, &series).map_err(e)?;
-        draw_legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(e)?;
+        draw_legend_column(&legend, &series).map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
+}
+
+fn label(variant: &str, reached: usize, seeds: usize) -> String {
+    format!("{variant} ({reached}/{seeds})")
+}
+
+/// The longest legend entry a variant can have in any panel.
+fn legend_labels(r: &Report) -> Vec<String> {
+    let seeds = r.summaries.iter().map(|s| s.seeds).max().unwrap_or(0);
+    r.variants.iter().map(|v| label(v, seeds, seeds)).collect()
 }
 
 const SUBTITLE: &str = "Kaplan-Meier, finished runs; a seed that never reached it is censored \
@@ -116,7 +129,11 @@ pub fn draw_km(r: &Report, dir: &Path) -> Result<()> {
     let rows = r.tasks.len().div_ceil(cols as usize).max(1) as u32;
     // Wide enough for the subtitle (one panel alone would cut it off).
     let subtitle = tick_font().box_size(SUBTITLE).map_or(0, |(w, _)| w + 24);
-    let size = ((420 * cols).max(640).max(subtitle), 50 + 320 * rows);
+    let panel = 420 + legend_width(&legend_labels(r));
+    let size = (
+        (panel * cols).max(640).max(subtitle),
+        50 + 320.max(legend_height(r.variants.len())) * rows,
+    );
     draw_to(&dir.join("km.png"), |tmp| {
         draw_on(BitMapBackend::new(tmp, size).into_drawing_area(), r)
     })?;
