@@ -35,7 +35,11 @@ fn per(alpha: f64) -> BufferConfig {
 }
 
 fn her(strategy: HerStrategy, k: u32) -> HerConfig {
-    HerConfig { strategy, k }
+    HerConfig {
+        strategy,
+        k,
+        ..HerConfig::default()
+    }
 }
 
 #[test]

@@ -19,6 +19,7 @@ fn per_her(capacity: usize) -> BufferConfig {
         her: HerConfig {
             strategy: HerStrategy::FinalFuture,
             k: 4,
+            ..HerConfig::default()
         },
     }
 }
@@ -71,6 +72,7 @@ fn save_restore_sample_gives_the_same_batches() {
             her: HerConfig {
                 strategy: HerStrategy::Future,
                 k: 4,
+                ..HerConfig::default()
             },
             ..BufferConfig::default()
         },

@@ -478,6 +478,7 @@ fn n_step_returns_with_her_replay_the_stored_episodes() {
             her: HerConfig {
                 strategy: HerStrategy::Future,
                 k: 4,
+                ..HerConfig::default()
             },
         },
         BufferConfig {
@@ -486,6 +487,7 @@ fn n_step_returns_with_her_replay_the_stored_episodes() {
             her: HerConfig {
                 strategy: HerStrategy::FinalFuture,
                 k: 4,
+                ..HerConfig::default()
             },
         },
         // Plain buffers also sample the open episode.

@@ -26,7 +26,11 @@ fn fill(env: &mut Env, strategy: HerStrategy) -> (ReplayBuffer, Vec<(State, Vec<
     let cfg = BufferConfig {
         capacity: 10_000,
         per: None,
-        her: HerConfig { strategy, k: 4 },
+        her: HerConfig {
+            strategy,
+            k: 4,
+            ..HerConfig::default()
+        },
     };
     let mut buf = ReplayBuffer::new(
         cfg,

@@ -23,7 +23,7 @@ fn steps_per_env_step(algorithm: &str, her: bool) -> Vec<u64> {
             goal: 2,
             action: 2,
         },
-        goal_space: GoalSpace { dim: 2, eps: 0.05 },
+        goal_space: GoalSpace::new(2, 0.05),
         seed: 1,
         episodes: 10,
         max_steps: 50,

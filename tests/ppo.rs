@@ -320,7 +320,7 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     // Built through the registry like the run loop does.
     let ctx = BuildContext {
         dims: DIMS,
-        goal_space: GoalSpace { dim: 2, eps: 0.05 },
+        goal_space: GoalSpace::new(2, 0.05),
         seed: 0,
         episodes: 10,
         max_steps: 50,

@@ -153,7 +153,7 @@ fn off_policy_agents_add_each_training_observation_before_normalising_it() {
     for algorithm in ["td3", "sac", "rbf_dqn"] {
         let ctx = BuildContext {
             dims: DIMS,
-            goal_space: GoalSpace { dim: 2, eps: 0.05 },
+            goal_space: GoalSpace::new(2, 0.05),
             seed: 0,
             episodes: 10,
             max_steps: 50,

@@ -28,7 +28,9 @@ class PandaGoalEnv(gym.Env):
 
     Observations are dicts of float32 ``observation``, ``achieved_goal`` and ``desired_goal``.
     The reward is sparse, 1 on success and 0 otherwise (panda-rl's convention, not
-    gymnasium-robotics' -1/0); ``terminated`` on success, ``truncated`` at ``max_steps``.
+    gymnasium-robotics' -1/0; ``reward="minus_one_zero"`` gives 0 and -1); ``terminated`` on
+    success (unless ``success_ends_episode=False``: then episodes run to ``max_steps``, as
+    gymnasium-robotics' Fetch tasks), ``truncated`` at ``max_steps``.
     Actions are in [-1, 1]^8 (7 joint-velocity dims and the gripper, ``a[7]``, read as
     ``(a[7] + 1) / 2``, continuous or discrete per ``gripper``); values outside are clipped,
     NaN or inf is a ValueError.
@@ -50,6 +52,8 @@ class PandaGoalEnv(gym.Env):
         gripper="continuous",
         render_mode=None,
         camera=None,
+        reward="zero_one",
+        success_ends_episode=True,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -59,7 +63,14 @@ class PandaGoalEnv(gym.Env):
             raise ValueError(f"max_steps must be an integer, got {max_steps!r}")
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
-        self._raw = _core.RawEnv(str(task), int(max_steps), eps, str(gripper))
+        if not isinstance(success_ends_episode, (bool, np.bool_)):
+            raise ValueError(
+                f"success_ends_episode must be True or False, got {success_ends_episode!r}"
+            )
+        self._raw = _core.RawEnv(
+            str(task), int(max_steps), eps, str(gripper), str(reward), bool(success_ends_episode)
+        )
+        self.reward, self.success_ends_episode = str(reward), bool(success_ends_episode)
         name, obs_dim, goal_dim, action_dim, eps_used, dt, _ = self._raw.info()
         self.task, self.max_steps, self.eps, self.gripper = name, int(max_steps), eps_used, gripper
         self.goal_dim = goal_dim

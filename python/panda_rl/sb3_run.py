@@ -136,6 +136,10 @@ class Trainer:
         self.stop_requested, self.kill_point, self.Finished = stop_requested, kill_point, finished
         spec = start["spec"]
         self.spec, self.hp, self.algo = spec, dict(spec["hyperparameters"]), spec["algorithm"]
+        if spec.get("achieved_goal_in_observation"):
+            raise ValueError("achieved_goal_in_observation is not available to SB3 runs (SB3's "
+                             "policies already see the achieved goal, part of the dict "
+                             "observation)")
         if spec.get("goal_in_observation"):
             raise ValueError("goal_in_observation is not available to SB3 runs (its env is the "
                              "gymnasium goal env, whose observation is a dict)")
@@ -143,7 +147,9 @@ class Trainer:
         self.losses, self.ppo_steps = [], 0
         threads = int(os.environ.get("PANDA_RL_TORCH_THREADS", "1") or 1)
         torch.set_num_threads(max(1, threads))
-        env_kw = dict(max_steps=spec["max_steps"], eps=spec["eps"], gripper=spec["gripper"])
+        env_kw = dict(max_steps=spec["max_steps"], eps=spec["eps"], gripper=spec["gripper"],
+                      reward=spec.get("reward", "zero_one"),
+                      success_ends_episode=spec.get("success_ends_episode", True))
         self.eval_env = PandaGoalEnv(spec["task"], seed=spec["seed"], **env_kw)
         make = lambda: TrainEnv(spec["task"], spec["seed"], self.episode, **env_kw)  # noqa: E731
         self.hook = EpisodeHook(DummyVecEnv([make]), self.episode_end, kill_point)

@@ -7,7 +7,7 @@
 
 #![deny(unsafe_code)]
 
-use panda_rl::env::{Env, EnvConfig, EnvError, Gripper};
+use panda_rl::env::{Env, EnvConfig, EnvError, Gripper, Reward};
 use panda_rl::experiment::replay::default_camera;
 use panda_rl::mujoco::render::Renderer;
 use panda_rl::store::episodes::{read_episodes, EpisodeKind};
@@ -70,8 +70,15 @@ struct RawEnv {
 #[pymethods]
 impl RawEnv {
     #[new]
-    #[pyo3(signature = (task, max_steps, eps, gripper))]
-    fn new(task: &str, max_steps: usize, eps: Option<f64>, gripper: &str) -> PyResult<RawEnv> {
+    #[pyo3(signature = (task, max_steps, eps, gripper, reward="zero_one", success_ends_episode=true))]
+    fn new(
+        task: &str,
+        max_steps: usize,
+        eps: Option<f64>,
+        gripper: &str,
+        reward: &str,
+        success_ends_episode: bool,
+    ) -> PyResult<RawEnv> {
         guarded(|| {
             let gripper = match gripper {
                 "continuous" => Gripper::Continuous,
@@ -82,12 +89,24 @@ impl RawEnv {
                     )))
                 }
             };
+            let reward = match reward {
+                "zero_one" => Reward::ZeroOne,
+                "minus_one_zero" => Reward::MinusOneZero,
+                other => {
+                    return Err(PyValueError::new_err(format!(
+                        "unknown reward '{other}' (valid: zero_one, minus_one_zero)"
+                    )))
+                }
+            };
             let cfg = EnvConfig {
                 task: task.to_string(),
                 max_steps,
                 eps,
                 gripper,
                 goal_in_observation: false,
+                reward,
+                success_ends_episode,
+                achieved_goal_in_observation: false,
             };
             let env = Env::new(&cfg).map_err(env_err)?;
             Ok(RawEnv {

@@ -40,6 +40,7 @@ fn variants(capacity: usize) -> [(&'static str, BufferConfig); 3] {
     let future = HerConfig {
         strategy: HerStrategy::Future,
         k: 4,
+        ..HerConfig::default()
     };
     [
         (
@@ -120,10 +121,7 @@ pub fn run(opts: &BufferBench) -> anyhow::Result<()> {
         .unwrap_or_else(|| tasks::NAMES[0].to_string());
     let info = tasks::info(&task).with_context(|| format!("--task {task}"))?;
     let dims = Dims::of(&info);
-    let goal = GoalSpace {
-        dim: dims.goal,
-        eps: info.eps,
-    };
+    let goal = GoalSpace::new(dims.goal, info.eps);
     println!(
         "\nsampling {} transitions from a full buffer, layout of {task} (obs {}, goal {}, action {})",
         opts.batch, dims.obs, dims.goal, dims.action

@@ -160,6 +160,10 @@ pub struct HerConfig {
     /// (`final_future`: (1 + k) / (2 + k), see [`HerStrategy::FinalFuture`]).
     #[serde(default = "default_k")]
     pub k: u32,
+    /// What `done` a relabelled transition gets (written into run.yaml only when not the
+    /// default, so older runs' specs are unchanged).
+    #[serde(default, skip_serializing_if = "RelabelledDone::is_default")]
+    pub relabelled_done: RelabelledDone,
 }
 
 fn default_k() -> u32 {
@@ -171,7 +175,28 @@ impl Default for HerConfig {
         HerConfig {
             strategy: HerStrategy::None,
             k: default_k(),
+            relabelled_done: RelabelledDone::default(),
         }
+    }
+}
+
+/// The `done` flag of a transition relabelled with another goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RelabelledDone {
+    /// Terminal when the transition reaches the relabelled goal (its reward is the success
+    /// reward): the default, as if the episode had been played for that goal.
+    #[default]
+    Success,
+    /// The env's own flag, kept: terminal only where the env terminated the episode (its last
+    /// step, on success with the real goal), whatever the new goal; time limits are not
+    /// terminal. stable-baselines3's `HerReplayBuffer` does this.
+    Env,
+}
+
+impl RelabelledDone {
+    pub fn is_default(&self) -> bool {
+        *self == RelabelledDone::default()
     }
 }
 

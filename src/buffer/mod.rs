@@ -12,7 +12,9 @@ pub mod replay;
 pub mod tree;
 
 pub use batch::Batch;
-pub use config::{BetaSchedule, BufferConfig, HerConfig, HerStrategy, PerConfig, RelabelMix};
+pub use config::{
+    BetaSchedule, BufferConfig, HerConfig, HerStrategy, PerConfig, RelabelMix, RelabelledDone,
+};
 pub use replay::{Dims, ReplayBuffer};
 pub use tree::PriorityTree;
 

@@ -89,6 +89,10 @@ impl ReplayBuffer {
                 format!("{:?}", self.dims),
             ));
         }
+        // The reward's two values are not stored (checkpoints keep their format): they come
+        // from the run spec, which a resume checks.
+        let mut saved = saved;
+        saved.goal_space.reward = self.goal_space.reward;
         if saved.goal_space != self.goal_space {
             return Err(mismatch(
                 "goal space",
@@ -118,10 +122,7 @@ fn decode(bytes: &[u8], what: &str) -> DecResult<ReplayBuffer> {
         goal: d.u64()? as usize,
         action: d.u64()? as usize,
     };
-    let goal_space = GoalSpace {
-        dim: d.u64()? as usize,
-        eps: d.f64()?,
-    };
+    let goal_space = GoalSpace::new(d.u64()? as usize, d.f64()?);
     // A fresh buffer checks the config and sizes; the generator is replaced below.
     let mut buf = ReplayBuffer::new(
         cfg,

@@ -4,8 +4,9 @@
 //! An episode: [`Env::reset`] from a seed gives a [`GoalObs`]; [`Env::step`] takes an action in
 //! [-1, 1]^A (non-finite values are an error, out-of-range values are clipped), runs the task's
 //! physics substeps and returns the next observation with the sparse reward
-//! `compute_reward(achieved_goal, desired_goal)`, `success` (reward 1), `terminated` (on success)
-//! and `truncated` (at the step limit, when not terminated).
+//! `compute_reward(achieved_goal, desired_goal)` (1 on success, else 0; or 0 and -1 with
+//! [`Reward::MinusOneZero`]), `success`, `terminated` (on success, unless
+//! `success_ends_episode` is off) and `truncated` (at the step limit, when not terminated).
 
 pub mod goal;
 pub mod mjcf;
@@ -13,7 +14,7 @@ pub mod oracle;
 pub mod panda;
 pub mod tasks;
 
-pub use goal::GoalSpace;
+pub use goal::{GoalSpace, Reward};
 
 use crate::mujoco::{Data, MjError, Model, State};
 use crate::rng::Rng;
@@ -87,6 +88,27 @@ pub struct EnvConfig {
     /// copy). Off by default; for studying what that input did to learning.
     #[serde(default)]
     pub goal_in_observation: bool,
+    /// The sparse reward's values: `zero_one` (1 on success, else 0; the default) or
+    /// `minus_one_zero` (0 on success, else -1, as gymnasium-robotics' Fetch tasks).
+    #[serde(default, skip_serializing_if = "Reward::is_default")]
+    pub reward: Reward,
+    /// Whether success ends the episode (`terminated`; the default). Off, episodes run to
+    /// `max_steps` and end truncated, as gymnasium-robotics' Fetch tasks.
+    #[serde(default = "default_true", skip_serializing_if = "is_true")]
+    pub success_ends_episode: bool,
+    /// Appends a copy of the achieved goal to the observation (after the desired goal's copy,
+    /// if any), as stable-baselines3's goal-env policies see it (they concatenate all three
+    /// parts of the dict observation). Off by default.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub achieved_goal_in_observation: bool,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn is_true(b: &bool) -> bool {
+    *b
 }
 
 /// How the gripper action `a[7]` in [-1, 1] becomes a finger target. Both read it as RLBench's
@@ -116,6 +138,9 @@ impl EnvConfig {
             eps: None,
             gripper: Gripper::default(),
             goal_in_observation: false,
+            reward: Reward::default(),
+            success_ends_episode: true,
+            achieved_goal_in_observation: false,
         }
     }
 }
@@ -206,6 +231,8 @@ pub struct Env {
     last_retries: u32,
     total_retries: u64,
     goal_in_observation: bool,
+    success_ends_episode: bool,
+    achieved_goal_in_observation: bool,
 }
 
 /// Attempts of one [`Env::reset`]: the seed itself, then derived seeds (RLBench retries a
@@ -242,14 +269,22 @@ impl Env {
             }
             goal.eps = eps;
         }
+        goal.reward = cfg.reward;
         let mut info = task.info();
         info.eps = goal.eps;
         if cfg.goal_in_observation {
             info.obs_dim += info.goal_dim;
             info.observation_layout.push(("goal_copy", info.goal_dim));
         }
+        if cfg.achieved_goal_in_observation {
+            info.obs_dim += info.goal_dim;
+            info.observation_layout
+                .push(("achieved_goal_copy", info.goal_dim));
+        }
         Ok(Env {
             goal_in_observation: cfg.goal_in_observation,
+            success_ends_episode: cfg.success_ends_episode,
+            achieved_goal_in_observation: cfg.achieved_goal_in_observation,
             action: vec![0.0; info.action_dim],
             task,
             data,
@@ -366,6 +401,9 @@ impl Env {
         if self.goal_in_observation {
             obs.observation.extend_from_slice(&obs.desired_goal);
         }
+        if self.achieved_goal_in_observation {
+            obs.observation.extend_from_slice(&obs.achieved_goal);
+        }
         obs
     }
 
@@ -410,16 +448,14 @@ impl Env {
         self.data.kinematics()?;
         self.steps += 1;
         let obs = self.observe();
-        let reward = self
-            .goal
-            .compute_reward(&obs.achieved_goal, &obs.desired_goal);
-        let success = reward > 0.0;
+        let success = self.goal.is_success(&obs.achieved_goal, &obs.desired_goal);
+        let terminated = success && self.success_ends_episode;
         Ok(Step {
             obs,
-            reward,
+            reward: self.goal.reward.value(success),
             success,
-            terminated: success,
-            truncated: !success && self.steps >= self.max_steps,
+            terminated,
+            truncated: !terminated && self.steps >= self.max_steps,
         })
     }
 }

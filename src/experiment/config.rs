@@ -50,6 +50,9 @@ fn default_train_every() -> u64 {
 fn default_true() -> bool {
     true
 }
+fn is_true(b: &bool) -> bool {
+    *b
+}
 
 impl Default for SaveEpisodesSpec {
     fn default() -> Self {
@@ -130,6 +133,17 @@ pub struct RunSpec {
     /// into run.yaml only when on, so older runs' specs read and write unchanged).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub goal_in_observation: bool,
+    /// The sparse reward's values (`zero_one`, the default, or `minus_one_zero`; written only
+    /// when not the default).
+    #[serde(default, skip_serializing_if = "crate::env::Reward::is_default")]
+    pub reward: crate::env::Reward,
+    /// Whether success ends the episode (default true; written only when false).
+    #[serde(default = "default_true", skip_serializing_if = "is_true")]
+    pub success_ends_episode: bool,
+    /// The env appends a copy of the achieved goal to the observation (default off; written
+    /// only when on).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub achieved_goal_in_observation: bool,
     #[serde(default)]
     pub eval: EvalSpec,
     /// Checkpoint after every C training episodes (and at the end, and on a stop signal).
@@ -184,6 +198,9 @@ impl RunSpec {
             eps: self.eps,
             gripper: self.gripper,
             goal_in_observation: self.goal_in_observation,
+            reward: self.reward,
+            success_ends_episode: self.success_ends_episode,
+            achieved_goal_in_observation: self.achieved_goal_in_observation,
         }
     }
 
@@ -267,6 +284,24 @@ impl RunSpec {
                 "monitor.collapse_factor",
                 format!("must be a number above 1, got {f}"),
             ));
+        }
+        if self.implementation == Implementation::Sb3 {
+            for (key, on) in [
+                ("goal_in_observation", self.goal_in_observation),
+                (
+                    "achieved_goal_in_observation",
+                    self.achieved_goal_in_observation,
+                ),
+            ] {
+                if on {
+                    return Err(invalid(
+                        key,
+                        "is not available to implementation: sb3 (SB3's policies read the dict \
+                         observation, which holds observation, achieved and desired goal)"
+                            .into(),
+                    ));
+                }
+            }
         }
         // The task checks its own settings (eps ranges, its scene files) before any work.
         crate::env::Env::new(&self.env_config()).map_err(|e| match e {

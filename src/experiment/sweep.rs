@@ -24,6 +24,20 @@ pub struct VariantSpec {
     /// `goal_in_observation`), for this variant's runs on every task.
     #[serde(default)]
     pub goal_in_observation: bool,
+    /// The sparse reward's values for this variant's runs (`EnvConfig`'s `reward`).
+    #[serde(default)]
+    pub reward: crate::env::Reward,
+    /// Whether success ends this variant's episodes (`EnvConfig`'s `success_ends_episode`).
+    #[serde(default = "default_true")]
+    pub success_ends_episode: bool,
+    /// The env appends a copy of the achieved goal to the observation (`EnvConfig`'s
+    /// `achieved_goal_in_observation`), as SB3's policies see it.
+    #[serde(default)]
+    pub achieved_goal_in_observation: bool,
+}
+
+fn default_true() -> bool {
+    true
 }
 
 /// Where an expanded variant came from: its sweep-file variant and grid keys.
@@ -284,6 +298,9 @@ impl Sweep {
                         hyperparameters: Some(c.hyperparameters),
                         grid: None,
                         goal_in_observation: vs.goal_in_observation,
+                        reward: vs.reward,
+                        success_ends_episode: vs.success_ends_episode,
+                        achieved_goal_in_observation: vs.achieved_goal_in_observation,
                     },
                 ));
             }
@@ -362,6 +379,9 @@ impl Sweep {
                         eps: ts.eps.or(spec.eps),
                         gripper: ts.gripper.or(spec.gripper).unwrap_or_default(),
                         goal_in_observation: v.goal_in_observation,
+                        reward: v.reward,
+                        success_ends_episode: v.success_ends_episode,
+                        achieved_goal_in_observation: v.achieved_goal_in_observation,
                         eval: spec.eval.clone(),
                         checkpoint_every: spec.checkpoint_every,
                         save_episodes: spec.save_episodes.clone(),

@@ -18,7 +18,7 @@ pub const DIMS: Dims = Dims {
     action: 2,
 };
 
-pub const GOAL_SPACE: GoalSpace = GoalSpace { dim: 2, eps: 0.5 };
+pub const GOAL_SPACE: GoalSpace = GoalSpace::new(2, 0.5);
 
 pub fn buffer(cfg: BufferConfig, seed: u64) -> ReplayBuffer {
     ReplayBuffer::new(cfg, DIMS, GOAL_SPACE, rng::stream(seed, "buffer", 0)).unwrap()

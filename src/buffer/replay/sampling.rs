@@ -1,7 +1,7 @@
 //! Sampling from the replay buffer: uniform or stratified by priority (PER, with its importance
 //! weights and priority updates), HER goal choice per draw and n-step returns.
 
-use super::super::config::{HerStrategy, RelabelMix};
+use super::super::config::{HerStrategy, RelabelMix, RelabelledDone};
 use super::super::{Batch, BufferError};
 use super::ReplayBuffer;
 use crate::rng::Rng;
@@ -134,6 +134,7 @@ impl ReplayBuffer {
 
         let mix = self.cfg.her.mix();
         let strategy = self.cfg.her.strategy;
+        let keep_env_done = self.cfg.her.relabelled_done == RelabelledDone::Env;
         let is = self.is_weight_params(len, beta);
         // Draw every row first, then every goal, then gather: the row reads of a batch are
         // independent of each other and overlap in memory.
@@ -166,15 +167,18 @@ impl ReplayBuffer {
             let horizon = (n_step as u64).min(len - step);
             let (mut ret, mut scale, mut k, mut done) = (0.0f64, 1.0f64, 0u64, false);
             while k < horizon && !done {
-                let r = self
+                let reached = self
                     .goal_space
-                    .compute_reward(self.achieved_row(abs + k + 1), goal);
+                    .is_success(self.achieved_row(abs + k + 1), goal);
+                let r = self.goal_space.reward.value(reached);
                 ret += scale * f64::from(r);
                 scale *= gamma;
                 k += 1;
-                done = match choice {
-                    GoalChoice::Real => terminated && step + k == len,
-                    GoalChoice::Relabel(_) => r == 1.0,
+                done = match (choice, keep_env_done) {
+                    (GoalChoice::Real, _) | (GoalChoice::Relabel(_), true) => {
+                        terminated && step + k == len
+                    }
+                    (GoalChoice::Relabel(_), false) => reached,
                 };
             }
             if let Some(d) = discount.as_deref_mut() {

@@ -145,7 +145,7 @@ impl Task for OpenDrawer {
     }
 
     fn goal_space(&self) -> GoalSpace {
-        GoalSpace { dim: 1, eps: EPS }
+        GoalSpace::new(1, EPS)
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {

@@ -72,7 +72,7 @@ impl Task for PointReach {
     }
 
     fn goal_space(&self) -> GoalSpace {
-        GoalSpace { dim: 2, eps: EPS }
+        GoalSpace::new(2, EPS)
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {

@@ -139,10 +139,7 @@ impl Task for PushButton {
     }
 
     fn goal_space(&self) -> GoalSpace {
-        GoalSpace {
-            dim: 4,
-            eps: self.eps,
-        }
+        GoalSpace::new(4, self.eps)
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {

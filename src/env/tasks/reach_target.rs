@@ -87,10 +87,7 @@ impl Task for ReachTarget {
     }
 
     fn goal_space(&self) -> GoalSpace {
-        GoalSpace {
-            dim: 3,
-            eps: self.eps,
-        }
+        GoalSpace::new(3, self.eps)
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {

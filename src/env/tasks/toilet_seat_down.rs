@@ -116,10 +116,7 @@ impl Task for ToiletSeatDown {
     }
 
     fn goal_space(&self) -> GoalSpace {
-        GoalSpace {
-            dim: 1,
-            eps: self.eps,
-        }
+        GoalSpace::new(1, self.eps)
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
