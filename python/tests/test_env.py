@@ -212,6 +212,27 @@ def test_truncated_at_the_step_limit_and_terminated_on_success():
     assert (reward, terminated, truncated, info["is_success"]) == (1.0, True, False, True)
 
 
+def test_minus_one_zero_rewards_and_success_that_does_not_end_the_episode():
+    # gymnasium-robotics' convention: 0 on success, -1 otherwise, episodes end by time only.
+    env = panda_rl.make("reach_target", max_steps=3, eps=10.0, reward="minus_one_zero",
+                        success_ends_episode=False)
+    env.reset(seed=0)
+    steps = [env.step(np.zeros(8)) for _ in range(3)]
+    assert [(r, te, tr, i["is_success"]) for _, r, te, tr, i in steps] == [
+        (0.0, False, False, True), (0.0, False, False, True), (0.0, False, True, True)]
+    obs = steps[0][0]
+    assert env.compute_reward(obs["achieved_goal"], obs["desired_goal"], None) == 0.0
+    env = panda_rl.make("reach_target", max_steps=3, eps=1e-6, reward="minus_one_zero")
+    env.reset(seed=0)
+    _, reward, terminated, truncated, info = env.step(np.zeros(8))
+    assert (reward, terminated, truncated, info["is_success"]) == (-1.0, False, False, False)
+    with pytest.raises(ValueError, match="unknown reward 'negative' \\(valid: zero_one, "
+                                         "minus_one_zero\\)"):
+        panda_rl.make("reach_target", reward="negative")
+    with pytest.raises(ValueError, match="success_ends_episode must be True or False"):
+        panda_rl.make("reach_target", success_ends_episode="no")
+
+
 def test_gripper_modes_read_the_last_action_dimension():
     finger = {}
     for mode in ["continuous", "discrete"]:
