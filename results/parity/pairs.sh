@@ -63,16 +63,16 @@ pairs "$@" | while read -r task base variant; do
     inv && /^[^ #]/ { inv = 0 }
     !inv { print }
   ' "$study/sweep.yaml" > "$d/sweep.yaml"
-  "$runner" report "$d" > /dev/null 2> "$d/report.err" || { cat "$d/report.err" >&2; exit 1; }
+  "$runner" report "$d" < /dev/null > /dev/null 2> "$d/report.err" || { cat "$d/report.err" >&2; exit 1; }
   s="$d/report/summary.md"
   {
     grep -m1 '^| variant | seeds | final success' "$s"
     grep -m1 '^|---|---|---|' "$s"
-    grep -E "^\| ($base|$variant) \| [0-9]+( \([^)]*\))? \| [0-9.]+ \[" "$s" | head -2
+    grep -E "^\| ($base|$variant) \| [0-9]+( \([^)]*\))? \| [0-9.]+ \[" "$s" | head -2 || true
     echo
     grep -m1 '^| variant | tasks | runs | IQM' "$s"
     grep -m1 '^|---|---|---|---|---|---|---|---|$' "$s"
-    grep -E "^\| ($base|$variant) \| [0-9]+/[0-9]+ \|" "$s"
+    grep -E "^\| ($base|$variant) \| [0-9]+/[0-9]+ \|" "$s" || true
   } >> "$out.tmp"
 done
 mv "$out.tmp" "$out"
