@@ -61,10 +61,11 @@ impl ReplayBuffer {
     /// (goal chosen as usual, real or relabelled), `reward` is sum_{k<m} gamma^k r_{t+k}, every
     /// r recomputed for the chosen goal, `next_obs` is s_{t+m} and `discount[i]` is gamma^m,
     /// where m <= n_step stops at the first step that ends the episode for that goal (real goal:
-    /// the episode's terminating last step; relabelled goal: reward 1, where HER's `done` is),
-    /// and at the last stored step (time limit or the open episode: bootstrapped, not done). A
-    /// relabelled goal j >= t is reached at step j at the latest, so the window never looks
-    /// past it. No extra random draws: the same seed samples the same rows and goals as
+    /// the episode's terminating last step; relabelled goal: the first step that reaches it,
+    /// where HER's `done` is, or with `her.relabelled_done: env` the real goal's rule), and at
+    /// the last stored step (time limit or the open episode: bootstrapped, not done). A
+    /// relabelled goal j >= t is reached at step j at the latest, so by default the window never
+    /// looks past it. No extra random draws: the same seed samples the same rows and goals as
     /// `sample_into`, and n_step 1 gives its batch.
     pub fn sample_n_step_into(
         &mut self,
