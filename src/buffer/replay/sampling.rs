@@ -1,7 +1,7 @@
 //! Sampling from the replay buffer: uniform or stratified by priority (PER, with its importance
 //! weights and priority updates), HER goal choice per draw and n-step returns.
 
-use super::super::config::{HerStrategy, RelabelMix};
+use super::super::config::{HerStrategy, RelabelMix, RelabelledDone};
 use super::super::{Batch, BufferError};
 use super::ReplayBuffer;
 use crate::rng::Rng;
@@ -61,10 +61,11 @@ impl ReplayBuffer {
     /// (goal chosen as usual, real or relabelled), `reward` is sum_{k<m} gamma^k r_{t+k}, every
     /// r recomputed for the chosen goal, `next_obs` is s_{t+m} and `discount[i]` is gamma^m,
     /// where m <= n_step stops at the first step that ends the episode for that goal (real goal:
-    /// the episode's terminating last step; relabelled goal: reward 1, where HER's `done` is),
-    /// and at the last stored step (time limit or the open episode: bootstrapped, not done). A
-    /// relabelled goal j >= t is reached at step j at the latest, so the window never looks
-    /// past it. No extra random draws: the same seed samples the same rows and goals as
+    /// the episode's terminating last step; relabelled goal: the first step that reaches it,
+    /// where HER's `done` is, or with `her.relabelled_done: env` the real goal's rule), and at
+    /// the last stored step (time limit or the open episode: bootstrapped, not done). A
+    /// relabelled goal j >= t is reached at step j at the latest, so by default the window never
+    /// looks past it. No extra random draws: the same seed samples the same rows and goals as
     /// `sample_into`, and n_step 1 gives its batch.
     pub fn sample_n_step_into(
         &mut self,
@@ -134,6 +135,7 @@ impl ReplayBuffer {
 
         let mix = self.cfg.her.mix();
         let strategy = self.cfg.her.strategy;
+        let keep_env_done = self.cfg.her.relabelled_done == RelabelledDone::Env;
         let is = self.is_weight_params(len, beta);
         // Draw every row first, then every goal, then gather: the row reads of a batch are
         // independent of each other and overlap in memory.
@@ -166,15 +168,18 @@ impl ReplayBuffer {
             let horizon = (n_step as u64).min(len - step);
             let (mut ret, mut scale, mut k, mut done) = (0.0f64, 1.0f64, 0u64, false);
             while k < horizon && !done {
-                let r = self
+                let reached = self
                     .goal_space
-                    .compute_reward(self.achieved_row(abs + k + 1), goal);
+                    .is_success(self.achieved_row(abs + k + 1), goal);
+                let r = self.goal_space.reward.value(reached);
                 ret += scale * f64::from(r);
                 scale *= gamma;
                 k += 1;
-                done = match choice {
-                    GoalChoice::Real => terminated && step + k == len,
-                    GoalChoice::Relabel(_) => r == 1.0,
+                done = match (choice, keep_env_done) {
+                    (GoalChoice::Real, _) | (GoalChoice::Relabel(_), true) => {
+                        terminated && step + k == len
+                    }
+                    (GoalChoice::Relabel(_), false) => reached,
                 };
             }
             if let Some(d) = discount.as_deref_mut() {
