@@ -399,3 +399,45 @@ fn a_slurm_array_task_trains_an_sb3_run() {
         "{log}"
     );
 }
+
+#[test]
+fn an_sb3_run_trains_as_a_real_slurm_array_task_beside_one_of_ours() {
+    // SB3's Python child must find its environment inside a Slurm job as it does locally.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    succeeds(Command::new(root.join("scripts/slurm-local.sh")).arg("up"));
+    let conf = Path::new(
+        &std::env::var("PANDA_RL_SLURM_DIR").unwrap_or_else(|_| "/tmp/panda-rl-slurm".into()),
+    )
+    .join("slurm.conf");
+    let d = scratch("sb3_slurm_array");
+    let out = d.join("out");
+    let sweep = SWEEP
+        .replace("OUT", &out.display().to_string())
+        .replace("name: sb3_small", "name: sb3_array");
+    write(&d.join("sweep.yaml"), &sweep);
+    let o = succeeds(
+        runner()
+            .env("SLURM_CONF", &conf)
+            .args(["sweep", "--backend", "slurm", "--time", "10"])
+            .arg(d.join("sweep.yaml")),
+    );
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("2 in this array (--array=0-1)"), "{said}");
+    let runs = ["sb3_td3_her", "sb3_ppo"].map(|v| out.join("point_reach").join(v).join("seed0"));
+    let done = |r: &Path| {
+        Status::read(&r.join("status.json")).is_some_and(|s| s.state == RunState::Done)
+            && !r.join("train.lock").exists()
+    };
+    let start = Instant::now();
+    while !runs.iter().all(|r| done(r)) {
+        assert!(
+            start.elapsed() < Duration::from_secs(300),
+            "the array did not finish: {:?}",
+            std::fs::read_dir(out.join("slurm/logs")).map(|d| d.count())
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    for r in &runs {
+        assert_finished(r, 6, 2);
+    }
+}
