@@ -433,15 +433,7 @@ impl Adam {
                 &grads,
                 &mut flat.m,
                 &mut flat.v,
-                AdamScalars {
-                    beta1: b1 as f32,
-                    one_minus_beta1: (1.0 - b1) as f32,
-                    beta2: b2 as f32,
-                    one_minus_beta2: (1.0 - b2) as f32,
-                    eps: eps as f32,
-                    step_size: step_size as f32,
-                    bias2_sqrt: bias2_sqrt as f32,
-                },
+                AdamScalars::new(b1, b2, eps, step_size, bias2_sqrt),
             );
             self.core.steps += 1;
             return;
@@ -458,15 +450,7 @@ impl Adam {
                 let step_size = group.lr / bias1;
                 let keep = 1.0 - group.lr * wd;
                 let fused = AdamTensorScalars {
-                    adam: AdamScalars {
-                        beta1: b1 as f32,
-                        one_minus_beta1: (1.0 - b1) as f32,
-                        beta2: b2 as f32,
-                        one_minus_beta2: (1.0 - b2) as f32,
-                        eps: eps as f32,
-                        step_size: step_size as f32,
-                        bias2_sqrt: bias2_sqrt as f32,
-                    },
+                    adam: AdamScalars::new(b1, b2, eps, step_size, bias2_sqrt),
                     keep: (wd != 0.0).then_some(keep as f32),
                 };
                 for (((p, st), tmp), g) in group

@@ -42,7 +42,8 @@ impl Default for BaselineBenchOptions {
     }
 }
 
-fn random_batch(rng: &mut Rng, size: usize, d: Dims) -> Batch {
+/// A batch of uniform inputs with sparse rewards and dones, for timing updates.
+pub(super) fn random_batch(rng: &mut Rng, size: usize, d: Dims) -> Batch {
     Batch {
         size,
         obs_dim: d.obs,

@@ -6,6 +6,7 @@
 //! use this thread's CPU time, the episode split wall time.
 
 use super::agent::{paper_matmul_rate, time_updates, verdict};
+use super::baselines::random_batch;
 use super::{measure, uniform_vec, Timing};
 use crate::agent::cqn::{Cqn, CqnConfig};
 use crate::agent::off_policy::parse_off_policy;
@@ -17,7 +18,6 @@ use crate::buffer::Batch;
 use crate::env::{Env, EnvConfig};
 use crate::rng::{stream, Rng};
 use anyhow::{anyhow, bail, Result};
-use rand::Rng as _;
 use std::io::Write;
 use std::time::Instant;
 use tch::Tensor;
@@ -306,24 +306,6 @@ impl Learner {
             }
         }
         Floor { products: p, per }
-    }
-}
-
-fn random_batch(rng: &mut Rng, size: usize, d: Dims) -> Batch {
-    Batch {
-        size,
-        obs_dim: d.obs,
-        goal_dim: d.goal,
-        action_dim: d.action,
-        obs: uniform_vec(rng, size * d.obs),
-        action: uniform_vec(rng, size * d.action),
-        reward: (0..size).map(|_| f32::from(rng.gen_bool(0.1))).collect(),
-        next_obs: uniform_vec(rng, size * d.obs),
-        desired_goal: uniform_vec(rng, size * d.goal),
-        done: (0..size).map(|_| f32::from(rng.gen_bool(0.05))).collect(),
-        weights: vec![1.0; size],
-        indices: (0..size).collect(),
-        relabelled: vec![false; size],
     }
 }
 

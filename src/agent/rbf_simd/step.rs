@@ -174,6 +174,22 @@ pub(crate) struct AdamScalars {
     pub bias2_sqrt: f32,
 }
 
+impl AdamScalars {
+    /// Adam's constants in f32, from the f64 betas, epsilon, step size lr / (1 - b1^t) and
+    /// sqrt(1 - b2^t).
+    pub(crate) fn new(b1: f64, b2: f64, eps: f64, step_size: f64, bias2_sqrt: f64) -> Self {
+        AdamScalars {
+            beta1: b1 as f32,
+            one_minus_beta1: (1.0 - b1) as f32,
+            beta2: b2 as f32,
+            one_minus_beta2: (1.0 - b2) as f32,
+            eps: eps as f32,
+            step_size: step_size as f32,
+            bias2_sqrt: bias2_sqrt as f32,
+        }
+    }
+}
+
 /// Adam's per-tensor operations as one pass, in separate roundings (no fused multiply-adds,
 /// so every vector width gives the same bits):
 /// m <- b1 m + (1 - b1) g; v <- b2 v + ((1 - b2) g) g;
