@@ -143,17 +143,55 @@ fn random_batch(rng: &mut Rng, size: usize, obs: usize, goal: usize, act: usize)
     }
 }
 
+/// What every `bench agent rbf_dqn` figure shares: the sizes, the rates they are set against.
+struct RbfBench {
+    base: RbfDqnConfig,
+    secs: f64,
+    obs_dim: usize,
+    goal_dim: usize,
+    action_dim: usize,
+    f32_rate: f64,
+    bf16_rate: f64,
+    hardware: &'static str,
+}
+
 fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
     crate::system::configure_torch_threads(None);
-    let secs = opts.seconds;
-    let (obs_dim, goal_dim) = (27, 3);
     let base = if opts.small {
         small_rbf_config()
     } else {
         RbfDqnConfig::default()
     };
-    let cfg = base.clone();
-    let (n, a, b) = (cfg.num_centroids, 8usize, cfg.batch_size);
+    let (obs_dim, goal_dim, action_dim) = (27, 3, 8usize);
+    write_rbf_header(opts, &base, (obs_dim, goal_dim, action_dim), out)?;
+    let f32_rate = paper_matmul_rate(opts.seconds, out)?;
+    let (bf16_rate, hardware) = write_bf16_rate(opts.seconds, f32_rate, out)?;
+    let bench = RbfBench {
+        base,
+        secs: opts.seconds,
+        obs_dim,
+        goal_dim,
+        action_dim,
+        f32_rate,
+        bf16_rate,
+        hardware,
+    };
+    let mut rng = stream(0, "bench/rbf_kernel", 0);
+    let kernel = bench_kernel(&bench, &mut rng, out)?;
+    bench_gradient_steps(&bench, &kernel, &mut rng, out)?;
+    let sizes = (obs_dim, goal_dim, action_dim);
+    study_step(&mut rng, sizes, bench.secs, f32_rate, out)?;
+    let updates = if opts.small { 20 } else { 1000 };
+    bf16_q_drift(&mut rng, sizes, updates, out)
+}
+
+fn write_rbf_header(
+    opts: &AgentBenchOptions,
+    cfg: &RbfDqnConfig,
+    (obs_dim, goal_dim, a): (usize, usize, usize),
+    out: &mut dyn Write,
+) -> Result<()> {
+    let (n, b) = (cfg.num_centroids, cfg.batch_size);
     writeln!(
         out,
         "rbf_dqn at {}: N {n}, A {a}, B {b}, S {} (obs {obs_dim} + goal \
@@ -173,8 +211,11 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             .collect::<Vec<_>>()
             .join(", ")
     )?;
+    Ok(())
+}
 
-    let rate = paper_matmul_rate(secs, out)?;
+/// The bf16 matmul rate and which bf16 hardware this CPU has.
+fn write_bf16_rate(secs: f64, rate: f64, out: &mut dyn Write) -> Result<(f64, &'static str)> {
     let (bf16_rate, bf16_mm) = bf16_matmul_rate((256, 512, 4000), secs);
     let hardware = crate::system::bf16_hardware();
     writeln!(
@@ -190,10 +231,20 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             hardware
         }
     )?;
+    Ok((bf16_rate, hardware))
+}
 
-    // The max over centroids: fused kernel vs the plain-tensor formula, same inputs.
-    let mut rng = stream(0, "bench/rbf_kernel", 0);
-    let centroids = random_vec(&mut rng, b * n * a, 0.76);
+/// The max over centroids: fused kernel against the plain-tensor formula on the same inputs,
+/// then every kernel path on this CPU. Returns the fused kernel's timing.
+fn bench_kernel(bench: &RbfBench, rng: &mut Rng, out: &mut dyn Write) -> Result<Timing> {
+    let cfg = &bench.base;
+    let (n, a, b, secs) = (
+        cfg.num_centroids,
+        bench.action_dim,
+        cfg.batch_size,
+        bench.secs,
+    );
+    let centroids = random_vec(rng, b * n * a, 0.76);
     let values: Vec<f32> = (0..b * n).map(|_| rng.gen_range(0.0..10.0)).collect();
     let beta = cfg.beta as f32;
     let fused_q = centroid_q_values(&centroids, &values, b, n, a, beta);
@@ -243,8 +294,22 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         plain.wall / fused.wall,
         verdict(speedup >= 40.0)
     )?;
-    // The other paths on a slice of the batch (ns per pair does not depend on B), and their
-    // bits against the baseline path's.
+    write_kernel_paths(bench, &centroids, &values, pairs, out)?;
+    Ok(fused)
+}
+
+/// The other kernel paths on a slice of the batch (ns per pair does not depend on B), and their
+/// bits against the baseline path's.
+fn write_kernel_paths(
+    bench: &RbfBench,
+    centroids: &[f32],
+    values: &[f32],
+    pairs: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let cfg = &bench.base;
+    let (n, a, b) = (cfg.num_centroids, bench.action_dim, cfg.batch_size);
+    let beta = cfg.beta as f32;
     let bs = (b / 16).max(1);
     let (cs, vs) = (&centroids[..bs * n * a], &values[..bs * n]);
     let base_bits = centroid_q_values_on(KernelPath::Baseline, cs, vs, bs, n, a, beta);
@@ -254,7 +319,7 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             .iter()
             .zip(&base_bits)
             .all(|(x, y)| x.to_bits() == y.to_bits());
-        let t = measure(secs / 3.0, 2, || {
+        let t = measure(bench.secs / 3.0, 2, || {
             let _ = centroid_q_values_on(p, cs, vs, bs, n, a, beta);
         });
         writeln!(
@@ -265,8 +330,18 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             if same { "yes" } else { "NO" }
         )?;
     }
+    Ok(())
+}
 
-    // One gradient step in each precision (and double-Q in f32), and acting.
+/// One gradient step in each precision (and double-Q in f32), and acting.
+fn bench_gradient_steps(
+    bench: &RbfBench,
+    kernel: &Timing,
+    rng: &mut Rng,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let (obs_dim, goal_dim, a) = (bench.obs_dim, bench.goal_dim, bench.action_dim);
+    let b = bench.base.batch_size;
     let mut f32_step = f64::NAN;
     for (precision, double_q) in [
         (Precision::F32, false),
@@ -276,20 +351,19 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
         let cfg = RbfDqnConfig {
             double_q,
             precision,
-            ..base.clone()
+            ..bench.base.clone()
         };
         let mut learner = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
         let batches: Vec<Batch> = (0..4)
-            .map(|_| random_batch(&mut rng, b, obs_dim, goal_dim, a))
+            .map(|_| random_batch(rng, b, obs_dim, goal_dim, a))
             .collect();
-        let step = time_updates(secs, &batches, |batch| learner.update(batch))?;
+        let step = time_updates(bench.secs, &batches, |batch| learner.update(batch))?;
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
-        let outside_kernel = flops / (step.best() - fused.best()).max(1e-9);
         let layer_rate = if precision == Precision::Bf16 {
-            bf16_rate
+            bench.bf16_rate
         } else {
-            rate
+            bench.f32_rate
         };
         writeln!(
             out,
@@ -304,50 +378,70 @@ fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
             achieved * 1e-9,
             100.0 * achieved / layer_rate,
             precision.name(),
-            100.0 * fused.best() / step.best()
+            100.0 * kernel.best() / step.best()
         )?;
         match (precision, double_q) {
             (Precision::F32, false) => {
                 f32_step = step.best();
-                writeln!(
-                    out,
-                    "  [goal 2] step without the kernel at {:.1} GFLOP/s = {:.0}% of the f32 \
-                     matmul rate (goal >= 75%): {}",
-                    outside_kernel * 1e-9,
-                    100.0 * outside_kernel / rate,
-                    verdict(outside_kernel >= 0.75 * rate)
-                )?;
-                writeln!(
-                    out,
-                    "  [goal 2] f32 gradient step {:.1} ms CPU (goal <= 90 ms): {}",
-                    1e3 * step.best(),
-                    verdict(step.best() <= 0.090)
-                )?;
-                let input = random_vec(&mut rng, obs_dim + goal_dim, 1.0);
-                let act = measure(secs.min(1.0), 10, || {
+                let outside_kernel = flops / (step.best() - kernel.best()).max(1e-9);
+                write_f32_goals(bench, &step, outside_kernel, out)?;
+                let input = random_vec(rng, obs_dim + goal_dim, 1.0);
+                let act = measure(bench.secs.min(1.0), 10, || {
                     let _ = learner.act(&input, false, 1);
                 });
                 writeln!(out, "greedy action (B 1, f32): {}", act.show_ms())?;
             }
-            (Precision::Bf16, _) => writeln!(
-                out,
-                "  [goal 3] bf16 gradient step {:.1} ms CPU = {:.2}x the f32 step (goal <= 40 ms): \
-                 {}{}",
-                1e3 * step.best(),
-                step.best() / f32_step,
-                verdict(step.best() <= 0.040),
-                if hardware.starts_with("none") {
-                    "; this CPU has neither AMX nor AVX512-BF16: bf16 is emulated"
-                } else {
-                    ""
-                }
-            )?,
+            (Precision::Bf16, _) => write_bf16_goal(bench, &step, f32_step, out)?,
             (Precision::F32, true) => {}
         }
     }
-    study_step(&mut rng, (obs_dim, goal_dim, a), secs, rate, out)?;
-    let updates = if opts.small { 20 } else { 1000 };
-    bf16_q_drift(&mut rng, (obs_dim, goal_dim, a), updates, out)
+    Ok(())
+}
+
+fn write_f32_goals(
+    bench: &RbfBench,
+    step: &Timing,
+    outside_kernel: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
+    let rate = bench.f32_rate;
+    writeln!(
+        out,
+        "  [goal 2] step without the kernel at {:.1} GFLOP/s = {:.0}% of the f32 \
+         matmul rate (goal >= 75%): {}",
+        outside_kernel * 1e-9,
+        100.0 * outside_kernel / rate,
+        verdict(outside_kernel >= 0.75 * rate)
+    )?;
+    writeln!(
+        out,
+        "  [goal 2] f32 gradient step {:.1} ms CPU (goal <= 90 ms): {}",
+        1e3 * step.best(),
+        verdict(step.best() <= 0.090)
+    )?;
+    Ok(())
+}
+
+fn write_bf16_goal(
+    bench: &RbfBench,
+    step: &Timing,
+    f32_step: f64,
+    out: &mut dyn Write,
+) -> Result<()> {
+    writeln!(
+        out,
+        "  [goal 3] bf16 gradient step {:.1} ms CPU = {:.2}x the f32 step (goal <= 40 ms): \
+         {}{}",
+        1e3 * step.best(),
+        step.best() / f32_step,
+        verdict(step.best() <= 0.040),
+        if bench.hardware.starts_with("none") {
+            "; this CPU has neither AMX nor AVX512-BF16: bf16 is emulated"
+        } else {
+            ""
+        }
+    )?;
+    Ok(())
 }
 
 /// The gradient step at the sizes the CPU study runs (configs/cpu_study.yaml's rbf_dqn_her:

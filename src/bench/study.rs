@@ -395,6 +395,64 @@ struct Split {
     gradient_steps: u64,
 }
 
+impl Split {
+    /// Adds an episode's timed parts (its steps are counted apart, warm-up included).
+    fn add_timed(&mut self, s: &Split) {
+        self.env += s.env;
+        self.acting += s.acting;
+        self.sampling += s.sampling;
+        self.updates += s.updates;
+        self.other += s.other;
+        self.gradient_steps += s.gradient_steps;
+    }
+}
+
+/// One training episode (`episode` counts from 1), its wall time split by part.
+fn timed_episode(
+    env: &mut Env,
+    agent: &mut dyn crate::agent::Agent,
+    episode: u64,
+) -> Result<Split> {
+    let learned0 = agent.learning_time().unwrap_or_default();
+    let mut s = Split::default();
+    let t = Instant::now();
+    let mut obs = env.reset(episode - 1)?;
+    s.env += t.elapsed().as_secs_f64();
+    loop {
+        let t = Instant::now();
+        let action = agent.act(&obs, true);
+        let t1 = Instant::now();
+        let step = env.step(&action)?;
+        let t2 = Instant::now();
+        let stats = agent.observe(&crate::buffer::Transition {
+            obs: &obs,
+            action: &action,
+            reward: step.reward,
+            next_obs: &step.obs,
+            terminated: step.terminated,
+            truncated: step.truncated,
+        })?;
+        s.acting += (t1 - t).as_secs_f64();
+        s.env += (t2 - t1).as_secs_f64();
+        s.other += t2.elapsed().as_secs_f64();
+        s.gradient_steps += stats.gradient_steps;
+        s.steps += 1;
+        let end = step.terminated || step.truncated;
+        obs = step.obs;
+        if end {
+            break;
+        }
+    }
+    let t = Instant::now();
+    s.gradient_steps += agent.end_episode(episode)?.gradient_steps;
+    s.other += t.elapsed().as_secs_f64();
+    let learned = agent.learning_time().unwrap_or_default();
+    s.sampling = learned.sampling - learned0.sampling;
+    s.updates = learned.updates - learned0.updates;
+    s.other -= s.sampling + s.updates;
+    Ok(s)
+}
+
 /// Training episodes of the study variant on push_button (HER, normalisation as the study):
 /// untimed until updates start, then at least 3 episodes and `secs` seconds, split by part.
 fn episode_split(learner: &str, secs: f64, out: &mut dyn Write) -> Result<()> {
@@ -431,44 +489,8 @@ fn episode_split(learner: &str, secs: f64, out: &mut dyn Write) -> Result<()> {
         if !warm && began_timing.is_none() {
             began_timing = Some(Instant::now());
         }
-        let learned0 = agent.learning_time().unwrap_or_default();
-        let mut s = Split::default();
-        let t = Instant::now();
-        let mut obs = env.reset(episode)?;
-        s.env += t.elapsed().as_secs_f64();
-        loop {
-            let t = Instant::now();
-            let action = agent.act(&obs, true);
-            let t1 = Instant::now();
-            let step = env.step(&action)?;
-            let t2 = Instant::now();
-            let stats = agent.observe(&crate::buffer::Transition {
-                obs: &obs,
-                action: &action,
-                reward: step.reward,
-                next_obs: &step.obs,
-                terminated: step.terminated,
-                truncated: step.truncated,
-            })?;
-            s.acting += (t1 - t).as_secs_f64();
-            s.env += (t2 - t1).as_secs_f64();
-            s.other += t2.elapsed().as_secs_f64();
-            s.gradient_steps += stats.gradient_steps;
-            s.steps += 1;
-            let end = step.terminated || step.truncated;
-            obs = step.obs;
-            if end {
-                break;
-            }
-        }
         episode += 1;
-        let t = Instant::now();
-        s.gradient_steps += agent.end_episode(episode)?.gradient_steps;
-        s.other += t.elapsed().as_secs_f64();
-        let learned = agent.learning_time().unwrap_or_default();
-        s.sampling = learned.sampling - learned0.sampling;
-        s.updates = learned.updates - learned0.updates;
-        s.other -= s.sampling + s.updates;
+        let s = timed_episode(&mut env, agent.as_mut(), episode)?;
         total.steps += s.steps;
         if warm {
             if began.elapsed().as_secs_f64() > 600.0 {
@@ -476,12 +498,7 @@ fn episode_split(learner: &str, secs: f64, out: &mut dyn Write) -> Result<()> {
             }
             continue;
         }
-        total.env += s.env;
-        total.acting += s.acting;
-        total.sampling += s.sampling;
-        total.updates += s.updates;
-        total.other += s.other;
-        total.gradient_steps += s.gradient_steps;
+        total.add_timed(&s);
         timed += 1;
         let elapsed = began_timing.map_or(0.0, |t| t.elapsed().as_secs_f64());
         if timed >= 3 && elapsed >= secs {

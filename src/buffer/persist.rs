@@ -111,26 +111,8 @@ fn corrupt(what: &str, msg: impl std::fmt::Display) -> String {
 
 fn decode(bytes: &[u8], what: &str) -> DecResult<ReplayBuffer> {
     let mut d = Dec::new(bytes, what);
-    let format = d.str()?;
-    if format != FORMAT {
-        return Err(format!("{what} is not a replay buffer ({format:?})"));
-    }
-    let cfg: BufferConfig =
-        serde_json::from_str(&d.str()?).map_err(|e| corrupt(what, format!("config: {e}")))?;
-    let dims = Dims {
-        obs: d.u64()? as usize,
-        goal: d.u64()? as usize,
-        action: d.u64()? as usize,
-    };
-    let goal_space = GoalSpace::new(d.u64()? as usize, d.f64()?);
-    // A fresh buffer checks the config and sizes; the generator is replaced below.
-    let mut buf = ReplayBuffer::new(
-        cfg,
-        dims,
-        goal_space,
-        <Rng as rand::SeedableRng>::seed_from_u64(0),
-    )
-    .map_err(|e| corrupt(what, e))?;
+    let mut buf = decode_header(&mut d, what)?;
+    let dims = buf.dims;
     buf.written = d.u64()?;
     let filled = buf.written.min(buf.cap as u64) as usize;
     for (dst, width, field) in [
@@ -147,6 +129,49 @@ fn decode(bytes: &[u8], what: &str) -> DecResult<ReplayBuffer> {
         }
         dst[..v.len()].copy_from_slice(&v);
     }
+    let (episodes, desired) = decode_episodes(&mut d, dims, what)?;
+    buf.open = decode_open_episode(&mut d, dims, what)?;
+    buf.completed_transitions = d.u64()?;
+    buf.progress = d.u64()?;
+    decode_priorities(&mut d, &mut buf, what)?;
+    buf.rng = serde_json::from_slice(d.bytes()?).map_err(|e| corrupt(what, format!("rng: {e}")))?;
+    d.finish()?;
+    check_episodes(&episodes, &buf, what)?;
+    buf.episodes = episodes;
+    buf.desired = desired.into();
+    Ok(buf)
+}
+
+/// The format tag, config and sizes, as an empty buffer (its generator is replaced later).
+fn decode_header(d: &mut Dec<'_>, what: &str) -> DecResult<ReplayBuffer> {
+    let format = d.str()?;
+    if format != FORMAT {
+        return Err(format!("{what} is not a replay buffer ({format:?})"));
+    }
+    let cfg: BufferConfig =
+        serde_json::from_str(&d.str()?).map_err(|e| corrupt(what, format!("config: {e}")))?;
+    let dims = Dims {
+        obs: d.u64()? as usize,
+        goal: d.u64()? as usize,
+        action: d.u64()? as usize,
+    };
+    let goal_space = GoalSpace::new(d.u64()? as usize, d.f64()?);
+    // A fresh buffer checks the config and sizes.
+    ReplayBuffer::new(
+        cfg,
+        dims,
+        goal_space,
+        <Rng as rand::SeedableRng>::seed_from_u64(0),
+    )
+    .map_err(|e| corrupt(what, e))
+}
+
+/// The completed episodes and their desired goals.
+fn decode_episodes(
+    d: &mut Dec<'_>,
+    dims: Dims,
+    what: &str,
+) -> DecResult<(VecDeque<Episode>, Vec<f32>)> {
     let n_episodes = d.u64()?;
     let mut episodes = VecDeque::new();
     for _ in 0..n_episodes {
@@ -168,23 +193,28 @@ fn decode(bytes: &[u8], what: &str) -> DecResult<ReplayBuffer> {
             ),
         ));
     }
-    buf.open = if d.bool()? {
-        let o = OpenEpisode {
-            start: d.u64()?,
-            len: d.u64()?,
-            desired: d.f32s()?,
-            terminated: d.bool()?,
-            truncated: d.bool()?,
-        };
-        if o.desired.len() != dims.goal {
-            return Err(corrupt(what, "open episode goal has the wrong size"));
-        }
-        Some(o)
-    } else {
-        None
+    Ok((episodes, desired))
+}
+
+fn decode_open_episode(d: &mut Dec<'_>, dims: Dims, what: &str) -> DecResult<Option<OpenEpisode>> {
+    if !d.bool()? {
+        return Ok(None);
+    }
+    let o = OpenEpisode {
+        start: d.u64()?,
+        len: d.u64()?,
+        desired: d.f32s()?,
+        terminated: d.bool()?,
+        truncated: d.bool()?,
     };
-    buf.completed_transitions = d.u64()?;
-    buf.progress = d.u64()?;
+    if o.desired.len() != dims.goal {
+        return Err(corrupt(what, "open episode goal has the wrong size"));
+    }
+    Ok(Some(o))
+}
+
+/// PER's priorities, present exactly when the config has a per section.
+fn decode_priorities(d: &mut Dec<'_>, buf: &mut ReplayBuffer, what: &str) -> DecResult<()> {
     let has_per = d.bool()?;
     if has_per != buf.cfg.per.is_some() {
         return Err(corrupt(
@@ -209,12 +239,7 @@ fn decode(bytes: &[u8], what: &str) -> DecResult<ReplayBuffer> {
             max_priority,
         });
     }
-    buf.rng = serde_json::from_slice(d.bytes()?).map_err(|e| corrupt(what, format!("rng: {e}")))?;
-    d.finish()?;
-    check_episodes(&episodes, &buf, what)?;
-    buf.episodes = episodes;
-    buf.desired = desired.into();
-    Ok(buf)
+    Ok(())
 }
 
 /// Episodes must be contiguous, in order and inside the rows still held.

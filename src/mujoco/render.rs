@@ -30,11 +30,121 @@ struct Egl {
     context: EglContext,
     terminate: unsafe extern "C" fn(EglDisplay) -> c_uint,
     destroy_context: unsafe extern "C" fn(EglDisplay, EglContext) -> c_uint,
-    make_current: unsafe extern "C" fn(EglDisplay, *mut c_void, *mut c_void, EglContext) -> c_uint,
+    make_current: MakeCurrentFn,
 }
 
 fn render_error(msg: impl Into<String>) -> MjError {
     MjError::Render(msg.into())
+}
+
+type MakeCurrentFn =
+    unsafe extern "C" fn(EglDisplay, *mut c_void, *mut c_void, EglContext) -> c_uint;
+type ChooseConfigFn =
+    unsafe extern "C" fn(EglDisplay, *const c_int, *mut EglConfig, c_int, *mut c_int) -> c_uint;
+type CreateContextFn =
+    unsafe extern "C" fn(EglDisplay, EglConfig, EglContext, *const c_int) -> EglContext;
+
+/// The EGL entry points the renderer calls.
+struct EglFns {
+    get_platform_display: unsafe extern "C" fn(c_uint, *mut c_void, *const isize) -> EglDisplay,
+    initialize: unsafe extern "C" fn(EglDisplay, *mut c_int, *mut c_int) -> c_uint,
+    choose_config: ChooseConfigFn,
+    bind_api: unsafe extern "C" fn(c_uint) -> c_uint,
+    create_context: CreateContextFn,
+    make_current: MakeCurrentFn,
+    terminate: unsafe extern "C" fn(EglDisplay) -> c_uint,
+    destroy_context: unsafe extern "C" fn(EglDisplay, EglContext) -> c_uint,
+    get_error: unsafe extern "C" fn() -> c_int,
+}
+
+impl EglFns {
+    /// Looks each symbol up by its EGL name.
+    ///
+    /// # Safety
+    /// The pointers are valid while `lib` stays loaded.
+    unsafe fn load(lib: &Library) -> Result<EglFns, MjError> {
+        macro_rules! sym {
+            ($name:literal) => {
+                *lib.get($name).map_err(|e| {
+                    render_error(format!(
+                        "libEGL lacks {}: {e}",
+                        String::from_utf8_lossy($name)
+                    ))
+                })?
+            };
+        }
+        Ok(EglFns {
+            get_platform_display: sym!(b"eglGetPlatformDisplay"),
+            initialize: sym!(b"eglInitialize"),
+            choose_config: sym!(b"eglChooseConfig"),
+            bind_api: sym!(b"eglBindAPI"),
+            create_context: sym!(b"eglCreateContext"),
+            make_current: sym!(b"eglMakeCurrent"),
+            terminate: sym!(b"eglTerminate"),
+            destroy_context: sym!(b"eglDestroyContext"),
+            get_error: sym!(b"eglGetError"),
+        })
+    }
+
+    /// Mesa's surfaceless display, initialised.
+    ///
+    /// # Safety
+    /// `self` holds EGL's own entry points.
+    unsafe fn open_display(&self) -> Result<EglDisplay, MjError> {
+        let display = (self.get_platform_display)(
+            EGL_PLATFORM_SURFACELESS_MESA,
+            std::ptr::null_mut(),
+            std::ptr::null(),
+        );
+        if display.is_null() {
+            return Err(render_error(
+                "no EGL display could be made (Mesa's surfaceless platform is unavailable: install libegl-mesa0 libgl1-mesa-dri)",
+            ));
+        }
+        let (mut major, mut minor) = (0, 0);
+        if (self.initialize)(display, &mut major, &mut minor) == 0 {
+            return Err(render_error(format!(
+                "eglInitialize failed (EGL error {:#x})",
+                (self.get_error)()
+            )));
+        }
+        Ok(display)
+    }
+
+    /// An 8-bit RGBA config with depth, stencil and OpenGL, preferring pbuffer support.
+    ///
+    /// # Safety
+    /// `display` is an initialised display of these entry points.
+    unsafe fn rgba_config(&self, display: EglDisplay) -> Option<EglConfig> {
+        let mut config: EglConfig = std::ptr::null_mut();
+        let mut n = 0;
+        for surface in [EGL_PBUFFER_BIT, 0] {
+            let attribs = [
+                EGL_RED_SIZE,
+                8,
+                EGL_GREEN_SIZE,
+                8,
+                EGL_BLUE_SIZE,
+                8,
+                EGL_ALPHA_SIZE,
+                8,
+                EGL_DEPTH_SIZE,
+                24,
+                EGL_STENCIL_SIZE,
+                8,
+                EGL_SURFACE_TYPE,
+                surface,
+                EGL_RENDERABLE_TYPE,
+                EGL_OPENGL_BIT,
+                EGL_NONE,
+            ];
+            if (self.choose_config)(display, attribs.as_ptr(), &mut config, 1, &mut n) != 0 && n > 0
+            {
+                break;
+            }
+        }
+        (n >= 1).then_some(config)
+    }
 }
 
 impl Egl {
@@ -47,126 +157,43 @@ impl Egl {
                     "cannot load libEGL.so.1 ({e}): install libegl1 libegl-mesa0 libgl1-mesa-dri (scripts/setup.sh does it)"
                 ))
             })?;
-            macro_rules! sym {
-                ($name:literal, $ty:ty) => {
-                    *lib.get::<$ty>($name).map_err(|e| {
-                        render_error(format!(
-                            "libEGL lacks {}: {e}",
-                            String::from_utf8_lossy($name)
-                        ))
-                    })?
-                };
-            }
-            let get_platform_display = sym!(
-                b"eglGetPlatformDisplay",
-                unsafe extern "C" fn(c_uint, *mut c_void, *const isize) -> EglDisplay
-            );
-            let initialize = sym!(
-                b"eglInitialize",
-                unsafe extern "C" fn(EglDisplay, *mut c_int, *mut c_int) -> c_uint
-            );
-            let choose_config = sym!(
-                b"eglChooseConfig",
-                unsafe extern "C" fn(
-                    EglDisplay,
-                    *const c_int,
-                    *mut EglConfig,
-                    c_int,
-                    *mut c_int,
-                ) -> c_uint
-            );
-            let bind_api = sym!(b"eglBindAPI", unsafe extern "C" fn(c_uint) -> c_uint);
-            let create_context = sym!(
-                b"eglCreateContext",
-                unsafe extern "C" fn(EglDisplay, EglConfig, EglContext, *const c_int) -> EglContext
-            );
-            let make_current = sym!(
-                b"eglMakeCurrent",
-                unsafe extern "C" fn(EglDisplay, *mut c_void, *mut c_void, EglContext) -> c_uint
-            );
-            let terminate = sym!(b"eglTerminate", unsafe extern "C" fn(EglDisplay) -> c_uint);
-            let destroy_context = sym!(
-                b"eglDestroyContext",
-                unsafe extern "C" fn(EglDisplay, EglContext) -> c_uint
-            );
-            let get_error = sym!(b"eglGetError", unsafe extern "C" fn() -> c_int);
-
-            let display = get_platform_display(
-                EGL_PLATFORM_SURFACELESS_MESA,
-                std::ptr::null_mut(),
-                std::ptr::null(),
-            );
-            if display.is_null() {
-                return Err(render_error(
-                    "no EGL display could be made (Mesa's surfaceless platform is unavailable: install libegl-mesa0 libgl1-mesa-dri)",
-                ));
-            }
-            let (mut major, mut minor) = (0, 0);
-            if initialize(display, &mut major, &mut minor) == 0 {
-                return Err(render_error(format!(
-                    "eglInitialize failed (EGL error {:#x})",
-                    get_error()
-                )));
-            }
-            let mut config: EglConfig = std::ptr::null_mut();
-            let mut n = 0;
-            for surface in [EGL_PBUFFER_BIT, 0] {
-                let attribs = [
-                    EGL_RED_SIZE,
-                    8,
-                    EGL_GREEN_SIZE,
-                    8,
-                    EGL_BLUE_SIZE,
-                    8,
-                    EGL_ALPHA_SIZE,
-                    8,
-                    EGL_DEPTH_SIZE,
-                    24,
-                    EGL_STENCIL_SIZE,
-                    8,
-                    EGL_SURFACE_TYPE,
-                    surface,
-                    EGL_RENDERABLE_TYPE,
-                    EGL_OPENGL_BIT,
-                    EGL_NONE,
-                ];
-                if choose_config(display, attribs.as_ptr(), &mut config, 1, &mut n) != 0 && n > 0 {
-                    break;
-                }
-            }
-            if n < 1 {
-                terminate(display);
+            let f = EglFns::load(&lib)?;
+            let display = f.open_display()?;
+            let Some(config) = f.rgba_config(display) else {
+                (f.terminate)(display);
                 return Err(render_error(
                     "no EGL config with 8-bit RGBA, depth and OpenGL",
                 ));
-            }
-            if bind_api(EGL_OPENGL_API) == 0 {
-                terminate(display);
+            };
+            if (f.bind_api)(EGL_OPENGL_API) == 0 {
+                (f.terminate)(display);
                 return Err(render_error("eglBindAPI(OpenGL) failed"));
             }
-            let context = create_context(display, config, std::ptr::null_mut(), std::ptr::null());
+            let context =
+                (f.create_context)(display, config, std::ptr::null_mut(), std::ptr::null());
             if context.is_null() {
-                terminate(display);
+                (f.terminate)(display);
                 return Err(render_error(format!(
                     "eglCreateContext failed (EGL error {:#x})",
-                    get_error()
+                    (f.get_error)()
                 )));
             }
-            if make_current(display, std::ptr::null_mut(), std::ptr::null_mut(), context) == 0 {
-                destroy_context(display, context);
-                terminate(display);
+            let no_surface = std::ptr::null_mut();
+            if (f.make_current)(display, no_surface, no_surface, context) == 0 {
+                (f.destroy_context)(display, context);
+                (f.terminate)(display);
                 return Err(render_error(format!(
                     "eglMakeCurrent failed (EGL error {:#x})",
-                    get_error()
+                    (f.get_error)()
                 )));
             }
             Ok(Egl {
                 _lib: lib,
                 display,
                 context,
-                terminate,
-                destroy_context,
-                make_current,
+                terminate: f.terminate,
+                destroy_context: f.destroy_context,
+                make_current: f.make_current,
             })
         }
     }

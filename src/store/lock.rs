@@ -305,6 +305,60 @@ fn encode(info: &LockInfo) -> Vec<u8> {
     v
 }
 
+/// Who holds `lock` now; None when nobody does any more. A file not of this format (an older
+/// runner's `flock` file, or garbage) is held by an unknown holder whose heartbeat is its age.
+fn current_holder(lock: &Path, timing: Timing) -> Result<Option<LockInfo>> {
+    let e = match read(lock, 3) {
+        Ok(held) => return Ok(held),
+        Err(e) => e,
+    };
+    match std::fs::metadata(lock).and_then(|m| m.modified()) {
+        Ok(t) => Ok(Some(LockInfo {
+            host: "?".into(),
+            boot_id: String::new(),
+            pid: 0,
+            start_ticks: None,
+            slurm_job: None,
+            slurm_task: None,
+            slurm_restart: None,
+            slurm_cluster: None,
+            token: String::new(),
+            heartbeat: t
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+            stale_seconds: timing.stale.as_secs_f64(),
+            unreadable: Some(format!("{e:#}")),
+        })),
+        Err(m) if m.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(m) => Err(m).with_context(|| format!("cannot stat {}", lock.display())),
+    }
+}
+
+/// Breaks the lock `held`, judged gone for `why`: moves it aside (only one breaker wins the
+/// rename), and puts it back if what was moved is not the lock judged gone.
+fn break_lock(dir: &Path, lock: &Path, held: &LockInfo, why: &str) -> Result<()> {
+    let mut aside = lock.as_os_str().to_owned();
+    aside.push(format!(".{}.broken", process_suffix()));
+    let aside = PathBuf::from(aside);
+    match std::fs::rename(lock, &aside) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(e).with_context(|| format!("cannot break {}", lock.display())),
+    }
+    let moved = read(&aside, 3).ok().flatten();
+    if held.unreadable.is_none() && moved.as_ref().map(|m| &m.token) != Some(&held.token) {
+        let _ = std::fs::hard_link(&aside, lock);
+    } else {
+        eprintln!(
+            "note: broke the lock of {} held by {}: {why}",
+            dir.display(),
+            held.describe()
+        );
+    }
+    let _ = std::fs::remove_file(&aside);
+    Ok(())
+}
+
 impl RunLock {
     /// Takes `lock` (the lock file of run folder `dir`), breaking it only if its holder is
     /// provably gone; [`RunBusy`] names the holder otherwise.
@@ -356,33 +410,8 @@ impl RunLock {
                 return Ok(RunLock::start(lock, shown, file, info, timing));
             }
             let _ = std::fs::remove_file(&tmp);
-            let held = match read(lock, 3) {
-                Ok(Some(h)) => h,
-                Ok(None) => continue, // released meanwhile
-                // Not a lock of this format (an older runner's `flock` file, or garbage): its
-                // age is its heartbeat.
-                Err(e) => match std::fs::metadata(lock).and_then(|m| m.modified()) {
-                    Ok(t) => LockInfo {
-                        host: "?".into(),
-                        boot_id: String::new(),
-                        pid: 0,
-                        start_ticks: None,
-                        slurm_job: None,
-                        slurm_task: None,
-                        slurm_restart: None,
-                        slurm_cluster: None,
-                        token: String::new(),
-                        heartbeat: t
-                            .duration_since(std::time::UNIX_EPOCH)
-                            .map_or(0, |d| d.as_secs()),
-                        stale_seconds: timing.stale.as_secs_f64(),
-                        unreadable: Some(format!("{e:#}")),
-                    },
-                    Err(m) if m.kind() == std::io::ErrorKind::NotFound => continue,
-                    Err(m) => {
-                        return Err(m).with_context(|| format!("cannot stat {}", lock.display()))
-                    }
-                },
+            let Some(held) = current_holder(lock, timing)? else {
+                continue; // released meanwhile
             };
             let Some(why) = gone(&held, timing) else {
                 return Err(RunBusy {
@@ -391,29 +420,7 @@ impl RunLock {
                 }
                 .into());
             };
-            // Break it: move it aside (only one breaker wins the rename), and put it back if
-            // it is not the lock judged gone.
-            let mut aside = lock.as_os_str().to_owned();
-            aside.push(format!(".{}.broken", process_suffix()));
-            let aside = PathBuf::from(aside);
-            match std::fs::rename(lock, &aside) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
-                Err(e) => {
-                    return Err(e).with_context(|| format!("cannot break {}", lock.display()))
-                }
-            }
-            let moved = read(&aside, 3).ok().flatten();
-            if held.unreadable.is_none() && moved.as_ref().map(|m| &m.token) != Some(&held.token) {
-                let _ = std::fs::hard_link(&aside, lock);
-            } else {
-                eprintln!(
-                    "note: broke the lock of {} held by {}: {why}",
-                    dir.display(),
-                    held.describe()
-                );
-            }
-            let _ = std::fs::remove_file(&aside);
+            break_lock(dir, lock, &held, &why)?;
         }
         anyhow::bail!("cannot take {}: it keeps changing hands", lock.display())
     }

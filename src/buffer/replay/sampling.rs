@@ -92,71 +92,10 @@ impl ReplayBuffer {
         batch: &mut Batch,
         mut discount: Option<&mut Vec<f32>>,
     ) -> Result<(), BufferError> {
-        if n == 0 {
-            return Err(BufferError::Sample("batch size must be at least 1".into()));
-        }
-        let len = self.len();
-        if len == 0 {
-            return Err(BufferError::Sample(if self.samples_open_episode() {
-                "the buffer holds no transition yet".into()
-            } else {
-                "the buffer holds no completed episode yet".into()
-            }));
-        }
-        if let Some(b) = beta {
-            if !(0.0..=1.0).contains(&b) {
-                return Err(BufferError::Sample(format!(
-                    "beta must be in [0, 1], got {b}"
-                )));
-            }
-        }
-        let d = self.dims;
-        batch.size = n;
-        batch.obs_dim = d.obs;
-        batch.goal_dim = d.goal;
-        batch.action_dim = d.action;
-        for v in [
-            &mut batch.obs,
-            &mut batch.action,
-            &mut batch.reward,
-            &mut batch.next_obs,
-            &mut batch.desired_goal,
-            &mut batch.done,
-            &mut batch.weights,
-        ] {
-            v.clear();
-        }
-        batch.indices.clear();
-        batch.relabelled.clear();
-        batch.obs.reserve(n * d.obs);
-        batch.next_obs.reserve(n * d.obs);
-        batch.action.reserve(n * d.action);
-        batch.desired_goal.reserve(n * d.goal);
-
-        let mix = self.cfg.her.mix();
-        let strategy = self.cfg.her.strategy;
+        let len = self.check_sample(n, beta)?;
+        self.reset_batch(batch, n);
         let keep_env_done = self.cfg.her.relabelled_done == RelabelledDone::Env;
-        let is = self.is_weight_params(len, beta);
-        // Draw every row first, then every goal, then gather: the row reads of a batch are
-        // independent of each other and overlap in memory.
-        let mut draws: Vec<(usize, u64, f32)> = Vec::with_capacity(n);
-        if self.per.is_some() {
-            self.prioritized_draws(n, is, &mut draws);
-        } else {
-            for _ in 0..n {
-                let (e, abs) = self.uniform_draw(len);
-                draws.push((e, abs, 1.0));
-            }
-        }
-        let choices: Vec<GoalChoice> = draws
-            .iter()
-            .map(|&(episode, abs, _)| {
-                let (start, len, _) = self.episode_view(episode);
-                let step = abs - start;
-                debug_assert!(step < len, "sampled a row that is not a transition");
-                choose_goal(&mut self.rng, strategy, &mix, step, len)
-            })
-            .collect();
+        let (draws, choices) = self.draw_rows_and_goals(n, len, beta);
         for (&(episode, abs, weight), &choice) in draws.iter().zip(&choices) {
             let (start, len, terminated) = self.episode_view(episode);
             let step = abs - start;
@@ -196,6 +135,88 @@ impl ReplayBuffer {
             batch.relabelled.push(choice != GoalChoice::Real);
         }
         Ok(())
+    }
+
+    /// The number of transitions to sample from, or why a batch of `n` cannot be drawn.
+    fn check_sample(&self, n: usize, beta: Option<f64>) -> Result<usize, BufferError> {
+        if n == 0 {
+            return Err(BufferError::Sample("batch size must be at least 1".into()));
+        }
+        let len = self.len();
+        if len == 0 {
+            return Err(BufferError::Sample(if self.samples_open_episode() {
+                "the buffer holds no transition yet".into()
+            } else {
+                "the buffer holds no completed episode yet".into()
+            }));
+        }
+        if let Some(b) = beta {
+            if !(0.0..=1.0).contains(&b) {
+                return Err(BufferError::Sample(format!(
+                    "beta must be in [0, 1], got {b}"
+                )));
+            }
+        }
+        Ok(len)
+    }
+
+    /// Empties `batch` (keeping its allocations) for `n` rows of this buffer's sizes.
+    fn reset_batch(&self, batch: &mut Batch, n: usize) {
+        let d = self.dims;
+        batch.size = n;
+        batch.obs_dim = d.obs;
+        batch.goal_dim = d.goal;
+        batch.action_dim = d.action;
+        for v in [
+            &mut batch.obs,
+            &mut batch.action,
+            &mut batch.reward,
+            &mut batch.next_obs,
+            &mut batch.desired_goal,
+            &mut batch.done,
+            &mut batch.weights,
+        ] {
+            v.clear();
+        }
+        batch.indices.clear();
+        batch.relabelled.clear();
+        batch.obs.reserve(n * d.obs);
+        batch.next_obs.reserve(n * d.obs);
+        batch.action.reserve(n * d.action);
+        batch.desired_goal.reserve(n * d.goal);
+    }
+
+    /// Every row of a batch first, then every row's goal: (episode, absolute row, IS weight)
+    /// and the goal choice. The row reads that follow are independent of each other and
+    /// overlap in memory.
+    fn draw_rows_and_goals(
+        &mut self,
+        n: usize,
+        len: usize,
+        beta: Option<f64>,
+    ) -> (Vec<(usize, u64, f32)>, Vec<GoalChoice>) {
+        let mix = self.cfg.her.mix();
+        let strategy = self.cfg.her.strategy;
+        let is = self.is_weight_params(len, beta);
+        let mut draws: Vec<(usize, u64, f32)> = Vec::with_capacity(n);
+        if self.per.is_some() {
+            self.prioritized_draws(n, is, &mut draws);
+        } else {
+            for _ in 0..n {
+                let (e, abs) = self.uniform_draw(len);
+                draws.push((e, abs, 1.0));
+            }
+        }
+        let choices: Vec<GoalChoice> = draws
+            .iter()
+            .map(|&(episode, abs, _)| {
+                let (start, len, _) = self.episode_view(episode);
+                let step = abs - start;
+                debug_assert!(step < len, "sampled a row that is not a transition");
+                choose_goal(&mut self.rng, strategy, &mix, step, len)
+            })
+            .collect();
+        (draws, choices)
     }
 
     /// (N, beta, max weight) when PER applies IS weights.
