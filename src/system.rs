@@ -97,7 +97,7 @@ pub fn versions() -> Versions {
 pub fn cpu_paths() -> String {
     format!(
         "rbf kernel {}; bf16 {}; blas threads {}; blas core {}",
-        crate::agent::rbf_kernel::KernelPath::detect().name(),
+        crate::agent::nn::rbf_kernel::KernelPath::detect().name(),
         bf16_hardware(),
         blas_threads(),
         blas_core()

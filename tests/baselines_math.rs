@@ -1,11 +1,11 @@
 //! The math under the baselines: squashed and plain Gaussian densities against their closed
 //! forms, GAE on a hand-computed rollout, Polyak updates, orthogonal init, gradient clipping.
 
-use panda_rl::agent::gaussian::{
+use panda_rl::agent::nn::gaussian::{
     diag_gaussian_entropy, diag_gaussian_log_prob, squashed_sample, tanh_log_det,
 };
-use panda_rl::agent::nets::{orthogonal, polyak_update, to_vec, Init, Mlp};
-use panda_rl::agent::optim::clip_grad_norm;
+use panda_rl::agent::nn::nets::{orthogonal, polyak_update, to_vec, Init, Mlp};
+use panda_rl::agent::nn::optim::clip_grad_norm;
 use panda_rl::agent::ppo::gae;
 use panda_rl::rng::stream;
 use std::f64::consts::PI;

@@ -12,7 +12,7 @@ mod buffer_support;
 mod proofs_support;
 
 use panda_rl::agent::cqn::{Activation, Aggregation, BinValues, Cqn, CqnConfig, Loss};
-use panda_rl::agent::optim::{AdamW, ParamGroup};
+use panda_rl::agent::nn::optim::{AdamW, ParamGroup};
 use panda_rl::buffer::{Batch, BufferConfig, HerConfig, HerStrategy, PerConfig};
 use panda_rl::rng::stream;
 use panda_rl::store::checkpoint::Checkpoint;
@@ -454,7 +454,7 @@ fn adamw_steps_as_torch_adamw() {
             let vh = v[k] / (1.0 - b2.powi(t));
             want[k] -= lr * mh / (vh.sqrt() + eps);
         }
-        let got = panda_rl::agent::nets::to_vec(&p);
+        let got = panda_rl::agent::nn::nets::to_vec(&p);
         for k in 0..3 {
             assert_close(&format!("step {t}, p{k}"), f64::from(got[k]), want[k], 1e-6);
         }

@@ -2,7 +2,8 @@
 //! key, and the shipped sweeps carry both variants.
 
 use panda_rl::agent::cqn::{Aggregation, CqnConfig, Exploration, Loss, Preset};
-use panda_rl::agent::{resolve_hyperparameters, RunLength};
+use panda_rl::agent::registry::resolve_hyperparameters;
+use panda_rl::agent::RunLength;
 
 /// Presets fill what a run leaves out; bad values are refused naming their key.
 #[test]

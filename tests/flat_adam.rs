@@ -4,8 +4,8 @@
 //! The per-tensor Adam and AdamW, whose step on plain tensors is one pass (`rbf_simd::step`),
 //! have the bits of the LibTorch operations they run on other layouts.
 
-use panda_rl::agent::nets::{flatten_parameters, to_vec, Init, Mlp};
-use panda_rl::agent::optim::{Adam, AdamW, ParamGroup};
+use panda_rl::agent::nn::nets::{flatten_parameters, to_vec, Init, Mlp};
+use panda_rl::agent::nn::optim::{Adam, AdamW, ParamGroup};
 use panda_rl::rng::stream;
 use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;

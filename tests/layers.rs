@@ -143,3 +143,44 @@ fn source_files_stay_under_the_limit() {
         long.join("\n")
     );
 }
+
+/// The numerics under the learners know none of them: a file under src/agent/nn/ or
+/// src/agent/simd/ names no `crate::agent::` path outside those two folders (and no
+/// `super::super`, which would reach past them).
+#[test]
+fn agent_numerics_import_no_learner() {
+    let mut files = Vec::new();
+    for dir in ["nn", "simd"] {
+        rust_files(&root().join("src/agent").join(dir), &mut files);
+    }
+    assert!(
+        !files.is_empty(),
+        "no files under src/agent/nn and src/agent/simd"
+    );
+    let mut wrong = Vec::new();
+    for file in &files {
+        let text = fs::read_to_string(file).unwrap();
+        let mut rest = text.as_str();
+        while let Some(at) = rest.find("crate::agent::") {
+            let after = &rest[at + "crate::agent::".len()..];
+            let name: String = after
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            if name != "nn" && name != "simd" {
+                wrong.push(format!("{} uses crate::agent::{name}", file.display()));
+            }
+            rest = after;
+        }
+        if text.contains("super::super") {
+            wrong.push(format!("{} uses super::super", file.display()));
+        }
+    }
+    wrong.sort();
+    wrong.dedup();
+    assert!(
+        wrong.is_empty(),
+        "agent/nn and agent/simd reaching outside themselves:\n{}",
+        wrong.join("\n")
+    );
+}

@@ -3,7 +3,8 @@
 //! where the buffer holds `learning_starts` transitions, inside the first episode (as
 //! stable-baselines3); with HER they wait for the first completed episode.
 
-use panda_rl::agent::{build, BuildContext, Dims, Transition};
+use panda_rl::agent::registry::build;
+use panda_rl::agent::{BuildContext, Dims, Transition};
 use panda_rl::env::{GoalObs, GoalSpace};
 
 fn obs(k: usize) -> GoalObs {

@@ -8,7 +8,8 @@ mod common;
 use baselines_support::run;
 
 use panda_rl::agent::ppo::{Ppo, PpoConfig};
-use panda_rl::agent::{build, resolve_hyperparameters, Agent, BuildContext, Dims, Transition};
+use panda_rl::agent::registry::{build, resolve_hyperparameters};
+use panda_rl::agent::{Agent, BuildContext, Dims, Transition};
 use panda_rl::env::{GoalObs, GoalSpace};
 use panda_rl::rng::{stream, Rng};
 use panda_rl::store::checkpoint::Checkpoint;

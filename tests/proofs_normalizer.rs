@@ -4,10 +4,11 @@
 //! observation (never acted on) does not join; values are clipped at 10 by default. The same
 //! order for PPO and the off-policy learners.
 
-use panda_rl::agent::normalizer::NormalizeConfig;
-use panda_rl::agent::normalizer::Normalizer;
+use panda_rl::agent::nn::normalizer::NormalizeConfig;
+use panda_rl::agent::nn::normalizer::Normalizer;
 use panda_rl::agent::ppo::{Ppo, PpoConfig};
-use panda_rl::agent::{build, Agent, BuildContext, Dims, Transition};
+use panda_rl::agent::registry::build;
+use panda_rl::agent::{Agent, BuildContext, Dims, Transition};
 use panda_rl::env::{GoalObs, GoalSpace};
 use panda_rl::store::checkpoint::Checkpoint;
 

@@ -7,7 +7,7 @@
 
 mod proofs_support;
 
-use panda_rl::agent::nets::Activation;
+use panda_rl::agent::nn::nets::Activation;
 use panda_rl::agent::ppo::{Ppo, PpoConfig, Rollout};
 use panda_rl::agent::Dims;
 use panda_rl::rng::stream;

@@ -7,7 +7,7 @@
 
 mod proofs_support;
 
-use panda_rl::agent::gaussian::normal_vec;
+use panda_rl::agent::nn::gaussian::normal_vec;
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};
 use panda_rl::agent::td3::{Td3, Td3Config};
 use panda_rl::rng::stream;

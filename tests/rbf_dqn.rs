@@ -3,9 +3,9 @@
 
 mod common;
 
-use panda_rl::agent::layers::Precision;
+use panda_rl::agent::nn::layers::Precision;
+use panda_rl::agent::nn::rbf_kernel::best_centroids;
 use panda_rl::agent::rbf_dqn::{Exploration, RbfDqn, RbfDqnConfig};
-use panda_rl::agent::rbf_kernel::best_centroids;
 use panda_rl::buffer::Batch;
 use panda_rl::rng::{stream, Rng};
 use panda_rl::store::checkpoint::Checkpoint;

@@ -3,10 +3,10 @@
 //! itself on every kernel path, its saved state (interchangeable with `optim::RmsProp`'s), and
 //! its checks on the tensors it is given.
 
-use panda_rl::agent::nets::to_vec;
-use panda_rl::agent::optim::{ParamGroup, RmsProp};
+use panda_rl::agent::nn::nets::to_vec;
+use panda_rl::agent::nn::optim::{ParamGroup, RmsProp};
+use panda_rl::agent::nn::rbf_kernel::KernelPath;
 use panda_rl::agent::rbf_dqn::FusedRmsProp;
-use panda_rl::agent::rbf_kernel::KernelPath;
 use panda_rl::rng::stream;
 use panda_rl::store::checkpoint::Checkpoint;
 use rand::Rng as _;
@@ -260,7 +260,8 @@ fn fused_load_rejects_other_shapes_and_kinds_and_changes_nothing() {
     let e = other.load(&ck, "opt").unwrap_err().to_string();
     assert!(e.contains("opt/meta") && e.contains("shapes"), "{e}");
     let mut ck = Checkpoint::new();
-    panda_rl::agent::optim::Adam::new(groups_of(&c.params), 0.9, 0.999, 1e-8).save(&mut ck, "opt");
+    panda_rl::agent::nn::optim::Adam::new(groups_of(&c.params), 0.9, 0.999, 1e-8)
+        .save(&mut ck, "opt");
     let before = a.steps();
     let e = a.load(&ck, "opt").unwrap_err().to_string();
     assert!(e.contains("adam") && e.contains("rmsprop"), "{e}");

@@ -1,11 +1,11 @@
 //! The fused max-over-centroids kernel against the plain-tensor formula, and the O(e^-beta)
 //! property of taking the maximum over centroids only.
 
-use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use panda_rl::agent::rbf_kernel::{
+use panda_rl::agent::nn::rbf_kernel::{
     best_centroids, centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
     DIST_EPS,
 };
+use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use panda_rl::rng::stream;
 use rand::Rng as _;
 use std::sync::Once;

@@ -1,8 +1,8 @@
 //! Our RMSprop and Adam against hand computations of PyTorch's update rules, their saved state,
 //! and the Polyak / hard target updates.
 
-use panda_rl::agent::nets::{hard_update, polyak_update, to_vec, Init, Mlp};
-use panda_rl::agent::optim::{Adam, ParamGroup, RmsProp};
+use panda_rl::agent::nn::nets::{hard_update, polyak_update, to_vec, Init, Mlp};
+use panda_rl::agent::nn::optim::{Adam, ParamGroup, RmsProp};
 use panda_rl::rng::stream;
 use panda_rl::store::checkpoint::Checkpoint;
 use tch::{Kind, Tensor};

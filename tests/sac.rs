@@ -6,8 +6,8 @@ mod common;
 
 use baselines_support::run;
 
+use panda_rl::agent::registry::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};
-use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::buffer::Batch;
 use panda_rl::store::checkpoint::Checkpoint;
 use std::collections::HashMap;

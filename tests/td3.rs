@@ -6,8 +6,8 @@ mod common;
 
 use baselines_support::run;
 
+use panda_rl::agent::registry::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::agent::td3::{Td3, Td3Config};
-use panda_rl::agent::{resolve_hyperparameters, ALGORITHMS};
 use panda_rl::buffer::Batch;
 use panda_rl::store::checkpoint::Checkpoint;
 use std::collections::HashMap;
@@ -46,7 +46,7 @@ fn target_smoothing_noise_is_clipped() {
         0,
     )
     .unwrap();
-    let noise = panda_rl::agent::nets::to_vec(&l.smoothing_noise(5000));
+    let noise = panda_rl::agent::nn::nets::to_vec(&l.smoothing_noise(5000));
     assert_eq!(noise.len(), 5000 * ACT);
     assert!(
         noise.iter().all(|x| x.abs() <= 0.5),
@@ -58,7 +58,7 @@ fn target_smoothing_noise_is_clipped() {
 
     // Defaults (0.2 clipped at 0.5): P(|z| > 2.5) = 0.0124.
     let mut d = Td3::new(small(), OBS, GOAL, ACT, 0).unwrap();
-    let noise = panda_rl::agent::nets::to_vec(&d.smoothing_noise(20_000));
+    let noise = panda_rl::agent::nn::nets::to_vec(&d.smoothing_noise(20_000));
     assert!(noise.iter().all(|x| x.abs() <= 0.5));
     let at_clip = noise.iter().filter(|x| x.abs() == 0.5).count() as f64 / noise.len() as f64;
     assert!((at_clip - 0.0124).abs() < 0.003, "{at_clip}");
@@ -74,7 +74,7 @@ fn target_smoothing_noise_is_clipped() {
         })
         .collect();
     let xt = Tensor::of_slice(&x).reshape(&[64, (OBS + GOAL) as i64]);
-    let a = panda_rl::agent::nets::to_vec(&l.target_actions(&xt));
+    let a = panda_rl::agent::nn::nets::to_vec(&l.target_actions(&xt));
     for i in 0..64 {
         let pi = l.greedy_action(&x[i * 6..(i + 1) * 6]);
         for j in 0..ACT {

@@ -1,11 +1,33 @@
 //! Learners on one small trait; the run loop drives them.
+//!
+//! Rooms, each importing only from the ones listed before it:
+//! - `simd`: explicit vector loops (the RBF kernel's pair loop, the fused optimizer steps),
+//!   the only `unsafe` outside `src/mujoco/`;
+//! - [`nn`]: networks and their numerics (layers, MLPs, optimizers, normalizers, Gaussians,
+//!   the RBF kernel);
+//! - [`hyperparameters`], [`batch`], [`saved`]: what every learner shares (its config checks,
+//!   replay batches as tensors, its checkpoint sections);
+//! - [`off_policy`]: the replay loop that RBF-DQN, TD3, SAC and CQN run on, and what only the
+//!   actor-critics share;
+//! - one folder per learner ([`rbf_dqn`], [`td3`], [`sac`], [`ppo`], [`random`], [`cqn`]): its
+//!   `mod.rs` (what it is, and its `REGISTERED` entry: resolve and build), `config.rs` (its
+//!   hyperparameters) and `learner.rs` (its networks and updates);
+//! - [`registry`]: every learner by name, and the two calls the run uses (resolve, build).
 
-pub mod layers;
-pub mod nets;
-pub mod optim;
+pub mod batch;
+pub mod hyperparameters;
+pub mod nn;
+pub mod off_policy;
+pub mod registry;
+pub mod saved;
+mod simd;
+
+pub mod cqn;
+pub mod ppo;
+pub mod random;
 pub mod rbf_dqn;
-pub mod rbf_kernel;
-mod rbf_simd;
+pub mod sac;
+pub mod td3;
 
 pub use crate::buffer::Transition;
 use crate::env::GoalObs;
@@ -110,58 +132,11 @@ pub trait Agent: Send {
     }
 }
 
-pub mod actor_critic;
-pub mod batch;
-pub mod cqn;
-pub mod gaussian;
-pub mod hyperparameters;
-pub mod normalizer;
-pub mod off_policy;
-pub mod ppo;
-pub mod random;
-pub mod rbf_agent;
-pub mod sac;
-pub mod saved;
-pub mod td3;
-
-pub use hyperparameters::{from_section, HyperError, Hyperparameters};
-use hyperparameters::{parse_as, resolve_as};
-
-/// Every algorithm name `runner` knows.
-pub const ALGORITHMS: &[&str] = &["rbf_dqn", "td3", "sac", "ppo", "random", "cqn"];
-
-fn unknown_algorithm(name: &str) -> HyperError {
-    HyperError::new(
-        "algorithm",
-        format!(
-            "unknown algorithm '{name}' (valid algorithms: {})",
-            ALGORITHMS.join(", ")
-        ),
-    )
-}
-
 /// What hyperparameters are checked against: the run's length.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RunLength {
     pub episodes: u64,
     pub max_steps: usize,
-}
-
-/// Checks an algorithm's hyperparameters and returns them with every default written out.
-pub fn resolve_hyperparameters(
-    algorithm: &str,
-    value: &serde_yaml::Value,
-    run: RunLength,
-) -> Result<serde_yaml::Value, HyperError> {
-    match algorithm {
-        "rbf_dqn" => rbf_agent::resolve(value, run),
-        "td3" => td3::resolve(value, run),
-        "sac" => sac::resolve(value, run),
-        "ppo" => ppo::resolve(value),
-        "random" => resolve_as::<random::RandomConfig>(value),
-        "cqn" => cqn::resolve(value, run),
-        _ => Err(unknown_algorithm(algorithm)),
-    }
 }
 
 /// Dimensions a learner is built for.
@@ -189,25 +164,5 @@ impl BuildContext {
             episodes: self.episodes,
             max_steps: self.max_steps,
         }
-    }
-}
-
-/// Builds the learner of a resolved run spec.
-pub fn build(
-    algorithm: &str,
-    hyperparameters: &serde_yaml::Value,
-    ctx: &BuildContext,
-) -> Result<Box<dyn Agent>, HyperError> {
-    match algorithm {
-        "rbf_dqn" => rbf_agent::build(hyperparameters, ctx),
-        "td3" => td3::build(hyperparameters, ctx),
-        "sac" => sac::build(hyperparameters, ctx),
-        "ppo" => ppo::build(hyperparameters, ctx),
-        "random" => {
-            let cfg: random::RandomConfig = parse_as(hyperparameters)?;
-            Ok(Box::new(random::RandomAgent::new(cfg, ctx.dims, ctx.seed)))
-        }
-        "cqn" => cqn::build(hyperparameters, ctx),
-        _ => Err(unknown_algorithm(algorithm)),
     }
 }

@@ -1,7 +1,7 @@
 //! Saving and restoring a learner: its state beside the tensors, checked against the
 //! architecture it was written for, its named networks and its optimizers.
 
-use super::optim::Adam;
+use super::nn::optim::Adam;
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{de::DeserializeOwned, Serialize};
 use tch::Tensor;

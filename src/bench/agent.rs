@@ -7,11 +7,11 @@
 //! on a shared machine distort them less.
 
 use super::{matmul_rate, measure, try_measure, Timing};
-use crate::agent::layers::Precision;
-use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use crate::agent::rbf_kernel::{
+use crate::agent::nn::layers::Precision;
+use crate::agent::nn::rbf_kernel::{
     centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
 };
+use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use anyhow::{bail, Result};

@@ -7,7 +7,7 @@
 //! shared machine distort them less.
 
 use super::{matmul_rate, measure, try_measure, uniform_vec, Timing};
-use crate::agent::gaussian::normal_vec;
+use crate::agent::nn::gaussian::normal_vec;
 use crate::agent::ppo::{Ppo, PpoConfig, Rollout};
 use crate::agent::sac::{Sac, SacConfig};
 use crate::agent::td3::{Td3, Td3Config};

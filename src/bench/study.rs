@@ -177,10 +177,10 @@ impl Learner {
     fn new(learner: &str, dims: Dims, run: RunLength) -> Result<(Learner, usize)> {
         let (_, algorithm, yaml) = variant(learner)?;
         let value: serde_yaml::Value = serde_yaml::from_str(yaml)?;
-        let resolved = crate::agent::resolve_hyperparameters(algorithm, &value, run)
+        let resolved = crate::agent::registry::resolve_hyperparameters(algorithm, &value, run)
             .map_err(|e| anyhow!("{learner}: {e}"))?;
         let (o, g, a) = (dims.obs, dims.goal, dims.action);
-        let bad = |e: crate::agent::HyperError| anyhow!("{learner}: {e}");
+        let bad = |e: crate::agent::hyperparameters::HyperError| anyhow!("{learner}: {e}");
         Ok(match algorithm {
             "rbf_dqn" => {
                 let (cfg, _) = parse_off_policy::<RbfDqnConfig>(&resolved, run, 1).map_err(bad)?;
@@ -414,14 +414,15 @@ fn episode_split(learner: &str, secs: f64, out: &mut dyn Write) -> Result<()> {
         max_steps: MAX_STEPS,
     };
     let value: serde_yaml::Value = serde_yaml::from_str(yaml)?;
-    let resolved = crate::agent::resolve_hyperparameters(algorithm, &value, ctx.run_length())
-        .map_err(|e| anyhow!("{learner}: {e}"))?;
+    let resolved =
+        crate::agent::registry::resolve_hyperparameters(algorithm, &value, ctx.run_length())
+            .map_err(|e| anyhow!("{learner}: {e}"))?;
     let starts = resolved
         .get("learning_starts")
         .and_then(serde_yaml::Value::as_u64)
         .unwrap_or(0) as usize;
-    let mut agent =
-        crate::agent::build(algorithm, &resolved, &ctx).map_err(|e| anyhow!("{learner}: {e}"))?;
+    let mut agent = crate::agent::registry::build(algorithm, &resolved, &ctx)
+        .map_err(|e| anyhow!("{learner}: {e}"))?;
     let (mut total, mut episode) = (Split::default(), 0u64);
     let mut timed = 0u64;
     let began = Instant::now();

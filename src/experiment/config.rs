@@ -105,7 +105,7 @@ fn default_hyperparameters() -> serde_yaml::Value {
 }
 
 /// One run. `hyperparameters` belong to `algorithm` and are resolved (every default written
-/// out) by [`crate::agent::resolve_hyperparameters`] before the spec is saved.
+/// out) by [`crate::agent::registry::resolve_hyperparameters`] before the spec is saved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunSpec {
@@ -313,9 +313,11 @@ impl RunSpec {
             max_steps: self.max_steps,
         };
         self.hyperparameters = match self.implementation {
-            Implementation::PandaRl => {
-                crate::agent::resolve_hyperparameters(&self.algorithm, &self.hyperparameters, run)
-            }
+            Implementation::PandaRl => crate::agent::registry::resolve_hyperparameters(
+                &self.algorithm,
+                &self.hyperparameters,
+                run,
+            ),
             Implementation::Sb3 => {
                 super::sb3::keys::resolve(&self.algorithm, &self.hyperparameters, run)
             }

@@ -179,7 +179,7 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         episodes: spec.episodes,
         max_steps: spec.max_steps,
     };
-    let mut agent = agent::build(&spec.algorithm, &spec.hyperparameters, &ctx)
+    let mut agent = agent::registry::build(&spec.algorithm, &spec.hyperparameters, &ctx)
         .map_err(|e| anyhow::anyhow!("{}: {}: {}", rd.spec().display(), e.key, e.message))?;
     let spec_yaml = spec.to_yaml();
     let mjcf = mjcf_hashes(env.info().scene);

@@ -1,4 +1,4 @@
-//! Safe MuJoCo 2.2 bindings: with `agent::rbf_simd`, the only `unsafe` code in the crate.
+//! Safe MuJoCo 2.2 bindings: with `agent::simd`, the only `unsafe` code in the crate.
 //!
 //! MuJoCo reports fatal errors through `mju_error`, which by default prints, waits for Enter and
 //! exits. [`init`] installs handlers: warnings go to stderr and to a buffer ([`take_warnings`]),

@@ -1,61 +1,21 @@
-//! Coarse-to-fine Q-Network (Seo, Uruç and James, "Continuous Control with Coarse-to-fine
-//! Reinforcement Learning", CoRL 2024) with a DecQN setting (Seyde et al., "Solving Continuous
-//! Control via Q-learning", ICLR 2023), on the shared off-policy loop of [`super::off_policy`].
-//!
-//! Actions. Each of the D action dimensions is split into `bins` equal intervals of [-1, 1]; at
-//! level l the network picks one interval per dimension and level l + 1 splits that interval
-//! again (`levels` zoom levels). The action is the centre of the last interval. `bin_values:
-//! grid` (one level only) instead maps bin b to -1 + 2 b / (bins - 1): two bins are DecQN's
-//! bang-bang {-1, 1}.
-//!
-//! Network. One MLP on x ++ prev ++ onehot(l), where x is observation ++ desired goal and prev
-//! the centre of the level's interval, with LayerNorm and SiLU after each hidden layer, outputs
-//! Q_{l,d}(s, b) for every dimension d and bin b (orthogonal init, zero head, as the reference
-//! `younggyoseo/CQN-AS` `dmc_src/cqn_state.py`). Dueling: Q = V_d + A_{d,b} - mean_b A_{d,b}.
-//! The greedy action takes, level by level, the best bin of every dimension.
-//!
-//! Targets (a' the greedy action at s' of the online net when `double_q`, else of the target
-//! net; m the steps of an n-step return, see [`crate::buffer::ReplayBuffer::sample_n_step_into`]):
-//! - `aggregation: cqn` (CQN): every level and dimension bootstraps on its own,
-//!   y_{l,d} = R + gamma^m (1 - done) Q'_{l,d}(s', a'_{l,d}), loss mean over l, d.
-//! - `aggregation: mean` (DecQN): Q_l(s, a) = mean_d Q_{l,d}(s, a_{l,d}),
-//!   y_l = R + gamma^m (1 - done) mean_d Q'_{l,d}(s', a'_{l,d}), loss mean over l.
-//!
-//! Loss MSE or Huber, IS-weighted per transition with PER; PER's |TD error| is the mean over
-//! levels and dimensions of |Q - y|. AdamW; targets move by Polyak averaging with `tau` every
-//! `target_update_every` gradient steps (tau 1: a hard copy). Exploration: uniform random
-//! actions for the first `learning_starts` env steps, then the greedy action plus N(0, std^2)
-//! (CQN) or, per dimension with probability epsilon, a uniform random value (DecQN); the
-//! executed action is snapped to its bin (as the reference does), so replayed actions encode
-//! back to the bins that produced them.
+//! The CQN learner: online and target coarse-to-fine Q-networks, AdamW, the greedy descent over
+//! the levels and its update.
 
-use super::batch::{row, BatchError, BatchTensors};
-use super::gaussian::standard_normal;
-use super::hyperparameters::{bad, check_at_least};
-use super::nets::{named_values, to_vec};
-use super::off_policy::{
-    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
-    UpdateSchedule,
-};
-use super::optim::{AdamW, ParamGroup};
-use super::saved::{load_learner, save_learner, Arch};
-use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
+use super::config::{Aggregation, CqnConfig, Exploration, Loss};
+use super::network::{Bins, C2fNet};
+use crate::agent::batch::{row, BatchError, BatchTensors};
+use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
+use crate::agent::nn::gaussian::standard_normal;
+use crate::agent::nn::nets::{named_values, to_vec};
+use crate::agent::nn::optim::{AdamW, ParamGroup};
+use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
+use crate::agent::saved::{load_learner, save_learner, Arch};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
-
-mod config;
-mod network;
-
-use config::with_preset;
-pub use config::{
-    Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY,
-};
-pub use network::Bins;
-use network::C2fNet;
 
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -486,26 +446,4 @@ impl OffPolicyLearner for Cqn {
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
         Cqn::load(self, ck, prefix)
     }
-}
-
-pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
-    resolve_off_policy::<CqnConfig>(&with_preset(value)?, run, DEFAULT_CAPACITY)
-}
-
-pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let (cfg, sections) =
-        parse_off_policy::<CqnConfig>(&with_preset(value)?, ctx.run_length(), DEFAULT_CAPACITY)?;
-    let schedule = UpdateSchedule {
-        batch_size: cfg.batch_size,
-        learning_starts: cfg.learning_starts,
-        updates_per_episode: 0,
-        train_freq: cfg.train_freq,
-        gradient_steps: cfg.gradient_steps,
-    };
-    let (n_step, gamma) = (cfg.n_step, cfg.gamma);
-    let learner = Cqn::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(|e| e.within("hyperparameters"))?;
-    Ok(Box::new(
-        OffPolicyAgent::new("cqn", learner, &sections, schedule, ctx)?.with_n_step(n_step, gamma),
-    ))
 }

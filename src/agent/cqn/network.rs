@@ -1,7 +1,7 @@
 //! CQN's action bins and its Q-network.
 
 use super::config::{Activation, BinValues, CqnConfig};
-use crate::agent::nets::{Init, Linear};
+use crate::agent::nn::nets::{Init, Linear};
 use crate::rng::Rng;
 use tch::{Kind, Tensor};
 

@@ -232,7 +232,7 @@ pub fn gradient_buffers(mlp: &Mlp) -> Vec<Tensor> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::nets::{to_vec, Init};
+    use crate::agent::nn::nets::{to_vec, Init};
     use crate::rng::stream;
     use rand::Rng as _;
 

@@ -7,7 +7,7 @@
 //!       p <- p - (lr / (1 - b1^t)) m / (sqrt(v) / sqrt(1 - b2^t) + eps).
 //! Parameters without a gradient are skipped, as PyTorch does.
 
-use super::rbf_simd::{adam_flat, adam_tensor, is_plain_f32, AdamScalars, AdamTensorScalars};
+use crate::agent::simd::{adam_flat, adam_tensor, is_plain_f32, AdamScalars, AdamTensorScalars};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::Tensor;

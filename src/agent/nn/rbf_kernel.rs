@@ -12,11 +12,11 @@
 //! loop over j reads contiguous memory in whole chunks of 16 centroids, the action dimension a
 //! compile-time constant up to 8, row sums in fixed-width lane accumulators. The loops are
 //! compiled once per [`KernelPath`] (AVX-512F, AVX2+FMA, the x86-64 baseline) by the
-//! `#[target_feature]` functions of `rbf_simd`, chosen at run time. The order of every sum is
+//! `#[target_feature]` functions of `simd`, chosen at run time. The order of every sum is
 //! fixed and no multiply-add is fused, so every path gives the same bits.
 
-pub use super::rbf_simd::KernelPath;
-use super::rbf_simd::{self, ExpRange, Rows, CHUNK};
+pub use crate::agent::simd::KernelPath;
+use crate::agent::simd::{self, ExpRange, Rows, CHUNK};
 use tch::{Kind, Tensor};
 
 /// The constant the reference adds under the square root.
@@ -26,7 +26,7 @@ pub const DIST_EPS: f32 = 1e-7;
 const LANES: usize = 8;
 
 // Above this x, 2^-x is flushed to zero (2^-126 is the smallest normal f32).
-use rbf_simd::EXP2_MAX_ARG;
+use simd::EXP2_MAX_ARG;
 
 /// 2^-x for x >= 0 (also accurate for small negative x), relative error below 3e-7; exactly 0
 /// for x > 126. Split -x = n + f with n = round(-x), |f| <= 1/2 (exact), 2^f from its degree-6
@@ -41,9 +41,9 @@ pub fn exp2_neg(x: f32) -> f32 {
 /// handle larger x are left out.
 #[inline(always)]
 fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
-    // The constants are `rbf_simd`'s (one definition for every path); the polynomial's
+    // The constants are `simd`'s (one definition for every path); the polynomial's
     // degree-7 remainder is below 1.2e-7 relative.
-    use rbf_simd::{C1, C2, C3, C4, C5, C6, ROUNDER};
+    use simd::{C1, C2, C3, C4, C5, C6, ROUNDER};
     let xc = if FLUSH && x > EXP2_MAX_ARG {
         EXP2_MAX_ARG
     } else {
@@ -53,7 +53,7 @@ fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
     let n = t - ROUNDER; // round(-x)
     let g = xc + n; // -f
                     // Estrin's scheme (a shorter dependency chain than Horner's, so iterations overlap) with
-                    // fused multiply-adds, exactly as the vector paths of `rbf_simd` evaluate it.
+                    // fused multiply-adds, exactly as the vector paths of `simd` evaluate it.
     let g2 = g * g;
     let g4 = g2 * g2;
     let p01 = g2.mul_add(C3.mul_add(g, C2), C1.mul_add(g, 1.0));
@@ -70,7 +70,7 @@ fn exp2_neg_kernel<const FLUSH: bool>(x: f32) -> f32 {
 /// 2^-x for 0 <= x <= 1/2 as the kernel computes it when every scaled distance is that small
 /// (the paper's settings): a degree-4 polynomial, relative error below 1.6e-7.
 pub fn exp2_neg_small(x: f32) -> f32 {
-    let [c0, c1, c2, c3, c4] = rbf_simd::SMALL_EXP2;
+    let [c0, c1, c2, c3, c4] = simd::SMALL_EXP2;
     c4.mul_add(x, c3)
         .mul_add(x, c2)
         .mul_add(x, c1)
@@ -293,7 +293,7 @@ fn state_q_values(
         a,
         eps,
     };
-    rbf_simd::pairs(path, &rows, range, &mut s.num, &mut s.den);
+    simd::pairs(path, &rows, range, &mut s.num, &mut s.den);
     for ((o, &nj), &dj) in out.iter_mut().zip(&s.num).zip(&s.den) {
         *o = nj / dj;
     }

@@ -1,8 +1,8 @@
 //! Pieces only the actor-critic baselines (TD3, SAC) share: critics on (input, action) and
 //! uniform warm-up actions.
 
-use super::layers::{backward, forward, Precision, Workspace};
-use super::nets::Mlp;
+use crate::agent::nn::layers::{backward, forward, Precision, Workspace};
+use crate::agent::nn::nets::Mlp;
 use tch::{Kind, Tensor};
 
 /// Q(x, a) of a critic whose input is x ++ a; B values.
@@ -55,14 +55,14 @@ pub fn uniform_action(rng: &mut crate::rng::Rng, action_dim: usize) -> Vec<f32> 
 /// The critics' loss `scale * sum_i mse(Q_i(xa), y)` (IS-weighted as `bt.mse`) and its
 /// gradient with respect to every critic parameter, written into `grads` (per critic, weight
 /// then bias per layer: [`Mlp::parameters`] order), by the hand-written passes of
-/// [`super::layers`] instead of autograd: dL/dQ_i = scale 2 w (Q_i - y) / B. Returns the loss
+/// [`crate::agent::nn::layers`] instead of autograd: dL/dQ_i = scale 2 w (Q_i - y) / B. Returns the loss
 /// and Q_1 (B values, valid until the next pass through `work`). Builds no autograd graph.
 /// Each critic's passes use its workspace in `work` (the same bits as without).
 pub fn critic_loss_and_gradients(
     critics: &[Mlp],
     xa: &Tensor,
     y: &Tensor,
-    bt: &super::batch::BatchTensors,
+    bt: &crate::agent::batch::BatchTensors,
     scale: f64,
     grads: &[Tensor],
     work: &mut [Workspace],
@@ -182,7 +182,7 @@ pub fn neg_mean_min_q_and_action_gradient(
 mod tests {
     use super::*;
     use crate::agent::batch::BatchTensors;
-    use crate::agent::nets::{to_vec, Init};
+    use crate::agent::nn::nets::{to_vec, Init};
     use crate::rng::stream;
     use rand::Rng as _;
 
@@ -257,7 +257,7 @@ mod tests {
             let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
             let grads: Vec<Tensor> = cs
                 .iter()
-                .flat_map(crate::agent::layers::gradient_buffers)
+                .flat_map(crate::agent::nn::layers::gradient_buffers)
                 .collect();
             let mut work = workspaces(cs.len());
             let (loss, q1) = critic_loss_and_gradients(&cs, &xa, &y, &bt, 0.5, &grads, &mut work);

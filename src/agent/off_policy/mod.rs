@@ -5,10 +5,12 @@
 //! Hyperparameters of such an algorithm are one mapping: the learner's own keys, plus
 //! `buffer:` (a [`BufferConfig`]) and `normalize:` (a [`NormalizeConfig`]).
 
-use super::normalizer::{NormalizeConfig, Normalizer};
-use super::{
-    Agent, BuildContext, Diagnostics, HyperError, Hyperparameters, LearningTime, RunLength,
-    Transition, UpdateStats,
+pub mod actor_critic;
+
+use crate::agent::hyperparameters::{from_section, HyperError, Hyperparameters};
+use crate::agent::nn::normalizer::{NormalizeConfig, Normalizer};
+use crate::agent::{
+    Agent, BuildContext, Diagnostics, LearningTime, RunLength, Transition, UpdateStats,
 };
 use crate::buffer::{Batch, BufferConfig, BufferError, ReplayBuffer};
 use crate::env::GoalObs;
@@ -84,7 +86,7 @@ pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Secti
         per.entry("beta_horizon".into())
             .or_insert_with(|| serde_yaml::Value::from(run.episodes));
     }
-    let buffer: BufferConfig = super::from_section(buffer_value, "hyperparameters.buffer")?;
+    let buffer: BufferConfig = from_section(buffer_value, "hyperparameters.buffer")?;
     buffer.validate().map_err(|e| match e {
         BufferError::Invalid { key, message } => {
             HyperError::new(format!("hyperparameters.buffer.{key}"), message)
@@ -102,7 +104,7 @@ pub fn split_sections(value: &serde_yaml::Value, run: RunLength) -> Result<Secti
         ));
     }
     let normalize: NormalizeConfig = match take("normalize") {
-        Some(v) => super::from_section(v, "hyperparameters.normalize")?,
+        Some(v) => from_section(v, "hyperparameters.normalize")?,
         None => NormalizeConfig::default(),
     };
     if !(normalize.clip.is_finite() && normalize.clip > 0.0) {
@@ -445,7 +447,7 @@ pub fn parse_off_policy<C: Hyperparameters>(
         }
     }
     let sections = split_sections(&value, run)?;
-    let cfg: C = super::from_section(sections.learner.clone(), "hyperparameters")?;
+    let cfg: C = from_section(sections.learner.clone(), "hyperparameters")?;
     cfg.validate().map_err(|e| e.within("hyperparameters"))?;
     Ok((cfg, sections))
 }

@@ -4,8 +4,8 @@ use crate::agent::hyperparameters::{
     bad, check_at_least, check_fraction, check_non_negative, check_positive, check_unit,
     check_widths, HyperError, Hyperparameters,
 };
-use crate::agent::nets::Activation;
-use crate::agent::normalizer::NormalizeConfig;
+use crate::agent::nn::nets::Activation;
+use crate::agent::nn::normalizer::NormalizeConfig;
 use serde::{Deserialize, Serialize};
 
 /// PPO hyperparameters; defaults are stable-baselines3's.
@@ -43,7 +43,7 @@ pub struct PpoConfig {
     pub log_std_init: f64,
     pub adam_eps: f64,
     /// Running mean/std normalisation of observation ++ desired goal (VecNormalize's rules,
-    /// see [`super::normalizer`]).
+    /// see [`crate::agent::nn::normalizer`]).
     pub normalize: NormalizeConfig,
 }
 

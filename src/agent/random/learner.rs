@@ -1,22 +1,12 @@
-//! `random`: uniform actions in [-1, 1]^A, the reference point every learner must beat.
+//! The random agent: one stream of uniform actions, nothing learned.
 
-use super::{Agent, Dims, HyperError, Hyperparameters, Transition, UpdateStats};
+use super::config::RandomConfig;
+use crate::agent::{Agent, Dims, Transition, UpdateStats};
 use crate::env::GoalObs;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use crate::store::codec::{Dec, Enc};
 use rand::Rng as _;
-use serde::{Deserialize, Serialize};
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct RandomConfig {}
-
-impl Hyperparameters for RandomConfig {
-    fn validate(&self) -> Result<(), HyperError> {
-        Ok(())
-    }
-}
 
 pub struct RandomAgent {
     dims: Dims,

@@ -1,8 +1,11 @@
 //! RBF-DQN's hyperparameters: their defaults and range checks.
 
 use crate::agent::hyperparameters::{bad, HyperError, Hyperparameters};
-use crate::agent::layers::Precision;
+use crate::agent::nn::layers::Precision;
 use serde::{Deserialize, Serialize};
+
+/// The buffer holds 500k rows unless told otherwise (the seed paper's co-authors' setting).
+pub const DEFAULT_CAPACITY: usize = 500_000;
 
 /// How training actions explore.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,6 +1,6 @@
 //! RMSprop fused with the Polyak target update: one pass over each parameter, its gradient,
-//! its state and its target copy (the loop is `rbf_simd::rmsprop_polyak`), where
-//! [`super::super::optim::RmsProp`] makes eight tensor passes and the Polyak update a ninth.
+//! its state and its target copy (the loop is `simd::rmsprop_polyak`), where
+//! [`crate::agent::nn::optim::RmsProp`] makes eight tensor passes and the Polyak update a ninth.
 //!
 //! The arithmetic is torch.optim.RMSprop's (1.13, centered=False, momentum=0) with the
 //! roundings LibTorch gives it on AVX2 and AVX-512 CPUs: the scalars are f32 (alpha, 1 - alpha
@@ -13,9 +13,9 @@
 //! `optim::RmsProp` computes p - lr (g / avg) in separate roundings.) Every kernel path gives
 //! the same bits. The checkpoint sections are `optim::RmsProp`'s, so either loads the other's.
 
-use super::super::optim::{load_state, save_state, Adam, ParamGroup};
-use super::super::rbf_simd::{rmsprop_polyak, KernelPath, RmsPropScalars};
-use super::{OptimizerKind, RbfDqnConfig};
+use super::config::{OptimizerKind, RbfDqnConfig};
+use crate::agent::nn::optim::{load_state, save_state, Adam, ParamGroup};
+use crate::agent::simd::{rmsprop_polyak, KernelPath, RmsPropScalars};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use tch::Tensor;
 

@@ -1,21 +1,17 @@
-//! RBF-DQN (Asadi et al., "Deep Radial-Basis Value Functions for Continuous Control", 2021).
-//!
-//! Q(s, a) = sum_i softmax_i(-beta ||a - a_i(s)||) v_i(s) with separate value and centroid
-//! location networks on the input s = observation ++ desired goal. The greedy action is the
-//! best centroid, found with the fused kernel of [`super::rbf_kernel`]; the target is
-//! y = r + gamma (1 - done) max_j Q_target(s', a_j) over the target net's own centroids.
-//! MSE loss (or Huber; either IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
-//! head, Polyak target updates after every step, dropout on the location head in training only.
-//! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
+//! The RBF-DQN learner: value and location heads, their targets, the optimizer, the update
+//! without autograd, and the learner on the shared off-policy loop.
 
-use super::batch::{check_batch, input_rows, BatchError};
-use super::gaussian::standard_normal;
-use super::hyperparameters::{bad, HyperError, Hyperparameters};
-use super::layers::{self, Precision, Workspace};
-use super::nets::{named_values, polyak_update, to_vec, Init, Mlp};
-use super::optim::clip_grad_norm_of;
-use super::rbf_kernel::{self, q_at_actions};
-use super::saved::{load_learner, save_learner, Arch};
+use super::config::{Exploration, RbfDqnConfig, TdLoss};
+use super::fused::Optimizer;
+use crate::agent::batch::{check_batch, input_rows, BatchError};
+use crate::agent::hyperparameters::{bad, HyperError, Hyperparameters};
+use crate::agent::nn::gaussian::standard_normal;
+use crate::agent::nn::layers::{self, Precision, Workspace};
+use crate::agent::nn::nets::{named_values, polyak_update, to_vec, Init, Mlp};
+use crate::agent::nn::optim::clip_grad_norm_of;
+use crate::agent::nn::rbf_kernel::{self, q_at_actions};
+use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
+use crate::agent::saved::{load_learner, save_learner, Arch};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -23,14 +19,8 @@ use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
-mod config;
-mod fused;
 #[cfg(test)]
 mod tests;
-
-pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss};
-pub use fused::FusedRmsProp;
-use fused::Optimizer;
 
 /// What one gradient step reports.
 #[derive(Debug, Clone, PartialEq)]
@@ -618,5 +608,36 @@ impl RbfDqn {
         self.dropout_rng = saved.dropout_rng;
         self.explore_rng = saved.explore_rng;
         Ok(())
+    }
+}
+
+impl OffPolicyLearner for RbfDqn {
+    fn act(&mut self, input: &[f32], explore: bool, episode: u64, _env_steps: u64) -> Vec<f32> {
+        RbfDqn::act(self, input, explore, episode)
+    }
+
+    fn update(&mut self, batch: &Batch) -> anyhow::Result<LearnerUpdate> {
+        let out = RbfDqn::update(self, batch)?;
+        Ok(LearnerUpdate {
+            loss: out.loss,
+            td_errors: out.td_errors,
+            diagnostics: vec![("mean_q", out.mean_q)],
+        })
+    }
+
+    fn exploration(&self, episode: u64, _env_steps: u64) -> f64 {
+        self.exploration_value(episode)
+    }
+
+    fn save(&self, ck: &mut Checkpoint, prefix: &str) {
+        RbfDqn::save(self, ck, prefix)
+    }
+
+    fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
+        RbfDqn::load(self, ck, prefix)
+    }
+
+    fn layer_precision(&self) -> Option<&'static str> {
+        Some(self.config().precision.name())
     }
 }

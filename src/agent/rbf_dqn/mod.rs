@@ -1,54 +1,41 @@
-//! `rbf_dqn` as an [`Agent`](super::Agent): the learner of [`super::rbf_dqn`] on the shared
-//! off-policy loop (buffer, HER, PER, normalisation), updated after every episode.
+//! RBF-DQN (Asadi et al., "Deep Radial-Basis Value Functions for Continuous Control", 2021).
+//!
+//! Q(s, a) = sum_i softmax_i(-beta ||a - a_i(s)||) v_i(s) with separate value and centroid
+//! location networks on the input s = observation ++ desired goal. The greedy action is the
+//! best centroid, found with the fused kernel of [`crate::agent::nn::rbf_kernel`]; the target is
+//! y = r + gamma (1 - done) max_j Q_target(s', a_j) over the target net's own centroids.
+//! MSE loss (or Huber; either IS-weighted when the batch carries PER weights), RMSprop with one learning rate per
+//! head, Polyak target updates after every step, dropout on the location head in training only.
+//! Every random draw (init, dropout masks, exploration) comes from the learner's own streams.
+//!
+//! On the shared off-policy loop (buffer, HER, PER, normalisation), updated after every episode.
 
-use super::off_policy::{
-    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
-    UpdateSchedule,
+mod config;
+mod fused;
+mod learner;
+
+pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss, DEFAULT_CAPACITY};
+pub use fused::FusedRmsProp;
+pub use learner::{RbfDqn, UpdateOutput};
+
+use crate::agent::hyperparameters::HyperError;
+use crate::agent::off_policy::{
+    parse_off_policy, resolve_off_policy, OffPolicyAgent, UpdateSchedule,
 };
-use super::rbf_dqn::{RbfDqn, RbfDqnConfig};
-use super::{Agent, BuildContext, HyperError, RunLength};
-use crate::buffer::Batch;
-use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use crate::agent::registry::Registered;
+use crate::agent::{Agent, BuildContext, RunLength};
 
-impl OffPolicyLearner for RbfDqn {
-    fn act(&mut self, input: &[f32], explore: bool, episode: u64, _env_steps: u64) -> Vec<f32> {
-        RbfDqn::act(self, input, explore, episode)
-    }
+pub const REGISTERED: Registered = Registered {
+    name: "rbf_dqn",
+    resolve,
+    build,
+};
 
-    fn update(&mut self, batch: &Batch) -> anyhow::Result<LearnerUpdate> {
-        let out = RbfDqn::update(self, batch)?;
-        Ok(LearnerUpdate {
-            loss: out.loss,
-            td_errors: out.td_errors,
-            diagnostics: vec![("mean_q", out.mean_q)],
-        })
-    }
-
-    fn exploration(&self, episode: u64, _env_steps: u64) -> f64 {
-        self.exploration_value(episode)
-    }
-
-    fn save(&self, ck: &mut Checkpoint, prefix: &str) {
-        RbfDqn::save(self, ck, prefix)
-    }
-
-    fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
-        RbfDqn::load(self, ck, prefix)
-    }
-
-    fn layer_precision(&self) -> Option<&'static str> {
-        Some(self.config().precision.name())
-    }
-}
-
-/// The buffer holds 500k rows unless told otherwise (the seed paper's co-authors' setting).
-const DEFAULT_CAPACITY: usize = 500_000;
-
-pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
+fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
     resolve_off_policy::<RbfDqnConfig>(value, run, DEFAULT_CAPACITY)
 }
 
-pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
+fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
     let (cfg, sections) =
         parse_off_policy::<RbfDqnConfig>(value, ctx.run_length(), DEFAULT_CAPACITY)?;
     let schedule = UpdateSchedule {

@@ -1,153 +1,26 @@
-//! SAC (Haarnoja et al., "Soft Actor-Critic Algorithms and Applications", 2018) with
-//! stable-baselines3's defaults, on the shared off-policy loop (buffer, HER, PER,
-//! normalisation) of [`super::off_policy`].
-//!
-//! Actor: an MLP trunk (ReLU after every hidden layer) with a mean and a log-std head,
-//! log-std clamped to [-20, 2], a = tanh(u), u ~ N(mean, std^2); the greedy action is
-//! tanh(mean). `n_critics` Q-networks on s ++ a with Polyak-averaged targets. Per update, as
-//! SB3 orders it: (1) a ~ pi(s) with log-density; (2) with a learned coefficient,
-//! log alpha descends -(log alpha (log pi + target_entropy)) (target entropy -dim(A));
-//! (3) y = r + gamma (1 - done) (min_i Q'_i(s', a') - alpha log pi(a'|s')), a' ~ pi(s');
-//! critic loss 0.5 sum_i MSE(Q_i, y); (4) actor loss mean(alpha log pi(a|s) - min_i Q_i(s, a));
-//! (5) targets move by `tau` every `target_update_interval` updates. Uniform random actions
-//! for the first `learning_starts` env steps (SB3). Every random draw comes from the learner's
-//! own streams.
+//! The SAC learner: actor, critics, their targets, the entropy coefficient, the optimizers and
+//! its update.
 
-use super::actor_critic::{
+use super::config::{AutoOr, SacConfig};
+use crate::agent::batch::{row, BatchError, BatchTensors};
+use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
+use crate::agent::nn::gaussian::{normal_tensor, squashed_sample};
+use crate::agent::nn::layers::{gradient_buffers, Workspace};
+use crate::agent::nn::nets::{
+    flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp,
+};
+use crate::agent::nn::optim::{Adam, ParamGroup};
+use crate::agent::off_policy::actor_critic::{
     critic_loss_and_gradients, min_q_with, neg_mean_min_q_and_action_gradient, uniform_action,
     workspaces,
 };
-use super::batch::{row, BatchError, BatchTensors};
-use super::gaussian::{normal_tensor, squashed_sample};
-use super::hyperparameters::{bad, check_at_least, check_fraction, check_positive, check_widths};
-use super::layers::{gradient_buffers, Workspace};
-use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
-use super::off_policy::{
-    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
-    UpdateSchedule,
-};
-use super::optim::{Adam, ParamGroup};
-use super::saved::{load_learner, load_optimizers, save_learner, Arch};
-use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
+use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
+use crate::agent::saved::{load_learner, load_optimizers, save_learner, Arch};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
-
-/// Replay capacity unless `buffer.capacity` says otherwise (SB3: 1e6).
-pub const DEFAULT_CAPACITY: usize = 1_000_000;
-
-/// The word `auto` in a config.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Auto {
-    Auto,
-}
-
-/// `auto` or a number.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum AutoOr {
-    Auto(Auto),
-    Value(f64),
-}
-
-/// SAC hyperparameters; defaults are stable-baselines3's.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SacConfig {
-    /// Adam learning rate of actor, critics and entropy coefficient.
-    pub lr: f64,
-    pub gamma: f64,
-    pub tau: f64,
-    pub batch_size: usize,
-    /// Uniform random actions for this many env steps; updates start once the buffer holds
-    /// this many transitions.
-    pub learning_starts: usize,
-    pub train_freq: usize,
-    pub gradient_steps: usize,
-    /// Hidden widths of actor trunk and critics.
-    pub net_arch: Vec<usize>,
-    pub n_critics: usize,
-    /// `auto`: alpha is learned, starting at `ent_coef_init`; a number: alpha fixed at it.
-    pub ent_coef: AutoOr,
-    pub ent_coef_init: f64,
-    /// `auto`: -dim(A).
-    pub target_entropy: AutoOr,
-    /// Targets move every this many updates.
-    pub target_update_interval: usize,
-    pub log_std_min: f64,
-    pub log_std_max: f64,
-    pub adam_eps: f64,
-}
-
-impl Default for SacConfig {
-    fn default() -> Self {
-        SacConfig {
-            lr: 3e-4,
-            gamma: 0.99,
-            tau: 0.005,
-            batch_size: 256,
-            learning_starts: 100,
-            train_freq: 1,
-            gradient_steps: 1,
-            net_arch: vec![256, 256],
-            n_critics: 2,
-            ent_coef: AutoOr::Auto(Auto::Auto),
-            ent_coef_init: 1.0,
-            target_entropy: AutoOr::Auto(Auto::Auto),
-            target_update_interval: 1,
-            log_std_min: -20.0,
-            log_std_max: 2.0,
-            adam_eps: 1e-8,
-        }
-    }
-}
-
-impl Hyperparameters for SacConfig {
-    fn validate(&self) -> Result<(), HyperError> {
-        check_positive("lr", self.lr)?;
-        check_fraction("gamma", self.gamma)?;
-        check_fraction("tau", self.tau)?;
-        check_at_least("batch_size", self.batch_size, 1)?;
-        check_at_least("train_freq", self.train_freq, 1)?;
-        check_widths("net_arch", &self.net_arch)?;
-        check_at_least("n_critics", self.n_critics, 1)?;
-        if let AutoOr::Value(v) = self.ent_coef {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(bad(
-                    "ent_coef",
-                    format!("must be `auto` or a finite number >= 0, got {v}"),
-                ));
-            }
-        }
-        check_positive("ent_coef_init", self.ent_coef_init)?;
-        if let AutoOr::Value(v) = self.target_entropy {
-            if !v.is_finite() {
-                return Err(bad(
-                    "target_entropy",
-                    format!("must be `auto` or a finite number, got {v}"),
-                ));
-            }
-        }
-        check_at_least("target_update_interval", self.target_update_interval, 1)?;
-        if !(self.log_std_min.is_finite()
-            && self.log_std_max.is_finite()
-            && self.log_std_min < self.log_std_max)
-        {
-            return Err(bad(
-                "log_std_max",
-                format!(
-                    "log_std_min ({}) must be below log_std_max ({}), both finite",
-                    self.log_std_min, self.log_std_max
-                ),
-            ));
-        }
-        check_positive("adam_eps", self.adam_eps)?;
-        Ok(())
-    }
-}
 
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -555,24 +428,4 @@ impl OffPolicyLearner for Sac {
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
         Sac::load(self, ck, prefix)
     }
-}
-
-pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
-    resolve_off_policy::<SacConfig>(value, run, DEFAULT_CAPACITY)
-}
-
-pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let (cfg, sections) = parse_off_policy::<SacConfig>(value, ctx.run_length(), DEFAULT_CAPACITY)?;
-    let schedule = UpdateSchedule {
-        batch_size: cfg.batch_size,
-        learning_starts: cfg.learning_starts,
-        updates_per_episode: 0,
-        train_freq: cfg.train_freq,
-        gradient_steps: cfg.gradient_steps,
-    };
-    let learner = Sac::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(|e| e.within("hyperparameters"))?;
-    Ok(Box::new(OffPolicyAgent::new(
-        "sac", learner, &sections, schedule, ctx,
-    )?))
 }

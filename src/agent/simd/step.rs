@@ -409,7 +409,7 @@ mod tests {
         ];
         let (mut tm, mut tv) = (m0, v0);
         adam_flat(&flat, &grads, &mut tm, &mut tv, C);
-        let got = crate::agent::nets::to_vec(&flat);
+        let got = crate::agent::nn::nets::to_vec(&flat);
         let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_ne!(bits(&got), bits(&p0));
         assert_eq!(bits(&got), bits(&p));

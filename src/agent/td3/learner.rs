@@ -1,113 +1,25 @@
-//! TD3 (Fujimoto et al., "Addressing Function Approximation Error in Actor-Critic Methods",
-//! 2018) with stable-baselines3's defaults, on the shared off-policy loop (buffer, HER, PER,
-//! normalisation) of [`super::off_policy`].
-//!
-//! Deterministic actor pi(s) = tanh(MLP(s)) and `n_critics` Q-networks on s ++ a, all on the
-//! input s = observation ++ desired goal. Target: y = r + gamma (1 - done) min_i Q'_i(s', a'),
-//! with target policy smoothing a' = clip(pi'(s') + clip(N(0, 0.2^2), -0.5, 0.5), -1, 1).
-//! Critic loss: the sum over critics of their MSE (IS-weighted with PER weights). Every
-//! `policy_delay`-th update the actor ascends Q_1(s, pi(s)) and all targets move by Polyak
-//! averaging with `tau`. Exploration: uniform random actions for the first `learning_starts`
-//! env steps (SB3), then pi(s) + N(0, 0.1^2) clipped to [-1, 1] (the TD3 paper's noise; SB3
-//! adds none by default). Adam with PyTorch's defaults, PyTorch's default layer init. Every
-//! random draw comes from the learner's own streams.
+//! The TD3 learner: actor, critics, their targets and optimizers, and its update.
 
-use super::actor_critic::{
+use super::config::Td3Config;
+use crate::agent::batch::{row, BatchError, BatchTensors};
+use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
+use crate::agent::nn::gaussian::{normal_tensor, standard_normal};
+use crate::agent::nn::layers::{gradient_buffers, Workspace};
+use crate::agent::nn::nets::{
+    flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp,
+};
+use crate::agent::nn::optim::Adam;
+use crate::agent::off_policy::actor_critic::{
     critic_loss_and_gradients, min_q_with, neg_mean_min_q_and_action_gradient, uniform_action,
     workspaces,
 };
-use super::batch::{row, BatchError, BatchTensors};
-use super::gaussian::{normal_tensor, standard_normal};
-use super::hyperparameters::{
-    bad, check_at_least, check_fraction, check_non_negative, check_positive, check_widths,
-};
-use super::layers::{gradient_buffers, Workspace};
-use super::nets::{flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp};
-use super::off_policy::{
-    parse_off_policy, resolve_off_policy, LearnerUpdate, OffPolicyAgent, OffPolicyLearner,
-    UpdateSchedule,
-};
-use super::optim::Adam;
-use super::saved::{load_learner, load_optimizers, save_learner, Arch};
-use super::{Agent, BuildContext, HyperError, Hyperparameters, RunLength};
+use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
+use crate::agent::saved::{load_learner, load_optimizers, save_learner, Arch};
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
-
-/// Replay capacity unless `buffer.capacity` says otherwise (SB3: 1e6).
-pub const DEFAULT_CAPACITY: usize = 1_000_000;
-
-/// TD3 hyperparameters; defaults are stable-baselines3's (>= 2.3) plus the TD3 paper's
-/// exploration noise.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Td3Config {
-    /// Adam learning rate of actor and critics.
-    pub lr: f64,
-    pub gamma: f64,
-    /// Polyak coefficient of the target updates.
-    pub tau: f64,
-    pub batch_size: usize,
-    /// Uniform random actions for this many env steps; updates start once the buffer holds
-    /// this many transitions.
-    pub learning_starts: usize,
-    /// Every `train_freq` env steps, `gradient_steps` updates.
-    pub train_freq: usize,
-    pub gradient_steps: usize,
-    /// Actor and target updates every this many critic updates.
-    pub policy_delay: usize,
-    /// Std of the target policy smoothing noise.
-    pub target_policy_noise: f64,
-    /// The smoothing noise is clipped to [-clip, clip].
-    pub target_noise_clip: f64,
-    /// Std of the Gaussian exploration noise (0: none, as SB3's default).
-    pub exploration_noise: f64,
-    /// Hidden widths of actor and critics.
-    pub net_arch: Vec<usize>,
-    pub n_critics: usize,
-    pub adam_eps: f64,
-}
-
-impl Default for Td3Config {
-    fn default() -> Self {
-        Td3Config {
-            lr: 1e-3,
-            gamma: 0.99,
-            tau: 0.005,
-            batch_size: 256,
-            learning_starts: 100,
-            train_freq: 1,
-            gradient_steps: 1,
-            policy_delay: 2,
-            target_policy_noise: 0.2,
-            target_noise_clip: 0.5,
-            exploration_noise: 0.1,
-            net_arch: vec![400, 300],
-            n_critics: 2,
-            adam_eps: 1e-8,
-        }
-    }
-}
-
-impl Hyperparameters for Td3Config {
-    fn validate(&self) -> Result<(), HyperError> {
-        check_positive("lr", self.lr)?;
-        check_fraction("gamma", self.gamma)?;
-        check_fraction("tau", self.tau)?;
-        check_at_least("batch_size", self.batch_size, 1)?;
-        check_at_least("train_freq", self.train_freq, 1)?;
-        check_at_least("policy_delay", self.policy_delay, 1)?;
-        check_non_negative("target_policy_noise", self.target_policy_noise)?;
-        check_non_negative("target_noise_clip", self.target_noise_clip)?;
-        check_non_negative("exploration_noise", self.exploration_noise)?;
-        check_widths("net_arch", &self.net_arch)?;
-        check_at_least("n_critics", self.n_critics, 1)?;
-        check_positive("adam_eps", self.adam_eps)?;
-        Ok(())
-    }
-}
 
 #[derive(Debug, Serialize, Deserialize)]
 struct SavedState {
@@ -446,24 +358,4 @@ impl OffPolicyLearner for Td3 {
     fn load(&mut self, ck: &Checkpoint, prefix: &str) -> Result<(), CheckpointError> {
         Td3::load(self, ck, prefix)
     }
-}
-
-pub fn resolve(value: &serde_yaml::Value, run: RunLength) -> Result<serde_yaml::Value, HyperError> {
-    resolve_off_policy::<Td3Config>(value, run, DEFAULT_CAPACITY)
-}
-
-pub fn build(value: &serde_yaml::Value, ctx: &BuildContext) -> Result<Box<dyn Agent>, HyperError> {
-    let (cfg, sections) = parse_off_policy::<Td3Config>(value, ctx.run_length(), DEFAULT_CAPACITY)?;
-    let schedule = UpdateSchedule {
-        batch_size: cfg.batch_size,
-        learning_starts: cfg.learning_starts,
-        updates_per_episode: 0,
-        train_freq: cfg.train_freq,
-        gradient_steps: cfg.gradient_steps,
-    };
-    let learner = Td3::new(cfg, ctx.dims.obs, ctx.dims.goal, ctx.dims.action, ctx.seed)
-        .map_err(|e| e.within("hyperparameters"))?;
-    Ok(Box::new(OffPolicyAgent::new(
-        "td3", learner, &sections, schedule, ctx,
-    )?))
 }
