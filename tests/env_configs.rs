@@ -129,7 +129,7 @@ fn runner_tasks_lists_paper_sizes_rlbench_conditions_and_her_eps() {
 /// a scene without one falls back to its first camera.
 #[test]
 fn every_study_scene_renders_from_its_task_camera_by_default() {
-    use panda_rl::experiment::replay::{default_camera, TASK_CAMERA};
+    use panda_rl::env::scene::{default_camera, TASK_CAMERA};
     use panda_rl::mujoco::ObjType;
     for task in &panda_rl::env::tasks::NAMES[..5] {
         let env = Env::new(&EnvConfig::new(task)).unwrap();

@@ -6,13 +6,13 @@ mod common;
 
 use common::task_env::*;
 use panda_rl::env::oracle::Oracle;
-use panda_rl::env::{tasks, Env, EnvConfig, GoalObs, Step};
+use panda_rl::env::{scene, Env, EnvConfig, GoalObs, Step};
 use panda_rl::rng;
 use rand::Rng as _;
 
 mod push_button {
     use super::*;
-    use panda_rl::env::oracle::TcpController;
+    use panda_rl::env::control::TcpController;
     use panda_rl::env::panda::down_orientation;
     use panda_rl::env::tasks::push_button::{
         PushButton, PAD_REACH, PRESSED_FLAG, PRESS_POINT_HEIGHT,
@@ -25,7 +25,7 @@ mod push_button {
         let mut env = env("push_button");
         env.reset(seed).unwrap();
         let mut ctl = TcpController::new(env.model()).unwrap();
-        let base = tasks::mocap_of(env.model(), "button_base").unwrap();
+        let base = scene::mocap_of(env.model(), "button_base").unwrap();
         let top = PushButton::cap_top(env.data(), base);
         let mut last = None;
         for k in 0..steps {
@@ -335,7 +335,7 @@ mod open_drawer {
 
 mod pick_and_lift {
     use super::*;
-    use panda_rl::env::oracle::TcpController;
+    use panda_rl::env::control::TcpController;
 
     fn offset(o: &GoalObs) -> [f32; 3] {
         // block_pos - tcp_pos

@@ -1,7 +1,7 @@
 //! The house's rules, read from the source: imports point down the floors, and no source file
 //! reaches 700 lines.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -141,5 +141,234 @@ fn source_files_stay_under_the_limit() {
         long.is_empty(),
         "files of {MAX_LINES} lines or more:\n{}",
         long.join("\n")
+    );
+}
+
+/// The module path of a file under src/ (`crate`, `crate::env`, `crate::env::oracle`).
+fn module_path(file: &Path) -> Vec<String> {
+    let rel = file.strip_prefix(root().join("src")).unwrap();
+    let mut path = vec!["crate".to_string()];
+    for part in rel.iter() {
+        let part = part.to_str().unwrap().trim_end_matches(".rs");
+        if !["mod", "lib", "main"].contains(&part) {
+            path.push(part.to_string());
+        }
+    }
+    path
+}
+
+/// The leading identifier of `s` (after white space).
+fn ident(s: &str) -> String {
+    s.trim_start()
+        .chars()
+        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+        .collect()
+}
+
+/// Every module path a source text names through `crate::`, `super::` or `self::`, resolved
+/// against the file's own path `own`; a `{...}` group adds each of its items' first name.
+fn named_paths(text: &str, own: &[String]) -> Vec<Vec<String>> {
+    let mut found = Vec::new();
+    for (at, _) in text.match_indices("::") {
+        let before = &text[..at];
+        let word = before
+            .rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+            .map_or(0, |i| i + 1);
+        let start = match before[word..].as_ref() {
+            "crate" => vec!["crate".to_string()],
+            "super" | "self" if before[..word].ends_with("::") => continue,
+            "super" => own[..own.len().saturating_sub(1)].to_vec(),
+            "self" => own.to_vec(),
+            _ => continue,
+        };
+        let mut path = start;
+        let mut rest = &text[at + 2..];
+        while rest.starts_with("super::") {
+            path.pop();
+            rest = &rest["super::".len()..];
+        }
+        loop {
+            let name = ident(rest);
+            if name.is_empty() {
+                break;
+            }
+            path.push(name.clone());
+            rest = &rest[name.len()..];
+            match rest.strip_prefix("::") {
+                Some(r) => rest = r,
+                None => break,
+            }
+        }
+        if let Some(group) = rest.strip_prefix('{') {
+            let mut depth = 0;
+            let mut item_start = true;
+            for (i, c) in group.char_indices() {
+                match c {
+                    '{' => depth += 1,
+                    '}' if depth == 0 => break,
+                    '}' => depth -= 1,
+                    ',' if depth == 0 => item_start = true,
+                    _ if item_start && !c.is_whitespace() => {
+                        item_start = false;
+                        let name = ident(&group[i..]);
+                        if !name.is_empty() && name != "self" {
+                            found.push([path.clone(), vec![name]].concat());
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        found.push(path);
+    }
+    found
+}
+
+/// Who names whom among the modules directly inside `dir` (its files and subfolders, each
+/// subfolder with everything under it): the `crate::`, `super::` and `self::` paths their files
+/// name.
+fn edges_in(dir: &Path) -> BTreeMap<String, BTreeSet<String>> {
+    let mut files = Vec::new();
+    rust_files(dir, &mut files);
+    let base = module_path(&dir.join("mod.rs"));
+    let node_of = |name: &str| {
+        let file = dir.join(format!("{name}.rs"));
+        (dir.join(name).is_dir() || (file.exists() && !["mod", "lib", "main"].contains(&name)))
+            .then(|| name.to_string())
+    };
+    let mut edges: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for file in &files {
+        let own = module_path(file);
+        let Some(from) = own.get(base.len()).and_then(|n| node_of(n)) else {
+            continue;
+        };
+        let text = fs::read_to_string(file).unwrap();
+        for path in named_paths(&text, &own) {
+            if path.len() > base.len() && path[..base.len()] == base[..] {
+                if let Some(to) = node_of(&path[base.len()]).filter(|to| *to != from) {
+                    edges.entry(from.clone()).or_default().insert(to);
+                }
+            }
+        }
+    }
+    edges
+}
+
+/// The first cycle of a graph, as `a -> b -> a`.
+fn first_cycle(edges: &BTreeMap<String, BTreeSet<String>>) -> Option<String> {
+    fn visit(
+        node: &str,
+        edges: &BTreeMap<String, BTreeSet<String>>,
+        stack: &mut Vec<String>,
+        done: &mut BTreeSet<String>,
+    ) -> Option<String> {
+        if let Some(at) = stack.iter().position(|n| n == node) {
+            return Some([&stack[at..], &[node.to_string()]].concat().join(" -> "));
+        }
+        if !done.insert(node.to_string()) {
+            return None;
+        }
+        stack.push(node.to_string());
+        for next in edges.get(node).into_iter().flatten() {
+            if let Some(cycle) = visit(next, edges, stack, done) {
+                return Some(cycle);
+            }
+        }
+        stack.pop();
+        None
+    }
+    let mut done = BTreeSet::new();
+    edges
+        .keys()
+        .find_map(|n| visit(n, edges, &mut Vec::new(), &mut done))
+}
+
+/// Edges the cycle check passes over, each (folder below src/, from, to): cycles known and not
+/// broken yet. An entry whose edge is gone fails the check, so that the list only shrinks.
+const KNOWN_CYCLE_EDGES: &[(&str, &str, &str)] = &[
+    // experiment::config checks SB3 hyperparameters with sb3::keys; sb3 reads config's RunSpec.
+    ("experiment", "config", "sb3"),
+    ("experiment", "figure", "report"),
+];
+
+#[test]
+fn no_import_cycle_between_the_files_of_a_folder() {
+    let src = root().join("src");
+    let mut dirs = vec![src.clone()];
+    let mut i = 0;
+    while i < dirs.len() {
+        for entry in fs::read_dir(&dirs[i]).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            }
+        }
+        i += 1;
+    }
+    let mut wrong = Vec::new();
+    for dir in &dirs {
+        let mut edges = edges_in(dir);
+        let folder = dir
+            .strip_prefix(&src)
+            .unwrap()
+            .to_string_lossy()
+            .into_owned();
+        for &(_, from, to) in KNOWN_CYCLE_EDGES.iter().filter(|k| k.0 == folder) {
+            if !edges.get_mut(from).is_some_and(|e| e.remove(to)) {
+                wrong.push(format!(
+                    "src/{folder}: {from} no longer names {to}: remove it from KNOWN_CYCLE_EDGES"
+                ));
+            }
+        }
+        if let Some(cycle) = first_cycle(&edges) {
+            wrong.push(format!("src/{folder}: {cycle}"));
+        }
+    }
+    wrong.sort();
+    assert!(
+        wrong.is_empty(),
+        "import cycles inside a folder:\n{}",
+        wrong.join("\n")
+    );
+}
+
+#[test]
+fn the_checker_sees_a_cycle() {
+    let graph = |pairs: &[(&str, &str)]| {
+        let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+        for (a, b) in pairs {
+            g.entry(a.to_string()).or_default().insert(b.to_string());
+        }
+        g
+    };
+    let cycle = graph(&[("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]);
+    assert_eq!(first_cycle(&cycle).as_deref(), Some("a -> b -> c -> a"));
+    assert_eq!(
+        first_cycle(&graph(&[("a", "b"), ("a", "c"), ("b", "c")])),
+        None
+    );
+}
+
+#[test]
+fn the_checker_resolves_crate_super_and_groups() {
+    let own: Vec<String> = ["crate", "env", "tasks", "push_button"]
+        .map(String::from)
+        .to_vec();
+    let text = "use super::Registered;\nuse super::super::oracle::{self, Script};\n\
+                use crate::env::{panda::Panda, Env};\nlet p = my_super::x;";
+    let paths: Vec<String> = named_paths(text, &own)
+        .iter()
+        .map(|p| p.join("::"))
+        .collect();
+    assert_eq!(
+        paths,
+        [
+            "crate::env::tasks::Registered",
+            "crate::env::oracle::Script",
+            "crate::env::oracle",
+            "crate::env::panda",
+            "crate::env::Env",
+            "crate::env",
+        ]
     );
 }

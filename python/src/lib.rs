@@ -7,8 +7,8 @@
 
 #![deny(unsafe_code)]
 
+use panda_rl::env::scene::default_camera;
 use panda_rl::env::{Env, EnvConfig, EnvError, Gripper, Reward};
-use panda_rl::experiment::replay::default_camera;
 use panda_rl::mujoco::render::Renderer;
 use panda_rl::store::episodes::{read_episodes, EpisodeKind};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};

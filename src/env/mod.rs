@@ -8,10 +8,12 @@
 //! [`Reward::MinusOneZero`]), `success`, `terminated` (on success, unless
 //! `success_ends_episode` is off) and `truncated` (at the step limit, when not terminated).
 
+pub mod control;
 pub mod goal;
 pub mod mjcf;
 pub mod oracle;
 pub mod panda;
+pub mod scene;
 pub mod tasks;
 
 pub use goal::{GoalSpace, Reward};

@@ -3,6 +3,7 @@
 
 use super::config::RunSpec;
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
+use crate::env::scene::default_camera;
 use crate::env::Env;
 use crate::store::episodes::{read_episodes, SavedEpisode};
 use crate::store::run_folder::{RunDir, Session};
@@ -190,22 +191,9 @@ pub struct RenderTarget {
     pub gif: std::path::PathBuf,
     /// Also write every frame as PNG here.
     pub frames: Option<std::path::PathBuf>,
-    /// Camera name; default: [`default_camera`].
+    /// Camera name; default: [`default_camera`] (the scene's `task` camera).
     pub camera: Option<String>,
 }
-
-/// The camera a render uses by default: the scene's [`TASK_CAMERA`] (framing the task's action),
-/// else its first camera.
-pub fn default_camera(model: &crate::mujoco::Model) -> Option<String> {
-    use crate::mujoco::ObjType;
-    match model.id(ObjType::Camera, TASK_CAMERA) {
-        Ok(_) => Some(TASK_CAMERA.to_string()),
-        Err(_) => model.name(ObjType::Camera, 0),
-    }
-}
-
-/// The camera every Panda scene defines to frame its task.
-pub const TASK_CAMERA: &str = "task";
 
 /// Replays one episode while rendering a frame after the reset and after every step; returns
 /// the verdict and the number of frames written.

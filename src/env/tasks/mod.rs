@@ -1,5 +1,6 @@
-//! The task registry ([`REGISTRY`]): one file per task, each with its oracle, and the helpers
-//! they share.
+//! The task registry ([`REGISTRY`]): one file per task, each with its oracle's script. What
+//! the task files share about their scenes is in `env::scene`; `env::oracle` runs the scripts
+//! named here.
 
 pub mod open_drawer;
 pub mod pick_and_lift;
@@ -8,9 +9,9 @@ pub mod push_button;
 pub mod reach_target;
 pub mod toilet_seat_down;
 
-use super::oracle::Bind;
-use super::{mjcf_dir, EnvConfig, EnvError, Task, TaskInfo};
-use crate::mujoco::{Data, Model, ObjType};
+use super::control::Script;
+use super::{EnvConfig, EnvError, Task, TaskInfo};
+use crate::mujoco::Model;
 
 pub use open_drawer::OpenDrawer;
 pub use pick_and_lift::PickAndLift;
@@ -18,6 +19,9 @@ pub use point_reach::PointReach;
 pub use push_button::PushButton;
 pub use reach_target::ReachTarget;
 pub use toilet_seat_down::ToiletSeatDown;
+
+/// Binds a task's script to a model: the registry's oracle entry.
+pub type Bind = fn(&Model) -> Result<Box<dyn Script>, EnvError>;
 
 /// A registered task: its name, how to build it and the scripted policy that solves it.
 pub struct Registered {
@@ -28,7 +32,8 @@ pub struct Registered {
 }
 
 /// The task registry: every task, studies first (in the paper's order), debug tasks last. A new
-/// task is a new file here defining its `REGISTERED`, plus one line in this list.
+/// task is a new file here defining its `REGISTERED` (its `mod` line above), plus one line in
+/// this list (and the length of the array).
 pub const REGISTRY: [Registered; 6] = [
     reach_target::REGISTERED,
     push_button::REGISTERED,
@@ -66,46 +71,4 @@ pub fn make(name: &str, cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
 pub fn info(name: &str) -> Result<TaskInfo, EnvError> {
     let task = make(name, &EnvConfig::new(name))?;
     Ok(task.info())
-}
-
-/// Loads a scene from the MJCF directory.
-pub(crate) fn load_scene(file: &str) -> Result<Model, EnvError> {
-    Ok(Model::from_xml_file(mjcf_dir().join(file))?)
-}
-
-/// The mocap index of a named mocap body.
-pub fn mocap_of(model: &Model, body: &str) -> Result<usize, EnvError> {
-    let id = model.id(ObjType::Body, body)?;
-    model.body_mocapid(id).ok_or_else(|| {
-        EnvError::Invalid(format!(
-            "{}: body '{body}' must be a mocap body",
-            model.source()
-        ))
-    })
-}
-
-pub fn mocap_pos(data: &Data, mocap: usize) -> [f64; 3] {
-    let p = &data.mocap_pos()[3 * mocap..3 * mocap + 3];
-    [p[0], p[1], p[2]]
-}
-
-/// Places a mocap body at `pos`, turned by `yaw` about world z.
-pub(crate) fn set_mocap(data: &mut Data, mocap: usize, pos: [f64; 3], yaw: f64) {
-    data.mocap_pos_mut()[3 * mocap..3 * mocap + 3].copy_from_slice(&pos);
-    data.mocap_quat_mut()[4 * mocap..4 * mocap + 4].copy_from_slice(&yaw_quat(yaw));
-}
-
-/// Unit quaternion (w, x, y, z) of a rotation by `yaw` about z.
-pub(crate) fn yaw_quat(yaw: f64) -> [f64; 4] {
-    let (s, c) = (0.5 * yaw).sin_cos();
-    [c, 0.0, 0.0, s]
-}
-
-pub fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
-    let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
-    d.sqrt()
-}
-
-pub(crate) fn f32s<const N: usize>(v: &[f64; N]) -> [f32; N] {
-    v.map(|x| x as f32)
 }

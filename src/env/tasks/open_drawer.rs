@@ -24,12 +24,12 @@
 //! RLBench's condition.
 
 use super::Registered;
-use crate::env::oracle::{mocap_yaw, Script, TcpController};
-use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::control::{Script, TcpController};
+use crate::env::panda::{self, Panda};
+use crate::env::scene::{self, PandaTaskInfo, PreGrasp, TableArea};
 use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
-use rand::Rng as _;
 use std::f64::consts::FRAC_PI_4;
 
 pub const NAME: &str = "open_drawer";
@@ -41,9 +41,12 @@ pub const EPS: f64 = 0.05;
 pub const OPEN: f64 = 0.2;
 /// RLBench's success condition: the drawer moved more than this (m).
 pub const OPEN_TRAVEL: f64 = 0.15;
-pub const BASE_LOW: [f64; 2] = [0.7, -0.1];
-pub const BASE_HIGH: [f64; 2] = [0.75, 0.1];
-pub const YAW_RANGE: f64 = FRAC_PI_4;
+/// Where a reset puts the cabinet.
+pub const AREA: TableArea = TableArea {
+    low: [0.7, -0.1],
+    high: [0.75, 0.1],
+    yaw: FRAC_PI_4,
+};
 /// Half the handle stem's thickness across the fingers (m).
 pub const HANDLE_HALF: f64 = 0.006;
 /// The gripper's roll about the handle's stem in the pre-grasp (rad): the wrist leans sideways,
@@ -59,9 +62,31 @@ pub fn grasp_orientation(yaw: f64) -> [f64; 9] {
         &panda::down_orientation(yaw),
     )
 }
-/// Settling after the pre-grasp, in control periods (0.3 s).
-pub const SETTLE_ACTIONS: usize = 6;
 pub const DRAWERS: [&str; 3] = ["drawer_bottom", "drawer_middle", "drawer_top"];
+
+const INFO: PandaTaskInfo = PandaTaskInfo {
+    name: NAME,
+    scene: SCENE,
+    summary: "pull the bottom drawer of a three-drawer cabinet open, starting with its \
+              handle grasped",
+    extra_obs: &[
+        ("cabinet_pos", 3),
+        ("cabinet_quat_wxyz", 4),
+        ("drawer_pos", 3),
+        ("drawer_vel", 3),
+        ("bottom_handle_pos", 3),
+    ],
+    goal_dim: 1,
+    success_rule: "phi(s) = bottom drawer slide position (0 closed .. 0.2 m, its range), \
+                   g = 0.2; success when |phi(s) - g| <= eps; at eps = 0.05 this is \
+                   exactly RLBench's 'drawer moved more than 0.15 m'",
+    randomisation: "cabinet uniform in x 0.7..0.75, y -0.1..0.1 m, base yaw -pi/4..pi/4 \
+                    (RLBench); pre-grasp: IK to the bottom handle's stem, gripper \
+                    down, rolled 34 deg about the stem, closed on it, 0.3 s settling; then all 8 \
+                    action dims are the agent's",
+    paper_state: (45, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the cabinet's pose, the three slides, their velocities and the bottom handle's position, and drops joint forces and touch forces"),
+    rlbench_success: ("the bottom drawer moved more than 0.15 m", None),
+};
 
 pub struct OpenDrawer {
     model: Model,
@@ -77,7 +102,7 @@ pub struct OpenDrawer {
 
 impl OpenDrawer {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let mut drawer_qpos = [0; 3];
         let mut drawer_dof = [0; 3];
@@ -88,7 +113,7 @@ impl OpenDrawer {
         }
         Ok(OpenDrawer {
             panda,
-            cabinet_mocap: super::mocap_of(&model, CABINET)?,
+            cabinet_mocap: scene::mocap_of(&model, CABINET)?,
             drawer_qpos,
             drawer_dof,
             handle_site: model.id(ObjType::Site, "drawer_bottom_handle")?,
@@ -105,39 +130,7 @@ impl OpenDrawer {
 
 impl Task for OpenDrawer {
     fn info(&self) -> TaskInfo {
-        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([
-            ("cabinet_pos", 3),
-            ("cabinet_quat_wxyz", 4),
-            ("drawer_pos", 3),
-            ("drawer_vel", 3),
-            ("bottom_handle_pos", 3),
-        ]);
-        TaskInfo {
-            name: NAME,
-            summary: "pull the bottom drawer of a three-drawer cabinet open, starting with its \
-                      handle grasped",
-            obs_dim: ROBOT_OBS_DIM + 16,
-            goal_dim: 1,
-            action_dim: ACTION_DIM,
-            observation_layout: layout,
-            success_rule: "phi(s) = bottom drawer slide position (0 closed .. 0.2 m, its range), \
-                           g = 0.2; success when |phi(s) - g| <= eps; at eps = 0.05 this is \
-                           exactly RLBench's 'drawer moved more than 0.15 m'"
-                .into(),
-            randomisation: "cabinet uniform in x 0.7..0.75, y -0.1..0.1 m, base yaw -pi/4..pi/4 \
-                            (RLBench); pre-grasp: IK to the bottom handle's stem, gripper \
-                            down, rolled 34 deg about the stem, closed on it, 0.3 s settling; then all 8 \
-                            action dims are the agent's"
-                .into(),
-            eps: EPS,
-            substeps: SUBSTEPS,
-            timestep: self.model.timestep(),
-            debug: false,
-            scene: SCENE,
-            paper_state: Some((45, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the cabinet's pose, the three slides, their velocities and the bottom handle's position, and drops joint forces and touch forces")),
-            rlbench_success: ("the bottom drawer moved more than 0.15 m", None),
-        }
+        INFO.task_info(&self.model, EPS)
     }
 
     fn model(&self) -> &Model {
@@ -149,10 +142,8 @@ impl Task for OpenDrawer {
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
-        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
-        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
-        let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
-        super::set_mocap(data, self.cabinet_mocap, [x, y, 0.0], yaw);
+        let place = AREA.draw(rng);
+        place.set_mocap(data, self.cabinet_mocap);
         self.goal_slide = OPEN as f32;
         for (&a, &d) in self.drawer_qpos.iter().zip(&self.drawer_dof) {
             data.qpos_mut()[a] = 0.0;
@@ -160,29 +151,17 @@ impl Task for OpenDrawer {
         }
         self.panda.set_home(data);
         data.forward()?;
-        let handle = data.site_pos(self.handle_site);
-        let (pos_err, rot_err) = self
-            .panda
-            .solve_ik(data, handle, grasp_orientation(yaw), 100)?;
-        if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Placement(format!(
-                "open_drawer: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) for a \
-                 cabinet at ({x}, {y}), yaw {yaw}"
-            )));
-        }
-        let q = self.panda.joint_pos(data);
-        self.panda.set_configuration(data, &q, HANDLE_HALF + 0.003);
-        self.panda.set_gripper_target(data, 0.0);
-        data.forward()?;
-        self.panda.settle(data, SETTLE_ACTIONS)?;
-        data.set_time(0.0);
-        if !self.panda.pads_touch(data, self.handle_geom) {
-            return Err(EnvError::Placement(format!(
-                "open_drawer: pre-grasp failed, the handle of a cabinet at ({x}, {y}), yaw {yaw} \
-                 is not held"
-            )));
-        }
-        Ok(())
+        let cabinet = format!("a cabinet at {place}");
+        let grasp = PreGrasp {
+            task: NAME,
+            pos: data.site_pos(self.handle_site),
+            rot: grasp_orientation(place.yaw),
+            finger: HANDLE_HALF + 0.003,
+            held: self.handle_geom,
+            target_name: &cabinet,
+            held_name: &format!("the handle of {cabinet}"),
+        };
+        grasp.run(&mut self.panda, data)
     }
 
     fn apply_action(&mut self, data: &mut Data, action: &[f64]) -> Result<(), EnvError> {
@@ -190,18 +169,12 @@ impl Task for OpenDrawer {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 16);
+        let mut observation = Vec::with_capacity(INFO.obs_dim());
         self.panda.observe_into(data, &mut observation);
-        let m = self.cabinet_mocap;
-        observation.extend(data.mocap_pos()[3 * m..3 * m + 3].iter().map(|&v| v as f32));
-        observation.extend(
-            data.mocap_quat()[4 * m..4 * m + 4]
-                .iter()
-                .map(|&v| v as f32),
-        );
+        scene::push_mocap_pose(data, self.cabinet_mocap, &mut observation);
         observation.extend(self.drawer_qpos.iter().map(|&a| data.qpos()[a] as f32));
         observation.extend(self.drawer_dof.iter().map(|&a| data.qvel()[a] as f32));
-        observation.extend(super::f32s(&data.site_pos(self.handle_site)));
+        observation.extend(scene::f32s(&data.site_pos(self.handle_site)));
         GoalObs {
             observation,
             achieved_goal: vec![self.bottom(data) as f32],
@@ -222,13 +195,9 @@ impl Task for OpenDrawer {
 /// The task's registry entry.
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |cfg| Ok(Box::new(OpenDrawer::new(cfg)?)),
     oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
 };
-
-fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(OpenDrawer::new(cfg)?))
-}
 
 /// Oracle: keep the grasp orientation and pull straight out of the cabinet at 12 cm/s; the
 /// slide's end stops the drawer.
@@ -242,7 +211,7 @@ struct Oracle {
 impl Oracle {
     fn bind(model: &Model) -> Result<Self, EnvError> {
         Ok(Oracle {
-            cabinet: super::mocap_of(model, CABINET)?,
+            cabinet: scene::mocap_of(model, CABINET)?,
             start_pos: [0.0; 3],
             start_rot: [0.0; 9],
         })
@@ -259,7 +228,7 @@ impl Script for Oracle {
         let data = env.data();
         let r = self.start_rot;
         let p = self.start_pos;
-        let yaw = mocap_yaw(data, self.cabinet);
+        let yaw = scene::mocap_yaw(data, self.cabinet);
         let pull = [-yaw.cos(), -yaw.sin(), 0.0];
         let target = std::array::from_fn(|i| p[i] + 0.22 * pull[i]);
         ctl.move_tcp(data, target, r, 0.12, -1.0)

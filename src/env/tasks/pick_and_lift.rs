@@ -24,12 +24,12 @@
 //! success sphere" (for any eps < 1), and HER relabels with tip positions.
 
 use super::Registered;
-use crate::env::oracle::{Script, TcpController};
-use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::control::{Script, TcpController};
+use crate::env::panda::{self, Panda};
+use crate::env::scene::{self, PandaTaskInfo, PreGrasp, TableArea};
 use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
-use rand::Rng as _;
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 pub const NAME: &str = "pick_and_lift";
@@ -40,16 +40,38 @@ const SPHERE: &str = "success";
 /// The success sphere's radius (RLBench).
 pub const EPS: f64 = 0.04;
 pub const BLOCK_HALF: f64 = 0.025;
-pub const BLOCK_LOW: [f64; 2] = [0.4, -0.2];
-pub const BLOCK_HIGH: [f64; 2] = [0.6, 0.2];
+/// Where a reset puts the block.
+pub const AREA: TableArea = TableArea {
+    low: [0.4, -0.2],
+    high: [0.6, 0.2],
+    yaw: PI,
+};
 /// The success sphere's boundary (RLBench samples it in its own boundary, independently of the
 /// block): a box over the block's area widened by 0.1 m on every side.
 pub const SPHERE_LOW: [f64; 3] = [0.3, -0.3, 0.15];
 pub const SPHERE_HIGH: [f64; 3] = [0.7, 0.3, 0.3];
 /// Height of the TCP above the block centre in the pre-grasp.
 pub const GRASP_HEIGHT: f64 = 0.005;
-/// Settling after the pre-grasp, in control periods (0.3 s).
-pub const SETTLE_ACTIONS: usize = 6;
+
+const INFO: PandaTaskInfo = PandaTaskInfo {
+    name: NAME,
+    scene: SCENE,
+    summary: "lift a block, grasped at the start with the gripper locked closed, into \
+              a success sphere above the table",
+    extra_obs: &[("block_pos", 3), ("block_quat_wxyz", 4), ("held", 1)],
+    goal_dim: 4,
+    success_rule: "phi(s) = [p, held] with held = 1 iff both pads touch the block, p = \
+                   block centre while held and TCP xyz otherwise; g = [sphere centre, \
+                   1]; success when ||phi(s) - g|| <= eps (eps = sphere radius): exactly \
+                   RLBench's 'block grasped and inside the sphere'. action[7] is ignored \
+                   (gripper locked closed)",
+    randomisation: "block uniform in x 0.4..0.6, y -0.2..0.2 m on the table, yaw \
+                    -pi..pi; sphere centre uniform in x 0.3..0.7, y -0.3..0.3, height \
+                    0.15..0.3 m, independent of the block (RLBench's boundary); pre-grasp: IK to 5 mm above the block centre, gripper \
+                    down and normal to a face pair, closed, 0.3 s settling",
+    paper_state: (51, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the block's pose and the held flag, holds the sphere only in the goal, and drops joint forces, touch forces and the distractor blocks (our scene has none)"),
+    rlbench_success: ("the block grasped and inside the success sphere (r 0.04 m)", None),
+};
 
 pub struct PickAndLift {
     model: Model,
@@ -72,7 +94,7 @@ pub fn grasp_yaw(yaw: f64) -> f64 {
 
 impl PickAndLift {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let joint = model.id(ObjType::Joint, BLOCK)?;
         let eps = cfg.eps.unwrap_or(EPS);
@@ -87,7 +109,7 @@ impl PickAndLift {
             block_dof: model.jnt_dofadr(joint),
             block_geom: model.id(ObjType::Geom, "block")?,
             block_mass: model.body_mass(model.id(ObjType::Body, "block")?),
-            sphere_mocap: super::mocap_of(&model, SPHERE)?,
+            sphere_mocap: scene::mocap_of(&model, SPHERE)?,
             model,
             eps,
             goal_held: 1.0,
@@ -109,41 +131,13 @@ impl PickAndLift {
     }
 
     fn sphere(&self, data: &Data) -> [f64; 3] {
-        super::mocap_pos(data, self.sphere_mocap)
+        scene::mocap_pos(data, self.sphere_mocap)
     }
 }
 
 impl Task for PickAndLift {
     fn info(&self) -> TaskInfo {
-        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([("block_pos", 3), ("block_quat_wxyz", 4), ("held", 1)]);
-        TaskInfo {
-            name: NAME,
-            summary: "lift a block, grasped at the start with the gripper locked closed, into \
-                      a success sphere above the table",
-            obs_dim: ROBOT_OBS_DIM + 8,
-            goal_dim: 4,
-            action_dim: ACTION_DIM,
-            observation_layout: layout,
-            success_rule: "phi(s) = [p, held] with held = 1 iff both pads touch the block, p = \
-                           block centre while held and TCP xyz otherwise; g = [sphere centre, \
-                           1]; success when ||phi(s) - g|| <= eps (eps = sphere radius): exactly \
-                           RLBench's 'block grasped and inside the sphere'. action[7] is ignored \
-                           (gripper locked closed)"
-                .into(),
-            randomisation: "block uniform in x 0.4..0.6, y -0.2..0.2 m on the table, yaw \
-                            -pi..pi; sphere centre uniform in x 0.3..0.7, y -0.3..0.3, height \
-                            0.15..0.3 m, independent of the block (RLBench's boundary); pre-grasp: IK to 5 mm above the block centre, gripper \
-                            down and normal to a face pair, closed, 0.3 s settling"
-                .into(),
-            eps: self.eps,
-            substeps: SUBSTEPS,
-            timestep: self.model.timestep(),
-            debug: false,
-            scene: SCENE,
-            paper_state: Some((51, "RLBench's low-dimensional state (the paper does not list it); ours keeps the robot, the block's pose and the held flag, holds the sphere only in the goal, and drops joint forces, touch forces and the distractor blocks (our scene has none)")),
-            rlbench_success: ("the block grasped and inside the success sphere (r 0.04 m)", None),
-        }
+        INFO.task_info(&self.model, self.eps)
     }
 
     fn model(&self) -> &Model {
@@ -155,46 +149,31 @@ impl Task for PickAndLift {
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
-        let x = rng.gen_range(BLOCK_LOW[0]..BLOCK_HIGH[0]);
-        let y = rng.gen_range(BLOCK_LOW[1]..BLOCK_HIGH[1]);
-        let yaw = rng.gen_range(-PI..PI);
-        let sphere: [f64; 3] =
-            std::array::from_fn(|i| rng.gen_range(SPHERE_LOW[i]..SPHERE_HIGH[i]));
-        let m = self.sphere_mocap;
-        data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&sphere);
+        let place = AREA.draw(rng);
+        let sphere = scene::uniform_in_box(rng, &SPHERE_LOW, &SPHERE_HIGH);
+        scene::set_mocap_pos(data, self.sphere_mocap, sphere);
         self.goal_held = 1.0;
 
         // The block at rest on the table.
-        let quat = super::yaw_quat(yaw);
+        let quat = scene::yaw_quat(place.yaw);
         let a = self.block_qpos;
         let qpos = data.qpos_mut();
-        qpos[a..a + 3].copy_from_slice(&[x, y, BLOCK_HALF]);
+        qpos[a..a + 3].copy_from_slice(&[place.x, place.y, BLOCK_HALF]);
         qpos[a + 3..a + 7].copy_from_slice(&quat);
         data.qvel_mut()[self.block_dof..self.block_dof + 6].fill(0.0);
 
         // Pre-grasp: the hand around the block, fingers just open, then close and settle.
         self.panda.set_home(data);
-        let target = [x, y, BLOCK_HALF + GRASP_HEIGHT];
-        let rot = panda::down_orientation(grasp_yaw(yaw));
-        let (pos_err, rot_err) = self.panda.solve_ik(data, target, rot, 100)?;
-        if pos_err > 1e-3 || rot_err > 1e-2 {
-            return Err(EnvError::Placement(format!(
-                "pick_and_lift: pre-grasp IK did not converge ({pos_err} m, {rot_err} rad) \
-                 for a block at ({x}, {y}), yaw {yaw}"
-            )));
-        }
-        let q = self.panda.joint_pos(data);
-        self.panda.set_configuration(data, &q, BLOCK_HALF + 0.002);
-        self.panda.set_gripper_target(data, 0.0);
-        data.forward()?;
-        self.panda.settle(data, SETTLE_ACTIONS)?;
-        data.set_time(0.0);
-        if !self.held(data) {
-            return Err(EnvError::Placement(format!(
-                "pick_and_lift: pre-grasp failed, the block at ({x}, {y}), yaw {yaw} is not held"
-            )));
-        }
-        Ok(())
+        let grasp = PreGrasp {
+            task: NAME,
+            pos: [place.x, place.y, BLOCK_HALF + GRASP_HEIGHT],
+            rot: panda::down_orientation(grasp_yaw(place.yaw)),
+            finger: BLOCK_HALF + 0.002,
+            held: self.block_geom,
+            target_name: &format!("a block at {place}"),
+            held_name: &format!("the block at {place}"),
+        };
+        grasp.run(&mut self.panda, data)
     }
 
     /// The gripper stays locked closed; while the block is held its weight is compensated
@@ -209,12 +188,12 @@ impl Task for PickAndLift {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 8);
+        let mut observation = Vec::with_capacity(INFO.obs_dim());
         self.panda.observe_into(data, &mut observation);
         let block = self.block_pos(data);
-        observation.extend(super::f32s(&block));
-        observation.extend(super::f32s(&self.block_quat(data)));
-        let sphere = super::f32s(&self.sphere(data));
+        observation.extend(scene::f32s(&block));
+        observation.extend(scene::f32s(&self.block_quat(data)));
+        let sphere = scene::f32s(&self.sphere(data));
         let held = self.held(data);
         observation.push(f32::from(u8::from(held)));
         let p = if held {
@@ -222,7 +201,7 @@ impl Task for PickAndLift {
         } else {
             self.panda.tcp_pos(data)
         };
-        let p = super::f32s(&p);
+        let p = scene::f32s(&p);
         GoalObs {
             observation,
             achieved_goal: vec![p[0], p[1], p[2], f32::from(u8::from(held))],
@@ -231,29 +210,23 @@ impl Task for PickAndLift {
     }
 
     fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
-        let m = self.sphere_mocap;
-        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 3].iter_mut().zip(goal) {
-            *dst = f64::from(g);
-        }
+        let sphere = [goal[0], goal[1], goal[2]].map(f64::from);
+        scene::set_mocap_pos(data, self.sphere_mocap, sphere);
         self.goal_held = goal[3];
         Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {
-        self.held(data) && super::distance(&self.block_pos(data), &self.sphere(data)) <= self.eps
+        self.held(data) && scene::distance(&self.block_pos(data), &self.sphere(data)) <= self.eps
     }
 }
 
 /// The task's registry entry.
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |cfg| Ok(Box::new(PickAndLift::new(cfg)?)),
     oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
 };
-
-fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(PickAndLift::new(cfg)?))
-}
 
 /// Oracle: keep the grasp orientation and carry the block to the sphere at 20 cm/s.
 struct Oracle {
@@ -270,7 +243,7 @@ impl Oracle {
     fn bind(model: &Model) -> Result<Self, EnvError> {
         let block = model.id(ObjType::Joint, BLOCK)?;
         Ok(Oracle {
-            sphere: super::mocap_of(model, SPHERE)?,
+            sphere: scene::mocap_of(model, SPHERE)?,
             block: model.jnt_qposadr(block),
             start_rot: [0.0; 9],
             grasp_offset: [0.0; 3],
@@ -288,7 +261,7 @@ impl Script for Oracle {
 
     fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
         let data = env.data();
-        let sphere = super::mocap_pos(data, self.sphere);
+        let sphere = scene::mocap_pos(data, self.sphere);
         let target = std::array::from_fn(|i| sphere[i] - self.grasp_offset[i]);
         ctl.move_tcp(data, target, self.start_rot, 0.2, -1.0)
     }

@@ -5,10 +5,10 @@
 //! Reset: start and target uniform in [-0.4, 0.4]^2, at least 0.15 m apart.
 
 use super::Registered;
-use crate::env::{EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
+use crate::env::scene;
+use crate::env::{EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
-use rand::Rng as _;
 
 pub const NAME: &str = "point_reach";
 const SCENE: &str = "point_reach.xml";
@@ -25,7 +25,7 @@ pub struct PointReach {
 
 impl PointReach {
     pub fn new() -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let site = model.id(ObjType::Site, "point")?;
         let target = model.id(ObjType::Body, "target")?;
         let target_mocap = model
@@ -76,12 +76,7 @@ impl Task for PointReach {
     }
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
-        let mut draw = || {
-            [
-                rng.gen_range(-HALF_EXTENT..HALF_EXTENT),
-                rng.gen_range(-HALF_EXTENT..HALF_EXTENT),
-            ]
-        };
+        let mut draw = || scene::uniform_in_box(rng, &[-HALF_EXTENT; 2], &[HALF_EXTENT; 2]);
         let start = draw();
         let target = loop {
             let t = draw();
@@ -124,10 +119,6 @@ impl Task for PointReach {
 /// The task's registry entry (a debug task: no oracle).
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |_cfg| Ok(Box::new(PointReach::new()?)),
     oracle: None,
 };
-
-fn build(_cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(PointReach::new()?))
-}

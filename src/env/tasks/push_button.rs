@@ -25,12 +25,12 @@
 //!   learnt about reaching a point carries over to reaching the press point.
 
 use super::Registered;
-use crate::env::oracle::{Script, TcpController, MAX_SPEED};
-use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::control::{Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda};
+use crate::env::scene::{self, PandaTaskInfo, TableArea};
 use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
-use rand::Rng as _;
 use std::f64::consts::PI;
 
 pub const NAME: &str = "push_button";
@@ -48,8 +48,29 @@ pub const CAP_TOP: f64 = 0.05;
 pub const PAD_REACH: f64 = 0.012;
 /// The TCP's height above the base at the press point.
 pub const PRESS_POINT_HEIGHT: f64 = CAP_TOP - 0.005 + PAD_REACH;
-pub const BASE_LOW: [f64; 2] = [0.35, -0.25];
-pub const BASE_HIGH: [f64; 2] = [0.6, 0.25];
+/// Where a reset puts the housing.
+pub const AREA: TableArea = TableArea {
+    low: [0.35, -0.25],
+    high: [0.6, 0.25],
+    yaw: PI,
+};
+
+const INFO: PandaTaskInfo = PandaTaskInfo {
+    name: NAME,
+    scene: SCENE,
+    summary: "press a spring-loaded button whose housing is placed on the table with random \
+              position and yaw",
+    extra_obs: &[("button_depth", 1)],
+    goal_dim: 4,
+    success_rule: "phi(s) = [p, f] with f = 0.1 iff button travel > 3 mm (RLBench), else 0; p = \
+                   TCP xyz when not pressed and the press point when pressed; g = [press point, \
+                   0.1] (press point = cap top at rest + 7 mm); success when ||phi(s) - g|| <= \
+                   eps, which is exactly 'pressed' for any eps < 0.1",
+    randomisation: "arm at home, gripper open; housing uniform in x 0.35..0.6, y -0.25..0.25 m \
+                    on the table, yaw uniform in -pi..pi",
+    paper_state: (17, "joint positions 7, tip pose 7 and button position 3; ours adds joint velocities, the finger opening and the button travel, and holds the button position (as the press point) only in the goal, with the pressed flag"),
+    rlbench_success: ("the button's joint moved more than 3 mm", None),
+};
 
 pub struct PushButton {
     model: Model,
@@ -63,9 +84,9 @@ pub struct PushButton {
 
 impl PushButton {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let base_mocap = super::mocap_of(&model, BASE)?;
+        let base_mocap = scene::mocap_of(&model, BASE)?;
         let button = model.id(ObjType::Joint, "button")?;
         let eps = cfg.eps.unwrap_or(EPS);
         if eps as f32 >= PRESSED_FLAG {
@@ -93,45 +114,19 @@ impl PushButton {
 
     /// Centre of the cap top at rest (world).
     pub fn cap_top(data: &Data, base_mocap: usize) -> [f64; 3] {
-        let b = super::mocap_pos(data, base_mocap);
+        let b = scene::mocap_pos(data, base_mocap);
         [b[0], b[1], b[2] + CAP_TOP]
     }
 
     fn press_point(&self, data: &Data) -> [f64; 3] {
-        let b = super::mocap_pos(data, self.base_mocap);
+        let b = scene::mocap_pos(data, self.base_mocap);
         [b[0], b[1], b[2] + PRESS_POINT_HEIGHT]
     }
 }
 
 impl Task for PushButton {
     fn info(&self) -> TaskInfo {
-        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.push(("button_depth", 1));
-        TaskInfo {
-            name: NAME,
-            summary: "press a spring-loaded button whose housing is placed on the table with \
-                      random position and yaw",
-            obs_dim: ROBOT_OBS_DIM + 1,
-            goal_dim: 4,
-            action_dim: ACTION_DIM,
-            observation_layout: layout,
-            success_rule: "phi(s) = [p, f] with f = 0.1 iff button travel > 3 mm (RLBench), \
-                           else 0; p = TCP xyz when not pressed and the press point when \
-                           pressed; g = [press point, 0.1] (press point = cap top at rest + \
-                           7 mm); success when ||phi(s) - g|| <= eps, which is exactly 'pressed' \
-                           for any eps < 0.1"
-                .into(),
-            randomisation: "arm at home, gripper open; housing uniform in x 0.35..0.6, \
-                            y -0.25..0.25 m on the table, yaw uniform in -pi..pi"
-                .into(),
-            eps: self.eps,
-            substeps: SUBSTEPS,
-            timestep: self.model.timestep(),
-            debug: false,
-            scene: SCENE,
-            paper_state: Some((17, "joint positions 7, tip pose 7 and button position 3; ours adds joint velocities, the finger opening and the button travel, and holds the button position (as the press point) only in the goal, with the pressed flag")),
-            rlbench_success: ("the button's joint moved more than 3 mm", None),
-        }
+        INFO.task_info(&self.model, self.eps)
     }
 
     fn model(&self) -> &Model {
@@ -144,10 +139,7 @@ impl Task for PushButton {
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
         self.panda.set_home(data);
-        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
-        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
-        let yaw = rng.gen_range(-PI..PI);
-        super::set_mocap(data, self.base_mocap, [x, y, 0.0], yaw);
+        AREA.draw(rng).set_mocap(data, self.base_mocap);
         self.goal_flag = PRESSED_FLAG;
         self.panda.compensate_gravity(data)?;
         data.forward()?;
@@ -159,15 +151,15 @@ impl Task for PushButton {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 1);
+        let mut observation = Vec::with_capacity(INFO.obs_dim());
         self.panda.observe_into(data, &mut observation);
         observation.push(self.depth(data) as f32);
         let pressed = self.pressed(data);
-        let press_point = super::f32s(&self.press_point(data));
+        let press_point = scene::f32s(&self.press_point(data));
         let p = if pressed {
             press_point
         } else {
-            super::f32s(&self.panda.tcp_pos(data))
+            scene::f32s(&self.panda.tcp_pos(data))
         };
         GoalObs {
             observation,
@@ -183,11 +175,8 @@ impl Task for PushButton {
 
     /// Moves the housing so that its press point is `goal[..3]` (same yaw).
     fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
-        let m = self.base_mocap;
-        let base = &mut data.mocap_pos_mut()[3 * m..3 * m + 3];
-        base[0] = f64::from(goal[0]);
-        base[1] = f64::from(goal[1]);
-        base[2] = f64::from(goal[2]) - PRESS_POINT_HEIGHT;
+        let [x, y, z] = [goal[0], goal[1], goal[2]].map(f64::from);
+        scene::set_mocap_pos(data, self.base_mocap, [x, y, z - PRESS_POINT_HEIGHT]);
         self.goal_flag = goal[3];
         Ok(())
     }
@@ -200,13 +189,9 @@ impl Task for PushButton {
 /// The task's registry entry.
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |cfg| Ok(Box::new(PushButton::new(cfg)?)),
     oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
 };
-
-fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(PushButton::new(cfg)?))
-}
 
 /// Oracle: close the gripper, go 5 cm above the cap, descend at 8 cm/s aiming 8 mm into it.
 struct Oracle {
@@ -217,7 +202,7 @@ struct Oracle {
 impl Oracle {
     fn bind(model: &Model) -> Result<Self, EnvError> {
         Ok(Oracle {
-            base: super::mocap_of(model, BASE)?,
+            base: scene::mocap_of(model, BASE)?,
             pressing: false,
         })
     }

@@ -14,12 +14,12 @@
 //! the success detector follows.
 
 use super::Registered;
-use crate::env::oracle::{Script, TcpController, MAX_SPEED};
-use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::control::{Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda};
+use crate::env::scene::{self, PandaTaskInfo};
 use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model};
 use crate::rng::Rng;
-use rand::Rng as _;
 
 pub const NAME: &str = "reach_target";
 pub const SCENE: &str = "reach_target.xml";
@@ -30,6 +30,21 @@ pub const TARGET_LOW: [f64; 3] = [0.25, -0.3, 0.05];
 pub const TARGET_HIGH: [f64; 3] = [0.6, 0.3, 0.45];
 pub const MIN_START_DISTANCE: f64 = 0.1;
 
+const INFO: PandaTaskInfo = PandaTaskInfo {
+    name: NAME,
+    scene: SCENE,
+    summary: "move the tool centre point to a target sphere placed uniformly in a box \
+              in front of the robot",
+    extra_obs: &[],
+    goal_dim: 3,
+    success_rule: "phi(s) = TCP xyz, g = target centre; success when \
+                   ||phi(s) - g|| <= eps",
+    randomisation: "arm at home, gripper open; target uniform in x 0.25..0.6, \
+                    y -0.3..0.3, z 0.05..0.45 m, at least 0.1 m from the start TCP",
+    paper_state: (17, "joint positions 7, tip pose 7 and target 3; ours adds joint velocities 7 and the finger opening 1 (servo state) and holds the target only in the goal"),
+    rlbench_success: ("the tip inside the target's proximity sensor (a sphere of about 0.025 m radius)", Some("ours: within eps = 0.01 m, the paper's threshold")),
+};
+
 pub struct ReachTarget {
     model: Model,
     panda: Panda,
@@ -39,9 +54,9 @@ pub struct ReachTarget {
 
 impl ReachTarget {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
-        let target_mocap = super::mocap_of(&model, TARGET)?;
+        let target_mocap = scene::mocap_of(&model, TARGET)?;
         Ok(ReachTarget {
             panda,
             target_mocap,
@@ -51,35 +66,13 @@ impl ReachTarget {
     }
 
     fn target(&self, data: &Data) -> [f64; 3] {
-        super::mocap_pos(data, self.target_mocap)
+        scene::mocap_pos(data, self.target_mocap)
     }
 }
 
 impl Task for ReachTarget {
     fn info(&self) -> TaskInfo {
-        let layout = ROBOT_OBS_LAYOUT.to_vec();
-        TaskInfo {
-            name: NAME,
-            summary: "move the tool centre point to a target sphere placed uniformly in a box \
-                      in front of the robot",
-            obs_dim: ROBOT_OBS_DIM,
-            goal_dim: 3,
-            action_dim: ACTION_DIM,
-            observation_layout: layout,
-            success_rule: "phi(s) = TCP xyz, g = target centre; success when \
-                           ||phi(s) - g|| <= eps"
-                .into(),
-            randomisation: "arm at home, gripper open; target uniform in x 0.25..0.6, \
-                            y -0.3..0.3, z 0.05..0.45 m, at least 0.1 m from the start TCP"
-                .into(),
-            eps: self.eps,
-            substeps: SUBSTEPS,
-            timestep: self.model.timestep(),
-            debug: false,
-            scene: SCENE,
-            paper_state: Some((17, "joint positions 7, tip pose 7 and target 3; ours adds joint velocities 7 and the finger opening 1 (servo state) and holds the target only in the goal")),
-            rlbench_success: ("the tip inside the target's proximity sensor (a sphere of about 0.025 m radius)", Some("ours: within eps = 0.01 m, the paper's threshold")),
-        }
+        INFO.task_info(&self.model, self.eps)
     }
 
     fn model(&self) -> &Model {
@@ -95,13 +88,12 @@ impl Task for ReachTarget {
         data.forward()?;
         let start = self.panda.tcp_pos(data);
         let target = loop {
-            let t: [f64; 3] = std::array::from_fn(|i| rng.gen_range(TARGET_LOW[i]..TARGET_HIGH[i]));
-            if super::distance(&t, &start) >= MIN_START_DISTANCE {
+            let t = scene::uniform_in_box(rng, &TARGET_LOW, &TARGET_HIGH);
+            if scene::distance(&t, &start) >= MIN_START_DISTANCE {
                 break t;
             }
         };
-        let m = self.target_mocap;
-        data.mocap_pos_mut()[3 * m..3 * m + 3].copy_from_slice(&target);
+        scene::set_mocap_pos(data, self.target_mocap, target);
         self.panda.compensate_gravity(data)?;
         data.forward()?;
         Ok(())
@@ -112,39 +104,33 @@ impl Task for ReachTarget {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM);
+        let mut observation = Vec::with_capacity(INFO.obs_dim());
         self.panda.observe_into(data, &mut observation);
-        let target = super::f32s(&self.target(data));
+        let target = scene::f32s(&self.target(data));
         GoalObs {
             observation,
-            achieved_goal: super::f32s(&self.panda.tcp_pos(data)).to_vec(),
+            achieved_goal: scene::f32s(&self.panda.tcp_pos(data)).to_vec(),
             desired_goal: target.to_vec(),
         }
     }
 
     fn set_goal(&mut self, data: &mut Data, goal: &[f32]) -> Result<(), EnvError> {
-        let m = self.target_mocap;
-        for (dst, &g) in data.mocap_pos_mut()[3 * m..3 * m + 3].iter_mut().zip(goal) {
-            *dst = f64::from(g);
-        }
+        let target = [goal[0], goal[1], goal[2]].map(f64::from);
+        scene::set_mocap_pos(data, self.target_mocap, target);
         Ok(())
     }
 
     fn detect_success(&self, data: &Data) -> bool {
-        super::distance(&self.panda.tcp_pos(data), &self.target(data)) <= self.eps
+        scene::distance(&self.panda.tcp_pos(data), &self.target(data)) <= self.eps
     }
 }
 
 /// The task's registry entry.
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |cfg| Ok(Box::new(ReachTarget::new(cfg)?)),
     oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
 };
-
-fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(ReachTarget::new(cfg)?))
-}
 
 /// Oracle: straight to the target, gripper pointing down.
 struct Oracle {
@@ -154,7 +140,7 @@ struct Oracle {
 impl Oracle {
     fn bind(model: &Model) -> Result<Self, EnvError> {
         Ok(Oracle {
-            target: super::mocap_of(model, TARGET)?,
+            target: scene::mocap_of(model, TARGET)?,
         })
     }
 }
@@ -162,7 +148,7 @@ impl Oracle {
 impl Script for Oracle {
     fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
         let data = env.data();
-        let target = super::mocap_pos(data, self.target);
+        let target = scene::mocap_pos(data, self.target);
         ctl.move_tcp(data, target, panda::down_orientation(0.0), MAX_SPEED, 1.0)
     }
 }

@@ -17,12 +17,12 @@
 //! stays RLBench's condition.
 
 use super::Registered;
-use crate::env::oracle::{mocap_yaw, Script, TcpController, MAX_SPEED};
-use crate::env::panda::{self, Panda, ACTION_DIM, ROBOT_OBS_DIM, ROBOT_OBS_LAYOUT, SUBSTEPS};
+use crate::env::control::{Script, TcpController, MAX_SPEED};
+use crate::env::panda::{self, Panda};
+use crate::env::scene::{self, PandaTaskInfo, TableArea};
 use crate::env::{Env, EnvConfig, EnvError, GoalObs, GoalSpace, Task, TaskInfo};
 use crate::mujoco::{Data, Model, ObjType};
 use crate::rng::Rng;
-use rand::Rng as _;
 use std::f64::consts::FRAC_PI_2;
 
 pub const NAME: &str = "toilet_seat_down";
@@ -37,13 +37,37 @@ pub const LID_UP: f64 = 1.8;
 pub const LID_TRAVEL: f64 = 1.7;
 /// Lid angle at which its centre of mass is over the hinge (rad).
 pub const BALANCE: f64 = FRAC_PI_2 - 0.0666;
-pub const BASE_LOW: [f64; 2] = [0.45, -0.2];
-pub const BASE_HIGH: [f64; 2] = [0.6, 0.2];
-pub const YAW_RANGE: f64 = FRAC_PI_2;
+/// Where a reset puts the toilet.
+pub const AREA: TableArea = TableArea {
+    low: [0.45, -0.2],
+    high: [0.6, 0.2],
+    yaw: FRAC_PI_2,
+};
 /// The hinge in the toilet frame (m).
 pub const HINGE: [f64; 3] = [-0.09, 0.0, 0.156];
 pub const LID_LENGTH: f64 = 0.18;
 pub const LID_THICKNESS: f64 = 0.012;
+
+const INFO: PandaTaskInfo = PandaTaskInfo {
+    name: NAME,
+    scene: SCENE,
+    summary: "push the raised toilet lid past its balance point so that it falls shut",
+    extra_obs: &[
+        ("toilet_pos", 3),
+        ("toilet_quat_wxyz", 4),
+        ("lid_angle", 1),
+        ("lid_velocity", 1),
+    ],
+    goal_dim: 1,
+    success_rule: "phi(s) = lid hinge angle (0 closed, starts at 1.8 rad), g = 0; success when \
+                   |phi(s) - g| <= eps; at eps = 0.1 this is exactly RLBench's 'hinge moved \
+                   more than 1.7 rad'",
+    randomisation: "arm at home, gripper open; toilet uniform in x 0.45..0.6, y -0.2..0.2 m, \
+                    front turned by a yaw uniform in -pi/2..pi/2 from world +x (RLBench: \
+                    -pi..pi); lid up at 1.8 rad",
+    paper_state: (101, "RLBench's full low-dimensional state; ours keeps the robot, the toilet's pose and the lid's angle and velocity, and drops joint forces, touch forces and the scene's other objects"),
+    rlbench_success: ("the seat hinge moved more than 1.7 rad from its start", None),
+};
 
 pub struct ToiletSeatDown {
     model: Model,
@@ -58,12 +82,12 @@ pub struct ToiletSeatDown {
 
 impl ToiletSeatDown {
     pub fn new(cfg: &EnvConfig) -> Result<Self, EnvError> {
-        let model = super::load_scene(SCENE)?;
+        let model = scene::load_scene(SCENE)?;
         let panda = Panda::new(&model)?.with_gripper(cfg.gripper);
         let lid = model.id(ObjType::Joint, LID)?;
         Ok(ToiletSeatDown {
             panda,
-            toilet_mocap: super::mocap_of(&model, TOILET)?,
+            toilet_mocap: scene::mocap_of(&model, TOILET)?,
             lid_qpos: model.jnt_qposadr(lid),
             lid_dof: model.jnt_dofadr(lid),
             model,
@@ -79,36 +103,7 @@ impl ToiletSeatDown {
 
 impl Task for ToiletSeatDown {
     fn info(&self) -> TaskInfo {
-        let mut layout = ROBOT_OBS_LAYOUT.to_vec();
-        layout.extend([
-            ("toilet_pos", 3),
-            ("toilet_quat_wxyz", 4),
-            ("lid_angle", 1),
-            ("lid_velocity", 1),
-        ]);
-        TaskInfo {
-            name: NAME,
-            summary: "push the raised toilet lid past its balance point so that it falls shut",
-            obs_dim: ROBOT_OBS_DIM + 9,
-            goal_dim: 1,
-            action_dim: ACTION_DIM,
-            observation_layout: layout,
-            success_rule: "phi(s) = lid hinge angle (0 closed, starts at 1.8 rad), g = 0; \
-                           success when |phi(s) - g| <= eps; at eps = 0.1 this is exactly \
-                           RLBench's 'hinge moved more than 1.7 rad'"
-                .into(),
-            randomisation: "arm at home, gripper open; toilet uniform in x 0.45..0.6, \
-                            y -0.2..0.2 m, front turned by a yaw uniform in -pi/2..pi/2 from \
-                            world +x (RLBench: -pi..pi); lid up at 1.8 rad"
-                .into(),
-            eps: self.eps,
-            substeps: SUBSTEPS,
-            timestep: self.model.timestep(),
-            debug: false,
-            scene: SCENE,
-            paper_state: Some((101, "RLBench's full low-dimensional state; ours keeps the robot, the toilet's pose and the lid's angle and velocity, and drops joint forces, touch forces and the scene's other objects")),
-            rlbench_success: ("the seat hinge moved more than 1.7 rad from its start", None),
-        }
+        INFO.task_info(&self.model, self.eps)
     }
 
     fn model(&self) -> &Model {
@@ -121,10 +116,7 @@ impl Task for ToiletSeatDown {
 
     fn reset(&mut self, data: &mut Data, rng: &mut Rng) -> Result<(), EnvError> {
         self.panda.set_home(data);
-        let x = rng.gen_range(BASE_LOW[0]..BASE_HIGH[0]);
-        let y = rng.gen_range(BASE_LOW[1]..BASE_HIGH[1]);
-        let yaw = rng.gen_range(-YAW_RANGE..YAW_RANGE);
-        super::set_mocap(data, self.toilet_mocap, [x, y, 0.0], yaw);
+        AREA.draw(rng).set_mocap(data, self.toilet_mocap);
         data.qpos_mut()[self.lid_qpos] = LID_UP;
         data.qvel_mut()[self.lid_dof] = 0.0;
         self.goal_angle = 0.0;
@@ -138,15 +130,9 @@ impl Task for ToiletSeatDown {
     }
 
     fn observe(&self, data: &Data) -> GoalObs {
-        let mut observation = Vec::with_capacity(ROBOT_OBS_DIM + 9);
+        let mut observation = Vec::with_capacity(INFO.obs_dim());
         self.panda.observe_into(data, &mut observation);
-        let m = self.toilet_mocap;
-        observation.extend(data.mocap_pos()[3 * m..3 * m + 3].iter().map(|&v| v as f32));
-        observation.extend(
-            data.mocap_quat()[4 * m..4 * m + 4]
-                .iter()
-                .map(|&v| v as f32),
-        );
+        scene::push_mocap_pose(data, self.toilet_mocap, &mut observation);
         let angle = self.lid(data) as f32;
         observation.push(angle);
         observation.push(data.qvel()[self.lid_dof] as f32);
@@ -170,13 +156,9 @@ impl Task for ToiletSeatDown {
 /// The task's registry entry.
 pub const REGISTERED: Registered = Registered {
     name: NAME,
-    build,
+    build: |cfg| Ok(Box::new(ToiletSeatDown::new(cfg)?)),
     oracle: Some(|model| Ok(Box::new(Oracle::bind(model)?))),
 };
-
-fn build(cfg: &EnvConfig) -> Result<Box<dyn Task>, EnvError> {
-    Ok(Box::new(ToiletSeatDown::new(cfg)?))
-}
 
 /// Oracle: above and behind the raised lid (seen from its hinge), down, push forward at 15 cm/s
 /// until the lid is 0.3 rad past its balance point, then back off and let it fall.
@@ -191,7 +173,7 @@ impl Oracle {
     fn bind(model: &Model) -> Result<Self, EnvError> {
         let lid = model.id(ObjType::Joint, LID)?;
         Ok(Oracle {
-            toilet: super::mocap_of(model, TOILET)?,
+            toilet: scene::mocap_of(model, TOILET)?,
             lid: model.jnt_qposadr(lid),
             phase: 0,
         })
@@ -206,8 +188,8 @@ impl Script for Oracle {
     fn act(&mut self, ctl: &mut TcpController, env: &Env) -> Result<Vec<f32>, EnvError> {
         let data = env.data();
         let m = self.toilet;
-        let base = super::mocap_pos(data, m);
-        let yaw = mocap_yaw(data, m);
+        let base = scene::mocap_pos(data, m);
+        let yaw = scene::mocap_yaw(data, m);
         let f = [yaw.cos(), yaw.sin()];
         let lid = data.qpos()[self.lid];
         // Where the lid's back face is at the push height, in the toilet's forward coordinate.
