@@ -3,6 +3,125 @@
 use crate::{bench, env};
 use std::process::ExitCode;
 
+/// Speed measurements, reported as ratios measured in one run.
+#[derive(clap::Args)]
+pub struct BenchCommand {
+    #[command(subcommand)]
+    target: BenchTarget,
+}
+
+#[derive(clap::Subcommand)]
+enum BenchTarget {
+    /// A learner's gradient step and FLOP rate against the machine's matmul rate, measured in
+    /// the same run: rbf_dqn at the paper's settings (with its kernels), td3, sac and ppo at
+    /// their defaults.
+    Agent {
+        /// The learner: rbf_dqn, cqn, td3, sac or ppo.
+        learner: String,
+        /// Minimum seconds per measurement.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// td3, sac, ppo: the task whose observation, goal and action sizes the networks get
+        /// (default push_button).
+        #[arg(long)]
+        task: Option<String>,
+        /// rbf_dqn: small networks and batches instead of the paper's settings (a quick check
+        /// that every figure is produced; the goals are for the paper's settings).
+        #[arg(long)]
+        small: bool,
+        /// td3, sac: stable-baselines3's gradient steps/s measured on this machine
+        /// (scripts/bench_sb3.sh measures it and passes it); the bench prints our ratio to it
+        /// beside the goal (>= 1.5x).
+        #[arg(long)]
+        sb3_steps_per_second: Option<f64>,
+        /// rbf_dqn, td3, sac, cqn, decqn or all: the gradient step at the sizes the CPU
+        /// studies run (configs/cpu_study.yaml, CQN and DecQN as configs/long_her.yaml), its
+        /// layer products' share of the f32 matmul rate (goal >= 75%) and alone, and a training
+        /// episode's time split into env, acting, sampling and updates.
+        #[arg(long)]
+        study_sizes: bool,
+    },
+    /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
+    Env {
+        /// Tasks to measure (repeatable); default: every study task.
+        #[arg(long = "task")]
+        tasks: Vec<String>,
+        /// Seconds per task (at least 3 rounds are run).
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+        /// Seed of the episode and its random actions.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Instead: N resets per task over consecutive seeds from --seed (resets/s, retries).
+        #[arg(long, value_name = "N")]
+        resets: Option<u64>,
+    },
+    /// Replay buffer: bytes per transition of every task's layout, and microseconds per
+    /// sampled batch from a full buffer (uniform, PER, PER + HER).
+    Buffer {
+        /// Task whose layout the sampling runs use (default: the first task).
+        #[arg(long)]
+        task: Option<String>,
+        #[arg(long, default_value_t = 500_000)]
+        capacity: usize,
+        #[arg(long, default_value_t = 256)]
+        batch: usize,
+        /// Steps per synthetic episode.
+        #[arg(long, default_value_t = 200)]
+        episode_steps: u64,
+        /// Minimum seconds per timing.
+        #[arg(long, default_value_t = 2.0)]
+        seconds: f64,
+    },
+}
+
+impl BenchCommand {
+    pub fn run(self) -> anyhow::Result<ExitCode> {
+        match self.target {
+            BenchTarget::Agent {
+                learner,
+                seconds,
+                task,
+                small,
+                sb3_steps_per_second,
+                study_sizes,
+            } => bench_agent(
+                &learner,
+                seconds,
+                task,
+                small,
+                sb3_steps_per_second,
+                study_sizes,
+            ),
+            BenchTarget::Env {
+                resets: Some(n),
+                tasks,
+                seed,
+                ..
+            } => bench_resets(tasks, n, seed),
+            BenchTarget::Env {
+                tasks,
+                seconds,
+                seed,
+                resets: None,
+            } => bench_env(tasks, seconds, seed),
+            BenchTarget::Buffer {
+                task,
+                capacity,
+                batch,
+                episode_steps,
+                seconds,
+            } => bench_buffer(&bench::buffer::BufferBench {
+                task,
+                capacity,
+                batch,
+                episode_steps,
+                seconds,
+            }),
+        }
+    }
+}
+
 /// `runner bench agent LEARNER`.
 /// `small`: rbf_dqn at small sizes (a quick check that every figure is produced).
 /// `sb3`: stable-baselines3's gradient steps/s for td3 and sac (the goal's reference).

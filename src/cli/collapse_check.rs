@@ -37,6 +37,32 @@ fn run_folders(root: &Path) -> Result<Vec<PathBuf>> {
     Ok(runs)
 }
 
+/// Replay the collapse warning over finished runs (<folder>/<task>/<variant>/seed<k>):
+/// collapses flagged, how early, and runs flagged that did not collapse, per factor.
+#[derive(clap::Args)]
+pub struct CollapseCheckCommand {
+    /// Sweep folders.
+    #[arg(required = true)]
+    folders: Vec<PathBuf>,
+    /// Loss growth factors to try (repeatable; default 1.5, 2, 3, 5).
+    #[arg(long = "factor")]
+    factors: Vec<f64>,
+}
+
+/// The loss growth factors tried when none is given.
+pub const DEFAULT_FACTORS: [f64; 4] = [1.5, 2.0, 3.0, 5.0];
+
+impl CollapseCheckCommand {
+    pub fn run(&self) -> Result<ExitCode> {
+        let factors = if self.factors.is_empty() {
+            &DEFAULT_FACTORS[..]
+        } else {
+            &self.factors
+        };
+        collapse_check(&self.folders, factors)
+    }
+}
+
 pub fn collapse_check(folders: &[PathBuf], factors: &[f64]) -> Result<ExitCode> {
     emit(&check_text(folders, factors)?)?;
     Ok(ExitCode::SUCCESS)

@@ -1,7 +1,8 @@
-//! The bodies of `runner`'s commands, one file per command; `main.rs` holds only the clap
-//! definition and the dispatch. Each function returns the command's exit code (or an error,
-//! which `main` prints, exiting 1, or 4 when another process holds the run), so tests can
-//! call it in-process as well as through the binary.
+//! `runner`'s commands, one file per command: its clap arguments (a `...Command` struct whose
+//! doc comment is the command's about text) and its body; `main.rs` lists the commands and
+//! dispatches. Each body returns the command's exit code (or an error, which `main` prints,
+//! exiting 1, or 4 when another process holds the run), so tests can call it in-process as
+//! well as through the binary.
 
 pub mod bench;
 pub mod collapse_check;

@@ -6,35 +6,55 @@ use crate::experiment::replay;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// What `runner replay` was asked.
-#[derive(Debug, Clone)]
-pub struct ReplayArgs<'a> {
-    pub run: &'a Path,
-    /// Only saved episode N.
+/// Re-simulate a run's saved episodes and verify them bit for bit; optionally render one.
+/// Exit code 0 when every replayed episode matched.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ReplayCommand {
+    /// The run folder.
+    pub run: PathBuf,
+    /// Replay only saved episode N (see --list).
+    #[arg(long, conflicts_with = "all")]
     pub episode: Option<usize>,
-    /// List the saved episodes instead.
+    /// Replay every saved episode (the default).
+    #[arg(long)]
+    pub all: bool,
+    /// List the saved episodes and exit.
+    #[arg(long)]
     pub list: bool,
-    /// Render the episode (needs `episode`) to this GIF.
+    /// Render the episode (needs --episode) to this GIF, offscreen through EGL.
+    #[arg(long, requires = "episode")]
     pub render: Option<PathBuf>,
     /// Also write each rendered frame as PNG into this folder.
+    #[arg(long, requires = "render")]
     pub frames: Option<PathBuf>,
-    /// Camera to render from (default: the scene's `task` camera).
+    /// Camera to render from (default: the scene's `task` camera, framing the task; others:
+    /// `overview`).
+    #[arg(long, requires = "render")]
     pub camera: Option<String>,
     /// Replay even if the MJCF files changed since the run.
+    #[arg(long)]
     pub force: bool,
 }
 
+impl ReplayCommand {
+    pub fn run(self) -> anyhow::Result<ExitCode> {
+        replay(self)
+    }
+}
+
 /// Exit code 0 when every replayed episode matched, 1 otherwise.
-pub fn replay(a: ReplayArgs) -> anyhow::Result<ExitCode> {
-    let ReplayArgs {
-        run: run_dir,
+pub fn replay(a: ReplayCommand) -> anyhow::Result<ExitCode> {
+    let ReplayCommand {
+        run,
         episode,
+        all: _,
         list,
         render,
         frames,
         camera,
         force,
     } = a;
+    let run_dir: &Path = &run;
     if list {
         let (_, eps) = replay::open(run_dir, true)?;
         let mut text = String::new();

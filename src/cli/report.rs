@@ -4,6 +4,26 @@ use crate::experiment::{report, sweep};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+/// Turn a sweep folder into curves with 95% intervals, tables and figures (in <folder>/report/).
+#[derive(clap::Args)]
+pub struct ReportCommand {
+    /// The sweep's output folder (it holds sweep.yaml).
+    folder: PathBuf,
+    /// Bootstrap resamples for the aggregate statistics' intervals (default: the sweep
+    /// file's report.resamples, else 10000).
+    #[arg(long)]
+    resamples: Option<usize>,
+    /// Seed of the bootstrap (default: the sweep file's report.bootstrap_seed, else 0).
+    #[arg(long)]
+    bootstrap_seed: Option<u64>,
+}
+
+impl ReportCommand {
+    pub fn run(&self) -> anyhow::Result<ExitCode> {
+        report(&self.folder, self.resamples, self.bootstrap_seed)
+    }
+}
+
 /// `runner report`: prints where the summary is.
 pub fn report(
     folder: &Path,

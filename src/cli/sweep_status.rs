@@ -3,8 +3,21 @@
 
 use super::emit;
 use crate::experiment::{slurm, status, sweep};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+
+/// Per-run state of a sweep folder.
+#[derive(clap::Args)]
+pub struct SweepStatusCommand {
+    /// The sweep's output folder.
+    folder: PathBuf,
+}
+
+impl SweepStatusCommand {
+    pub fn run(&self) -> anyhow::Result<ExitCode> {
+        sweep_status(&self.folder)
+    }
+}
 
 pub fn sweep_status(folder: &Path) -> anyhow::Result<ExitCode> {
     let sweep = sweep::Sweep::load(&folder.join("sweep.yaml"), Some(folder))?;

@@ -2,10 +2,47 @@
 
 use crate::experiment::run;
 use crate::system;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// What `runner train` was asked.
+/// Train one run from its folder (holding run.yaml) or a run spec file; resumes from the
+/// folder's checkpoint if there is one. Exit code 0: done, 3: stopped with a checkpoint,
+/// 4: busy (another process holds the run folder), 1: failed.
+#[derive(clap::Args)]
+pub struct TrainCommand {
+    /// Run folder, or a run spec YAML file (its folder becomes the run folder).
+    path: PathBuf,
+    /// Run folder to use for a spec file elsewhere.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Stop with a checkpoint after this training episode.
+    #[arg(long)]
+    until: Option<u64>,
+    /// LibTorch intra-op threads (default 1, or $PANDA_RL_TORCH_THREADS).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// Start over at episode 0 when the folder holds logs but no checkpoint (deletes them).
+    #[arg(long)]
+    restart: bool,
+}
+
+impl TrainCommand {
+    pub fn run(&self) -> anyhow::Result<ExitCode> {
+        train(&TrainArgs {
+            path: &self.path,
+            out: self.out.as_deref(),
+            until: self.until,
+            threads: self.threads,
+            quiet: self.quiet,
+            restart: self.restart,
+        })
+    }
+}
+
+/// What `runner train` was asked, borrowed (for calling it in-process).
 #[derive(Debug, Clone)]
 pub struct TrainArgs<'a> {
     /// Run folder, or a run spec YAML file.
