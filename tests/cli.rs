@@ -305,10 +305,10 @@ fn train_out_puts_the_run_in_the_given_folder() {
     }
     // The folder holds the spec it ran, and the spec file is untouched.
     assert_eq!(std::fs::read_to_string(&spec).unwrap(), SPEC);
-    let ran = panda_rl::experiment::config::RunSpec::load(&out.join("run.yaml")).unwrap();
+    let ran = panda_rl::experiment::spec::RunSpec::load(&out.join("run.yaml")).unwrap();
     assert_eq!(
         ran,
-        panda_rl::experiment::config::RunSpec::load(&spec).unwrap()
+        panda_rl::experiment::spec::RunSpec::load(&spec).unwrap()
     );
     // The same run trained in its own folder writes the same logs.
     let alone = scratch("cli_train_out_alone");

@@ -6,7 +6,7 @@ mod common;
 
 use common::*;
 use panda_rl::env::{Env, EnvConfig};
-use panda_rl::experiment::config::RunSpec;
+use panda_rl::experiment::spec::RunSpec;
 use panda_rl::experiment::sweep::Sweep;
 use std::path::Path;
 

@@ -9,7 +9,7 @@
 mod common;
 
 use common::*;
-use panda_rl::experiment::config::RunSpec;
+use panda_rl::experiment::spec::RunSpec;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};

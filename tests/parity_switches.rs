@@ -11,7 +11,7 @@ use panda_rl::buffer::{
 };
 use panda_rl::env::oracle::Oracle;
 use panda_rl::env::{Env, EnvConfig, GoalSpace, Reward};
-use panda_rl::experiment::config::RunSpec;
+use panda_rl::experiment::spec::RunSpec;
 use panda_rl::rng;
 use rand::Rng as _;
 

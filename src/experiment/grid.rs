@@ -7,7 +7,7 @@
 //! last key varying fastest. A grid key may not also be set in the variant's `hyperparameters`
 //! (one place per value).
 
-use super::config::is_safe_name;
+use super::spec::is_safe_name;
 use serde_yaml::{Mapping, Value};
 
 /// The most combinations one variant's grid may expand into.

@@ -2,7 +2,6 @@
 //! in [`crate::store`]).
 
 pub mod collapse;
-pub mod config;
 pub mod figure;
 pub mod grid;
 pub mod monitor;
@@ -13,6 +12,7 @@ pub mod rliable;
 pub mod run;
 pub mod sb3;
 pub mod slurm;
+pub mod spec;
 pub mod stats;
 pub mod status;
 pub mod survival;

@@ -4,7 +4,7 @@
 //! TensorBoard pointed at a sweep folder draws every variant's seeds in each task's charts.
 
 use super::collapse::{CollapseWatch, Warning};
-use super::config::RunSpec;
+use super::spec::RunSpec;
 use crate::store::csv::read_csv;
 use crate::store::files::present;
 use crate::store::run_folder::RunDir;

@@ -1,7 +1,7 @@
 //! `runner replay <run folder>`: re-simulates saved episodes from their initial state with their
 //! actions, on the MJCF the run used, and checks every step's state digest.
 
-use super::config::RunSpec;
+use super::spec::RunSpec;
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::env::Env;
 use crate::store::episodes::{read_episodes, SavedEpisode};

@@ -2,8 +2,8 @@
 //! [`crate::store::run_folder`]). Results are appended and flushed as they happen; checkpoints are atomic and record how long each log was,
 //! so a resumed run cuts the logs back and continues exactly as if it had never stopped.
 
-use super::config::RunSpec;
 use super::monitor::{Monitor, TrainScalars};
+use super::spec::RunSpec;
 use crate::agent::{self, Agent, BuildContext, Dims, UpdateStats};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::env::Env;

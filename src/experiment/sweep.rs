@@ -1,7 +1,10 @@
 //! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
-use super::config::{is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec, SpecError};
+use super::spec::{
+    default_checkpoint_every, is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec, SpecError,
+};
+use crate::env::default_max_steps;
 use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
@@ -12,9 +15,9 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct VariantSpec {
     pub algorithm: String,
-    /// `sb3`: stable-baselines3's learner instead of ours (see `config::Implementation`).
+    /// `sb3`: stable-baselines3's learner instead of ours (see `spec::Implementation`).
     #[serde(default)]
-    pub implementation: super::config::Implementation,
+    pub implementation: super::spec::Implementation,
     #[serde(default)]
     pub hyperparameters: Option<serde_yaml::Value>,
     /// Hyperparameter key -> values: one variant per combination (see `grid.rs`).
@@ -69,9 +72,6 @@ pub enum Seeds {
     List(Vec<u64>),
 }
 
-use super::config::default_checkpoint_every;
-use crate::env::default_max_steps;
-
 /// The sweep file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -100,7 +100,7 @@ pub struct SweepSpec {
     pub save_episodes: SaveEpisodesSpec,
     /// TensorBoard files and the collapse warning, for every run.
     #[serde(default)]
-    pub monitor: super::config::MonitorSpec,
+    pub monitor: super::spec::MonitorSpec,
     /// Overrides per task name.
     #[serde(default)]
     pub task_settings: std::collections::BTreeMap<String, TaskSettings>,

@@ -126,10 +126,10 @@ pub fn preflight() -> Result<Check> {
 }
 
 /// Whether any of `specs` trains with SB3.
-pub fn any_sb3<'a>(specs: impl IntoIterator<Item = &'a super::config::RunSpec>) -> bool {
+pub fn any_sb3<'a>(specs: impl IntoIterator<Item = &'a super::spec::RunSpec>) -> bool {
     specs
         .into_iter()
-        .any(|s| s.implementation == super::config::Implementation::Sb3)
+        .any(|s| s.implementation == super::spec::Implementation::Sb3)
 }
 
 /// Trains the run in `dir` with the implementation its spec names: ours
@@ -139,9 +139,9 @@ pub fn train_any(
     opts: &super::run::TrainOptions,
 ) -> Result<super::run::Outcome> {
     let rd = crate::store::run_folder::RunDir::new(dir);
-    let spec = super::config::RunSpec::load(&rd.spec())?;
+    let spec = super::spec::RunSpec::load(&rd.spec())?;
     match spec.implementation {
-        super::config::Implementation::PandaRl => super::run::train(dir, opts),
-        super::config::Implementation::Sb3 => train(dir, opts),
+        super::spec::Implementation::PandaRl => super::run::train(dir, opts),
+        super::spec::Implementation::Sb3 => train(dir, opts),
     }
 }

@@ -2,8 +2,8 @@
 
 use super::{keys, python, require_python, INSTALL, PROTOCOL};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
-use crate::experiment::config::RunSpec;
 use crate::experiment::run::{Outcome, TrainOptions};
+use crate::experiment::spec::RunSpec;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::fault;

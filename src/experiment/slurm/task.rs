@@ -2,8 +2,8 @@
 //! through the sweep file and trained as `runner train` trains it.
 
 use super::ledger::sweep_digest;
-use crate::experiment::config::RunSpec;
 use crate::experiment::run;
+use crate::experiment::spec::RunSpec;
 use crate::experiment::sweep::{GridRun, Sweep};
 use crate::store::run_folder::RunDir;
 use anyhow::{bail, Context, Result};

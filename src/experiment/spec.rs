@@ -1,6 +1,6 @@
 //! The run spec: everything one training run needs, complete and saved beside its results.
 
-use crate::env::EnvConfig;
+use crate::env::{default_max_steps, EnvConfig};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -62,8 +62,6 @@ impl Default for SaveEpisodesSpec {
         }
     }
 }
-
-use crate::env::default_max_steps;
 
 /// Watching a run while it trains: TensorBoard event files and the collapse warning.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
