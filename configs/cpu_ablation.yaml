@@ -23,82 +23,47 @@ max_steps: 100
 eval: {every: 20, episodes: 10}
 checkpoint_every: 50
 save_episodes: {train_every: 100, eval: true}
-# Every variant spells out the same learner (serde_yaml has no YAML merge keys); only buffer differs.
+# Every variant is the same learner (merged from rbf_dqn's anchor `&learner`); only buffer differs.
 variants:
   rbf_dqn:
     algorithm: rbf_dqn
     hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
+      <<: &learner
+        num_centroids: 100
+        beta: 1.0
+        lr: 3.0e-4
+        lr_location: 3.0e-5
+        value_hidden: [256, 256]
+        location_hidden: [256]
+        updates_per_episode: 60
+        batch_size: 128
+        learning_starts: 1000
+        gamma: 0.95
+        double_q: true
+        exploration: gaussian
+        noise_std: 0.2
       buffer:
         capacity: 200000
   rbf_dqn_her:
     algorithm: rbf_dqn
     hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
+      <<: *learner
       buffer:
         capacity: 200000
-        her: {strategy: final_future, k: 4}
+        her: &her {strategy: final_future, k: 4}
   rbf_dqn_per:
     algorithm: rbf_dqn
     hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
+      <<: *learner
       buffer:
         capacity: 200000
-        per: {alpha: 0.1, beta0: 0.4, beta_schedule: authors_linspace, beta_steps: 10, apply_is_weights: false}
+        per: &per {alpha: 0.1, beta0: 0.4, beta_schedule: authors_linspace, beta_steps: 10, apply_is_weights: false}
   rbf_dqn_her_per:
     algorithm: rbf_dqn
     hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
+      <<: *learner
       buffer:
         capacity: 200000
-        her: {strategy: final_future, k: 4}
-        per: {alpha: 0.1, beta0: 0.4, beta_schedule: authors_linspace, beta_steps: 10, apply_is_weights: false}
+        her: *her
+        per: *per
 report: {threshold: 0.8, baseline: rbf_dqn, window: 5, resamples: 10000, bootstrap_seed: 0}

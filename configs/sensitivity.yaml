@@ -27,128 +27,49 @@ max_steps: 100
 eval: {every: 20, episodes: 10}
 checkpoint_every: 50
 save_episodes: {train_every: 100, eval: true}
-# Each variant spells out base's learner (serde_yaml has no YAML merge keys) minus its grid keys.
+# Each variant is base's learner (merged from base's anchors: `&rbf` without beta and the two
+# learning rates, `&base` with them) minus its grid keys.
 variants:
   base:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
+    hyperparameters: &base
+      <<: &rbf
+        num_centroids: 100
+        value_hidden: [256, 256]
+        location_hidden: [256]
+        updates_per_episode: 60
+        batch_size: 128
+        learning_starts: 1000
+        gamma: 0.95
+        double_q: true
+        exploration: gaussian
+        noise_std: 0.2
+        buffer: {capacity: 200000, her: {strategy: future, k: 4}}
       beta: 1.0
       lr: 3.0e-4
       lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
   goal_copy:
     algorithm: rbf_dqn
     goal_in_observation: true
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: *base
   huber:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: *base
     grid: {loss: [huber]}
   clip:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: *base
     grid: {max_grad_norm: [1.0, 10.0]}
   tau:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: *base
     grid: {tau: [0.001, 0.02]}
   beta:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      lr: 3.0e-4
-      lr_location: 3.0e-5
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: {<<: *rbf, lr: 3.0e-4, lr_location: 3.0e-5}
     grid: {beta: [0.3, 3.0]}
   lr:
     algorithm: rbf_dqn
-    hyperparameters:
-      num_centroids: 100
-      beta: 1.0
-      value_hidden: [256, 256]
-      location_hidden: [256]
-      updates_per_episode: 60
-      batch_size: 128
-      learning_starts: 1000
-      gamma: 0.95
-      double_q: true
-      exploration: gaussian
-      noise_std: 0.2
-      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+    hyperparameters: {<<: *rbf, beta: 1.0}
     grid: {lr: [1.0e-4, 3.0e-5], lr_location: [1.0e-5, 3.0e-6]}
 report: {threshold: 0.8, baseline: base, window: 5, resamples: 10000, bootstrap_seed: 0}

@@ -190,3 +190,85 @@ fn the_ablation_and_sensitivity_studies_have_the_planned_runs() {
     assert_eq!(huber["loss"].as_str(), Some("huber"));
     assert_eq!(huber["lr"], b.hyperparameters["lr"]);
 }
+
+/// A sweep file that repeats a learner block, and the same file with anchors and merge keys.
+const EXPANDED: &str = "name: m\nout: OUT\ntasks: [point_reach]\nseeds: 2\nepisodes: 10\nmax_steps: 10\nvariants:\n  a:\n    algorithm: rbf_dqn\n    hyperparameters:\n      num_centroids: 10\n      lr: 1.0e-4\n      buffer: {capacity: 1000}\n  b:\n    algorithm: rbf_dqn\n    goal_in_observation: true\n    hyperparameters:\n      num_centroids: 10\n      lr: 3.0e-4\n      buffer: {capacity: 1000}\n  c:\n    algorithm: rbf_dqn\n    hyperparameters:\n      num_centroids: 10\n      buffer: {capacity: 1000}\n    grid: {lr: [1.0e-4, 3.0e-4]}\n";
+const MERGED: &str = "name: m\nout: OUT\ntasks: [point_reach]\nseeds: 2\nepisodes: 10\nmax_steps: 10\nvariants:\n  a: &a\n    algorithm: rbf_dqn\n    hyperparameters:\n      <<: &shared\n        num_centroids: 10\n        buffer: {capacity: 1000}\n      lr: 1.0e-4\n  b:\n    <<: *a\n    goal_in_observation: true\n    hyperparameters: {<<: *shared, lr: 3.0e-4}\n  c:\n    algorithm: rbf_dqn\n    hyperparameters: *shared\n    grid: {lr: [1.0e-4, 3.0e-4]}\n";
+
+fn parsed(text: &str) -> Result<Sweep, String> {
+    let p = Path::new("m.yaml");
+    Sweep::parse(text, "m.yaml", p, Some(Path::new("/nonexistent/out"))).map_err(|e| e.to_string())
+}
+
+#[test]
+fn merge_keys_expand_to_the_same_runs_as_the_repeated_blocks() {
+    let (expanded, merged) = (parsed(EXPANDED).unwrap(), parsed(MERGED).unwrap());
+    assert_eq!(merged.variants, ["a", "b", "c__lr_1e-4", "c__lr_3e-4"]);
+    assert_eq!(merged.variants, expanded.variants);
+    assert_eq!(merged.origins, expanded.origins);
+    assert_eq!(merged.runs, expanded.runs);
+    let b = merged.runs.iter().find(|r| r.spec.variant == "b").unwrap();
+    assert!(b.spec.goal_in_observation);
+    assert_eq!(b.spec.hyperparameters["lr"].as_f64(), Some(3e-4));
+    assert_eq!(b.spec.hyperparameters["num_centroids"].as_u64(), Some(10));
+}
+
+#[test]
+fn a_key_written_beside_a_merge_wins_before_or_after_it() {
+    let base = "name: m\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  a:\n    algorithm: rbf_dqn\n    hyperparameters: &hp {lr: 1.0e-4, beta: 2.0}\n";
+    for b in [
+        "  b:\n    algorithm: rbf_dqn\n    hyperparameters:\n      <<: *hp\n      beta: 3.0\n",
+        "  b:\n    algorithm: rbf_dqn\n    hyperparameters:\n      beta: 3.0\n      <<: *hp\n",
+    ] {
+        let sw = parsed(&format!("{base}{b}")).unwrap();
+        let hp = &sw.runs[1].spec.hyperparameters;
+        assert_eq!(
+            (hp["beta"].as_f64(), hp["lr"].as_f64()),
+            (Some(3.0), Some(1e-4))
+        );
+        assert_eq!(sw.runs[0].spec.hyperparameters["beta"].as_f64(), Some(2.0));
+    }
+}
+
+#[test]
+fn errors_in_merged_files_name_the_key_and_its_line() {
+    let head = "name: m\nout: OUT\ntasks: [point_reach]\nseeds: 1\nepisodes: 10\nvariants:\n  a: {algorithm: random}\n";
+    // The unknown key came through the merge: its line is in the anchored block (line 9).
+    let e = parsed(&format!(
+        "{head}eval: &ev\n  every: 2\n  episodes: 3\nsave_episodes:\n  <<: *ev\n  eval: true\n"
+    ))
+    .unwrap_err();
+    assert_eq!(
+        e,
+        "m.yaml: save_episodes: unknown field `every`, expected `train_every` or `eval` at line 9 column 3"
+    );
+    // A wrong type beside a merge: its own line.
+    let e = parsed(&format!(
+        "{head}eval: &ev\n  every: 2\nreport:\n  <<: {{}}\n  window: big\n"
+    ))
+    .unwrap_err();
+    assert!(
+        e.starts_with("m.yaml: report.window: invalid type: string \"big\", expected usize at line 12 column 3"),
+        "{e}"
+    );
+    // The same errors in a file without merge keys read as serde_yaml words them.
+    let e = parsed(&format!("{head}report:\n  window: big\n")).unwrap_err();
+    assert_eq!(
+        e,
+        "m.yaml: report.window: invalid type: string \"big\", expected usize at line 9 column 11"
+    );
+    // A merge of something other than a mapping.
+    for (value, kind) in [
+        ("3", "a number"),
+        ("[*ev, 1]", "a list holding something other than mappings"),
+    ] {
+        let e = parsed(&format!(
+            "{head}eval: &ev\n  every: 2\nsave_episodes:\n  <<: {value}\n"
+        ))
+        .unwrap_err();
+        assert_eq!(
+            e,
+            format!("m.yaml: save_episodes.<<: a merge key takes an anchored mapping or a list of them (`<<: *defaults`, `<<: [*a, *b]`), not {kind} at line 11 column 3")
+        );
+    }
+}

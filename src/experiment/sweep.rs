@@ -1,14 +1,19 @@
 //! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
-use super::spec::{
-    default_checkpoint_every, is_safe_name, EvalSpec, RunSpec, SaveEpisodesSpec, SpecError,
-};
+use super::spec::{default_checkpoint_every, EvalSpec, RunSpec, SaveEpisodesSpec};
 use crate::env::default_max_steps;
 use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+mod expand;
+mod merge;
+
+use expand::{
+    check_name_and_tasks, check_report, check_variant_names, expand_variants, grid_runs, seed_list,
+};
 
 /// One algorithm variant: an algorithm with hyperparameter overrides.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -197,252 +202,19 @@ impl Sweep {
         source: &Path,
         out_override: Option<&Path>,
     ) -> Result<Sweep> {
-        let spec: SweepSpec =
-            serde_yaml::from_str(text).map_err(|e| anyhow::anyhow!("{shown}: {e}"))?;
-        if spec.name.is_empty() {
-            return Err(err(shown, "name", "must not be empty"));
-        }
-        if spec.tasks.is_empty() {
-            return Err(err(shown, "tasks", "list at least one task"));
-        }
-        for (i, t) in spec.tasks.iter().enumerate() {
-            if !crate::env::tasks::NAMES.contains(&t.as_str()) {
-                return Err(err(
-                    shown,
-                    &format!("tasks[{i}]"),
-                    format!(
-                        "unknown task '{t}' (valid tasks: {})",
-                        crate::env::tasks::NAMES.join(", ")
-                    ),
-                ));
-            }
-            if spec.tasks[..i].contains(t) {
-                return Err(err(
-                    shown,
-                    &format!("tasks[{i}]"),
-                    format!("'{t}' is listed twice"),
-                ));
-            }
-        }
-        for name in spec.task_settings.keys() {
-            if !spec.tasks.contains(name) {
-                return Err(err(
-                    shown,
-                    &format!("task_settings.{name}"),
-                    "names a task that is not in `tasks`",
-                ));
-            }
-        }
-        const MAX_SEEDS: u64 = 10_000;
-        let seeds: Vec<u64> = match &spec.seeds {
-            Seeds::Count(n) if *n > MAX_SEEDS => {
-                return Err(err(
-                    shown,
-                    "seeds",
-                    format!("{n} seeds is more than {MAX_SEEDS}: list them if you mean it"),
-                ))
-            }
-            Seeds::Count(n) => (0..*n).collect(),
-            Seeds::List(v) => v.clone(),
-        };
-        if seeds.is_empty() {
-            return Err(err(shown, "seeds", "give at least one seed"));
-        }
-        for (i, s) in seeds.iter().enumerate() {
-            if seeds[..i].contains(s) {
-                return Err(err(shown, "seeds", format!("seed {s} is listed twice")));
-            }
-        }
-        if spec.variants.is_empty() {
-            return Err(err(shown, "variants", "define at least one variant"));
-        }
-        let mut variants: Vec<(String, VariantSpec)> = Vec::new();
-        let mut origins: std::collections::BTreeMap<String, GridOrigin> = Default::default();
-        for (k, v) in &spec.variants {
-            let name = k
-                .as_str()
-                .ok_or_else(|| err(shown, "variants", "variant names must be strings"))?
-                .to_string();
-            if !is_safe_name(&name) {
-                return Err(err(
-                    shown,
-                    &format!("variants.{name}"),
-                    "a variant name must be letters, digits, '_', '-' or '.' (it names a folder)",
-                ));
-            }
-            let vs: VariantSpec = serde_yaml::from_value(v.clone())
-                .map_err(|e| err(shown, &format!("variants.{name}"), e))?;
-            let Some(grid) = &vs.grid else {
-                variants.push((name, vs));
-                continue;
-            };
-            let combos = super::grid::expand(&name, vs.hyperparameters.as_ref(), grid)
-                .map_err(|(key, m)| err(shown, &format!("variants.{name}.{key}"), m))?;
-            let keys: Vec<String> = grid
-                .keys()
-                .filter_map(|k| k.as_str().map(str::to_string))
-                .collect();
-            for c in combos {
-                origins.insert(
-                    c.name.clone(),
-                    GridOrigin {
-                        variant: name.clone(),
-                        keys: keys.clone(),
-                    },
-                );
-                variants.push((
-                    c.name,
-                    VariantSpec {
-                        algorithm: vs.algorithm.clone(),
-                        implementation: vs.implementation,
-                        hyperparameters: Some(c.hyperparameters),
-                        grid: None,
-                        goal_in_observation: vs.goal_in_observation,
-                        reward: vs.reward,
-                        success_ends_episode: vs.success_ends_episode,
-                        achieved_goal_in_observation: vs.achieved_goal_in_observation,
-                    },
-                ));
-            }
-        }
-        for (i, (name, _)) in variants.iter().enumerate() {
-            if variants[..i].iter().any(|(n, _)| n == name) {
-                let from = origins.get(name).map_or_else(
-                    || format!("variants.{name}"),
-                    |o| format!("variants.{}.grid", o.variant),
-                );
-                return Err(err(
-                    shown,
-                    &from,
-                    format!("makes a variant named '{name}', which another variant already has"),
-                ));
-            }
-        }
-        let r = &spec.report;
-        if !(r.threshold > 0.0 && r.threshold <= 1.0) {
-            return Err(err(shown, "report.threshold", "must be in (0, 1]"));
-        }
-        if super::stats::Threshold::exact(r.threshold).is_none() {
-            return Err(err(
-                shown,
-                "report.threshold",
-                "must have at most 6 decimals (the report compares it exactly)",
-            ));
-        }
-        if r.window == 0 {
-            return Err(err(shown, "report.window", "must be at least 1"));
-        }
-        if !(1..=MAX_RESAMPLES).contains(&r.resamples) {
-            return Err(err(
-                shown,
-                "report.resamples",
-                format!("must be between 1 and {MAX_RESAMPLES}"),
-            ));
-        }
-        if let Some(b) = &r.baseline {
-            if !variants.iter().any(|(n, _)| n == b) {
-                return Err(err(
-                    shown,
-                    "report.baseline",
-                    match variants
-                        .iter()
-                        .find(|(n, _)| origins.get(n).is_some_and(|o| &o.variant == b))
-                    {
-                        Some((first, _)) => format!(
-                            "'{b}' has a grid: name one of its combinations, e.g. '{first}'"
-                        ),
-                        None => format!("'{b}' is not a variant"),
-                    },
-                ));
-            }
-        }
+        let spec: SweepSpec = merge::read(text, shown)?;
+        check_name_and_tasks(&spec, shown)?;
+        let seeds = seed_list(&spec.seeds, shown)?;
+        let (variants, origins) = expand_variants(&spec.variants, shown)?;
+        check_variant_names(&variants, &origins, shown)?;
+        check_report(&spec.report, &variants, &origins, shown)?;
         let out = out_override
             .map(Path::to_path_buf)
             .unwrap_or_else(|| spec.out.clone());
         if out.as_os_str().is_empty() {
             return Err(err(shown, "out", "must name a folder"));
         }
-
-        let mut runs = Vec::new();
-        for task in &spec.tasks {
-            let ts = spec.task_settings.get(task).cloned().unwrap_or_default();
-            for (vname, v) in &variants {
-                for &seed in &seeds {
-                    let rs = RunSpec {
-                        task: task.clone(),
-                        variant: vname.clone(),
-                        algorithm: v.algorithm.clone(),
-                        implementation: v.implementation,
-                        seed,
-                        episodes: ts.episodes.unwrap_or(spec.episodes),
-                        max_steps: ts.max_steps.unwrap_or(spec.max_steps),
-                        eps: ts.eps.or(spec.eps),
-                        gripper: ts.gripper.or(spec.gripper).unwrap_or_default(),
-                        goal_in_observation: v.goal_in_observation,
-                        reward: v.reward,
-                        success_ends_episode: v.success_ends_episode,
-                        achieved_goal_in_observation: v.achieved_goal_in_observation,
-                        eval: spec.eval.clone(),
-                        checkpoint_every: spec.checkpoint_every,
-                        save_episodes: spec.save_episodes.clone(),
-                        monitor: spec.monitor.clone(),
-                        hyperparameters: v
-                            .hyperparameters
-                            .clone()
-                            .unwrap_or(serde_yaml::Value::Mapping(Default::default())),
-                    };
-                    let rs = rs.resolve(shown).map_err(|e| {
-                        // Point at the sweep key the value came from.
-                        let (key, message) = match e {
-                            SpecError::Invalid {
-                                key: Some(key),
-                                message,
-                                ..
-                            } => (key, message),
-                            e => return anyhow::Error::new(e),
-                        };
-                        let key = key.as_str();
-                        let rest = format!("{key}: {message}");
-                        let from_task = match key {
-                            "max_steps" => ts.max_steps.is_some(),
-                            "eps" => ts.eps.is_some(),
-                            "episodes" => ts.episodes.is_some(),
-                            _ => false,
-                        };
-                        let origin = origins.get(vname);
-                        let grid_key = origin.and_then(|o| {
-                            o.keys.iter().find(|k| {
-                                let full = format!("hyperparameters.{k}");
-                                key == full || key.starts_with(&format!("{full}."))
-                            })
-                        });
-                        if let (Some(o), Some(k)) = (origin, grid_key) {
-                            anyhow::anyhow!(
-                                "{shown}: variants.{}.grid.{k}: {message} (in {vname})",
-                                o.variant
-                            )
-                        } else if let Some(o) = origin {
-                            anyhow::anyhow!("{shown}: variants.{}.{rest} (in {vname})", o.variant)
-                        } else if key.starts_with("hyperparameters")
-                            || key == "algorithm"
-                            || key == "implementation"
-                        {
-                            anyhow::anyhow!("{shown}: variants.{vname}.{rest}")
-                        } else if from_task {
-                            anyhow::anyhow!("{shown}: task_settings.{task}.{rest}")
-                        } else {
-                            anyhow::anyhow!("{shown}: {rest}")
-                        }
-                    })?;
-                    let dir = out.join(task).join(vname).join(format!("seed{seed}"));
-                    runs.push(GridRun {
-                        index: runs.len(),
-                        spec: rs,
-                        dir,
-                    });
-                }
-            }
-        }
+        let runs = grid_runs(&spec, &variants, &origins, &seeds, &out, shown)?;
         Ok(Sweep {
             spec,
             source: source.to_path_buf(),
