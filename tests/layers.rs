@@ -143,3 +143,170 @@ fn source_files_stay_under_the_limit() {
         long.join("\n")
     );
 }
+
+/// Longest function body a source file under src/ may hold, in lines (signature to closing brace).
+const MAX_FUNCTION_LINES: usize = 100;
+
+/// `text` with comments, strings and character literals blanked (newlines kept), so that the
+/// braces left are the code's.
+fn code_only(text: &str) -> String {
+    let chars: Vec<char> = text.chars().collect();
+    let mut out = String::with_capacity(text.len());
+    let mut i = 0;
+    let blank = |c: char| if c == '\n' { '\n' } else { ' ' };
+    while i < chars.len() {
+        let c = chars[i];
+        let next = chars.get(i + 1).copied();
+        if c == '/' && next == Some('/') {
+            while i < chars.len() && chars[i] != '\n' {
+                out.push(' ');
+                i += 1;
+            }
+        } else if c == '/' && next == Some('*') {
+            while i < chars.len() && !(chars[i] == '*' && chars.get(i + 1) == Some(&'/')) {
+                out.push(blank(chars[i]));
+                i += 1;
+            }
+            out.push_str("  ");
+            i += 2;
+        } else if c == 'r' && (next == Some('"') || next == Some('#')) {
+            // A raw string: r"..." or r#"..."#.
+            let hashes = chars[i + 1..].iter().take_while(|&&h| h == '#').count();
+            if chars.get(i + 1 + hashes) != Some(&'"') {
+                out.push(c);
+                i += 1;
+                continue;
+            }
+            let close: Vec<char> = std::iter::once('"')
+                .chain("#".repeat(hashes).chars())
+                .collect();
+            i += 2 + hashes;
+            out.push_str(&" ".repeat(2 + hashes));
+            while i < chars.len() && !chars[i..].starts_with(&close) {
+                out.push(blank(chars[i]));
+                i += 1;
+            }
+            out.push_str(&" ".repeat(close.len()));
+            i += close.len();
+        } else if c == '"' {
+            out.push(' ');
+            i += 1;
+            while i < chars.len() && chars[i] != '"' {
+                if chars[i] == '\\' {
+                    out.push(' ');
+                    i += 1;
+                }
+                if i < chars.len() {
+                    out.push(blank(chars[i]));
+                    i += 1;
+                }
+            }
+            out.push(' ');
+            i += 1;
+        } else if c == '\'' && (chars.get(i + 2) == Some(&'\'') || next == Some('\\')) {
+            // A character literal ('{', '\n', '\''); a lifetime ('a) has no closing quote.
+            let len = if next == Some('\\') {
+                chars[i + 2..]
+                    .iter()
+                    .position(|&q| q == '\'')
+                    .map_or(1, |p| p + 3)
+            } else {
+                3
+            };
+            out.push_str(&" ".repeat(len));
+            i += len;
+        } else {
+            out.push(c);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// Every function with a body in `text`: (first line, name, lines from `fn` to its closing brace).
+fn function_lengths(text: &str) -> Vec<(usize, String, usize)> {
+    let code = code_only(text);
+    let bytes = code.as_bytes();
+    let mut found = Vec::new();
+    let mut at = 0;
+    while let Some(pos) = code[at..].find("fn ") {
+        let start = at + pos;
+        at = start + 3;
+        let before = start.checked_sub(1).map(|b| bytes[b]);
+        if before.is_some_and(|b| b.is_ascii_alphanumeric() || b == b'_') {
+            continue;
+        }
+        let name: String = code[at..]
+            .trim_start()
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect();
+        if name.is_empty() {
+            continue;
+        }
+        let Some(open) = code[at..].find(['{', ';']).map(|p| at + p) else {
+            break;
+        };
+        if bytes[open] == b';' {
+            continue;
+        }
+        let mut depth = 0usize;
+        let mut close = open;
+        for (i, b) in bytes.iter().enumerate().skip(open) {
+            match b {
+                b'{' => depth += 1,
+                b'}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        close = i;
+                        break;
+                    }
+                }
+                _ => {}
+            }
+        }
+        let line = code[..start].matches('\n').count() + 1;
+        let lines = code[start..=close].matches('\n').count() + 1;
+        found.push((line, name, lines));
+    }
+    found
+}
+
+#[test]
+fn functions_stay_under_the_limit() {
+    let mut files = Vec::new();
+    rust_files(&root().join("src"), &mut files);
+    files.sort();
+    let mut long = Vec::new();
+    for file in &files {
+        let text = fs::read_to_string(file).unwrap();
+        let rel = file.strip_prefix(root()).unwrap().display().to_string();
+        for (line, name, lines) in function_lengths(&text) {
+            if lines > MAX_FUNCTION_LINES {
+                long.push(format!("{rel}:{line} {name}, {lines} lines"));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions of more than {MAX_FUNCTION_LINES} lines:\n{}",
+        long.join("\n")
+    );
+}
+
+#[test]
+fn the_checker_sees_a_long_function() {
+    let body = "    let x = 1;\n".repeat(MAX_FUNCTION_LINES);
+    let text = format!(
+        "/// fn fake() {{\nfn short() -> char {{ '{{' }}\nconst S: &str = \"}}\";\n\
+         pub(crate) fn long<'a>(s: &'a str) {{\n    let t = r#\"{{\"#;\n{body}}}\n\
+         trait T {{\n    fn declared(&self);\n}}\n"
+    );
+    assert_eq!(
+        function_lengths(&text),
+        [
+            (2, "short".to_string(), 1),
+            (4, "long".to_string(), MAX_FUNCTION_LINES + 3)
+        ]
+    );
+}
