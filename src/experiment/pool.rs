@@ -199,111 +199,184 @@ fn kill_group(child: &Child) {
 
 /// Runs every unfinished run of the sweep; returns one report per grid run, in grid order.
 pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
-    let draw = if opts.progress {
-        ProgressDrawTarget::stderr()
-    } else {
-        ProgressDrawTarget::hidden()
-    };
-    let multi = MultiProgress::with_draw_target(draw);
-    let attended = opts.progress && !multi.is_hidden();
-    let overall = multi.add(ProgressBar::new(sweep.runs.len() as u64));
-    overall.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30.green/white}] {pos}/{len} runs  {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    overall.set_prefix(sweep.spec.name.clone());
-    let line_style = ProgressStyle::with_template("  {prefix:<40} {msg}").expect("valid template");
-
-    let mut reports: Vec<Option<RunReport>> = vec![None; sweep.runs.len()];
-    let mut queue: std::collections::VecDeque<GridRun> = Default::default();
-    for r in &sweep.runs {
-        if Sweep::is_finished(r) {
-            reports[r.index] = Some(report(r, RunOutcome::Skipped));
-            overall.inc(1);
+    let mut pool = Local::new(sweep, opts);
+    pool.skip_finished();
+    pool.log_start();
+    loop {
+        pool.notice_hangup();
+        let stopping = opts.stop.load(Ordering::SeqCst);
+        if stopping {
+            pool.stop_runs();
         } else {
-            queue.push_back(r.clone());
+            pool.start_runs();
+        }
+        if pool.active.is_empty() && (pool.queue.is_empty() || stopping) {
+            break;
+        }
+        pool.collect_exits()?;
+        pool.poll_status();
+        pool.log_progress();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    Ok(pool.finish())
+}
+
+/// A local sweep under way: its display, the runs waiting and running, the reports so far.
+struct Local<'a> {
+    sweep: &'a Sweep,
+    opts: &'a PoolOptions,
+    multi: MultiProgress,
+    attended: bool,
+    overall: ProgressBar,
+    line_style: ProgressStyle,
+    reports: Vec<Option<RunReport>>,
+    queue: std::collections::VecDeque<GridRun>,
+    active: Vec<Active>,
+    /// Without a terminal every line goes to stderr (the log) with the time since the start.
+    logging: bool,
+    started: Instant,
+    last_log: Instant,
+    last_poll: Instant,
+}
+
+impl<'a> Local<'a> {
+    /// The display: one bar for the sweep, one line per running run.
+    fn new(sweep: &'a Sweep, opts: &'a PoolOptions) -> Local<'a> {
+        let draw = if opts.progress {
+            ProgressDrawTarget::stderr()
+        } else {
+            ProgressDrawTarget::hidden()
+        };
+        let multi = MultiProgress::with_draw_target(draw);
+        let attended = opts.progress && !multi.is_hidden();
+        let overall = multi.add(ProgressBar::new(sweep.runs.len() as u64));
+        overall.set_style(
+            ProgressStyle::with_template("{prefix} [{bar:30.green/white}] {pos}/{len} runs  {msg}")
+                .expect("valid template")
+                .progress_chars("=> "),
+        );
+        overall.set_prefix(sweep.spec.name.clone());
+        let line_style =
+            ProgressStyle::with_template("  {prefix:<40} {msg}").expect("valid template");
+        let now = Instant::now();
+        Local {
+            sweep,
+            opts,
+            multi,
+            attended,
+            overall,
+            line_style,
+            reports: vec![None; sweep.runs.len()],
+            queue: Default::default(),
+            active: Vec::new(),
+            logging: opts.unattended,
+            started: now,
+            last_log: now,
+            last_poll: now - Duration::from_secs(10),
         }
     }
-    let skipped = ended(&reports);
-    if skipped > 0 {
-        overall.set_message(format!("{skipped} already finished"));
+
+    /// Queues the unfinished runs; the finished ones are reported as skipped.
+    fn skip_finished(&mut self) {
+        for r in &self.sweep.runs {
+            if Sweep::is_finished(r) {
+                self.reports[r.index] = Some(report(r, RunOutcome::Skipped));
+                self.overall.inc(1);
+            } else {
+                self.queue.push_back(r.clone());
+            }
+        }
+        let skipped = ended(&self.reports);
+        if skipped > 0 {
+            self.overall
+                .set_message(format!("{skipped} already finished"));
+        }
+        self.started = Instant::now();
     }
-    // Without a terminal every line goes to stderr (the log) with the time since the start.
-    let logging = std::cell::Cell::new(opts.unattended);
-    let started = Instant::now();
-    let plain = || logging.get() || !attended;
-    let say = |line: String| {
+
+    fn plain(&self) -> bool {
+        self.logging || !self.attended
+    }
+
+    fn say(&self, line: String) {
         use std::io::Write;
-        if logging.get() {
-            let t = fmt_duration(started.elapsed().as_secs_f64());
+        if self.logging {
+            let t = fmt_duration(self.started.elapsed().as_secs_f64());
             let _ = writeln!(std::io::stderr(), "[+{t}] {line}");
-        } else if attended {
-            multi.suspend(|| {
+        } else if self.attended {
+            self.multi.suspend(|| {
                 let _ = writeln!(std::io::stderr(), "{line}");
             });
-        } else if opts.progress {
+        } else if self.opts.progress {
             let _ = writeln!(std::io::stderr(), "{line}");
         }
-    };
-    if logging.get() {
-        say(format!(
-            "sweep {} without a terminal: {} runs, {} already finished, {} at a time",
-            sweep.spec.name,
-            sweep.runs.len(),
-            ended(&reports),
-            opts.jobs.max(1)
-        ));
     }
-    let mut last_log = Instant::now();
 
-    let mut active: Vec<Active> = Vec::new();
-    let mut last_poll = Instant::now() - Duration::from_secs(10);
-    loop {
-        if !logging.get() && opts.hangup.load(Ordering::SeqCst) {
-            // The terminal is gone: no display, and stdout/stderr go to the log (if it cannot
-            // be opened there is no one left to tell; the runs go on either way).
-            multi.set_draw_target(ProgressDrawTarget::hidden());
-            let _ = redirect_output(&opts.log);
-            logging.set(true);
-            say(format!(
-                "the terminal hung up (SIGHUP): sweep {} carries on without its display; \
-                 progress and the final summary are logged here ({} of {} runs finished)",
-                sweep.spec.name,
-                ended(&reports),
-                sweep.runs.len()
+    fn log_start(&mut self) {
+        if self.logging {
+            self.say(format!(
+                "sweep {} without a terminal: {} runs, {} already finished, {} at a time",
+                self.sweep.spec.name,
+                self.sweep.runs.len(),
+                ended(&self.reports),
+                self.opts.jobs.max(1)
             ));
         }
-        let stopping = opts.stop.load(Ordering::SeqCst);
-        while !stopping && active.len() < opts.jobs.max(1) {
-            let Some(run) = queue.pop_front() else { break };
-            let child = match spawn(opts, &run) {
+        self.last_log = Instant::now();
+        self.last_poll = Instant::now() - Duration::from_secs(10);
+    }
+
+    /// SIGHUP: the terminal is gone, so no display, and stdout/stderr go to the log (if it
+    /// cannot be opened there is no one left to tell; the runs go on either way).
+    fn notice_hangup(&mut self) {
+        if self.logging || !self.opts.hangup.load(Ordering::SeqCst) {
+            return;
+        }
+        self.multi.set_draw_target(ProgressDrawTarget::hidden());
+        let _ = redirect_output(&self.opts.log);
+        self.logging = true;
+        self.say(format!(
+            "the terminal hung up (SIGHUP): sweep {} carries on without its display; \
+             progress and the final summary are logged here ({} of {} runs finished)",
+            self.sweep.spec.name,
+            ended(&self.reports),
+            self.sweep.runs.len()
+        ));
+    }
+
+    /// Starts queued runs up to `jobs` at a time.
+    fn start_runs(&mut self) {
+        while self.active.len() < self.opts.jobs.max(1) {
+            let Some(run) = self.queue.pop_front() else {
+                break;
+            };
+            let child = match spawn(self.opts, &run) {
                 Ok(c) => c,
                 Err(e) => {
                     let log = RunDir::new(&run.dir).log();
-                    say(format!("failed to start {}: {e:#}", run.dir.display()));
-                    reports[run.index] = Some(report(
+                    self.say(format!("failed to start {}: {e:#}", run.dir.display()));
+                    self.reports[run.index] = Some(report(
                         &run,
                         RunOutcome::Failed {
                             reason: format!("{e:#}"),
                             log,
                         },
                     ));
-                    overall.inc(1);
+                    self.overall.inc(1);
                     continue;
                 }
             };
-            let bar = multi.add(ProgressBar::new_spinner());
-            bar.set_style(line_style.clone());
+            let bar = self.multi.add(ProgressBar::new_spinner());
+            bar.set_style(self.line_style.clone());
             bar.set_prefix(format!(
                 "{} {} seed{}",
                 run.spec.task, run.spec.variant, run.spec.seed
             ));
             bar.set_message(describe(&None, run.spec.episodes));
-            if plain() {
-                say(format!("started {}", run.dir.display()));
+            if self.plain() {
+                self.say(format!("started {}", run.dir.display()));
             }
-            active.push(Active {
+            self.active.push(Active {
                 run,
                 child,
                 bar,
@@ -311,109 +384,132 @@ pub fn run_local(sweep: &Sweep, opts: &PoolOptions) -> Result<Vec<RunReport>> {
                 killed: false,
             });
         }
-        if stopping {
-            for a in active.iter_mut().filter(|a| a.signalled.is_none()) {
-                if let Err(e) = request_stop(&a.child) {
-                    // It may have just exited; it is collected below either way.
-                    say(format!("warning: {e:#}"));
-                }
-                a.signalled = Some(Instant::now());
+    }
+
+    /// Asks every running run to stop (SIGTERM), and kills those past the grace period.
+    fn stop_runs(&mut self) {
+        for i in 0..self.active.len() {
+            if self.active[i].signalled.is_some() {
+                continue;
             }
-            for a in active.iter_mut() {
-                let overdue = a.signalled.is_some_and(|t| t.elapsed() >= opts.grace);
-                if overdue && !a.killed {
-                    say(format!(
-                        "{} did not stop within {} s of SIGTERM: killing it (its last checkpoint stands)",
-                        a.run.dir.display(),
-                        opts.grace.as_secs_f64()
-                    ));
-                    kill_group(&a.child);
-                    a.killed = true;
-                }
+            if let Err(e) = request_stop(&self.active[i].child) {
+                // It may have just exited; it is collected below either way.
+                self.say(format!("warning: {e:#}"));
+            }
+            self.active[i].signalled = Some(Instant::now());
+        }
+        let grace = self.opts.grace;
+        for i in 0..self.active.len() {
+            let a = &self.active[i];
+            let overdue = a.signalled.is_some_and(|t| t.elapsed() >= grace);
+            if overdue && !a.killed {
+                self.say(format!(
+                    "{} did not stop within {} s of SIGTERM: killing it (its last checkpoint stands)",
+                    a.run.dir.display(),
+                    grace.as_secs_f64()
+                ));
+                kill_group(&a.child);
+                self.active[i].killed = true;
             }
         }
-        if active.is_empty() && (queue.is_empty() || stopping) {
-            break;
-        }
+    }
+
+    /// Reports the runs that exited.
+    fn collect_exits(&mut self) -> Result<()> {
         let mut i = 0;
-        while i < active.len() {
-            if let Some(exit) = active[i].child.try_wait()? {
-                let a = active.swap_remove(i);
-                let rd = RunDir::new(&a.run.dir);
-                let outcome = match exit.code() {
-                    None if a.killed => RunOutcome::Killed { grace: opts.grace },
-                    Some(0) => RunOutcome::Done,
-                    Some(3) => RunOutcome::Stopped,
-                    Some(c) if c == i32::from(crate::store::lock::BUSY_EXIT_CODE) => {
-                        RunOutcome::Busy {
-                            holder: failure_reason(&rd, u32::MAX)
-                                .unwrap_or_else(|| "another process".into()),
-                        }
-                    }
-                    code => RunOutcome::Failed {
-                        reason: failure_reason(&rd, a.child.id()).unwrap_or_else(|| match code {
-                            Some(c) => format!("exit code {c}"),
-                            None => "killed by a signal".into(),
-                        }),
-                        log: rd.log(),
-                    },
-                };
+        while i < self.active.len() {
+            if let Some(exit) = self.active[i].child.try_wait()? {
+                let a = self.active.swap_remove(i);
+                let outcome = outcome(&a, exit, self.opts.grace);
                 match &outcome {
-                    RunOutcome::Failed { reason, log } => say(format!(
+                    RunOutcome::Failed { reason, log } => self.say(format!(
                         "FAILED {}: {reason} (log: {})",
                         a.run.dir.display(),
                         log.display()
                     )),
-                    o if plain() => say(format!("{:?}: {}", o, a.run.dir.display())),
+                    o if self.plain() => self.say(format!("{:?}: {}", o, a.run.dir.display())),
                     _ => {}
                 }
                 a.bar.finish_and_clear();
-                multi.remove(&a.bar);
-                overall.inc(1);
-                reports[a.run.index] = Some(report(&a.run, outcome));
+                self.multi.remove(&a.bar);
+                self.overall.inc(1);
+                self.reports[a.run.index] = Some(report(&a.run, outcome));
             } else {
                 i += 1;
             }
         }
-        if last_poll.elapsed() >= Duration::from_millis(500) {
-            last_poll = Instant::now();
-            for a in &active {
+        Ok(())
+    }
+
+    /// Each running run's line shows its status file, twice a second.
+    fn poll_status(&mut self) {
+        if self.last_poll.elapsed() >= Duration::from_millis(500) {
+            self.last_poll = Instant::now();
+            for a in &self.active {
                 let s = Status::read(&RunDir::new(&a.run.dir).status());
                 a.bar.set_message(describe(&s, a.run.spec.episodes));
                 a.bar.tick();
             }
         }
-        if logging.get() && last_log.elapsed() >= LOG_EVERY {
-            last_log = Instant::now();
-            let mut line = format!(
-                "progress: {} of {} runs ended",
-                ended(&reports),
-                sweep.runs.len()
-            );
-            for a in &active {
-                let s = Status::read(&RunDir::new(&a.run.dir).status());
-                line.push_str(&format!(
-                    "\n    {} {} seed{}: {}",
-                    a.run.spec.task,
-                    a.run.spec.variant,
-                    a.run.spec.seed,
-                    describe(&s, a.run.spec.episodes)
-                ));
-            }
-            say(line);
-        }
-        std::thread::sleep(Duration::from_millis(100));
     }
-    overall.finish();
-    Ok(sweep
-        .runs
-        .iter()
-        .map(|r| {
-            reports[r.index]
-                .clone()
-                .unwrap_or_else(|| report(r, RunOutcome::NotStarted))
-        })
-        .collect())
+
+    /// Without a terminal: a progress line per running run every LOG_EVERY.
+    fn log_progress(&mut self) {
+        if !(self.logging && self.last_log.elapsed() >= LOG_EVERY) {
+            return;
+        }
+        self.last_log = Instant::now();
+        let mut line = format!(
+            "progress: {} of {} runs ended",
+            ended(&self.reports),
+            self.sweep.runs.len()
+        );
+        for a in &self.active {
+            let s = Status::read(&RunDir::new(&a.run.dir).status());
+            line.push_str(&format!(
+                "\n    {} {} seed{}: {}",
+                a.run.spec.task,
+                a.run.spec.variant,
+                a.run.spec.seed,
+                describe(&s, a.run.spec.episodes)
+            ));
+        }
+        self.say(line);
+    }
+
+    /// One report per grid run, in grid order (runs never started: not started).
+    fn finish(self) -> Vec<RunReport> {
+        self.overall.finish();
+        self.sweep
+            .runs
+            .iter()
+            .map(|r| {
+                self.reports[r.index]
+                    .clone()
+                    .unwrap_or_else(|| report(r, RunOutcome::NotStarted))
+            })
+            .collect()
+    }
+}
+
+/// How a run that exited ended.
+fn outcome(a: &Active, exit: std::process::ExitStatus, grace: Duration) -> RunOutcome {
+    let rd = RunDir::new(&a.run.dir);
+    match exit.code() {
+        None if a.killed => RunOutcome::Killed { grace },
+        Some(0) => RunOutcome::Done,
+        Some(3) => RunOutcome::Stopped,
+        Some(c) if c == i32::from(crate::store::lock::BUSY_EXIT_CODE) => RunOutcome::Busy {
+            holder: failure_reason(&rd, u32::MAX).unwrap_or_else(|| "another process".into()),
+        },
+        code => RunOutcome::Failed {
+            reason: failure_reason(&rd, a.child.id()).unwrap_or_else(|| match code {
+                Some(c) => format!("exit code {c}"),
+                None => "killed by a signal".into(),
+            }),
+            log: rd.log(),
+        },
+    }
 }
 
 /// The table printed at the end of a sweep.

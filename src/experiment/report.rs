@@ -7,8 +7,7 @@
 //! successes are at least threshold x its summed episodes.
 
 use super::rliable::{self, Interval};
-use super::stats::{mean_ci, rolling_mean, MeanCi, Threshold};
-use super::survival::Observation;
+use super::stats::{rolling_mean, MeanCi, Threshold};
 use super::sweep::Sweep;
 use crate::store::csv::read_csv_whole_rows;
 use crate::store::run_folder::RunDir;
@@ -17,8 +16,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 mod files;
+mod summary;
 mod time_to_event;
 pub use files::write;
+use summary::{curve, read_runs, set_ratios, summarise};
 use time_to_event::time_to_event;
 pub use time_to_event::TimeToEvent;
 
@@ -290,31 +291,7 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
         .baseline
         .clone()
         .unwrap_or_else(|| sweep.variants[0].clone());
-    let mut runs = Vec::new();
-    for r in &sweep.runs {
-        // A run that cannot be read is left out with its reason; the others are reported.
-        let data = read_run(
-            &r.dir,
-            (&r.spec.task, &r.spec.variant, r.spec.seed),
-            r.spec.episodes,
-            r.spec.eval.episodes,
-        )
-        .unwrap_or_else(|e| RunData {
-            task: r.spec.task.clone(),
-            variant: r.spec.variant.clone(),
-            seed: r.spec.seed,
-            budget: r.spec.episodes,
-            evals: Vec::new(),
-            successes: Vec::new(),
-            eval_episodes: r.spec.eval.episodes,
-            episodes_done: 0,
-            env_steps: 0,
-            wall_seconds: 0.0,
-            losses: Vec::new(),
-            notes: vec![format!("{}: left out: {e:#}", r.dir.display())],
-        });
-        runs.push(data);
-    }
+    let runs = read_runs(sweep);
     let mut curves = BTreeMap::new();
     let mut summaries = Vec::new();
     for task in &sweep.spec.tasks {
@@ -323,80 +300,11 @@ pub fn build(sweep: &Sweep) -> Result<Report> {
                 .iter()
                 .filter(|r| &r.task == task && &r.variant == variant && !r.evals.is_empty())
                 .collect();
-            let smoothed: Vec<BTreeMap<u64, f64>> = seeds
-                .iter()
-                .map(|r| r.smoothed(window).into_iter().collect())
-                .collect();
-            let grid: std::collections::BTreeSet<u64> =
-                smoothed.iter().flat_map(|m| m.keys().copied()).collect();
-            let curve: Vec<CurvePoint> = grid
-                .iter()
-                .map(|&episode| {
-                    let vals: Vec<f64> = smoothed
-                        .iter()
-                        .filter_map(|m| m.get(&episode).copied())
-                        .collect();
-                    CurvePoint {
-                        episode,
-                        ci: mean_ci(&vals),
-                    }
-                })
-                .collect();
-            curves.insert((task.clone(), variant.clone()), curve);
-
-            let (seeds, unfinished): (Vec<&RunData>, Vec<&RunData>) =
-                seeds.into_iter().partition(|r| r.finished());
-            let finals: Vec<f64> = seeds.iter().map(|r| final_score(r, window)).collect();
-            let smooth: Vec<Vec<(u64, u64, u64)>> =
-                seeds.iter().map(|r| r.window_counts(window)).collect();
-            let reach: Vec<(u64, bool)> = smooth
-                .iter()
-                .filter_map(|c| first_reach(c, exact))
-                .collect();
-            let to_threshold = mean_ci(&reach.iter().map(|r| r.0 as f64).collect::<Vec<_>>());
-            let falls: Vec<f64> = smooth.iter().map(|c| largest_fall(c)).collect();
-            let sps: Vec<f64> = seeds
-                .iter()
-                .filter(|r| r.wall_seconds > 0.0)
-                .map(|r| r.env_steps as f64 / r.wall_seconds)
-                .collect();
-            let wall: Vec<f64> = seeds.iter().map(|r| r.wall_seconds).collect();
-            summaries.push(Summary {
-                task: task.clone(),
-                variant: variant.clone(),
-                seeds: seeds.len(),
-                unfinished: unfinished.len(),
-                final_success: mean_ci(&finals),
-                to_threshold,
-                reached: reach.iter().filter(|r| r.1).count(),
-                fall: mean_ci(&falls),
-                worst_fall: falls.iter().copied().fold(f64::NAN, f64::max),
-                ratio_to_baseline: f64::NAN,
-                steps_per_second: mean_ci(&sps).mean,
-                wall_hours: mean_ci(&wall).mean / 3600.0,
-                time_to_event: TimeToEvent::of(
-                    reach
-                        .iter()
-                        .map(|&(episode, reached)| Observation { episode, reached })
-                        .collect(),
-                ),
-            });
+            curves.insert((task.clone(), variant.clone()), curve(&seeds, window));
+            summaries.push(summarise(task, variant, seeds, window, exact));
         }
     }
-    let all_reached = |s: &Summary| s.seeds > 0 && s.reached == s.seeds;
-    for i in 0..summaries.len() {
-        let base = summaries
-            .iter()
-            .find(|s| s.task == summaries[i].task && s.variant == baseline)
-            .filter(|s| all_reached(s))
-            .map(|s| s.to_threshold.mean)
-            .unwrap_or(f64::NAN);
-        summaries[i].ratio_to_baseline = if all_reached(&summaries[i]) {
-            summaries[i].to_threshold.mean / base
-        } else {
-            f64::NAN
-        };
-    }
+    set_ratios(&mut summaries, &baseline);
     let mixed_budgets = time_to_event(
         &mut summaries,
         &runs,
@@ -468,7 +376,7 @@ pub fn aggregate(
     for variant in variants {
         let mine = scores(variant);
         let matrix: Vec<Vec<f64>> = mine.iter().map(|(_, xs)| xs.clone()).collect();
-        let rng = |what: &str| crate::rng::stream(seed, &format!("{what}/{variant}"), 0);
+        let rng = |what: &str| stat_rng(seed, what, variant);
         let (values, profile) = if matrix.is_empty() {
             (Vec::new(), Vec::new())
         } else {
@@ -487,49 +395,9 @@ pub fn aggregate(
         let improvement = if variant == baseline {
             None
         } else {
-            let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = mine
-                .iter()
-                .filter_map(|(t, xs)| {
-                    base_scores
-                        .iter()
-                        .find(|(b, _)| b == t)
-                        .map(|(_, ys)| (xs.clone(), ys.clone()))
-                })
-                .unzip();
-            (!x.is_empty()).then(|| {
-                let n = x.len();
-                let i = rliable::bootstrap_pair(
-                    &x,
-                    &y,
-                    resamples,
-                    &mut rng("improvement"),
-                    rliable::probability_of_improvement,
-                );
-                (i, n)
-            })
+            improvement(&mine, &base_scores, resamples, seed, variant)
         };
-        // The IQM curve: at each evaluation episode, every run's smoothed success there.
-        let mut at: BTreeMap<u64, BTreeMap<&str, Vec<f64>>> = BTreeMap::new();
-        for r in runs.iter().filter(|r| &r.variant == variant) {
-            for (e, v) in r.smoothed(window) {
-                at.entry(e)
-                    .or_default()
-                    .entry(r.task.as_str())
-                    .or_default()
-                    .push(v);
-            }
-        }
-        let iqm_curve = at
-            .into_iter()
-            .map(|(episode, per_task)| {
-                let m: Vec<Vec<f64>> = per_task.into_values().collect();
-                let n = m.iter().map(Vec::len).sum();
-                let i = rliable::bootstrap(&m, resamples, &mut rng("iqm_curve"), |m| {
-                    vec![rliable::iqm(m)]
-                })[0];
-                (episode, n, m.len(), i)
-            })
-            .collect();
+        let iqm_curve = iqm_curve(runs, variant, window, resamples, seed);
         out.push(VariantAggregates {
             variant: variant.clone(),
             runs: matrix.iter().map(Vec::len).sum(),
@@ -546,6 +414,73 @@ pub fn aggregate(
         taus,
         variants: out,
     }
+}
+
+/// The bootstrap stream of one statistic of one variant.
+fn stat_rng(seed: u64, what: &str, variant: &str) -> crate::rng::Rng {
+    crate::rng::stream(seed, &format!("{what}/{variant}"), 0)
+}
+
+/// P(`mine` > the baseline's scores) over the tasks both have, and how many (None: none).
+fn improvement(
+    mine: &[(String, Vec<f64>)],
+    base_scores: &[(String, Vec<f64>)],
+    resamples: usize,
+    seed: u64,
+    variant: &str,
+) -> Option<(Interval, usize)> {
+    let rng = |what: &str| stat_rng(seed, what, variant);
+    let (x, y): (Vec<Vec<f64>>, Vec<Vec<f64>>) = mine
+        .iter()
+        .filter_map(|(t, xs)| {
+            base_scores
+                .iter()
+                .find(|(b, _)| b == t)
+                .map(|(_, ys)| (xs.clone(), ys.clone()))
+        })
+        .unzip();
+    (!x.is_empty()).then(|| {
+        let n = x.len();
+        let i = rliable::bootstrap_pair(
+            &x,
+            &y,
+            resamples,
+            &mut rng("improvement"),
+            rliable::probability_of_improvement,
+        );
+        (i, n)
+    })
+}
+
+/// The IQM curve: at each evaluation episode, every run's smoothed success there.
+fn iqm_curve(
+    runs: &[RunData],
+    variant: &str,
+    window: usize,
+    resamples: usize,
+    seed: u64,
+) -> Vec<(u64, usize, usize, Interval)> {
+    let rng = |what: &str| stat_rng(seed, what, variant);
+    let mut at: BTreeMap<u64, BTreeMap<&str, Vec<f64>>> = BTreeMap::new();
+    for r in runs.iter().filter(|r| r.variant == variant) {
+        for (e, v) in r.smoothed(window) {
+            at.entry(e)
+                .or_default()
+                .entry(r.task.as_str())
+                .or_default()
+                .push(v);
+        }
+    }
+    at.into_iter()
+        .map(|(episode, per_task)| {
+            let m: Vec<Vec<f64>> = per_task.into_values().collect();
+            let n = m.iter().map(Vec::len).sum();
+            let i = rliable::bootstrap(&m, resamples, &mut rng("iqm_curve"), |m| {
+                vec![rliable::iqm(m)]
+            })[0];
+            (episode, n, m.len(), i)
+        })
+        .collect()
 }
 
 /// Episodes at which a curve's number of runs changes: "n runs from episode e".

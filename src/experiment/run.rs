@@ -14,7 +14,9 @@ use crate::store::episodes::{EpisodeKind, EpisodeLog};
 use crate::store::fault;
 use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
 use crate::store::lock::{LockLost, RunLock};
-use crate::store::run_folder::{write_status, Progress, RunDir, RunState, Session, Status};
+use crate::store::run_folder::{
+    write_status, Progress, RunDir, RunState, Session, Status, Versions,
+};
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -187,115 +189,16 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
     if let Some(p) = agent.layer_precision() {
         versions.cpu.push_str(&format!("; layers {p}"));
     }
-    let mut sessions: Vec<Session> = match std::fs::read(rd.versions()) {
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-        Err(e) => {
-            return Err(e).with_context(|| format!("cannot read {}", rd.versions().display()))
-        }
-    };
+    let mut sessions = read_sessions(&rd)?;
 
     let first_checkpoint_pending = !present(&rd.checkpoint())?;
     let state = if !first_checkpoint_pending {
         if let Some(last) = sessions.last() {
-            if last.mjcf != mjcf {
-                bail!(
-                    "the MJCF files of task {} changed since this run last trained ({}): resuming \
-                     would mix two models in one run; restore them (see versions.json) or start a \
-                     new run",
-                    spec.task,
-                    describe_mjcf_change(&last.mjcf, &mjcf)
-                );
-            }
-            if last.versions != versions {
-                eprintln!(
-                    "warning: resuming {} with another build than the one it started with \
-                     (git {} -> {}); versions.json records both",
-                    rd.root.display(),
-                    last.versions.git_commit,
-                    versions.git_commit
-                );
-            }
+            check_same_build(last, &mjcf, &versions, &spec, &rd)?;
         }
-        // Refuse a bad checkpoint before touching anything else in the folder.
-        let ck = Checkpoint::read(&rd.checkpoint())?;
-        let state: LoopState = ck.get_json("run")?;
-        if state.spec_yaml != spec_yaml {
-            bail!(
-                "{} was written for a different run spec than {}: refusing to resume",
-                rd.checkpoint().display(),
-                rd.spec().display()
-            );
-        }
-        agent.load(&ck).with_context(|| {
-            format!(
-                "cannot restore the learner from {}",
-                rd.checkpoint().display()
-            )
-        })?;
-        cut_back(&rd.train_csv(), state.train_csv_len)?;
-        cut_back(&rd.eval_csv(), state.eval_csv_len)?;
-        if state.episodes_len > 0 || present(&rd.episodes())? {
-            cut_back(&rd.episodes(), state.episodes_len)?;
-        }
-        if present(&rd.events())? {
-            cut_back(&rd.events(), state.events_len)?;
-        }
-        // Left by a process killed between its first checkpoint's rename and the removal.
-        remove_if_present(&rd.no_checkpoint_yet())?;
-        state
+        resume_state(&rd, spec_yaml, agent.as_mut())?
     } else {
-        let never_checkpointed = present(&rd.no_checkpoint_yet())?;
-        let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
-        let mut found = Vec::new();
-        for p in &logs {
-            if present(p)? {
-                found.push(
-                    p.file_name()
-                        .unwrap_or_default()
-                        .to_string_lossy()
-                        .into_owned(),
-                );
-            }
-        }
-        if !found.is_empty() && !restart && !never_checkpointed {
-            bail!(
-                "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
-                 restore the checkpoint, or pass --restart to delete them and start at episode 0",
-                rd.root.display(),
-                found.join(", ")
-            );
-        }
-        if !found.is_empty() && never_checkpointed {
-            eprintln!(
-                "note: {} stopped before its first checkpoint: starting over at episode 0 \
-                 (its seed writes the same rows again)",
-                rd.root.display()
-            );
-        }
-        // Before any log row: from here until the first checkpoint, logs may be regenerated.
-        if !never_checkpointed {
-            write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
-                .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
-        }
-        for p in logs.iter().chain([&rd.events()]) {
-            remove_if_present(p)?;
-        }
-        LoopState {
-            episode: 0,
-            env_steps: 0,
-            gradient_steps: 0,
-            wall_seconds: 0.0,
-            recent: VecDeque::new(),
-            train_csv_len: 0,
-            eval_csv_len: 0,
-            episodes_len: 0,
-            spec_yaml,
-            unfinished: None,
-            reset_retries: 0,
-            events_len: 0,
-        }
+        fresh_state(&rd, restart, spec_yaml)?
     };
     let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
     let eval_log = CsvLog::open(&rd.eval_csv(), EVAL_COLUMNS)?;
@@ -322,6 +225,133 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         monitor,
         lock: None,
         first_checkpoint_pending,
+    })
+}
+
+/// The sessions versions.json records (none yet: empty).
+fn read_sessions(rd: &RunDir) -> Result<Vec<Session>> {
+    Ok(match std::fs::read(rd.versions()) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .with_context(|| format!("{} is corrupt", rd.versions().display()))?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => {
+            return Err(e).with_context(|| format!("cannot read {}", rd.versions().display()))
+        }
+    })
+}
+
+/// Refuses to resume on other MJCF files than the run last trained on; warns of another build.
+fn check_same_build(
+    last: &Session,
+    mjcf: &[(String, String)],
+    versions: &Versions,
+    spec: &RunSpec,
+    rd: &RunDir,
+) -> Result<()> {
+    if last.mjcf != mjcf {
+        bail!(
+            "the MJCF files of task {} changed since this run last trained ({}): resuming \
+             would mix two models in one run; restore them (see versions.json) or start a \
+             new run",
+            spec.task,
+            describe_mjcf_change(&last.mjcf, mjcf)
+        );
+    }
+    if &last.versions != versions {
+        eprintln!(
+            "warning: resuming {} with another build than the one it started with \
+             (git {} -> {}); versions.json records both",
+            rd.root.display(),
+            last.versions.git_commit,
+            versions.git_commit
+        );
+    }
+    Ok(())
+}
+
+/// The loop state and learner of the checkpoint; the logs cut back to it.
+fn resume_state(rd: &RunDir, spec_yaml: String, agent: &mut dyn Agent) -> Result<LoopState> {
+    // Refuse a bad checkpoint before touching anything else in the folder.
+    let ck = Checkpoint::read(&rd.checkpoint())?;
+    let state: LoopState = ck.get_json("run")?;
+    if state.spec_yaml != spec_yaml {
+        bail!(
+            "{} was written for a different run spec than {}: refusing to resume",
+            rd.checkpoint().display(),
+            rd.spec().display()
+        );
+    }
+    agent.load(&ck).with_context(|| {
+        format!(
+            "cannot restore the learner from {}",
+            rd.checkpoint().display()
+        )
+    })?;
+    cut_back(&rd.train_csv(), state.train_csv_len)?;
+    cut_back(&rd.eval_csv(), state.eval_csv_len)?;
+    if state.episodes_len > 0 || present(&rd.episodes())? {
+        cut_back(&rd.episodes(), state.episodes_len)?;
+    }
+    if present(&rd.events())? {
+        cut_back(&rd.events(), state.events_len)?;
+    }
+    // Left by a process killed between its first checkpoint's rename and the removal.
+    remove_if_present(&rd.no_checkpoint_yet())?;
+    Ok(state)
+}
+
+/// A run starting at episode 0: logs left by an earlier start are refused (unless `restart`)
+/// or removed.
+fn fresh_state(rd: &RunDir, restart: bool, spec_yaml: String) -> Result<LoopState> {
+    let never_checkpointed = present(&rd.no_checkpoint_yet())?;
+    let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
+    let mut found = Vec::new();
+    for p in &logs {
+        if present(p)? {
+            found.push(
+                p.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
+            );
+        }
+    }
+    if !found.is_empty() && !restart && !never_checkpointed {
+        bail!(
+            "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
+             restore the checkpoint, or pass --restart to delete them and start at episode 0",
+            rd.root.display(),
+            found.join(", ")
+        );
+    }
+    if !found.is_empty() && never_checkpointed {
+        eprintln!(
+            "note: {} stopped before its first checkpoint: starting over at episode 0 \
+             (its seed writes the same rows again)",
+            rd.root.display()
+        );
+    }
+    // Before any log row: from here until the first checkpoint, logs may be regenerated.
+    if !never_checkpointed {
+        write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
+            .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
+    }
+    for p in logs.iter().chain([&rd.events()]) {
+        remove_if_present(p)?;
+    }
+    Ok(LoopState {
+        episode: 0,
+        env_steps: 0,
+        gradient_steps: 0,
+        wall_seconds: 0.0,
+        recent: VecDeque::new(),
+        train_csv_len: 0,
+        eval_csv_len: 0,
+        episodes_len: 0,
+        spec_yaml,
+        unfinished: None,
+        reset_retries: 0,
+        events_len: 0,
     })
 }
 

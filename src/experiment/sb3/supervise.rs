@@ -244,6 +244,50 @@ fn read_sessions(rd: &RunDir) -> Result<Vec<Session>> {
     }
 }
 
+/// Passes a stop request on to the Python side (SIGTERM): it checkpoints and ends the run.
+fn forward_stop(child: &Child_) {
+    use nix::sys::signal::{kill, Signal};
+    use nix::unistd::Pid;
+    let _ = kill(Pid::from_raw(child.child.id() as i32), Signal::SIGTERM);
+}
+
+/// The trainer's output ended before the run did: it could not start, or it died.
+fn ended_early(child: &mut Child_, py: &Path, ready: bool) -> anyhow::Error {
+    let status = match child.child.wait() {
+        Ok(status) => status,
+        Err(e) => return e.into(),
+    };
+    if !ready {
+        return anyhow!(
+            "{} could not start the SB3 trainer ({status}; its error is above, \
+             or in train.log): make its environment with `{INSTALL}`",
+            py.display()
+        );
+    }
+    anyhow!(
+        "the SB3 trainer ({} pid {}) ended before the run did ({status}); \
+         its last checkpoint stands: run again to resume",
+        py.display(),
+        child.child.id()
+    )
+}
+
+/// The Python side's stable-baselines3 is the one this runner's keys are for.
+fn check_version(versions: &BTreeMap<String, String>, py: &Path) -> Result<()> {
+    let have = versions
+        .get("stable_baselines3")
+        .map_or("none", String::as_str);
+    if have != keys::SB3_VERSION {
+        bail!(
+            "{} has stable-baselines3 {have}, this runner's keys are {}'s: \
+             reinstall it with `{INSTALL}`",
+            py.display(),
+            keys::SB3_VERSION
+        );
+    }
+    Ok(())
+}
+
 /// The child and the lines it writes (read on a thread so that stop requests are seen).
 struct Child_ {
     child: Child,
@@ -340,6 +384,50 @@ impl Run {
     fn supervise(&mut self, resume: Option<&Path>, opts: &TrainOptions) -> Result<Outcome> {
         let py = python();
         let mut child = spawn(&py)?;
+        self.hand_over(&mut child, resume, opts)?;
+        self.record_status(&self.status(RunState::Running, 0.0, None))?;
+        let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
+        let mut forwarded = false;
+        let mut ready = false;
+        loop {
+            let text = match child.lines.recv_timeout(Duration::from_millis(100)) {
+                Ok(line) => line.context("cannot read the SB3 trainer's output")?,
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    if stop_requested() && !forwarded {
+                        forwarded = true;
+                        forward_stop(&child);
+                    }
+                    continue;
+                }
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err(ended_early(&mut child, &py, ready));
+                }
+            };
+            let msg: Message = serde_json::from_str(&text).map_err(|e| {
+                anyhow!("the SB3 trainer wrote a line this runner cannot read ({e}): {text}")
+            })?;
+            match msg {
+                Message::Ready { versions } => {
+                    check_version(&versions, &py)?;
+                    ready = true;
+                    self.record_session(versions)?;
+                }
+                train @ Message::Train { .. } => self.on_train(train)?,
+                eval @ Message::Eval { .. } => self.on_eval(eval)?,
+                Message::Checkpoint { episode } => self.on_checkpoint(episode, &mut child)?,
+                Message::End { state } => return self.on_end(&state, &mut child),
+                Message::Error { message } => bail!("{message}"),
+            }
+        }
+    }
+
+    /// The start line: the run, where to resume from, and how far to go.
+    fn hand_over(
+        &self,
+        child: &mut Child_,
+        resume: Option<&Path>,
+        opts: &TrainOptions,
+    ) -> Result<()> {
         let start = Start {
             protocol: PROTOCOL,
             spec: &self.spec,
@@ -355,168 +443,132 @@ impl Run {
             .stdin
             .write_all(line.as_bytes())
             .and_then(|()| child.stdin.flush())
-            .context("cannot hand the run to the SB3 trainer")?;
-        self.record_status(&self.status(RunState::Running, 0.0, None))?;
-        let stop_requested = || opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
-        let mut forwarded = false;
-        let mut ready = false;
-        loop {
-            let text = match child.lines.recv_timeout(Duration::from_millis(100)) {
-                Ok(line) => line.context("cannot read the SB3 trainer's output")?,
-                Err(mpsc::RecvTimeoutError::Timeout) => {
-                    if stop_requested() && !forwarded {
-                        forwarded = true;
-                        use nix::sys::signal::{kill, Signal};
-                        use nix::unistd::Pid;
-                        let _ = kill(Pid::from_raw(child.child.id() as i32), Signal::SIGTERM);
-                    }
-                    continue;
-                }
-                Err(mpsc::RecvTimeoutError::Disconnected) => {
-                    let status = child.child.wait()?;
-                    if !ready {
-                        bail!(
-                            "{} could not start the SB3 trainer ({status}; its error is above, \
-                             or in train.log): make its environment with `{INSTALL}`",
-                            py.display()
-                        );
-                    }
-                    bail!(
-                        "the SB3 trainer ({} pid {}) ended before the run did ({status}); \
-                         its last checkpoint stands: run again to resume",
-                        py.display(),
-                        child.child.id()
-                    );
-                }
-            };
-            let msg: Message = serde_json::from_str(&text).map_err(|e| {
-                anyhow!("the SB3 trainer wrote a line this runner cannot read ({e}): {text}")
-            })?;
-            match msg {
-                Message::Ready { versions } => {
-                    let have = versions
-                        .get("stable_baselines3")
-                        .map_or("none", String::as_str);
-                    if have != keys::SB3_VERSION {
-                        bail!(
-                            "{} has stable-baselines3 {have}, this runner's keys are {}'s: \
-                             reinstall it with `{INSTALL}`",
-                            py.display(),
-                            keys::SB3_VERSION
-                        );
-                    }
-                    ready = true;
-                    self.record_session(versions)?;
-                }
-                Message::Train {
-                    episode,
-                    success,
-                    ret,
-                    length,
-                    exploration,
-                    mean_loss,
-                    gradient_steps,
-                    seconds,
-                } => {
-                    self.lock.check()?;
-                    if episode != self.state.episode + 1 {
-                        bail!(
-                            "the SB3 trainer reported episode {episode} after episode {}",
-                            self.state.episode
-                        );
-                    }
-                    let st = &mut self.state;
-                    st.episode = episode;
-                    st.env_steps += length;
-                    st.gradient_steps = gradient_steps;
-                    st.wall_seconds += seconds;
-                    st.recent.push_back(success);
-                    if st.recent.len() > RECENT {
-                        st.recent.pop_front();
-                    }
-                    let loss = mean_loss.unwrap_or(f64::NAN);
-                    if !loss.is_nan() && !loss.is_finite() {
-                        bail!("training diverged: mean loss is {loss} in episode {episode}");
-                    }
-                    self.train_log.append(&[
-                        episode.to_string(),
-                        st.env_steps.to_string(),
-                        (success as u8).to_string(),
-                        fmt_num(ret),
-                        length.to_string(),
-                        fmt_num(exploration),
-                        fmt_num(loss),
-                        st.gradient_steps.to_string(),
-                        fmt_num(st.wall_seconds),
-                    ])?;
-                    let sps = length as f64 / seconds.max(1e-9);
-                    self.record_status(&self.status(RunState::Running, sps, None))?;
-                }
-                Message::Eval {
-                    episode,
-                    success_rate,
-                    mean_return,
-                    mean_length,
-                    seconds,
-                } => {
-                    self.lock.check()?;
-                    if episode != self.state.episode || episode % self.spec.eval.every != 0 {
-                        bail!(
-                            "the SB3 trainer evaluated after episode {episode}, off the schedule \
-                             (every {} episodes; at episode {})",
-                            self.spec.eval.every,
-                            self.state.episode
-                        );
-                    }
-                    self.eval_log.append(&[
-                        episode.to_string(),
-                        self.state.env_steps.to_string(),
-                        fmt_num(success_rate),
-                        fmt_num(mean_return),
-                        fmt_num(mean_length),
-                        fmt_num(self.state.wall_seconds),
-                    ])?;
-                    self.state.wall_seconds += seconds;
-                }
-                Message::Checkpoint { episode } => {
-                    if episode != self.state.episode {
-                        bail!(
-                            "the SB3 trainer checkpointed episode {episode} at episode {}",
-                            self.state.episode
-                        );
-                    }
-                    self.checkpoint()?;
-                    child
-                        .stdin
-                        .write_all(b"ok\n")
-                        .and_then(|()| child.stdin.flush())
-                        .context("cannot tell the SB3 trainer its checkpoint is written")?;
-                }
-                Message::End { state } => {
-                    let exit = child.child.wait()?;
-                    if !exit.success() {
-                        bail!("the SB3 trainer exited with {exit} after it ended the run");
-                    }
-                    return match state.as_str() {
-                        "done" if self.state.episode == self.spec.episodes => {
-                            self.record_status(&self.status(RunState::Done, 0.0, None))?;
-                            Ok(Outcome::Done)
-                        }
-                        "stopped" => {
-                            self.record_status(&self.status(RunState::Stopped, 0.0, None))?;
-                            Ok(Outcome::Stopped {
-                                episode: self.state.episode,
-                            })
-                        }
-                        other => bail!(
-                            "the SB3 trainer ended ({other}) at episode {} of {}",
-                            self.state.episode,
-                            self.spec.episodes
-                        ),
-                    };
-                }
-                Message::Error { message } => bail!("{message}"),
+            .context("cannot hand the run to the SB3 trainer")
+    }
+
+    /// A training episode: its train.csv row and the status.
+    fn on_train(&mut self, train: Message) -> Result<()> {
+        let Message::Train {
+            episode,
+            success,
+            ret,
+            length,
+            exploration,
+            mean_loss,
+            gradient_steps,
+            seconds,
+        } = train
+        else {
+            unreachable!("on_train takes Message::Train")
+        };
+        self.lock.check()?;
+        if episode != self.state.episode + 1 {
+            bail!(
+                "the SB3 trainer reported episode {episode} after episode {}",
+                self.state.episode
+            );
+        }
+        let st = &mut self.state;
+        st.episode = episode;
+        st.env_steps += length;
+        st.gradient_steps = gradient_steps;
+        st.wall_seconds += seconds;
+        st.recent.push_back(success);
+        if st.recent.len() > RECENT {
+            st.recent.pop_front();
+        }
+        let loss = mean_loss.unwrap_or(f64::NAN);
+        if !loss.is_nan() && !loss.is_finite() {
+            bail!("training diverged: mean loss is {loss} in episode {episode}");
+        }
+        self.train_log.append(&[
+            episode.to_string(),
+            st.env_steps.to_string(),
+            (success as u8).to_string(),
+            fmt_num(ret),
+            length.to_string(),
+            fmt_num(exploration),
+            fmt_num(loss),
+            st.gradient_steps.to_string(),
+            fmt_num(st.wall_seconds),
+        ])?;
+        let sps = length as f64 / seconds.max(1e-9);
+        self.record_status(&self.status(RunState::Running, sps, None))?;
+        Ok(())
+    }
+
+    /// An evaluation on the schedule: its eval.csv row.
+    fn on_eval(&mut self, eval: Message) -> Result<()> {
+        let Message::Eval {
+            episode,
+            success_rate,
+            mean_return,
+            mean_length,
+            seconds,
+        } = eval
+        else {
+            unreachable!("on_eval takes Message::Eval")
+        };
+        self.lock.check()?;
+        if episode != self.state.episode || episode % self.spec.eval.every != 0 {
+            bail!(
+                "the SB3 trainer evaluated after episode {episode}, off the schedule \
+                 (every {} episodes; at episode {})",
+                self.spec.eval.every,
+                self.state.episode
+            );
+        }
+        self.eval_log.append(&[
+            episode.to_string(),
+            self.state.env_steps.to_string(),
+            fmt_num(success_rate),
+            fmt_num(mean_return),
+            fmt_num(mean_length),
+            fmt_num(self.state.wall_seconds),
+        ])?;
+        self.state.wall_seconds += seconds;
+        Ok(())
+    }
+
+    /// The Python side saved its state: the checkpoint is written, then it is told so.
+    fn on_checkpoint(&mut self, episode: u64, child: &mut Child_) -> Result<()> {
+        if episode != self.state.episode {
+            bail!(
+                "the SB3 trainer checkpointed episode {episode} at episode {}",
+                self.state.episode
+            );
+        }
+        self.checkpoint()?;
+        child
+            .stdin
+            .write_all(b"ok\n")
+            .and_then(|()| child.stdin.flush())
+            .context("cannot tell the SB3 trainer its checkpoint is written")?;
+        Ok(())
+    }
+
+    /// The Python side ended the run (done or stopped): the final status.
+    fn on_end(&mut self, state: &str, child: &mut Child_) -> Result<Outcome> {
+        let exit = child.child.wait()?;
+        if !exit.success() {
+            bail!("the SB3 trainer exited with {exit} after it ended the run");
+        }
+        match state {
+            "done" if self.state.episode == self.spec.episodes => {
+                self.record_status(&self.status(RunState::Done, 0.0, None))?;
+                Ok(Outcome::Done)
             }
+            "stopped" => {
+                self.record_status(&self.status(RunState::Stopped, 0.0, None))?;
+                Ok(Outcome::Stopped {
+                    episode: self.state.episode,
+                })
+            }
+            other => bail!(
+                "the SB3 trainer ended ({other}) at episode {} of {}",
+                self.state.episode,
+                self.spec.episodes
+            ),
         }
     }
 

@@ -189,14 +189,65 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
     } else {
         reconcile(&out, &mut subs)?
     };
+    let active = active_runs(sweep, &subs, &out, &digest, &mut warnings)?;
+    let mut indices = Vec::new();
+    let mut queued = Vec::new();
+    let mut finished = 0;
+    for r in &sweep.runs {
+        if Sweep::is_finished(r) {
+            finished += 1;
+        } else if active.contains(&r.index) {
+            queued.push(r.index);
+        } else {
+            indices.push(r.index);
+        }
+    }
+    let arrays = split_arrays(&indices, max_array_size());
+    let report = |outcome, warnings: &Vec<String>| SubmitReport {
+        outcome,
+        indices: indices.clone(),
+        arrays: arrays.len(),
+        finished,
+        queued: queued.clone(),
+        warnings: warnings.clone(),
+    };
+    if indices.is_empty() {
+        return Ok(report(SubmitOutcome::NothingToDo, &warnings));
+    }
 
-    // Earlier tasks still queued, running or held keep their runs; the sweep file must not
-    // change under them, since they map their index to a run through it.
+    sweep.materialise()?;
+    let sd = SlurmDir::new(&out);
+    std::fs::create_dir_all(sd.logs())
+        .with_context(|| format!("cannot create {}", sd.logs().display()))?;
+    let scripts = write_scripts(sweep, opts, &out, &sd, &arrays, &digest)?;
+    let Some(sbatch) = sbatch else {
+        return Ok(report(SubmitOutcome::Emitted { scripts }, &warnings));
+    };
+    let plan = Arrays {
+        out: &out,
+        sd: &sd,
+        arrays: &arrays,
+        scripts: &scripts,
+        digest: &digest,
+    };
+    let jobs = plan.submit(&sbatch, &mut warnings)?;
+    Ok(report(SubmitOutcome::Submitted { jobs }, &warnings))
+}
+
+/// The runs whose earlier tasks are still queued, running or held: they keep them. The sweep
+/// file must not change under them, since they map their index to a run through it.
+fn active_runs(
+    sweep: &Sweep,
+    subs: &[Submission],
+    out: &Path,
+    digest: &str,
+    warnings: &mut Vec<String>,
+) -> Result<BTreeSet<usize>> {
     let mut active: BTreeSet<usize> = BTreeSet::new();
     if !subs.is_empty() {
-        match query_scheduler(&unique_jobs(&subs)) {
+        match query_scheduler(&unique_jobs(subs)) {
             Ok(view) => {
-                for s in &subs {
+                for s in subs {
                     let mut live = Vec::new();
                     for &i in &s.indices {
                         let key = s.task_key(i);
@@ -236,43 +287,26 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
             )),
         }
     }
-    let mut indices = Vec::new();
-    let mut queued = Vec::new();
-    let mut finished = 0;
-    for r in &sweep.runs {
-        if Sweep::is_finished(r) {
-            finished += 1;
-        } else if active.contains(&r.index) {
-            queued.push(r.index);
-        } else {
-            indices.push(r.index);
-        }
-    }
-    let arrays = split_arrays(&indices, max_array_size());
-    let report = |outcome, warnings: &Vec<String>| SubmitReport {
-        outcome,
-        indices: indices.clone(),
-        arrays: arrays.len(),
-        finished,
-        queued: queued.clone(),
-        warnings: warnings.clone(),
-    };
-    if indices.is_empty() {
-        return Ok(report(SubmitOutcome::NothingToDo, &warnings));
-    }
+    Ok(active)
+}
 
-    sweep.materialise()?;
-    let sd = SlurmDir::new(&out);
-    std::fs::create_dir_all(sd.logs())
-        .with_context(|| format!("cannot create {}", sd.logs().display()))?;
+/// Writes one array script per part of the grid; returns their paths.
+fn write_scripts(
+    sweep: &Sweep,
+    opts: &SlurmOptions,
+    out: &Path,
+    sd: &SlurmDir,
+    arrays: &[(usize, Vec<usize>)],
+    digest: &str,
+) -> Result<Vec<PathBuf>> {
     let mut scripts = Vec::new();
-    for (offset, part) in &arrays {
+    for (offset, part) in arrays {
         let script = render_script(&ScriptPlan {
             sweep_name: &sweep.spec.name,
-            out: &out,
+            out,
             indices: part,
             offset: *offset,
-            digest: &digest,
+            digest,
             opts,
         });
         let path = sd.script_at(*offset);
@@ -280,56 +314,69 @@ pub fn submit(sweep: &Sweep, opts: &SlurmOptions, emit_only: bool) -> Result<Sub
             .with_context(|| format!("cannot write {}", path.display()))?;
         scripts.push(path);
     }
-    let Some(sbatch) = sbatch else {
-        return Ok(report(SubmitOutcome::Emitted { scripts }, &warnings));
-    };
+    Ok(scripts)
+}
 
-    let mut jobs = Vec::new();
-    for ((offset, part), script) in arrays.iter().zip(&scripts) {
-        let intent = Intent {
-            token: new_token(&digest),
-            indices: part.clone(),
-            offset: *offset,
-            sweep_digest: digest.clone(),
-            created: unix_seconds(),
-            resolved: None,
-        };
-        append_line(&sd.intents(), &intent).context("nothing was submitted")?;
-        let job_id = sbatch_one(&sbatch, script, &out, &intent, &mut warnings).map_err(|e| {
-            if jobs.is_empty() {
-                e
-            } else {
-                e.context(format!(
-                    "array job(s) {} of this sweep were submitted and recorded before this one",
-                    jobs.iter()
-                        .map(|(j, _): &(String, PathBuf)| j.as_str())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ))
+/// The array scripts written for one submission.
+struct Arrays<'a> {
+    out: &'a Path,
+    sd: &'a SlurmDir,
+    arrays: &'a [(usize, Vec<usize>)],
+    scripts: &'a [PathBuf],
+    digest: &'a str,
+}
+
+impl Arrays<'_> {
+    /// Records an intent, runs sbatch and records the job, array by array; returns the jobs.
+    fn submit(&self, sbatch: &Path, warnings: &mut Vec<String>) -> Result<Vec<(String, PathBuf)>> {
+        let (out, sd, digest) = (self.out, self.sd, self.digest);
+        let mut jobs = Vec::new();
+        for ((offset, part), script) in self.arrays.iter().zip(self.scripts) {
+            let intent = Intent {
+                token: new_token(digest),
+                indices: part.clone(),
+                offset: *offset,
+                sweep_digest: digest.to_string(),
+                created: unix_seconds(),
+                resolved: None,
+            };
+            append_line(&sd.intents(), &intent).context("nothing was submitted")?;
+            let job_id = sbatch_one(sbatch, script, out, &intent, warnings).map_err(|e| {
+                if jobs.is_empty() {
+                    e
+                } else {
+                    e.context(format!(
+                        "array job(s) {} of this sweep were submitted and recorded before this one",
+                        jobs.iter()
+                            .map(|(j, _): &(String, PathBuf)| j.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ))
+                }
+            })?;
+            let record = Submission {
+                job_id: job_id.clone(),
+                indices: part.clone(),
+                sweep_digest: digest.to_string(),
+                submitted: unix_seconds(),
+                token: intent.token.clone(),
+                offset: *offset,
+            };
+            if let Err(e) = record_submission(out, &record) {
+                println!("submitted array job {job_id} ({})", script.display());
+                bail!(
+                    "sbatch queued array job {job_id}, but recording it in {} failed: {e:#}\n\
+                     the job runs; `scancel {job_id}` cancels it. Left alone, the next \
+                     `runner sweep --backend slurm` finds it by its comment {} and records it \
+                     instead of submitting its runs again",
+                    sd.submissions().display(),
+                    comment_tag(&intent.token)
+                );
             }
-        })?;
-        let record = Submission {
-            job_id: job_id.clone(),
-            indices: part.clone(),
-            sweep_digest: digest.clone(),
-            submitted: unix_seconds(),
-            token: intent.token.clone(),
-            offset: *offset,
-        };
-        if let Err(e) = record_submission(&out, &record) {
-            println!("submitted array job {job_id} ({})", script.display());
-            bail!(
-                "sbatch queued array job {job_id}, but recording it in {} failed: {e:#}\n\
-                 the job runs; `scancel {job_id}` cancels it. Left alone, the next \
-                 `runner sweep --backend slurm` finds it by its comment {} and records it \
-                 instead of submitting its runs again",
-                sd.submissions().display(),
-                comment_tag(&intent.token)
-            );
+            jobs.push((job_id, script.clone()));
         }
-        jobs.push((job_id, script.clone()));
+        Ok(jobs)
     }
-    Ok(report(SubmitOutcome::Submitted { jobs }, &warnings))
 }
 
 /// Runs sbatch for one array tagged with the intent's token; returns its job id. When sbatch
