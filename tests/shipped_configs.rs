@@ -10,7 +10,9 @@ use std::path::Path;
 
 /// (tasks, variants after grid expansion, seeds) read straight from a sweep file's YAML.
 fn planned(text: &str) -> (usize, usize, usize) {
-    let doc: Value = serde_yaml::from_str(text).unwrap();
+    let mut doc: Value = serde_yaml::from_str(text).unwrap();
+    // Merge keys (`<<: *anchor`) may bring a variant its grid.
+    doc.apply_merge().unwrap();
     let tasks = doc["tasks"].as_sequence().expect("tasks: a list").len();
     let variants = doc["variants"]
         .as_mapping()
