@@ -1,7 +1,7 @@
 //! `runner bench agent td3|sac|ppo` runs end to end and rejects bad options (its timings are
 //! not checked here).
 
-mod common;
+use crate::common;
 
 #[test]
 fn bench_agent_runs_for_each_baseline_and_rejects_bad_options() {

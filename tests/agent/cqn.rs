@@ -8,8 +8,8 @@
 // Rows index several parallel arrays of a batch at once.
 #![allow(clippy::needless_range_loop)]
 
-mod buffer_support;
-mod proofs_support;
+use crate::buffer_support;
+use crate::proofs_support;
 
 use panda_rl::agent::cqn::{Activation, Aggregation, BinValues, Cqn, CqnConfig, Loss};
 use panda_rl::agent::optim::{AdamW, ParamGroup};

@@ -1,7 +1,7 @@
 //! `runner bench agent cqn` runs end to end and prints both presets beside RBF-DQN (its
 //! timings are not checked here).
 
-mod common;
+use crate::common;
 
 #[test]
 fn bench_agent_cqn_prints_both_presets_beside_rbf_dqn() {

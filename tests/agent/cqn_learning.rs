@@ -1,8 +1,8 @@
 //! CQN and DecQN through the run loop: learning point_reach with HER in each of three seeds,
 //! same seed same bytes, SIGKILL and exact resume (PER, HER, normalisation, n-step returns).
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
+use crate::common;
 
 use baselines_support::*;
 use common::kill_inspect_and_resume_matches;

@@ -2,8 +2,7 @@
 //! the update when a rollout is full, evaluation that leaves the rollout alone, checkpoints in
 //! the middle of a rollout, orthogonal init, hyperparameter checks.
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
 
 use baselines_support::run;
 

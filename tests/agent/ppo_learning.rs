@@ -1,8 +1,8 @@
 //! PPO through the run loop: learning point_reach, determinism, SIGKILL in the middle of a
 //! rollout and exact resume.
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
+use crate::common;
 
 use baselines_support::*;
 use common::kill_inspect_and_resume_matches;

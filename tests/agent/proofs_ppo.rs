@@ -5,7 +5,7 @@
 //! step (see `proofs_support`) is compared with the finite-difference gradient of that loss,
 //! with and without gradient-norm clipping.
 
-mod proofs_support;
+use crate::proofs_support;
 
 use panda_rl::agent::nets::Activation;
 use panda_rl::agent::ppo::{Ppo, PpoConfig, Rollout};

@@ -4,7 +4,7 @@
 //! Q_target(s', a_j) over the target net's own centroids (not through `best_centroids`), the
 //! weighted loss, and one plain SGD step (see `proofs_support`) against its gradient.
 
-mod proofs_support;
+use crate::proofs_support;
 
 use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
 use panda_rl::rng::stream;

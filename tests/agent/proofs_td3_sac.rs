@@ -5,7 +5,7 @@
 //! change of that update, a plain SGD step (see `proofs_support`), is compared with the
 //! finite-difference gradient of each f64 loss.
 
-mod proofs_support;
+use crate::proofs_support;
 
 use panda_rl::agent::gaussian::normal_vec;
 use panda_rl::agent::sac::{AutoOr, Sac, SacConfig};

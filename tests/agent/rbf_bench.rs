@@ -4,7 +4,7 @@
 //! rates, the step at the CPU study's sizes, acting, and the bf16 Q drift, each goal with its
 //! verdict (timings are not checked).
 
-mod common;
+use crate::common;
 
 /// Parameters of a fully connected net with these layer widths (input first).
 fn mlp_parameters(widths: &[usize]) -> usize {

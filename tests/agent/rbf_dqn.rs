@@ -1,7 +1,7 @@
 //! The RBF-DQN learner: determinism, save/load continuation, exploration, TD errors and
 //! IS weights, a learning sanity check on a one-step bandit, and batch errors.
 
-mod common;
+use crate::common;
 
 use panda_rl::agent::layers::Precision;
 use panda_rl::agent::rbf_dqn::{Exploration, RbfDqn, RbfDqnConfig};

@@ -1,6 +1,6 @@
 //! RBF-DQN through the run loop: learning on point_reach and reach_target, determinism, resume.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::csv::read_csv;

@@ -1,7 +1,7 @@
 //! RBF-DQN's loss options for the sensitivity study: the Huber loss against an independent
 //! computation from the TD errors, and gradient-norm clipping.
 
-mod common;
+use crate::common;
 
 use panda_rl::agent::rbf_dqn::{RbfDqn, RbfDqnConfig, TdLoss};
 use panda_rl::buffer::Batch;

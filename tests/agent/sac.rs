@@ -1,8 +1,7 @@
 //! SAC's pieces: squashed actions, the learned entropy coefficient, Polyak targets,
 //! checkpoints, hyperparameter checks.
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
 
 use baselines_support::run;
 

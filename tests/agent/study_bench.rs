@@ -3,7 +3,7 @@
 //! the 75% goal's verdict, its products alone, and a training episode split into env, acting,
 //! sampling and updates (timings are not checked); unknown learners and other flags are refused.
 
-mod common;
+use crate::common;
 
 #[test]
 fn study_sizes_prints_every_learners_figures() {

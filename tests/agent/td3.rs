@@ -1,8 +1,7 @@
 //! TD3's pieces: target policy smoothing, exploration, delayed actor and target updates,
 //! checkpoints, hyperparameter checks.
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
 
 use baselines_support::run;
 

@@ -1,7 +1,7 @@
 //! TD3 through the run loop: learning point_reach with HER, determinism, SIGKILL and resume.
 
-mod baselines_support;
-mod common;
+use crate::baselines_support;
+use crate::common;
 
 use baselines_support::*;
 use common::kill_inspect_and_resume_matches;

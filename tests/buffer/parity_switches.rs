@@ -3,7 +3,7 @@
 //! observation, and HER's `relabelled_done: env` (SB3 keeps the env's done on a relabelled
 //! transition). Exact values, and the errors bad settings get.
 
-mod buffer_support;
+use crate::buffer_support;
 
 use buffer_support::{desired, rows, state, DIMS};
 use panda_rl::buffer::{

@@ -1,7 +1,7 @@
 //! Sampling: uniform and PER frequencies (chi-square), IS weights, beta schedules, HER goals,
 //! rewards and relabel fractions, and the ring never serving an overwritten episode.
 
-mod buffer_support;
+use crate::buffer_support;
 
 use buffer_support::{buffer, desired, rows, Log, Row, GOAL_SPACE};
 use panda_rl::buffer::{BetaSchedule, BufferConfig, HerConfig, HerStrategy, PerConfig};

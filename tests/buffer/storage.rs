@@ -1,7 +1,7 @@
 //! Storage: checkpoint round trips that continue exactly, rejected pushes, config validation,
 //! determinism and memory accounting.
 
-mod buffer_support;
+use crate::buffer_support;
 
 use buffer_support::{buffer, push_step, state, Log, DIMS, GOAL_SPACE};
 use panda_rl::buffer::Transition;

@@ -2,7 +2,7 @@
 //! row's verdict is the overhead bound applied to the overhead it prints (timings themselves are
 //! not checked).
 
-mod common;
+use crate::common;
 
 use common::runner;
 use panda_rl::bench::env::{bench_task, MAX_OVERHEAD};

@@ -2,7 +2,7 @@
 //! RLBench's discrete gripper; a task setting overrides the sweep's; bad values are refused
 //! with the key named.
 
-mod common;
+use crate::common;
 
 use panda_rl::env::{Env, EnvConfig, Gripper};
 use panda_rl::experiment::sweep::Sweep;

@@ -2,7 +2,7 @@
 //! input Reach Target had before HER-consistent observations), on every task, with nothing else
 //! changed; sweeps set it per variant and run.yaml records it only when it is on.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::env::{Env, EnvConfig};

@@ -2,7 +2,7 @@
 //! each task's physics and success detector (push_button, toilet_seat_down, open_drawer,
 //! pick_and_lift).
 
-mod common;
+use crate::common;
 
 use common::task_env::*;
 use panda_rl::env::oracle::Oracle;

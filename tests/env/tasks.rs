@@ -3,7 +3,7 @@
 //! bitwise-reproducible episodes, task descriptions consistent with what the env produces.
 //! Task-specific probes are in env_task_details.rs.
 
-mod common;
+use crate::common;
 
 use common::task_env::*;
 use panda_rl::env::oracle::Oracle;

@@ -3,7 +3,7 @@
 //! its logs keep only whole rows and records, it resumes exactly once there is space, and the
 //! sweep's status and report still cover every other run.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::run_folder::{RunState, Status};

@@ -5,7 +5,7 @@
 //! started again until it finishes; its logs must equal an uninterrupted run's and `runner
 //! replay` must verify every saved episode.
 
-mod common;
+use crate::common;
 
 use common::*;
 use rand::{Rng, SeedableRng};

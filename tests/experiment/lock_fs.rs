@@ -6,7 +6,7 @@
 //! numbers. Each case must fail the run at once, naming the call, the path and the errno, and
 //! leave the run folder as it was. Skipped (with a message) only where there is no /dev/fuse.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::config::RunSpec;
@@ -30,7 +30,7 @@ fn fuse_present() -> bool {
     }
     let _ = writeln!(
         std::io::stderr(),
-        "SKIPPED tests/lock_fs.rs: /dev/fuse does not exist, so no FUSE filesystem can be \
+        "SKIPPED tests/experiment/lock_fs.rs: /dev/fuse does not exist, so no FUSE filesystem can be \
          mounted here"
     );
     false

@@ -1,7 +1,7 @@
 //! The collapse warning over run folders (`runner collapse-check`) and live (status.json and
 //! the TensorBoard scalars agree with a replay of the run's CSVs).
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::collapse;

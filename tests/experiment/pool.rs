@@ -1,7 +1,7 @@
 //! The local pool and the sweep file: hung children are killed after the grace period, the
 //! sweep file is read once per submission.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::pool::{run_local, PoolOptions, RunOutcome};

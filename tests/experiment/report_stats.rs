@@ -2,7 +2,7 @@
 //! `runner report` on a sweep folder as the earlier code wrote it, and its exact thresholds and
 //! time-to-event statistics on a folder with chosen success counts.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::rliable::*;

@@ -1,7 +1,7 @@
 //! Run-folder reliability: transient errors never delete a run, logs whose checkpoint was lost
 //! are not silently wiped, a run that never checkpointed starts over by itself.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::run_folder::{RunState, Session, Status};

@@ -1,6 +1,6 @@
 //! The training run: deterministic logs, exact resume after SIGKILL, refusal of bad checkpoints.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::episodes::read_episodes;

@@ -2,7 +2,7 @@
 //! The validation tests need no Python; the others need SB3's environment
 //! (`scripts/setup.sh --sb3`, which scripts/test.sh runs).
 
-mod common;
+use crate::common;
 
 use common::{runner, scratch, succeeds, sweep_file, write};
 use panda_rl::experiment::sb3::keys;

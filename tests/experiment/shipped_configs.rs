@@ -2,7 +2,7 @@
 //! tasks x variants (each grid expanded to the product of its value lists) x seeds, counted here
 //! from the YAML itself, not through the sweep code.
 
-mod common;
+use crate::common;
 
 use common::dry_run;
 use serde_yaml::Value;

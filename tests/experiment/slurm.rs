@@ -2,7 +2,7 @@
 //! arrays give the local backend's results, interrupted tasks resume exactly, bad submissions
 //! leave the sweep folder consistent.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::slurm::{self, SchedulerView, Submission};

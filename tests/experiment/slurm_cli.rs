@@ -1,6 +1,6 @@
 //! The Slurm backend without a cluster: emitted scripts, the per-task entry point, bad input.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::run_folder::{RunState, Status};

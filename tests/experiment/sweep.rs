@@ -1,7 +1,7 @@
 //! The main job: sweeps, their resume and bad sweep files (a sweep's report and replays are in
 //! sweep_report.rs).
 
-mod common;
+use crate::common;
 
 use common::*;
 

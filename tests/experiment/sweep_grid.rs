@@ -1,7 +1,7 @@
 //! Hyperparameter grids in sweep files: expansion, names, dry-run listing and errors; the
 //! studies' sweep files and their run counts.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::sweep::Sweep;

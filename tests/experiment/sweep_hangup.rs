@@ -1,7 +1,7 @@
 //! A study survives its terminal: SIGHUP mid-sweep switches the local sweep to logging in
 //! `<out>/sweep.log` and every run still finishes; `--detach` does the same from the start.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::store::run_folder::RunState;

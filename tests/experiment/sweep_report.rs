@@ -2,7 +2,7 @@
 //! files, every run replayed, a rerun that retrains nothing) and the report's numbers against a
 //! hand computation on chosen curves.
 
-mod common;
+use crate::common;
 
 use common::*;
 use panda_rl::experiment::stats::{rolling_mean, t975};

@@ -71,7 +71,7 @@ fn every_top_level_module_has_a_floor() {
         if let Some(module) = module_of(file) {
             assert!(
                 floors.contains_key(module.as_str()),
-                "{}: module `{module}` has no floor in tests/layers.rs",
+                "{}: module `{module}` has no floor in tests/house/layers.rs",
                 file.display()
             );
         }

@@ -1,0 +1,3 @@
+//! The house's rules, read from the source.
+
+mod layers;
