@@ -248,3 +248,46 @@ pub fn uniform_batch(
         relabelled: vec![false; size],
     }
 }
+
+/// Whether the caller asked to skip the tests this machine cannot run (`PANDA_RL_TEST_FAST=1`,
+/// as `scripts/test.sh --fast` sets). Without it nothing is skipped: such tests fail instead.
+/// A test opens with `let false = skip_without_slurm() else { return };` (one line).
+fn fast() -> bool {
+    std::env::var_os("PANDA_RL_TEST_FAST").is_some_and(|v| v == "1")
+}
+
+/// Prints `skipped: <why>` past the harness's capture; returns true.
+fn skipped(why: &str) -> bool {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr(), "skipped: {why}");
+    true
+}
+
+/// True, with a skip line, under [`fast`] when no local Slurm runs.
+pub fn skip_without_slurm() -> bool {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/slurm-local.sh");
+    fast()
+        && !Command::new(script)
+            .arg("status")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+        && skipped("no Slurm running (scripts/slurm-local.sh up starts one)")
+}
+
+/// True, with a skip line, under [`fast`] when this process is not root.
+pub fn skip_without_root() -> bool {
+    use std::os::unix::fs::MetadataExt;
+    fast()
+        && std::fs::metadata("/proc/self").map_or(true, |m| m.uid() != 0)
+        && skipped("not root (mounting a tmpfs needs root)")
+}
+
+/// True, with a skip line, under [`fast`] when SB3's Python environment is missing.
+pub fn skip_without_sb3() -> bool {
+    fast()
+        && !panda_rl::experiment::sb3::python().exists()
+        && skipped("no SB3 environment (scripts/setup.sh --sb3 makes .venv-sb3)")
+}

@@ -65,6 +65,7 @@ const SPEC: &str =
 
 #[test]
 fn a_full_disk_fails_the_run_with_its_reason_and_it_resumes_exactly_with_space() {
+    let false = skip_without_root() else { return };
     let m = Mount::new("disk_full_run", "600k");
     let d = m.0.join("run");
     std::fs::create_dir_all(&d).unwrap();
@@ -122,6 +123,7 @@ fn a_full_disk_fails_the_run_with_its_reason_and_it_resumes_exactly_with_space()
 
 #[test]
 fn a_sweep_on_a_full_disk_reports_the_failed_run_and_still_reports_the_others() {
+    let false = skip_without_root() else { return };
     let m = Mount::new("disk_full_sweep", "1m");
     let text = "name: full\nout: out\ntasks: [point_reach, reach_target]\n\
         variants: {r: {algorithm: random}}\nseeds: [0]\nepisodes: 3000\nmax_steps: 25\n\

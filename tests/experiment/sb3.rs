@@ -4,7 +4,7 @@
 
 use crate::common;
 
-use common::{runner, scratch, succeeds, sweep_file, write};
+use common::{runner, scratch, skip_without_sb3, skip_without_slurm, succeeds, sweep_file, write};
 use panda_rl::experiment::sb3::keys;
 use panda_rl::store::run_folder::{RunState, Session, Status};
 use std::path::Path;
@@ -182,6 +182,7 @@ fn a_missing_sb3_environment_fails_before_the_sweep_starts() {
 
 #[test]
 fn the_key_table_is_the_installed_sb3s() {
+    let false = skip_without_sb3() else { return };
     let check =
         panda_rl::experiment::sb3::preflight().expect("SB3's environment (scripts/setup.sh --sb3)");
     for algo in keys::ALGORITHMS {
@@ -247,6 +248,7 @@ fn assert_finished(run: &Path, episodes: u64, every: u64) {
 
 #[test]
 fn an_sb3_sweep_trains_reports_and_keeps_the_run_folder_contract() {
+    let false = skip_without_sb3() else { return };
     let d = scratch("sb3_sweep");
     let f = sweep_file(&d, SWEEP);
     succeeds(runner().args(["sweep", "--quiet", "--jobs", "2"]).arg(&f));
@@ -312,6 +314,7 @@ fn wait_for(what: &str, child: &mut std::process::Child, mut ready: impl FnMut()
 
 #[test]
 fn an_sb3_run_resumes_after_sigkill_and_stops_on_sigterm() {
+    let false = skip_without_sb3() else { return };
     // The Python trainer killed in episode 3 (after the checkpoint of episode 2).
     let d = scratch("sb3_kill_python");
     write(&d.join("run.yaml"), RUN);
@@ -379,6 +382,7 @@ fn an_sb3_run_resumes_after_sigkill_and_stops_on_sigterm() {
 
 #[test]
 fn a_slurm_array_task_trains_an_sb3_run() {
+    let false = skip_without_sb3() else { return };
     // What the array script runs on a node: `runner sweep-task <out>/sweep.yaml --index I`.
     let d = scratch("sb3_sweep_task");
     let out = d.join("out");
@@ -402,6 +406,8 @@ fn a_slurm_array_task_trains_an_sb3_run() {
 
 #[test]
 fn an_sb3_run_trains_as_a_real_slurm_array_task_beside_one_of_ours() {
+    let false = skip_without_sb3() else { return };
+    let false = skip_without_slurm() else { return };
     // SB3's Python child must find its environment inside a Slurm job as it does locally.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     succeeds(Command::new(root.join("scripts/slurm-local.sh")).arg("up"));

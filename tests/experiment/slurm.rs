@@ -195,6 +195,7 @@ fn no_active_task(out: &Path) -> bool {
 
 #[test]
 fn array_results_equal_the_local_backend() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_array");
     let variants = ["a", "b"];
     write(
@@ -270,6 +271,7 @@ fn array_results_equal_the_local_backend() {
 
 #[test]
 fn requeued_warned_and_cancelled_tasks_resume_identically() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_interrupt");
     let variants = ["r"];
     let episodes = 1500;
@@ -381,6 +383,7 @@ fn requeued_warned_and_cancelled_tasks_resume_identically() {
 
 #[test]
 fn rejected_submission_records_no_job_and_leaves_folders_consistent() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_rejected");
     write(
         &d.join("sweep.yaml"),
@@ -423,6 +426,7 @@ fn rejected_submission_records_no_job_and_leaves_folders_consistent() {
 /// the local backend's bytes.
 #[test]
 fn a_task_killed_before_its_first_checkpoint_is_resubmitted_and_finishes() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_first_interval");
     let variants = ["k"];
     let episodes = 1500;
@@ -499,6 +503,7 @@ fn wait_finished(out: &Path, runs: &[PathBuf], episodes: u64) {
 
 #[test]
 fn a_grid_beyond_max_array_size_runs_as_several_arrays() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_split");
     write(
         &d.join("sweep.yaml"),
@@ -584,6 +589,7 @@ fn fake_sbatch(dir: &Path, mode: &str, ledger: &Path) -> PathBuf {
 
 #[test]
 fn a_submission_whose_sbatch_or_record_fails_after_queueing_is_never_duplicated() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_ledger");
     write(
         &d.join("sweep.yaml"),
@@ -653,6 +659,7 @@ fn a_submission_whose_sbatch_or_record_fails_after_queueing_is_never_duplicated(
 
 #[test]
 fn held_tasks_are_shown_with_the_release_command_and_not_submitted_again() {
+    let false = skip_without_slurm() else { return };
     let d = scratch("slurm_held");
     write(
         &d.join("sweep.yaml"),
