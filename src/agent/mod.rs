@@ -166,3 +166,19 @@ impl BuildContext {
         }
     }
 }
+
+/// Checks a learner's hyperparameters and returns them with every default written out.
+pub type Resolve =
+    fn(&serde_yaml::Value, RunLength) -> Result<serde_yaml::Value, hyperparameters::HyperError>;
+
+/// Builds a learner from its resolved hyperparameters.
+pub type Build =
+    fn(&serde_yaml::Value, &BuildContext) -> Result<Box<dyn Agent>, hyperparameters::HyperError>;
+
+/// A registered learner: its `algorithm:` name, how its hyperparameters are checked and
+/// written out with every default, and how it is built from them.
+pub struct Registered {
+    pub name: &'static str,
+    pub resolve: Resolve,
+    pub build: Build,
+}

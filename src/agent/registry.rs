@@ -3,21 +3,7 @@
 //! others defining its `REGISTERED`, plus one line in this list.
 
 use super::hyperparameters::HyperError;
-use super::{cqn, ppo, random, rbf_dqn, sac, td3, Agent, BuildContext, RunLength};
-
-/// Checks a learner's hyperparameters and returns them with every default written out.
-pub type Resolve = fn(&serde_yaml::Value, RunLength) -> Result<serde_yaml::Value, HyperError>;
-
-/// Builds a learner from its resolved hyperparameters.
-pub type Build = fn(&serde_yaml::Value, &BuildContext) -> Result<Box<dyn Agent>, HyperError>;
-
-/// A registered learner: its `algorithm:` name, how its hyperparameters are checked and
-/// written out with every default, and how it is built from them.
-pub struct Registered {
-    pub name: &'static str,
-    pub resolve: Resolve,
-    pub build: Build,
-}
+use super::{cqn, ppo, random, rbf_dqn, sac, td3, Agent, BuildContext, Registered, RunLength};
 
 /// The learner registry, in the order error messages list the names.
 pub const REGISTRY: [Registered; 6] = [

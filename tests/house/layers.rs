@@ -327,8 +327,8 @@ fn first_cycle(edges: &BTreeMap<String, BTreeSet<String>>) -> Option<String> {
 /// Edges the cycle check passes over, each (folder below src/, from, to): cycles known and not
 /// broken yet. An entry whose edge is gone fails the check, so that the list only shrinks.
 const KNOWN_CYCLE_EDGES: &[(&str, &str, &str)] = &[
-    // experiment::config checks SB3 hyperparameters with sb3::keys; sb3 reads config's RunSpec.
-    ("experiment", "config", "sb3"),
+    // experiment::spec checks SB3 hyperparameters with sb3::keys; sb3 reads spec's RunSpec.
+    ("experiment", "spec", "sb3"),
     ("experiment", "figure", "report"),
 ];
 

@@ -28,7 +28,7 @@ pub use learner::Ppo;
 pub use rollout::{gae, Rollout};
 
 use crate::agent::hyperparameters::{parse_as, HyperError};
-use crate::agent::registry::Registered;
+use crate::agent::Registered;
 use crate::agent::{Agent, BuildContext, RunLength};
 
 pub const REGISTERED: Registered = Registered {

@@ -7,7 +7,7 @@ pub use config::RandomConfig;
 pub use learner::RandomAgent;
 
 use crate::agent::hyperparameters::{parse_as, resolve_as, HyperError};
-use crate::agent::registry::Registered;
+use crate::agent::Registered;
 use crate::agent::{Agent, BuildContext, RunLength};
 
 pub const REGISTERED: Registered = Registered {

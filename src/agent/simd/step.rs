@@ -409,7 +409,8 @@ mod tests {
         ];
         let (mut tm, mut tv) = (m0, v0);
         adam_flat(&flat, &grads, &mut tm, &mut tv, C);
-        let got = crate::agent::nn::nets::to_vec(&flat);
+        let mut got = vec![0f32; flat.numel()];
+        flat.copy_data(&mut got, flat.numel());
         let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert_ne!(bits(&got), bits(&p0));
         assert_eq!(bits(&got), bits(&p));

@@ -22,7 +22,7 @@ use crate::agent::hyperparameters::HyperError;
 use crate::agent::off_policy::{
     parse_off_policy, resolve_off_policy, OffPolicyAgent, UpdateSchedule,
 };
-use crate::agent::registry::Registered;
+use crate::agent::Registered;
 use crate::agent::{Agent, BuildContext, RunLength};
 
 pub const REGISTERED: Registered = Registered {
