@@ -5,7 +5,7 @@
 # - 3 seeds, 3000 episodes of at most 200 steps: the paper's protocol (README, "Configs").
 # - eval every 10 episodes, 10 greedy episodes; checkpoints every 10; saved episodes: our choice
 #   (frequent enough for learning curves and resuming at this cost per episode).
-# - rbf_dqn defaults (src/agent/rbf_dqn.rs, README "Learners"):
+# - rbf_dqn defaults (src/agent/rbf_dqn/, README "Learners"):
 #   N 500, beta 0.05, lr 1e-5, lr_location 5e-6, epsilon power p 5, RMSprop: the project's
 #     earlier "co-authors' RLBench settings"; no public file we found has them (Drawer.hyper:
 #     N 100, temperature 0.15, lr 5e-5, location lr 1e-4, p 3, Adam). Unverified: set

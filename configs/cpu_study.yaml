@@ -4,7 +4,7 @@
 # Differences from the paper's protocol, and why:
 # - 500 episodes of at most 100 steps (paper: 3000 of 200): the budget (issue 17: at most 8
 #   core-hours). 100 steps is about twice what the scripted oracles need (Push Button 46,
-#   Toilet Seat Down 49 on average; tests/env_tasks.rs).
+#   Toilet Seat Down 49 on average; tests/env/tasks.rs).
 # - Reach Target succeeds within 0.05 m (paper: 0.01 m); the other tasks use RLBench's tests.
 # - One update budget for every off-policy learner: 60 gradient steps of batch 128 per 100 env
 #   steps (RBF-DQN: 60 per episode; TD3 and SAC: 3 every 5 steps). The paper runs each

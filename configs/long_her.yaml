@@ -22,33 +22,44 @@ max_steps: 100
 eval: {every: 20, episodes: 10}
 checkpoint_every: 50
 save_episodes: {train_every: 100, eval: true}
-# Merge keys: rbf_dqn_her_stable is rbf_dqn_her with its two learning rates, sac_her is td3_her
-# with its lr, decqn_her is cqn_her with its preset.
 variants:
   rbf_dqn_her:
     algorithm: rbf_dqn
     hyperparameters:
-      <<: &rbf
-        num_centroids: 100
-        beta: 1.0
-        value_hidden: [256, 256]
-        location_hidden: [256]
-        updates_per_episode: 60
-        batch_size: 128
-        learning_starts: 1000
-        gamma: 0.95
-        double_q: true
-        exploration: gaussian
-        noise_std: 0.2
-        buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+      num_centroids: 100
+      beta: 1.0
       lr: 3.0e-4
       lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
   rbf_dqn_her_stable:
     algorithm: rbf_dqn
-    hyperparameters: {<<: *rbf, lr: 1.0e-4, lr_location: 3.0e-6}
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 1.0e-4
+      lr_location: 3.0e-6
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
   td3_her:
     algorithm: td3
-    hyperparameters: &td3
+    hyperparameters:
       gamma: 0.95
       batch_size: 128
       train_freq: 5
@@ -60,10 +71,20 @@ variants:
       normalize: {enabled: true}
   sac_her:
     algorithm: sac
-    hyperparameters: {<<: *td3, lr: 1.0e-3}
+    hyperparameters:
+      gamma: 0.95
+      lr: 1.0e-3
+      batch_size: 128
+      train_freq: 5
+      gradient_steps: 3
+      learning_starts: 1000
+      net_arch: [256, 256]
+      tau: 0.05
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+      normalize: {enabled: true}
   cqn_her:
     algorithm: cqn
-    hyperparameters: &cqn
+    hyperparameters:
       preset: cqn
       hidden: [256, 256]
       gamma: 0.95
@@ -74,5 +95,13 @@ variants:
       buffer: {capacity: 200000, her: {strategy: future, k: 4}}
   decqn_her:
     algorithm: cqn
-    hyperparameters: {<<: *cqn, preset: decqn}
+    hyperparameters:
+      preset: decqn
+      hidden: [256, 256]
+      gamma: 0.95
+      batch_size: 128
+      train_freq: 5
+      gradient_steps: 3
+      learning_starts: 1000
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
 report: {threshold: 0.8, baseline: rbf_dqn_her, window: 5, resamples: 10000, bootstrap_seed: 0}

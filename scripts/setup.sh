@@ -28,7 +28,7 @@ packages=(
   libegl1 libegl-mesa0 libgl1-mesa-dri libgl1  # headless offscreen rendering (runner replay --render)
   fonts-dejavu-core            # text in report figures
   python3 python3-venv         # the panda_rl Python package (python/), in .venv
-  sshfs openssh-sftp-server    # tests/lock_fs.rs: the run-folder lock on a FUSE filesystem
+  sshfs openssh-sftp-server    # tests/experiment/lock_fs.rs: the run-folder lock on a FUSE filesystem
 )
 if ((slurm)); then
   packages+=(slurmctld slurmd slurm-client munge)

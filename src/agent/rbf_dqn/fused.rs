@@ -5,7 +5,7 @@
 //! The arithmetic is torch.optim.RMSprop's (1.13, centered=False, momentum=0) with the
 //! roundings LibTorch gives it on AVX2 and AVX-512 CPUs: the scalars are f32 (alpha, 1 - alpha
 //! computed in f64, eps, -lr) and Debian's LibTorch (GCC, floating-point contraction on) fuses
-//! the multiply-adds of `addcmul_` and `lerp_` (measured: tests/rbf_fused_optim.rs):
+//! the multiply-adds of `addcmul_` and `lerp_` (measured: tests/agent/rbf_fused_optim.rs):
 //! v <- fma((1 - alpha) g, g, alpha v); p <- p + ((-lr) g) / (sqrt(v) + eps),
 //! as `square_avg.mul_(alpha).addcmul_(grad, grad, value=1 - alpha)`,
 //! `avg = square_avg.sqrt().add_(eps)`, `param.addcdiv_(grad, avg, value=-lr)`; then the target
