@@ -1,21 +1,21 @@
 //! Transition storage, uniform and prioritized sampling, hindsight relabelling.
 //!
 //! A [`ReplayBuffer`] stores the steps of goal-conditioned episodes in a ring of f32 rows
-//! ([`replay`] explains the layout), samples completed episodes uniformly or by priority
+//! ([`storage`] explains the layout), samples completed episodes uniformly or by priority
 //! ([`tree`]), relabels goals at sample time ([`HerStrategy`]) and saves itself into a
 //! checkpoint section. Batches are plain arrays; they become tensors at the learner.
 
 pub mod batch;
 pub mod config;
 mod persist;
-pub mod replay;
+pub mod storage;
 pub mod tree;
 
 pub use batch::Batch;
 pub use config::{
     BetaSchedule, BufferConfig, HerConfig, HerStrategy, PerConfig, RelabelMix, RelabelledDone,
 };
-pub use replay::{Dims, ReplayBuffer};
+pub use storage::{Dims, ReplayBuffer};
 pub use tree::PriorityTree;
 
 use crate::env::GoalObs;

@@ -2,7 +2,7 @@
 //! episode, priorities (the trees are rebuilt from their leaves, which reproduces every inner
 //! sum bit for bit), the beta progress and the generator state.
 
-use super::replay::{Episode, OpenEpisode, PerState, ReplayBuffer};
+use super::storage::{Episode, OpenEpisode, PerState, ReplayBuffer};
 use super::tree::PriorityTree;
 use super::{BufferConfig, Dims};
 use crate::env::GoalSpace;
