@@ -2,7 +2,6 @@
 //! in [`crate::store`]).
 
 pub mod collapse;
-pub mod figure;
 pub mod grid;
 pub mod monitor;
 pub mod pool;
@@ -11,6 +10,7 @@ pub mod report;
 pub mod rliable;
 pub mod run;
 pub mod sb3;
+pub mod sb3_keys;
 pub mod slurm;
 pub mod spec;
 pub mod stats;

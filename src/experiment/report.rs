@@ -15,6 +15,7 @@ use anyhow::{Context, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
 
+pub mod figure;
 mod files;
 mod summary;
 mod time_to_event;

@@ -317,7 +317,7 @@ impl RunSpec {
                 run,
             ),
             Implementation::Sb3 => {
-                super::sb3::keys::resolve(&self.algorithm, &self.hyperparameters, run)
+                super::sb3_keys::resolve(&self.algorithm, &self.hyperparameters, run)
             }
         }
         .map_err(|e| invalid(&e.key, e.message))?;

@@ -5,7 +5,7 @@
 use crate::common;
 
 use common::{runner, scratch, skip_without_sb3, skip_without_slurm, succeeds, sweep_file, write};
-use panda_rl::experiment::sb3::keys;
+use panda_rl::experiment::sb3_keys as keys;
 use panda_rl::store::run_folder::{RunState, Session, Status};
 use std::path::Path;
 use std::process::{Command, Stdio};

@@ -324,14 +324,6 @@ fn first_cycle(edges: &BTreeMap<String, BTreeSet<String>>) -> Option<String> {
         .find_map(|n| visit(n, edges, &mut Vec::new(), &mut done))
 }
 
-/// Edges the cycle check passes over, each (folder below src/, from, to): cycles known and not
-/// broken yet. An entry whose edge is gone fails the check, so that the list only shrinks.
-const KNOWN_CYCLE_EDGES: &[(&str, &str, &str)] = &[
-    // experiment::spec checks SB3 hyperparameters with sb3::keys; sb3 reads spec's RunSpec.
-    ("experiment", "spec", "sb3"),
-    ("experiment", "figure", "report"),
-];
-
 #[test]
 fn no_import_cycle_between_the_files_of_a_folder() {
     let src = root().join("src");
@@ -348,19 +340,12 @@ fn no_import_cycle_between_the_files_of_a_folder() {
     }
     let mut wrong = Vec::new();
     for dir in &dirs {
-        let mut edges = edges_in(dir);
+        let edges = edges_in(dir);
         let folder = dir
             .strip_prefix(&src)
             .unwrap()
             .to_string_lossy()
             .into_owned();
-        for &(_, from, to) in KNOWN_CYCLE_EDGES.iter().filter(|k| k.0 == folder) {
-            if !edges.get_mut(from).is_some_and(|e| e.remove(to)) {
-                wrong.push(format!(
-                    "src/{folder}: {from} no longer names {to}: remove it from KNOWN_CYCLE_EDGES"
-                ));
-            }
-        }
         if let Some(cycle) = first_cycle(&edges) {
             wrong.push(format!("src/{folder}: {cycle}"));
         }

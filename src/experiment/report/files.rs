@@ -491,11 +491,11 @@ pub fn write(report: &Report, sweep_dir: &Path) -> Result<PathBuf> {
     put("rliable.csv", rliable_csv(report))?;
     put("profiles.csv", profiles_csv(report))?;
     put("iqm_curves.csv", iqm_curves_csv(report))?;
-    crate::experiment::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
-    crate::experiment::figure::draw_km(report, &dir)?;
-    crate::experiment::figure::draw_aggregates(report, &dir)?;
-    crate::experiment::figure::draw_seeds(report, &dir)?;
-    crate::experiment::figure::draw_losses(report, &dir)?;
+    super::figure::draw(report, &dir.join("figure.png"), &dir.join("figure.svg"))?;
+    super::figure::draw_km(report, &dir)?;
+    super::figure::draw_aggregates(report, &dir)?;
+    super::figure::draw_seeds(report, &dir)?;
+    super::figure::draw_losses(report, &dir)?;
     Ok(dir)
 }
 

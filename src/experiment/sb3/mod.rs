@@ -13,7 +13,7 @@
 //! lost or doubled row, but not bit for bit as ours do (SB3's next action is drawn before the
 //! checkpoint).
 
-pub mod keys;
+use super::sb3_keys as keys;
 mod supervise;
 
 pub use supervise::train;

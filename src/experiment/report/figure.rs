@@ -3,7 +3,7 @@
 //! loss.png: training loss); the aggregates; km.png and km.svg (episodes to threshold as a time to
 //! event).
 
-use super::report::Report;
+use super::Report;
 use anyhow::{anyhow, Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -302,7 +302,7 @@ fn mark_count_changes<DB: DrawingBackend>(
     counts: &[(u64, usize)],
     color: RGBColor,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let changes = super::report::run_count_changes(counts);
+    let changes = super::run_count_changes(counts);
     for (episode, n) in changes.iter().skip(1) {
         let Some(&(x, y)) = xy.iter().find(|p| p.0 == *episode as f64) else {
             continue;
