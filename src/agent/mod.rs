@@ -12,7 +12,8 @@
 //! - one folder per learner ([`rbf_dqn`], [`td3`], [`sac`], [`ppo`], [`random`], [`cqn`]): its
 //!   `mod.rs` (what it is, and its `REGISTERED` entry: resolve and build), `config.rs` (its
 //!   hyperparameters) and `learner.rs` (its networks and updates);
-//! - [`registry`]: every learner by name, and the two calls the run uses (resolve, build).
+//! - [`registry`]: every learner by name, and the two calls the run uses (resolve, build);
+//!   the entry type it lists, [`Registered`], is here, so that learners need not import it.
 
 pub mod batch;
 pub mod hyperparameters;
@@ -32,6 +33,7 @@ pub mod td3;
 pub use crate::buffer::Transition;
 use crate::env::GoalObs;
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
+use hyperparameters::HyperError;
 
 /// What learning did during a call, for the per-episode CSV row.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -168,12 +170,10 @@ impl BuildContext {
 }
 
 /// Checks a learner's hyperparameters and returns them with every default written out.
-pub type Resolve =
-    fn(&serde_yaml::Value, RunLength) -> Result<serde_yaml::Value, hyperparameters::HyperError>;
+pub type Resolve = fn(&serde_yaml::Value, RunLength) -> Result<serde_yaml::Value, HyperError>;
 
 /// Builds a learner from its resolved hyperparameters.
-pub type Build =
-    fn(&serde_yaml::Value, &BuildContext) -> Result<Box<dyn Agent>, hyperparameters::HyperError>;
+pub type Build = fn(&serde_yaml::Value, &BuildContext) -> Result<Box<dyn Agent>, HyperError>;
 
 /// A registered learner: its `algorithm:` name, how its hyperparameters are checked and
 /// written out with every default, and how it is built from them.
