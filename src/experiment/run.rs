@@ -355,7 +355,7 @@ fn fresh_state(rd: &RunDir, restart: bool, spec_yaml: String) -> Result<LoopStat
     })
 }
 
-fn collapse_note(spec: &RunSpec, w: super::collapse::Warning) -> String {
+pub(super) fn collapse_note(spec: &RunSpec, w: super::collapse::Warning) -> String {
     format!(
         "warning: {} {} seed {}: {}",
         spec.task,

@@ -7,6 +7,7 @@ use crate::common;
 use common::{runner, scratch, skip_without_sb3, skip_without_slurm, succeeds, sweep_file, write};
 use panda_rl::experiment::sb3_keys as keys;
 use panda_rl::store::run_folder::{RunState, Session, Status};
+use panda_rl::store::tensorboard::{read_events, What, EVENTS_FILE};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -236,6 +237,39 @@ fn assert_finished(run: &Path, episodes: u64, every: u64) {
     let evals: Vec<u64> = (1..=episodes).filter(|e| e % every == 0).collect();
     assert_eq!(episodes_of(&run.join("eval.csv")), evals);
     assert!(!run.join("checkpoint.none").exists() && run.join("checkpoint.bin").exists());
+    // TensorBoard (on by default): each training episode and evaluation once, kills and
+    // resumes included, and the evaluations' values those of eval.csv.
+    let events = read_events(&run.join("tb").join(EVENTS_FILE)).unwrap();
+    let steps_of = |tag: &str| -> Vec<(u64, Option<f32>)> {
+        let mut found = Vec::new();
+        for e in &events {
+            if let Some(What::Summary(s)) = &e.what {
+                for v in s.value.iter().filter(|v| v.tag == tag) {
+                    found.push((e.step as u64, v.simple_value));
+                }
+            }
+        }
+        found
+    };
+    let train_steps: Vec<u64> = steps_of("point_reach/train/return")
+        .iter()
+        .map(|x| x.0)
+        .collect();
+    assert_eq!(train_steps, (1..=episodes).collect::<Vec<_>>());
+    let (header, rows) = panda_rl::store::csv::read_csv(&run.join("eval.csv")).unwrap();
+    let rate = header.iter().position(|h| h == "success_rate").unwrap();
+    let from_csv: Vec<(u64, Option<f32>)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r[0].parse().unwrap(),
+                Some(r[rate].parse::<f64>().unwrap() as f32),
+            )
+        })
+        .collect();
+    assert_eq!(steps_of("point_reach/eval/success"), from_csv);
+    let s = Status::read(&run.join("status.json")).unwrap();
+    assert_eq!(s.collapse_warning, None);
     assert!(!run.join("train.lock").exists());
     for s in sessions(run) {
         let py = s.versions.python.expect("the Python side's versions");
@@ -298,6 +332,80 @@ fn an_sb3_sweep_trains_reports_and_keeps_the_run_folder_contract() {
         .join("point_reach/sb3_ppo/seed0/checkpoint.bin")
         .exists());
     succeeds(runner().arg("report").arg(&published));
+}
+
+/// Two SB3 TD3 variants on point_reach that differ only in the env convention, with every
+/// action uniform (learning_starts above the run's steps) and an eps wide enough for successes.
+const CONVENTIONS: &str = "\
+name: sb3_conventions
+out: OUT
+tasks: [point_reach]
+seeds: 1
+episodes: 8
+max_steps: 20
+eps: 0.3
+eval: {every: 4, episodes: 2}
+checkpoint_every: 4
+variants:
+  zero_one:
+    algorithm: td3
+    implementation: sb3
+    hyperparameters: {learning_starts: 1000, buffer_size: 1000, batch_size: 32, policy_kwargs: {net_arch: [16, 16]}}
+  minus_one_zero:
+    algorithm: td3
+    implementation: sb3
+    reward: minus_one_zero
+    success_ends_episode: false
+    hyperparameters: {learning_starts: 1000, buffer_size: 1000, batch_size: 32, policy_kwargs: {net_arch: [16, 16]}}
+";
+
+/// (success, return, length) of each train.csv row.
+fn episode_rows(csv: &Path) -> Vec<(u8, f64, u64)> {
+    let (header, rows) = panda_rl::store::csv::read_csv(csv).unwrap();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let (s, r, l) = (col("success"), col("return"), col("length"));
+    rows.iter()
+        .map(|x| {
+            (
+                x[s].parse().unwrap(),
+                x[r].parse().unwrap(),
+                x[l].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn an_sb3_run_trains_on_the_reward_and_episode_end_its_spec_names() {
+    let false = skip_without_sb3() else { return };
+    let d = scratch("sb3_conventions");
+    let f = sweep_file(&d, CONVENTIONS);
+    succeeds(runner().args(["sweep", "--quiet", "--jobs", "2"]).arg(&f));
+    let run = |v: &str| d.join("out/point_reach").join(v).join("seed0");
+    // 1/0 and success ends the episode: the return is the success, and only a success ends early.
+    let rows = episode_rows(&run("zero_one").join("train.csv"));
+    assert!(
+        rows.iter()
+            .all(|&(s, r, l)| r == f64::from(s) && (l == 20 || s == 1)),
+        "{rows:?}"
+    );
+    assert!(
+        rows.iter().any(|&(_, _, l)| l < 20),
+        "no success ended an episode: {rows:?}"
+    );
+    // -1/0 and success does not end it: every episode runs 20 steps, each failing step costs 1,
+    // so a last step that succeeds leaves the return above -20 and one that fails below 0.
+    let rows = episode_rows(&run("minus_one_zero").join("train.csv"));
+    for &(s, r, l) in &rows {
+        assert_eq!(l, 20, "{rows:?}");
+        assert!(r.fract() == 0.0 && (-20.0..=0.0).contains(&r), "{rows:?}");
+        assert!(if s == 1 { r > -20.0 } else { r < 0.0 }, "{rows:?}");
+    }
+    assert!(rows.iter().any(|&(s, _, _)| s == 1), "no success: {rows:?}");
+    let (header, evals) =
+        panda_rl::store::csv::read_csv(&run("minus_one_zero").join("eval.csv")).unwrap();
+    let len = header.iter().position(|h| h == "mean_length").unwrap();
+    assert!(evals.iter().all(|e| e[len] == "20"), "{evals:?}");
 }
 
 fn wait_for(what: &str, child: &mut std::process::Child, mut ready: impl FnMut() -> bool) {

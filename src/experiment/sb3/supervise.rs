@@ -2,7 +2,8 @@
 
 use super::{keys, python, require_python, INSTALL, PROTOCOL};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
-use crate::experiment::run::{Outcome, TrainOptions};
+use crate::experiment::monitor::{Monitor, TrainScalars};
+use crate::experiment::run::{collapse_note, Outcome, TrainOptions};
 use crate::experiment::spec::RunSpec;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
@@ -40,6 +41,10 @@ struct LoopState {
     train_csv_len: u64,
     eval_csv_len: u64,
     spec_yaml: String,
+    /// tb/'s event file length (0 when off; absent from checkpoints written before SB3 runs
+    /// had TensorBoard files).
+    #[serde(default)]
+    events_len: u64,
 }
 
 /// One line from the Python side.
@@ -99,6 +104,7 @@ struct Run {
     state: LoopState,
     train_log: CsvLog,
     eval_log: CsvLog,
+    monitor: Monitor,
     lock: RunLock,
     first_checkpoint_pending: bool,
 }
@@ -173,6 +179,9 @@ fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run,
         resume = Some(p);
         cut_back(&rd.train_csv(), state.train_csv_len)?;
         cut_back(&rd.eval_csv(), state.eval_csv_len)?;
+        if present(&rd.events())? {
+            cut_back(&rd.events(), state.events_len)?;
+        }
         remove_if_present(&rd.no_checkpoint_yet())?;
         state
     } else {
@@ -207,7 +216,7 @@ fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run,
             write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
                 .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
         }
-        for p in &logs {
+        for p in logs.iter().chain([&rd.events()]) {
             remove_if_present(p)?;
         }
         LoopState {
@@ -219,16 +228,19 @@ fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run,
             train_csv_len: 0,
             eval_csv_len: 0,
             spec_yaml,
+            events_len: 0,
         }
     };
     let train_log = CsvLog::open(&rd.train_csv(), TRAIN_COLUMNS)?;
     let eval_log = CsvLog::open(&rd.eval_csv(), EVAL_COLUMNS)?;
+    let monitor = Monitor::open(&rd, &spec)?;
     let run = Run {
         spec,
         rd,
         state,
         train_log,
         eval_log,
+        monitor,
         lock,
         first_checkpoint_pending,
     };
@@ -339,8 +351,11 @@ impl Run {
             wall_seconds: s.wall_seconds,
             recent: &s.recent,
         };
-        // The TensorBoard files and collapse watch are run.rs's: not wired for SB3 runs yet.
-        Status::of(state, progress, steps_per_second, reason)
+        Status {
+            loss_ratio: self.monitor.watch.ratio,
+            collapse_warning: self.monitor.watch.warning,
+            ..Status::of(state, progress, steps_per_second, reason)
+        }
     }
 
     fn record_status(&self, status: &Status) -> Result<()> {
@@ -360,6 +375,7 @@ impl Run {
         self.eval_log.sync()?;
         self.state.train_csv_len = self.train_log.len()?;
         self.state.eval_csv_len = self.eval_log.len()?;
+        self.state.events_len = self.monitor.len()?;
         let mut ck = Checkpoint::new();
         ck.put_json(RUN_SECTION, &self.state);
         ck.put(PY_SECTION, python_state);
@@ -493,6 +509,19 @@ impl Run {
             fmt_num(st.wall_seconds),
         ])?;
         let sps = length as f64 / seconds.max(1e-9);
+        let raised = self.monitor.train(&TrainScalars {
+            episode,
+            success,
+            ret,
+            length: length as usize,
+            exploration,
+            mean_loss: loss,
+            steps_per_second: sps,
+            diagnostics: Vec::new(),
+        })?;
+        if let Some(w) = raised {
+            eprintln!("{}", collapse_note(&self.spec, w));
+        }
         self.record_status(&self.status(RunState::Running, sps, None))?;
         Ok(())
     }
@@ -526,6 +555,8 @@ impl Run {
             fmt_num(mean_length),
             fmt_num(self.state.wall_seconds),
         ])?;
+        self.monitor
+            .eval(episode, success_rate, mean_return, mean_length)?;
         self.state.wall_seconds += seconds;
         Ok(())
     }
