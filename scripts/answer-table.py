@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""The README's answer table: does RBF-DQN need a third of the others' episodes?
+
+Reads each committed study's report/summary.csv (written by `runner report`; this script
+computes no statistic, it only picks and formats) and prints one Markdown table: per
+condition and task, RBF-DQN's restricted mean episodes to 0.8 and, per comparator, the ratio
+of its restricted mean to RBF-DQN's with the report's bootstrap interval. The paper's claim
+is a ratio of about 3. A study not yet published, or a task with unfinished runs, says so.
+    scripts/answer-table.py [RESULTS_FOLDER]    (default: results/)
+"""
+import csv
+import re
+import sys
+from pathlib import Path
+
+# (condition, study folder, RBF-DQN variant, comparators); the RBF-DQN variant must be the
+# study's report baseline, as the ratios in summary.csv are to it.
+CONDITIONS = [
+    ("HER for all, 500 episodes (cpu_study)", "cpu_study", "rbf_dqn_her", ["td3_her", "sac_her"]),
+    ("HER for all, 1500 episodes (long_her)", "long_her", "rbf_dqn_her", ["td3_her", "sac_her"]),
+    ("The paper's upper row: no HER, SB3's learners (upper_row)", "upper_row", "rbf_dqn_epsilon",
+     ["sb3_td3", "sb3_sac", "sb3_ppo"]),
+    ("The paper's update ratio: RBF-DQN 5 updates per step, TD3/SAC 1 (update_ratio)",
+     "update_ratio", "rbf_dqn_her_x5", ["td3_her_x1", "sac_her_x1"]),
+]
+
+
+def rows_of(summary):
+    with open(summary, newline="") as f:
+        return {(r["task"], r["variant"]): r for r in csv.DictReader(f)}
+
+
+def num(x, digits=0):
+    return f"{float(x):.{digits}f}"
+
+
+def cell(row, base):
+    """The comparator's ratio to the baseline, or why there is none."""
+    if row is None or int(row["seeds"]) == 0:
+        return "no finished run"
+    if int(row["unfinished"]) > 0:
+        return f"partial ({row['seeds']} seeds finished)"
+    if int(row["seeds_reached"]) == 0 and int(base["seeds_reached"]) == 0:
+        return "neither reached 0.8"
+    if not row["restricted_mean_ratio_ci_low"]:
+        return "-"
+    ratio = num(row["restricted_mean_ratio_to_baseline"], 2)
+    low, high = num(row["restricted_mean_ratio_ci_low"], 2), num(row["restricted_mean_ratio_ci_high"], 2)
+    return f"{ratio} [{low}, {high}] ({row['seeds_reached']}/{row['seeds']} reached)"
+
+
+def main():
+    results = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
+    print("| condition | task | RBF-DQN: restricted mean episodes to 0.8 [95%] (reached) | "
+          "others' restricted mean over RBF-DQN's [95%] (paper: about 3) |")
+    print("|---|---|---|---|")
+    for label, study, base_variant, others in CONDITIONS:
+        summary = results / study / "report" / "summary.csv"
+        if not summary.exists():
+            print(f"| {label} | - | not run yet | - |")
+            continue
+        sweep = (results / study / "sweep.yaml").read_text()
+        named = re.search(r"^report:.*\bbaseline: *([A-Za-z0-9_.-]+)", sweep, re.M)
+        if not named or named.group(1) != base_variant:
+            sys.exit(f"answer-table: {study}'s report baseline is "
+                     f"{named.group(1) if named else 'not set'}, not {base_variant}: "
+                     "its ratios would not be to RBF-DQN")
+        rows = rows_of(summary)
+        tasks = list(dict.fromkeys(t for t, _ in rows))
+        for task in tasks:
+            base = rows.get((task, base_variant))
+            if base is None or int(base["seeds"]) == 0:
+                print(f"| {label} | {task} | no finished run | - |")
+                continue
+            tau = num(base["restricted_mean_tau"])
+            text = (f"{num(base['restricted_mean_to_threshold'])} "
+                    f"[{num(base['restricted_mean_ci_low'])}, {num(base['restricted_mean_ci_high'])}] "
+                    f"of {tau} ({base['seeds_reached']}/{base['seeds']})")
+            if int(base["unfinished"]) > 0:
+                text += f", partial (+{base['unfinished']} unfinished)"
+            ratios = "; ".join(f"{v} {cell(rows.get((task, v)), base)}" for v in others)
+            print(f"| {label} | {task} | {text} | {ratios} |")
+
+
+if __name__ == "__main__":
+    main()
