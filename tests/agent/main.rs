@@ -26,6 +26,7 @@ mod proofs_td3_sac;
 mod rbf_bench;
 mod rbf_dqn;
 mod rbf_fused_optim;
+mod rbf_head;
 mod rbf_kernel;
 mod rbf_learning;
 mod rbf_loss_options;

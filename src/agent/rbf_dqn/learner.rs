@@ -3,6 +3,7 @@
 
 use super::config::{Exploration, RbfDqnConfig, TdLoss};
 use super::fused::Optimizer;
+use super::head::{self, HeadBatch, HeadGrads, HeadLoss, HeadShape, RowScratch};
 use crate::agent::batch::{check_batch, input_rows, BatchError};
 use crate::agent::hyperparameters::{bad, HyperError, Hyperparameters};
 use crate::agent::nn::gaussian::standard_normal;
@@ -17,7 +18,7 @@ use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 #[cfg(test)]
 mod tests;
@@ -33,13 +34,13 @@ pub struct UpdateOutput {
     pub mean_q: f64,
 }
 
-/// What [`RbfDqn::loss_and_output_grads`] computes.
-struct HeadPass {
-    loss: Tensor,
-    /// Q(s, a) - y per transition.
-    error: Tensor,
-    d_value_out: Tensor,
-    d_location_out: Tensor,
+/// Values (B x N) and centroids (B x N.A) of one set of heads for a batch.
+#[derive(Debug, Default)]
+struct HeadValues {
+    values: Vec<f32>,
+    centroids: Vec<f32>,
+    /// The value network's raw output (B x N(+1)).
+    value_out: Vec<f32>,
 }
 
 /// One set of heads (online or target).
@@ -60,11 +61,30 @@ impl Heads {
     }
 }
 
-/// The layer buffers the update reuses: (value, location) of the online and target heads.
+/// The buffers the update reuses: the layers' (value, location) of the online and target
+/// heads, and the head pass's.
 #[derive(Debug, Default)]
 struct Work {
     online: (Workspace, Workspace),
     target: (Workspace, Workspace),
+    next_online: HeadValues,
+    next_target: HeadValues,
+    /// The online heads on s: raw value output and the tanh of the location output.
+    value_out: Vec<f32>,
+    unit: Vec<f32>,
+    picked: Vec<f32>,
+    q_next: Vec<f32>,
+    error: Vec<f32>,
+    d_value_out: Vec<f32>,
+    d_location_out: Vec<f32>,
+    rows: RowScratch,
+}
+
+/// A copy of the f32 tensor `t`'s values in `out`.
+fn copy_into(t: &Tensor, out: &mut Vec<f32>) {
+    let n = t.numel();
+    out.resize(n, 0.0);
+    t.copy_data(out, n);
 }
 
 /// The learner state beside the tensors.
@@ -260,8 +280,9 @@ impl RbfDqn {
             self.input_dim()
         );
         let x = Tensor::of_slice(input).reshape(&[1, self.input_dim() as i64]);
-        let (v, c) = self.forward(&self.online, &x, &[], Precision::F32, None);
-        (to_vec(&c), to_vec(&v))
+        let mut out = HeadValues::default();
+        self.forward(&self.online, &x, Precision::F32, None, &mut out);
+        (out.centroids, out.values)
     }
 
     /// Q(s, a_m) of the online net (eval mode) for one input and M actions (M x A).
@@ -281,49 +302,38 @@ impl RbfDqn {
         to_vec(&q_at_actions(&c, &v, &acts, self.cfg.beta))
     }
 
-    /// (values B x N, centroids B x N x A) without autograd; `masks` are dropout masks of the
-    /// location head; `work`: the (value, location) buffers to use (the values may live there).
+    fn head_shape(&self) -> HeadShape {
+        HeadShape {
+            num_centroids: self.cfg.num_centroids,
+            action_dim: self.action_dim,
+            beta: self.cfg.beta as f32,
+            action_bound: self.cfg.action_bound as f32,
+            dueling: self.cfg.dueling,
+        }
+    }
+
+    /// Values (B x N) and centroids (B x N.A) of `heads` for `x` without autograd, into `out`;
+    /// `work`: the (value, location) layer buffers to use.
     fn forward(
         &self,
         heads: &Heads,
         x: &Tensor,
-        masks: &[Option<Tensor>],
         precision: Precision,
         work: Option<&mut (Workspace, Workspace)>,
-    ) -> (Tensor, Tensor) {
+        out: &mut HeadValues,
+    ) {
         let (wv, wl) = match work {
             Some((v, l)) => (Some(v), Some(l)),
             None => (None, None),
         };
-        let (out, _) = layers::forward(&heads.value, x, &[], precision, false, wv);
-        let (loc, _) = layers::forward(&heads.location, x, masks, precision, false, wl);
-        let (values, _, centroids) = tch::no_grad(|| self.head_outputs(&out, &loc));
-        (values, centroids)
-    }
-
-    /// (values B x N, tanh of the location output B x N.A, centroids B x N x A) from the raw
-    /// outputs of the value and location heads. The tanh is taken in place: `loc` holds it
-    /// afterwards (the same bits, one B x N.A tensor fewer).
-    fn head_outputs(&self, out: &Tensor, loc: &Tensor) -> (Tensor, Tensor, Tensor) {
-        let n = self.cfg.num_centroids as i64;
-        let values = if self.cfg.dueling {
-            let state = out.narrow(1, 0, 1);
-            let adv = out.narrow(1, 1, n);
-            let mean = adv.mean_dim(&[1i64][..], true, Kind::Float);
-            state + adv - mean
-        } else {
-            out.shallow_clone()
-        };
-        let batch = loc.size()[0];
-        let mut unit = loc.shallow_clone();
-        let _ = unit.tanh_();
-        let centroids = if self.cfg.action_bound == 1.0 {
-            unit.shallow_clone()
-        } else {
-            &unit * self.cfg.action_bound
-        };
-        let centroids = centroids.reshape(&[batch, n, self.action_dim as i64]);
-        (values, unit, centroids)
+        let shape = self.head_shape();
+        let (value_out, _) = layers::forward(&heads.value, x, &[], precision, false, wv);
+        copy_into(&value_out, &mut out.value_out);
+        head::batch_values(&shape, &out.value_out, &mut out.values);
+        let (mut loc, _) = layers::forward(&heads.location, x, &[], precision, false, wl);
+        let _ = tch::no_grad(|| loc.tanh_());
+        copy_into(&loc, &mut out.centroids);
+        head::scale_centroids(&shape, &mut out.centroids);
     }
 
     /// Inverted-dropout masks (0 or 1/(1-p)) for the location head's hidden layers.
@@ -352,29 +362,34 @@ impl RbfDqn {
             .collect()
     }
 
-    /// max_j Q_target(s', a_j) per transition (or the double-Q estimate).
-    fn next_values(&self, x_next: &Tensor, batch: usize, work: &mut Work) -> Vec<f32> {
+    /// max_j Q_target(s', a_j) per transition (or the double-Q estimate), in `work.q_next`.
+    fn next_values(&self, x_next: &Tensor, batch: usize, work: &mut Work) {
         let (n, a) = (self.cfg.num_centroids, self.action_dim);
         let beta = self.cfg.beta as f32;
         let precision = self.cfg.precision;
-        tch::no_grad(|| {
-            let (v_t, c_t) =
-                self.forward(&self.target, x_next, &[], precision, Some(&mut work.target));
-            if self.cfg.double_q {
-                let (v_o, c_o) =
-                    self.forward(&self.online, x_next, &[], precision, Some(&mut work.online));
-                let c_online = to_vec(&c_o);
-                let best = rbf_kernel::best_centroids(&c_online, &to_vec(&v_o), batch, n, a, beta);
-                let mut picked = Vec::with_capacity(batch * a);
-                for (b, &j) in best.index.iter().enumerate() {
-                    picked.extend_from_slice(&c_online[(b * n + j) * a..(b * n + j + 1) * a]);
-                }
-                let picked = Tensor::of_slice(&picked).reshape(&[batch as i64, a as i64]);
-                to_vec(&q_at_actions(&c_t, &v_t, &picked, self.cfg.beta))
-            } else {
-                rbf_kernel::best_centroids(&to_vec(&c_t), &to_vec(&v_t), batch, n, a, beta).q
+        let t = &mut work.next_target;
+        self.forward(&self.target, x_next, precision, Some(&mut work.target), t);
+        if self.cfg.double_q {
+            let o = &mut work.next_online;
+            self.forward(&self.online, x_next, precision, Some(&mut work.online), o);
+            let best = rbf_kernel::best_centroids(&o.centroids, &o.values, batch, n, a, beta);
+            work.picked.clear();
+            for (b, &j) in best.index.iter().enumerate() {
+                work.picked
+                    .extend_from_slice(&o.centroids[(b * n + j) * a..][..a]);
             }
-        })
+            work.q_next.resize(batch, 0.0);
+            head::q_at_actions(
+                &self.head_shape(),
+                &t.values,
+                &t.centroids,
+                &work.picked,
+                &mut work.rows,
+                &mut work.q_next,
+            );
+        } else {
+            work.q_next = rbf_kernel::best_centroids(&t.centroids, &t.values, batch, n, a, beta).q;
+        }
     }
 
     /// One gradient step on `batch`, then the Polyak target update.
@@ -390,21 +405,20 @@ impl RbfDqn {
         let x_next = input_rows(&batch.next_obs, &batch.desired_goal, bsz, o, g);
 
         let mut work = std::mem::take(&mut self.work);
-        let q_next = self.next_values(&x_next, bsz, &mut work);
+        self.next_values(&x_next, bsz, &mut work);
         let gamma = self.cfg.gamma as f32;
         let y: Vec<f32> = (0..bsz)
-            .map(|i| batch.reward[i] + gamma * (1.0 - batch.done[i]) * q_next[i])
+            .map(|i| batch.reward[i] + gamma * (1.0 - batch.done[i]) * work.q_next[i])
             .collect();
-        let y = Tensor::of_slice(&y);
 
         let masks = self.dropout_masks(bsz);
         // Forward and backward by hand, no autograd: the layers in `layers`, the rest in
-        // `loss_and_output_grads`.
+        // `head::loss_and_grads`.
         let precision = self.cfg.precision;
         let (wv, wl) = (&mut work.online.0, &mut work.online.1);
         let (out_v, tape_v) =
             layers::forward(&self.online.value, &x, &[], precision, true, Some(&mut *wv));
-        let (out_l, tape_l) = layers::forward(
+        let (mut out_l, tape_l) = layers::forward(
             &self.online.location,
             &x,
             &masks,
@@ -412,27 +426,42 @@ impl RbfDqn {
             true,
             Some(&mut *wl),
         );
-        let actions =
-            Tensor::of_slice(&batch.action).reshape(&[bsz as i64, self.action_dim as i64]);
+        let _ = tch::no_grad(|| out_l.tanh_());
+        copy_into(&out_v, &mut work.value_out);
+        copy_into(&out_l, &mut work.unit);
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
         let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
-        let weights = weighted.then(|| Tensor::of_slice(&batch.weights));
-        let head = self.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
+        let loss = self.head_pass(
+            &mut work,
+            &batch.action,
+            &y,
+            weighted.then_some(&batch.weights[..]),
+        );
+        let d_value_out = Tensor::of_slice(&work.d_value_out).reshape(&out_v.size());
+        let d_location_out = Tensor::of_slice(&work.d_location_out).reshape(&out_l.size());
         let (tape_v, tape_l) = (tape_v.expect("recorded"), tape_l.expect("recorded"));
+        let (wv, wl) = (&mut work.online.0, &mut work.online.1);
         layers::backward(
             &self.online.value,
             tape_v,
-            &head.d_value_out,
+            &d_value_out,
             &self.grads[0],
             Some(wv),
         );
         layers::backward(
             &self.online.location,
             tape_l,
-            &head.d_location_out,
+            &d_location_out,
             &self.grads[1],
             Some(wl),
         );
+        let td_errors = work.error.iter().map(|e| e.abs()).collect();
+        let sum_q: f64 = work
+            .error
+            .iter()
+            .zip(&y)
+            .map(|(&e, &y)| f64::from(e + y))
+            .sum();
         self.work = work;
         if let Some(max_norm) = self.cfg.max_grad_norm {
             clip_grad_norm_of(&self.grads, max_norm);
@@ -453,86 +482,44 @@ impl RbfDqn {
         }
         self.gradient_steps += 1;
         Ok(UpdateOutput {
-            loss: head.loss.double_value(&[]),
-            td_errors: to_vec(&head.error.abs()),
-            mean_q: (&head.error + &y).mean(Kind::Float).double_value(&[]),
+            loss,
+            td_errors,
+            mean_q: sum_q / bsz as f64,
         })
     }
 
-    /// The loss of Q(s, a) = sum_i softmax_i(-beta d_i) v_i against `y` from the heads' raw
-    /// outputs (values or dueling outputs B x N(+1), location B x N.A), and its gradients
-    /// with respect to those outputs:
-    /// dL/dq_b = w_b l'(q_b - y_b) / B (l' = 2e squared, clamp(e, -delta, delta) Huber); dL/dv_i = dq w_i; dL/dz_i = dq w_i (v_i - q) for the
-    /// logits z_i = -beta d_i; d d_i / d c_i = (c_i - a) / d_i; d tanh = 1 - tanh^2. The
-    /// forward ops are `q_at_actions`'s, so the loss has its bits. `out_l` holds its tanh
-    /// afterwards.
-    fn loss_and_output_grads(
+    /// The loss of the online heads' outputs in `work` (`value_out`, `unit`) against `y`, and
+    /// its gradients with respect to them in `work.d_value_out` and `work.d_location_out`
+    /// (see [`head::loss_and_grads`]).
+    fn head_pass(
         &self,
-        out_v: &Tensor,
-        out_l: &Tensor,
-        actions: &Tensor,
-        y: &Tensor,
-        weights: Option<&Tensor>,
-    ) -> HeadPass {
-        let (bsz, n, a) = (
-            out_l.size()[0],
-            self.cfg.num_centroids as i64,
-            self.action_dim as i64,
-        );
-        let (beta, bound) = (self.cfg.beta, self.cfg.action_bound);
-        tch::no_grad(|| {
-            let (values, unit, centroids) = self.head_outputs(out_v, out_l);
-            let diff = centroids - actions.unsqueeze(1);
-            let dist = (diff
-                .square()
-                .sum_dim_intlist(&[-1i64][..], false, Kind::Float)
-                + f64::from(rbf_kernel::DIST_EPS))
-            .sqrt();
-            let w = (&dist * -beta).softmax(1, Kind::Float);
-            let q = (&w * &values).sum_dim_intlist(&[1i64][..], false, Kind::Float);
-            let error = &q - y;
-            // Per-sample loss and its derivative with respect to the error, times B.
-            let (per_sample, d_error) = match self.cfg.loss {
-                TdLoss::Squared => (error.square(), &error * 2.0),
-                TdLoss::Huber => {
-                    let delta = self.cfg.huber_delta;
-                    let a = error.abs();
-                    let quad = a.clamp_max(delta);
-                    let l = &quad * &quad * 0.5 + (a - &quad) * delta;
-                    (l, error.clamp(-delta, delta))
-                }
-            };
-            let loss = match weights {
-                Some(wt) => (per_sample * wt).mean(Kind::Float),
-                None => per_sample.mean(Kind::Float),
-            };
-            let mut dq = d_error * (1.0 / bsz as f64);
-            if let Some(wt) = weights {
-                dq *= wt;
-            }
-            let dv = &w * dq.unsqueeze(1);
-            let coef = (&dv * (&values - q.unsqueeze(1))) * -beta / dist;
-            let mut dc = diff;
-            dc *= coef.unsqueeze(2);
-            let mut dc = dc.reshape(&[bsz, n * a]);
-            if bound != 1.0 {
-                dc *= bound;
-            }
-            let d_location_out = Tensor::tanh_backward(&dc, &unit);
-            let d_value_out = if self.cfg.dueling {
-                let mean = dv.mean_dim(&[1i64][..], true, Kind::Float);
-                let state = dv.sum_dim_intlist(&[1i64][..], true, Kind::Float);
-                Tensor::cat(&[state, dv - mean], 1)
-            } else {
-                dv
-            };
-            HeadPass {
-                loss,
-                error,
-                d_value_out,
-                d_location_out,
-            }
-        })
+        work: &mut Work,
+        actions: &[f32],
+        y: &[f32],
+        weights: Option<&[f32]>,
+    ) -> f64 {
+        let loss = match self.cfg.loss {
+            TdLoss::Squared => HeadLoss::Squared,
+            TdLoss::Huber => HeadLoss::Huber {
+                delta: self.cfg.huber_delta as f32,
+            },
+        };
+        work.error.resize(y.len(), 0.0);
+        work.d_value_out.resize(work.value_out.len(), 0.0);
+        work.d_location_out.resize(work.unit.len(), 0.0);
+        let batch = HeadBatch {
+            value_out: &work.value_out,
+            unit: &work.unit,
+            actions,
+            y,
+            weights,
+        };
+        let mut grads = HeadGrads {
+            error: &mut work.error,
+            d_value_out: &mut work.d_value_out,
+            d_location_out: &mut work.d_location_out,
+        };
+        head::loss_and_grads(&self.head_shape(), loss, &batch, &mut work.rows, &mut grads)
     }
 
     /// Multiply-adds of the network layers in one update on `batch` transitions: target forward

@@ -12,6 +12,7 @@
 
 mod config;
 mod fused;
+pub mod head;
 mod learner;
 
 pub use config::{Exploration, OptimizerKind, RbfDqnConfig, TdLoss, DEFAULT_CAPACITY};

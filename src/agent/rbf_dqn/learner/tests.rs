@@ -1,6 +1,7 @@
 //! Unit tests of the RBF-DQN learner that reach its private parts.
 
 use super::*;
+use tch::Kind;
 
 /// The hand-written gradients of the head part against autograd on an independent
 /// statement of the formulas (dueling, a bound other than 1, PER weights, Huber loss
@@ -39,9 +40,13 @@ fn head_gradients_match_autograd() {
         let weights = weighted.then(|| draw(b, 0.2, 1.0));
         let ov = out_v.copy().set_requires_grad(true);
         let ol = out_l.copy().set_requires_grad(true);
-        // It takes the tanh of `out_l` in place.
-        let got = l.loss_and_output_grads(&out_v, &out_l, &actions, &y, weights.as_ref());
-        assert_eq!(to_vec(&out_l), to_vec(&ol.detach().tanh()));
+        let mut work = Work {
+            value_out: to_vec(&out_v),
+            unit: to_vec(&out_l.tanh()),
+            ..Work::default()
+        };
+        let w = weights.as_ref().map(to_vec);
+        let got_loss = l.head_pass(&mut work, &to_vec(&actions), &to_vec(&y), w.as_deref());
 
         let values = if dueling {
             let adv = ov.narrow(1, 1, n);
@@ -68,10 +73,16 @@ fn head_gradients_match_autograd() {
                 assert!((x - y).abs() <= 1e-5 * scale, "{name}: {x} vs {y}");
             }
         };
-        let rel = (got.loss.double_value(&[]) - loss.double_value(&[])).abs();
+        let rel = (got_loss - loss.double_value(&[])).abs();
         assert!(rel <= 1e-6 * loss.double_value(&[]), "loss");
-        close("value output", &got.d_value_out, &ov.grad());
-        close("location output", &got.d_location_out, &ol.grad());
+        let d_value_out = Tensor::of_slice(&work.d_value_out);
+        let d_location_out = Tensor::of_slice(&work.d_location_out);
+        close("value output", &d_value_out, &ov.grad().reshape(&[-1]));
+        close(
+            "location output",
+            &d_location_out,
+            &ol.grad().reshape(&[-1]),
+        );
     }
 }
 

@@ -1,0 +1,258 @@
+//! RBF-DQN's head as plain f32 loops over batch rows: the values (dueling or not) and
+//! centroids from the networks' outputs, Q(s, a) = sum_i softmax_i(-beta d_i) v_i with
+//! d_i = sqrt(||c_i - a||^2 + 1e-7), the TD loss, and in the same pass its gradients with
+//! respect to the raw value output and the location output before its tanh.
+//!
+//! The gradients: dL/dq_b = w_b l'(e_b) / B (l' = 2e squared, clamp(e, -delta, delta) Huber),
+//! dL/dv_i = dq p_i (p the softmax), dL/dc_i = dq p_i (v_i - q) (-beta / d_i) (c_i - a), times
+//! the bound for c = bound tanh(u), times 1 - tanh^2; dueling: the state gets sum_i dv_i and
+//! advantage i gets dv_i - mean(dv).
+
+use crate::agent::nn::rbf_kernel::DIST_EPS;
+
+/// The head's sizes and constants.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadShape {
+    pub num_centroids: usize,
+    pub action_dim: usize,
+    pub beta: f32,
+    /// Centroids are `action_bound * tanh(location output)`.
+    pub action_bound: f32,
+    /// The value output is [state, advantages] (N + 1 per row).
+    pub dueling: bool,
+}
+
+impl HeadShape {
+    /// Entries of the value network's output per row.
+    pub fn value_outputs(&self) -> usize {
+        self.num_centroids + usize::from(self.dueling)
+    }
+
+    /// Entries of the location network's output per row (N x A).
+    pub fn location_outputs(&self) -> usize {
+        self.num_centroids * self.action_dim
+    }
+}
+
+/// The TD loss of the head.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum HeadLoss {
+    Squared,
+    Huber { delta: f32 },
+}
+
+/// One batch for [`loss_and_grads`]: `value_out` B x N(+1), `unit` the tanh of the location
+/// output B x N.A, `actions` B x A, targets `y` B, optional IS `weights` B.
+#[derive(Debug, Clone, Copy)]
+pub struct HeadBatch<'a> {
+    pub value_out: &'a [f32],
+    pub unit: &'a [f32],
+    pub actions: &'a [f32],
+    pub y: &'a [f32],
+    pub weights: Option<&'a [f32]>,
+}
+
+/// Where [`loss_and_grads`] writes: Q(s, a) - y per row (B), dL/d value_out (B x N(+1)) and
+/// dL/d location output before the tanh (B x N.A).
+#[derive(Debug)]
+pub struct HeadGrads<'a> {
+    pub error: &'a mut [f32],
+    pub d_value_out: &'a mut [f32],
+    pub d_location_out: &'a mut [f32],
+}
+
+/// Per-row buffers, reused from call to call.
+#[derive(Debug, Default, Clone)]
+pub struct RowScratch {
+    values: Vec<f32>,
+    dist: Vec<f32>,
+    weights: Vec<f32>,
+}
+
+impl RowScratch {
+    fn fit(&mut self, n: usize) {
+        for v in [&mut self.values, &mut self.dist, &mut self.weights] {
+            v.resize(n, 0.0);
+        }
+    }
+}
+
+/// The values of one row from its value output: the output itself, or dueling
+/// (state + advantage_i) - mean(advantages).
+pub fn row_values(shape: &HeadShape, out: &[f32], values: &mut [f32]) {
+    let n = shape.num_centroids;
+    if shape.dueling {
+        let (state, adv) = (out[0], &out[1..=n]);
+        let mean = adv.iter().sum::<f32>() / n as f32;
+        for (v, &x) in values.iter_mut().zip(adv) {
+            *v = (state + x) - mean;
+        }
+    } else {
+        values.copy_from_slice(&out[..n]);
+    }
+}
+
+/// Values (B x N) for a batch of value outputs (B x N(+1)).
+pub fn batch_values(shape: &HeadShape, value_out: &[f32], values: &mut Vec<f32>) {
+    let (n, width) = (shape.num_centroids, shape.value_outputs());
+    assert_eq!(value_out.len() % width, 0, "rbf head: value output rows");
+    values.resize(value_out.len() / width * n, 0.0);
+    for (out, v) in value_out
+        .chunks_exact(width)
+        .zip(values.chunks_exact_mut(n))
+    {
+        row_values(shape, out, v);
+    }
+}
+
+/// Centroids `action_bound * unit` (in place when the bound is not 1).
+pub fn scale_centroids(shape: &HeadShape, unit: &mut [f32]) {
+    if shape.action_bound != 1.0 {
+        for u in unit {
+            *u *= shape.action_bound;
+        }
+    }
+}
+
+/// Distances d_i from `action` to the centroids `bound * unit` of one row and the softmax of
+/// -beta d (max subtracted); returns Q = sum_i p_i v_i.
+fn row_q(
+    shape: &HeadShape,
+    unit: &[f32],
+    action: &[f32],
+    values: &[f32],
+    dist: &mut [f32],
+    p: &mut [f32],
+) -> f32 {
+    let (a, bound, beta) = (shape.action_dim, shape.action_bound, shape.beta);
+    let mut top = f32::NEG_INFINITY;
+    for ((c, d), z) in unit.chunks_exact(a).zip(dist.iter_mut()).zip(p.iter_mut()) {
+        let mut sq = 0f32;
+        for (&u, &x) in c.iter().zip(action) {
+            let diff = bound * u - x;
+            sq += diff * diff;
+        }
+        *d = (sq + DIST_EPS).sqrt();
+        *z = -beta * *d;
+        top = top.max(*z);
+    }
+    let mut total = 0f32;
+    for z in p.iter_mut() {
+        *z = (*z - top).exp();
+        total += *z;
+    }
+    let mut q = 0f32;
+    for (z, &v) in p.iter_mut().zip(values) {
+        *z /= total;
+        q += *z * v;
+    }
+    q
+}
+
+/// Q(s_b, a_b) for every row: `values` B x N, `unit` B x N.A (centroids / bound), `actions`
+/// B x A, written to `q` (B).
+pub fn q_at_actions(
+    shape: &HeadShape,
+    values: &[f32],
+    unit: &[f32],
+    actions: &[f32],
+    scratch: &mut RowScratch,
+    q: &mut [f32],
+) {
+    let (n, a) = (shape.num_centroids, shape.action_dim);
+    let rows = q.len();
+    assert!(
+        values.len() == rows * n && unit.len() == rows * n * a && actions.len() == rows * a,
+        "rbf head: shapes"
+    );
+    scratch.fit(n);
+    for (b, qb) in q.iter_mut().enumerate() {
+        *qb = row_q(
+            shape,
+            &unit[b * n * a..][..n * a],
+            &actions[b * a..][..a],
+            &values[b * n..][..n],
+            &mut scratch.dist,
+            &mut scratch.weights,
+        );
+    }
+}
+
+/// The loss (IS-weighted mean over rows) and its gradients, one pass per row; see the module
+/// documentation for the formulas.
+pub fn loss_and_grads(
+    shape: &HeadShape,
+    loss: HeadLoss,
+    batch: &HeadBatch,
+    scratch: &mut RowScratch,
+    out: &mut HeadGrads,
+) -> f64 {
+    let (n, a) = (shape.num_centroids, shape.action_dim);
+    let (nv, nl) = (shape.value_outputs(), shape.location_outputs());
+    let rows = batch.y.len();
+    assert!(
+        batch.value_out.len() == rows * nv
+            && batch.unit.len() == rows * nl
+            && batch.actions.len() == rows * a
+            && batch.weights.is_none_or(|w| w.len() == rows)
+            && out.error.len() == rows
+            && out.d_value_out.len() == rows * nv
+            && out.d_location_out.len() == rows * nl,
+        "rbf head: shapes"
+    );
+    scratch.fit(n);
+    let RowScratch {
+        values,
+        dist,
+        weights: p,
+    } = scratch;
+    let inv_rows = 1.0 / rows as f32;
+    let mut total = 0f64;
+    for b in 0..rows {
+        let unit = &batch.unit[b * nl..][..nl];
+        let action = &batch.actions[b * a..][..a];
+        row_values(shape, &batch.value_out[b * nv..][..nv], values);
+        let q = row_q(shape, unit, action, values, dist, p);
+        let e = q - batch.y[b];
+        out.error[b] = e;
+        let (per_row, d_error) = match loss {
+            HeadLoss::Squared => (e * e, e * 2.0),
+            HeadLoss::Huber { delta } => {
+                let abs = e.abs();
+                let quad = abs.min(delta);
+                (
+                    quad * quad * 0.5 + (abs - quad) * delta,
+                    e.clamp(-delta, delta),
+                )
+            }
+        };
+        let wt = batch.weights.map_or(1.0, |w| w[b]);
+        total += f64::from(per_row * wt);
+        let dq = d_error * inv_rows * wt;
+        let dv_out = &mut out.d_value_out[b * nv..][..nv];
+        let dl_out = &mut out.d_location_out[b * nl..][..nl];
+        let dv = if shape.dueling {
+            &mut dv_out[1..]
+        } else {
+            &mut dv_out[..]
+        };
+        for i in 0..n {
+            dv[i] = p[i] * dq;
+            let coef = dv[i] * (values[i] - q) * -shape.beta / dist[i];
+            let (c, g) = (&unit[i * a..][..a], &mut dl_out[i * a..][..a]);
+            for ((g, &u), &x) in g.iter_mut().zip(c).zip(action) {
+                let dc = (shape.action_bound * u - x) * coef * shape.action_bound;
+                *g = dc * (1.0 - u * u);
+            }
+        }
+        if shape.dueling {
+            let sum: f32 = dv.iter().sum();
+            let mean = sum / n as f32;
+            for g in dv.iter_mut() {
+                *g -= mean;
+            }
+            dv_out[0] = sum;
+        }
+    }
+    total / rows as f64
+}
