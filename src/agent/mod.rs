@@ -1,7 +1,7 @@
 //! Learners on one small trait; the run loop drives them.
 //!
 //! Rooms, each importing only from the ones listed before it:
-//! - `simd`: explicit vector loops (the RBF kernel's pair loop, the fused optimizer steps),
+//! - `simd`: explicit vector loops (the RBF kernel's pair loop, the fused optimizer steps, tanh),
 //!   the only `unsafe` outside `src/mujoco/`;
 //! - [`nn`]: networks and their numerics (layers, MLPs, optimizers, normalizers, Gaussians,
 //!   the RBF kernel);
@@ -21,7 +21,7 @@ pub mod nn;
 pub mod off_policy;
 pub mod registry;
 pub mod saved;
-mod simd;
+pub mod simd;
 
 pub mod cqn;
 pub mod ppo;

@@ -33,6 +33,7 @@ mod rbf_loss_options;
 mod rbf_optim;
 mod sac;
 mod sac_learning;
+mod simd_tanh;
 mod study_bench;
 mod td3;
 mod td3_learning;

@@ -13,6 +13,7 @@ use crate::agent::nn::optim::clip_grad_norm_of;
 use crate::agent::nn::rbf_kernel::{self, q_at_actions};
 use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
 use crate::agent::saved::{load_learner, save_learner, Arch};
+use crate::agent::simd::tanh_in_place;
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -330,9 +331,9 @@ impl RbfDqn {
         let (value_out, _) = layers::forward(&heads.value, x, &[], precision, false, wv);
         copy_into(&value_out, &mut out.value_out);
         head::batch_values(&shape, &out.value_out, &mut out.values);
-        let (mut loc, _) = layers::forward(&heads.location, x, &[], precision, false, wl);
-        let _ = tch::no_grad(|| loc.tanh_());
+        let (loc, _) = layers::forward(&heads.location, x, &[], precision, false, wl);
         copy_into(&loc, &mut out.centroids);
+        tanh_in_place(&mut out.centroids);
         head::scale_centroids(&shape, &mut out.centroids);
     }
 
@@ -418,7 +419,7 @@ impl RbfDqn {
         let (wv, wl) = (&mut work.online.0, &mut work.online.1);
         let (out_v, tape_v) =
             layers::forward(&self.online.value, &x, &[], precision, true, Some(&mut *wv));
-        let (mut out_l, tape_l) = layers::forward(
+        let (out_l, tape_l) = layers::forward(
             &self.online.location,
             &x,
             &masks,
@@ -426,9 +427,9 @@ impl RbfDqn {
             true,
             Some(&mut *wl),
         );
-        let _ = tch::no_grad(|| out_l.tanh_());
         copy_into(&out_v, &mut work.value_out);
         copy_into(&out_l, &mut work.unit);
+        tanh_in_place(&mut work.unit);
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
         let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
         let loss = self.head_pass(

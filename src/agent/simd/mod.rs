@@ -11,16 +11,19 @@
 //!
 //! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused` and the flat
 //! Adam pass of TD3 and SAC (`optim::Adam::over_flat`), the one place that reads and writes
-//! tensor memory as Rust slices (checked shapes, disjoint ranges).
+//! tensor memory as Rust slices (checked shapes, disjoint ranges); in submodule `tanh`, tanh
+//! over a slice (RBF-DQN's centroids).
 #![allow(unsafe_code)]
 
 use std::sync::OnceLock;
 
 mod step;
+mod tanh;
 pub(crate) use step::{
     adam_flat, adam_tensor, is_plain_f32, rmsprop_polyak, AdamScalars, AdamTensorScalars,
     RmsPropScalars,
 };
+pub use tanh::{tanh_in_place, tanh_in_place_on};
 
 /// Centroids per chunk of the pair loop.
 pub(super) const CHUNK: usize = 16;
