@@ -27,6 +27,15 @@ reach_target td3_ours td3_ours_matched
 reach_target sac_ours sac_ours_keep_done
 reach_target sac_ours_keep_done sac_ours_matched
 reach_target sac_ours sac_ours_matched
+reach_target sac_sb3 sac_ours
+reach_target sac_sb3 sac_ours_keep_done
+reach_target sac_sb3 sac_ours_matched
+reach_target td3_sb3_fetch td3_ours_fetch
+reach_target sac_sb3_fetch sac_ours_fetch
+reach_target td3_sb3 td3_sb3_fetch
+reach_target sac_sb3 sac_sb3_fetch
+reach_target td3_ours_matched td3_ours_fetch
+reach_target sac_ours_matched sac_ours_fetch
 PAIRS
 }
 {

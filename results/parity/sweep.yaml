@@ -34,10 +34,14 @@
 # about 2.9 core-hours: Reach Target only (where results/compare_sb3/ saw the gap), TD3 in
 # full (SB3, ours, ours + SB3's relabelled done, ours matched), SAC on our side only (ours,
 # + relabelled done, matched). Not run, for lack of time (the variants are spelled out at
-# the end of this file, commented): SB3's SAC, the -1/0 non-terminating env
+# the end of this file, commented; since added, see below): SB3's SAC, the -1/0 non-terminating env
 # (reward: minus_one_zero, success_ends_episode: false) for both implementations, and Push
 # Button (max_steps 100 there: its scripted oracle needs about 46 steps, so 50 would leave a
 # learner almost no slack). Longest runs first (SB3), so the pool finishes sooner.
+# Added on 2026-12-22, after the first 35 runs (same seeds and settings; the sweep keeps the
+# finished runs and trains only the new ones): SB3's SAC (`sac_sb3`), for the SAC half of
+# issue 30's criterion, then the -1/0 non-terminating env for both implementations
+# (`*_fetch`), where SB3's relabelled done is consistent and ours is matched to it.
 #   runner sweep configs/parity.yaml --out /work/runs/parity --jobs 2
 #   scripts/publish-study.sh /work/runs/parity results/parity
 #   results/parity/pairs.sh   (P(improvement) per comparison)
@@ -54,6 +58,9 @@ monitor: {tensorboard: false}
 task_settings:
   reach_target: {eps: 0.05}
 variants:
+  td3_sb3_fetch: {algorithm: td3, implementation: sb3, reward: minus_one_zero, success_ends_episode: false, hyperparameters: {learning_rate: 1.0e-3, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5, action_noise: {type: normal, sigma: 0.1}, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
+  sac_sb3_fetch: {algorithm: sac, implementation: sb3, reward: minus_one_zero, success_ends_episode: false, hyperparameters: {learning_rate: 3.0e-4, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, ent_coef: auto_0.05, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
+  sac_sb3: {algorithm: sac, implementation: sb3, hyperparameters: {learning_rate: 3.0e-4, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, ent_coef: auto_0.05, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
   td3_sb3: {algorithm: td3, implementation: sb3, hyperparameters: {learning_rate: 1.0e-3, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5, action_noise: {type: normal, sigma: 0.1}, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
   td3_ours: {algorithm: td3, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, buffer: {capacity: 100000, her: {strategy: future, k: 4}}, normalize: {enabled: true}}}
   td3_ours_keep_done: {algorithm: td3, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
@@ -61,10 +68,6 @@ variants:
   sac_ours: {algorithm: sac, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4}}, normalize: {enabled: true}}}
   sac_ours_keep_done: {algorithm: sac, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
   sac_ours_matched: {algorithm: sac, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
+  td3_ours_fetch: {algorithm: td3, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
+  sac_ours_fetch: {algorithm: sac, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
 report: {threshold: 0.8, baseline: td3_sb3, window: 5}
-# Designed but not run (see above); uncomment to run them.
-#  sac_sb3: {algorithm: sac, implementation: sb3, hyperparameters: {learning_rate: 3.0e-4, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, ent_coef: auto_0.05, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
-#  td3_ours_fetch: {algorithm: td3, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
-#  td3_sb3_fetch: {algorithm: td3, implementation: sb3, reward: minus_one_zero, success_ends_episode: false, hyperparameters: {learning_rate: 1.0e-3, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, policy_delay: 2, target_policy_noise: 0.2, target_noise_clip: 0.5, action_noise: {type: normal, sigma: 0.1}, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
-#  sac_ours_fetch: {algorithm: sac, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
-#  sac_sb3_fetch: {algorithm: sac, implementation: sb3, reward: minus_one_zero, success_ends_episode: false, hyperparameters: {learning_rate: 3.0e-4, gamma: 0.95, tau: 0.05, learning_starts: 1000, buffer_size: 100000, batch_size: 256, train_freq: 1, gradient_steps: 1, ent_coef: auto_0.05, replay_buffer_class: HerReplayBuffer, replay_buffer_kwargs: {n_sampled_goal: 4, goal_selection_strategy: future}, policy_kwargs: {net_arch: [64, 64]}, normalize: true}}
