@@ -21,30 +21,27 @@ max_steps: 100
 eval: {every: 20, episodes: 10}
 checkpoint_every: 25
 save_episodes: {train_every: 100, eval: true}
-# Merge keys: rbf_dqn_her is rbf_dqn_her_x5 at 60 updates per episode, sac_her_x1 is td3_her_x1
-# with its lr.
 variants:
   rbf_dqn_her_x5:
     algorithm: rbf_dqn
     hyperparameters:
-      <<: &rbf
-        num_centroids: 100
-        beta: 1.0
-        lr: 3.0e-4
-        lr_location: 3.0e-5
-        value_hidden: [256, 256]
-        location_hidden: [256]
-        batch_size: 128
-        learning_starts: 1000
-        gamma: 0.95
-        double_q: true
-        exploration: gaussian
-        noise_std: 0.2
-        buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
       updates_per_episode: 500
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
   td3_her_x1:
     algorithm: td3
-    hyperparameters: &td3
+    hyperparameters:
       gamma: 0.95
       batch_size: 128
       train_freq: 1
@@ -56,8 +53,32 @@ variants:
       normalize: {enabled: true}
   sac_her_x1:
     algorithm: sac
-    hyperparameters: {<<: *td3, lr: 1.0e-3}
+    hyperparameters:
+      gamma: 0.95
+      lr: 1.0e-3
+      batch_size: 128
+      train_freq: 1
+      gradient_steps: 1
+      learning_starts: 1000
+      net_arch: [256, 256]
+      tau: 0.05
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
+      normalize: {enabled: true}
   rbf_dqn_her:
     algorithm: rbf_dqn
-    hyperparameters: {<<: *rbf, updates_per_episode: 60}
+    hyperparameters:
+      num_centroids: 100
+      beta: 1.0
+      lr: 3.0e-4
+      lr_location: 3.0e-5
+      value_hidden: [256, 256]
+      location_hidden: [256]
+      updates_per_episode: 60
+      batch_size: 128
+      learning_starts: 1000
+      gamma: 0.95
+      double_q: true
+      exploration: gaussian
+      noise_std: 0.2
+      buffer: {capacity: 200000, her: {strategy: future, k: 4}}
 report: {threshold: 0.8, baseline: rbf_dqn_her_x5, window: 5, resamples: 10000, bootstrap_seed: 0}
