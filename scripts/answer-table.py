@@ -34,12 +34,12 @@ def num(x, digits=0):
     return f"{float(x):.{digits}f}"
 
 
-def cell(row, base):
+def cell(row, base, planned):
     """The comparator's ratio to the baseline, or why there is none."""
     if row is None or int(row["seeds"]) == 0:
         return "no finished run"
-    if int(row["unfinished"]) > 0:
-        return f"partial ({row['seeds']} seeds finished)"
+    if int(row["seeds"]) < planned:
+        return f"partial ({row['seeds']} of {planned} seeds finished)"
     if int(row["seeds_reached"]) == 0 and int(base["seeds_reached"]) == 0:
         return "neither reached 0.8"
     if not row["restricted_mean_ratio_ci_low"]:
@@ -65,6 +65,11 @@ def main():
             sys.exit(f"answer-table: {study}'s report baseline is "
                      f"{named.group(1) if named else 'not set'}, not {base_variant}: "
                      "its ratios would not be to RBF-DQN")
+        seeds = re.search(r"^seeds: *(\d+|\[[^]]*\])", sweep, re.M)
+        if not seeds:
+            sys.exit(f"answer-table: {study}/sweep.yaml has no top-level seeds")
+        given = seeds.group(1)
+        planned = len(given.strip("[]").split(",")) if given.startswith("[") else int(given)
         rows = rows_of(summary)
         tasks = list(dict.fromkeys(t for t, _ in rows))
         for task in tasks:
@@ -76,9 +81,9 @@ def main():
             text = (f"{num(base['restricted_mean_to_threshold'])} "
                     f"[{num(base['restricted_mean_ci_low'])}, {num(base['restricted_mean_ci_high'])}] "
                     f"of {tau} ({base['seeds_reached']}/{base['seeds']})")
-            if int(base["unfinished"]) > 0:
-                text += f", partial (+{base['unfinished']} unfinished)"
-            ratios = "; ".join(f"{v} {cell(rows.get((task, v)), base)}" for v in others)
+            if int(base["seeds"]) < planned:
+                text += f", partial ({base['seeds']} of {planned} seeds finished)"
+            ratios = "; ".join(f"{v} {cell(rows.get((task, v)), base, planned)}" for v in others)
             print(f"| {label} | {task} | {text} | {ratios} |")
 
 

@@ -376,7 +376,7 @@ fn episode_rows(csv: &Path) -> Vec<(u8, f64, u64)> {
 }
 
 #[test]
-fn an_sb3_run_trains_on_the_reward_and_episode_end_its_spec_names() {
+fn an_sb3_run_collects_the_rewards_and_episode_ends_its_spec_names() {
     let false = skip_without_sb3() else { return };
     let d = scratch("sb3_conventions");
     let f = sweep_file(&d, CONVENTIONS);
