@@ -2,7 +2,8 @@
 //! forms, GAE on a hand-computed rollout, Polyak updates, orthogonal init, gradient clipping.
 
 use panda_rl::agent::nn::gaussian::{
-    diag_gaussian_entropy, diag_gaussian_log_prob, squashed_sample, tanh_log_det,
+    diag_gaussian_entropy, diag_gaussian_log_prob, squashed_sample, squashed_sample_with,
+    tanh_log_det, SquashCorrection,
 };
 use panda_rl::agent::nn::nets::{orthogonal, polyak_update, to_vec, Init, Mlp};
 use panda_rl::agent::nn::optim::clip_grad_norm;
@@ -21,6 +22,44 @@ fn squashed_closed_form(u: f64, m: f64, log_s: f64) -> f64 {
     let s = log_s.exp();
     let gauss = -0.5 * ((u - m) / s).powi(2) - log_s - 0.5 * (2.0 * PI).ln();
     gauss + 2.0 * u.cosh().ln()
+}
+
+#[test]
+fn sb3s_tanh_correction_is_log_of_one_minus_a_squared_plus_its_epsilon() {
+    // SB3's log p(a) = log N(u; m, s) - sum log(1 - a^2 + 1e-6), a = tanh(u), in f64: it equals
+    // the exact density where the action is far from saturation and stays finite (bounded by
+    // log 1e-6) where it saturates, unlike the exact correction.
+    let mean = t2(&[[0.3, -0.2], [2.0, -1.0], [-3.0, 0.0]]);
+    let log_std = t2(&[[-0.5, 0.2], [0.0, 0.7], [1.0, -1.5]]);
+    let noise = t2(&[[0.7, -1.3], [7.0, 0.4], [-6.0, 2.5]]);
+    let (a, got) = squashed_sample_with(&mean, &log_std, &noise, SquashCorrection::Sb3);
+    let (a_exact, exact) = squashed_sample(&mean, &log_std, &noise);
+    let a_exact_vals = to_vec(&a_exact);
+    assert_eq!(to_vec(&a), a_exact_vals, "the same actions");
+    let (got, exact) = (to_vec(&got), to_vec(&exact));
+    let (m, s, z) = (to_vec(&mean), to_vec(&log_std), to_vec(&noise));
+    for row in 0..3 {
+        let mut want = 0.0;
+        for j in 0..2 {
+            let k = 2 * row + j;
+            let (mk, sk) = (f64::from(m[k]), f64::from(s[k]));
+            let u = mk + sk.exp() * f64::from(z[k]);
+            let gauss = -0.5 * ((u - mk) / sk.exp()).powi(2) - sk - 0.5 * (2.0 * PI).ln();
+            // From the f32 action, as SB3 computes it (near saturation one ulp of a is most of
+            // 1 - a^2, so an f64 tanh would be another correction).
+            let ak = f64::from(a_exact_vals[k]);
+            assert!((ak - u.tanh()).abs() < 1e-6);
+            want += gauss - ((1.0 - ak * ak) + 1e-6).ln();
+        }
+        let g = f64::from(got[row]);
+        assert!(
+            (g - want).abs() <= 1e-3 * want.abs().max(1.0),
+            "row {row}: {g} vs {want}"
+        );
+    }
+    // Row 0 is far from saturation: both corrections agree; row 1 saturates (u = 9): they differ.
+    assert!((got[0] - exact[0]).abs() < 1e-4, "{} {}", got[0], exact[0]);
+    assert!((got[1] - exact[1]).abs() > 1.0, "{} {}", got[1], exact[1]);
 }
 
 #[test]

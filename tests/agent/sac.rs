@@ -164,6 +164,11 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
     assert_eq!(r["log_std_max"].as_f64(), Some(2.0));
     assert_eq!(r["n_critics"].as_u64(), Some(2));
     assert_eq!(r["buffer"]["capacity"].as_u64(), Some(1_000_000));
+    // The SB3 tanh correction is written only when asked for (older run.yaml files unchanged).
+    assert!(r.get("squash_correction").is_none(), "{r:?}");
+    let v: serde_yaml::Value = serde_yaml::from_str("{squash_correction: sb3}").unwrap();
+    let r = resolve_hyperparameters("sac", &v, run(100)).unwrap();
+    assert_eq!(r["squash_correction"].as_str(), Some("sb3"));
     let v: serde_yaml::Value = serde_yaml::from_str("{ent_coef: 0.1, target_entropy: -3}").unwrap();
     let r = resolve_hyperparameters("sac", &v, run(100)).unwrap();
     assert_eq!(r["ent_coef"].as_f64(), Some(0.1));
@@ -179,6 +184,10 @@ fn hyperparameters_resolve_with_every_default_and_bad_values_name_their_key() {
         ("{batch_size: 0}", "hyperparameters.batch_size"),
         ("{tau: 0}", "hyperparameters.tau"),
         ("{ent_coef: automatic}", "hyperparameters.ent_coef"),
+        (
+            "{squash_correction: sb4}",
+            "hyperparameters.squash_correction",
+        ),
     ] {
         let v: serde_yaml::Value = serde_yaml::from_str(yaml).unwrap();
         let e = resolve_hyperparameters("sac", &v, run(100)).unwrap_err();

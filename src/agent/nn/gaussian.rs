@@ -3,7 +3,8 @@
 //!
 //! For a = tanh(u), u ~ N(mean, diag(std^2)), the density of a is
 //! log p(a) = log N(u; mean, std) - sum_i log(1 - tanh(u_i)^2), and the correction is computed
-//! as log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u)), exact and finite for every u.
+//! as log(1 - tanh(u)^2) = 2 (ln 2 - u - softplus(-2u)), exact and finite for every u, or
+//! as stable-baselines3 does, log(1 - tanh(u)^2 + 1e-6) ([`SquashCorrection::Sb3`]).
 
 use crate::rng::Rng;
 use rand::Rng as _;
@@ -48,13 +49,49 @@ pub fn tanh_log_det(u: &Tensor) -> Tensor {
     ((-u) - (u * -2.0).softplus() + ln2) * 2.0
 }
 
+/// How the squashed Gaussian's log-density corrects for the tanh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SquashCorrection {
+    /// log(1 - tanh(u)^2), exact ([`tanh_log_det`]).
+    #[default]
+    Exact,
+    /// stable-baselines3's log(1 - tanh(u)^2 + 1e-6), from the squashed action
+    /// (`common/distributions.py`, `SquashedDiagGaussianDistribution.log_prob`).
+    Sb3,
+}
+
+impl SquashCorrection {
+    pub fn is_default(&self) -> bool {
+        *self == SquashCorrection::default()
+    }
+}
+
+/// SB3's epsilon inside its tanh correction.
+pub const SB3_SQUASH_EPS: f64 = 1e-6;
+
 /// A draw of the tanh-squashed Gaussian from standard normal `noise` (B x A):
 /// u = mean + exp(log_std) noise, a = tanh(u). Returns (a, log p(a)) with B log-densities.
 pub fn squashed_sample(mean: &Tensor, log_std: &Tensor, noise: &Tensor) -> (Tensor, Tensor) {
+    squashed_sample_with(mean, log_std, noise, SquashCorrection::Exact)
+}
+
+/// [`squashed_sample`] with the given tanh correction.
+pub fn squashed_sample_with(
+    mean: &Tensor,
+    log_std: &Tensor,
+    noise: &Tensor,
+    correction: SquashCorrection,
+) -> (Tensor, Tensor) {
     let u = mean + log_std.exp() * noise;
+    let a = u.tanh();
+    let log_det = match correction {
+        SquashCorrection::Exact => tanh_log_det(&u),
+        SquashCorrection::Sb3 => (((-a.square()) + 1.0) + SB3_SQUASH_EPS).log(),
+    };
     let log_prob = diag_gaussian_log_prob(&u, mean, log_std)
-        - tanh_log_det(&u).sum_dim_intlist(&[-1i64][..], false, Kind::Float);
-    (u.tanh(), log_prob)
+        - log_det.sum_dim_intlist(&[-1i64][..], false, Kind::Float);
+    (a, log_prob)
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 use crate::agent::hyperparameters::{
     bad, check_at_least, check_fraction, check_positive, check_widths, HyperError, Hyperparameters,
 };
+use crate::agent::nn::gaussian::SquashCorrection;
 use serde::{Deserialize, Serialize};
 
 /// Replay capacity unless `buffer.capacity` says otherwise (SB3: 1e6).
@@ -50,6 +51,9 @@ pub struct SacConfig {
     pub log_std_min: f64,
     pub log_std_max: f64,
     pub adam_eps: f64,
+    /// The log-density's tanh correction (run.yaml holds it only when not the default).
+    #[serde(skip_serializing_if = "SquashCorrection::is_default")]
+    pub squash_correction: SquashCorrection,
 }
 
 impl Default for SacConfig {
@@ -71,6 +75,7 @@ impl Default for SacConfig {
             log_std_min: -20.0,
             log_std_max: 2.0,
             adam_eps: 1e-8,
+            squash_correction: SquashCorrection::Exact,
         }
     }
 }

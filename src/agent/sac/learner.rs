@@ -4,7 +4,7 @@
 use super::config::{AutoOr, SacConfig};
 use crate::agent::batch::{row, BatchError, BatchTensors};
 use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
-use crate::agent::nn::gaussian::{normal_tensor, squashed_sample};
+use crate::agent::nn::gaussian::{normal_tensor, squashed_sample, squashed_sample_with};
 use crate::agent::nn::layers::{gradient_buffers, Workspace};
 use crate::agent::nn::nets::{
     flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp,
@@ -242,7 +242,8 @@ impl Sac {
         // (1) actions of the current policy with their log-densities.
         let noise_pi = normal_tensor(&mut self.update_rng, b, a);
         let (mean, log_std) = self.policy(&bt.x);
-        let (a_pi, log_pi) = squashed_sample(&mean, &log_std, &noise_pi);
+        let correction = self.cfg.squash_correction;
+        let (a_pi, log_pi) = squashed_sample_with(&mean, &log_std, &noise_pi, correction);
 
         // (2) the entropy coefficient.
         let alpha = self.ent_coef();
@@ -257,7 +258,7 @@ impl Sac {
         let noise_next = normal_tensor(&mut self.update_rng, b, a);
         let y = tch::no_grad(|| {
             let (m, s) = self.policy(&bt.x_next);
-            let (a_next, log_next) = squashed_sample(&m, &s, &noise_next);
+            let (a_next, log_next) = squashed_sample_with(&m, &s, &noise_next, correction);
             let q_next = min_q_with(
                 &self.critic_targets,
                 &bt.x_next,
