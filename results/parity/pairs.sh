@@ -36,6 +36,8 @@ reach_target td3_sb3 td3_sb3_fetch
 reach_target sac_sb3 sac_sb3_fetch
 reach_target td3_ours_matched td3_ours_fetch
 reach_target sac_ours_matched sac_ours_fetch
+reach_target sac_sb3 sac_ours_matched_squash
+reach_target sac_ours_matched sac_ours_matched_squash
 PAIRS
 }
 {
