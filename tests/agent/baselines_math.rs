@@ -63,6 +63,31 @@ fn sb3s_tanh_correction_is_log_of_one_minus_a_squared_plus_its_epsilon() {
 }
 
 #[test]
+fn the_exact_squashed_sample_keeps_its_gradients_bits() {
+    // SAC's actor loss is differentiated through the sample; autograd sums the gradient's
+    // paths in the order the graph was built, so the exact correction must keep the order
+    // log p first, then tanh (a switch that took the tanh first changed SAC's bytes).
+    let grads = |reference: bool| {
+        let mean = t2(&[[0.3, -0.2], [2.0, -1.0]]).set_requires_grad(true);
+        let log_std = t2(&[[-0.5, 0.2], [0.0, 0.7]]).set_requires_grad(true);
+        let noise = t2(&[[0.7, -1.3], [7.0, 0.4]]);
+        let (a, log_prob) = if reference {
+            let u = &mean + log_std.exp() * &noise;
+            let lp = diag_gaussian_log_prob(&u, &mean, &log_std)
+                - tanh_log_det(&u).sum_dim_intlist(&[-1i64][..], false, Kind::Float);
+            (u.tanh(), lp)
+        } else {
+            squashed_sample_with(&mean, &log_std, &noise, SquashCorrection::Exact)
+        };
+        let loss = (a * 0.7).sum(Kind::Float) + (log_prob * 1.3).sum(Kind::Float);
+        let g = Tensor::run_backward(&[&loss], &[&mean, &log_std], false, false);
+        let bits = |t: &Tensor| to_vec(t).iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+        (bits(&g[0]), bits(&g[1]))
+    };
+    assert_eq!(grads(false), grads(true));
+}
+
+#[test]
 fn tanh_squashed_log_probabilities_equal_the_closed_form() {
     // Rows: ordinary values, a saturated draw (u = 9: 1 - tanh^2 is 6e-8, where a naive f32
     // log(1 - a^2) breaks down), a negative saturated draw and a tiny std.

@@ -76,7 +76,8 @@ pub fn squashed_sample(mean: &Tensor, log_std: &Tensor, noise: &Tensor) -> (Tens
     squashed_sample_with(mean, log_std, noise, SquashCorrection::Exact)
 }
 
-/// [`squashed_sample`] with the given tanh correction.
+/// [`squashed_sample`] with the given tanh correction. The exact one keeps its operations'
+/// order, which autograd's gradient sums follow (taking the tanh first changes the bits).
 pub fn squashed_sample_with(
     mean: &Tensor,
     log_std: &Tensor,
@@ -84,14 +85,22 @@ pub fn squashed_sample_with(
     correction: SquashCorrection,
 ) -> (Tensor, Tensor) {
     let u = mean + log_std.exp() * noise;
-    let a = u.tanh();
-    let log_det = match correction {
-        SquashCorrection::Exact => tanh_log_det(&u),
-        SquashCorrection::Sb3 => (((-a.square()) + 1.0) + SB3_SQUASH_EPS).log(),
-    };
-    let log_prob = diag_gaussian_log_prob(&u, mean, log_std)
-        - log_det.sum_dim_intlist(&[-1i64][..], false, Kind::Float);
-    (a, log_prob)
+    let gauss = diag_gaussian_log_prob(&u, mean, log_std);
+    match correction {
+        SquashCorrection::Exact => {
+            let log_prob =
+                gauss - tanh_log_det(&u).sum_dim_intlist(&[-1i64][..], false, Kind::Float);
+            (u.tanh(), log_prob)
+        }
+        SquashCorrection::Sb3 => {
+            let a = u.tanh();
+            let log_det = (((-a.square()) + 1.0) + SB3_SQUASH_EPS).log();
+            (
+                a,
+                gauss - log_det.sum_dim_intlist(&[-1i64][..], false, Kind::Float),
+            )
+        }
+    }
 }
 
 #[cfg(test)]
