@@ -38,7 +38,7 @@ fn sb3s_tanh_correction_is_log_of_one_minus_a_squared_plus_its_epsilon() {
     assert_eq!(to_vec(&a), a_exact_vals, "the same actions");
     let (got, exact) = (to_vec(&got), to_vec(&exact));
     let (m, s, z) = (to_vec(&mean), to_vec(&log_std), to_vec(&noise));
-    for row in 0..3 {
+    for (row, &g) in got.iter().enumerate() {
         let mut want = 0.0;
         for j in 0..2 {
             let k = 2 * row + j;
@@ -51,7 +51,7 @@ fn sb3s_tanh_correction_is_log_of_one_minus_a_squared_plus_its_epsilon() {
             assert!((ak - u.tanh()).abs() < 1e-6);
             want += gauss - ((1.0 - ak * ak) + 1e-6).ln();
         }
-        let g = f64::from(got[row]);
+        let g = f64::from(g);
         assert!(
             (g - want).abs() <= 1e-3 * want.abs().max(1.0),
             "row {row}: {g} vs {want}"
