@@ -42,6 +42,9 @@
 # finished runs and trains only the new ones): SB3's SAC (`sac_sb3`), for the SAC half of
 # issue 30's criterion, then the -1/0 non-terminating env for both implementations
 # (`*_fetch`), where SB3's relabelled done is consistent and ours is matched to it.
+# Then (04:50 UTC, after the fetch results): `sac_ours_matched_squash`, sac_ours_matched with
+# SB3's tanh correction (`squash_correction: sb3`, difference 6), the SAC-only difference
+# left between sac_ours_matched and sac_sb3 on the 1/0 env.
 #   runner sweep configs/parity.yaml --out /work/runs/parity --jobs 2
 #   scripts/publish-study.sh /work/runs/parity results/parity
 #   results/parity/pairs.sh   (P(improvement) per comparison)
@@ -70,4 +73,5 @@ variants:
   sac_ours_matched: {algorithm: sac, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
   td3_ours_fetch: {algorithm: td3, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
   sac_ours_fetch: {algorithm: sac, reward: minus_one_zero, success_ends_episode: false, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
+  sac_ours_matched_squash: {algorithm: sac, achieved_goal_in_observation: true, hyperparameters: {gamma: 0.95, net_arch: [64, 64], tau: 0.05, learning_starts: 1000, ent_coef_init: 0.05, squash_correction: sb3, buffer: {capacity: 100000, her: {strategy: future, k: 4, relabelled_done: env}}, normalize: {enabled: true}}}
 report: {threshold: 0.8, baseline: td3_sb3, window: 5}
