@@ -12,7 +12,9 @@ use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::episodes::{EpisodeKind, EpisodeLog};
 use crate::store::fault;
-use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
+use crate::store::files::{
+    cut_back, present, remove_if_present, rename_into_place, write_atomic, write_temp,
+};
 use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{
     write_status, Progress, RunDir, RunState, Session, Status, Versions,
@@ -303,42 +305,8 @@ fn resume_state(rd: &RunDir, spec_yaml: String, agent: &mut dyn Agent) -> Result
 /// A run starting at episode 0: logs left by an earlier start are refused (unless `restart`)
 /// or removed.
 fn fresh_state(rd: &RunDir, restart: bool, spec_yaml: String) -> Result<LoopState> {
-    let never_checkpointed = present(&rd.no_checkpoint_yet())?;
     let logs = [rd.train_csv(), rd.eval_csv(), rd.episodes()];
-    let mut found = Vec::new();
-    for p in &logs {
-        if present(p)? {
-            found.push(
-                p.file_name()
-                    .unwrap_or_default()
-                    .to_string_lossy()
-                    .into_owned(),
-            );
-        }
-    }
-    if !found.is_empty() && !restart && !never_checkpointed {
-        bail!(
-            "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
-             restore the checkpoint, or pass --restart to delete them and start at episode 0",
-            rd.root.display(),
-            found.join(", ")
-        );
-    }
-    if !found.is_empty() && never_checkpointed {
-        eprintln!(
-            "note: {} stopped before its first checkpoint: starting over at episode 0 \
-             (its seed writes the same rows again)",
-            rd.root.display()
-        );
-    }
-    // Before any log row: from here until the first checkpoint, logs may be regenerated.
-    if !never_checkpointed {
-        write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
-            .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
-    }
-    for p in logs.iter().chain([&rd.events()]) {
-        remove_if_present(p)?;
-    }
+    clear_for_fresh_start(rd, &logs, restart, " (its seed writes the same rows again)")?;
     Ok(LoopState {
         episode: 0,
         env_steps: 0,
@@ -365,16 +333,55 @@ pub(super) fn collapse_note(spec: &RunSpec, w: super::collapse::Warning) -> Stri
     )
 }
 
-/// What `checkpoint.none` says to a person who finds it.
-const NO_CHECKPOINT_YET: &str = "This run has not written its first checkpoint yet. If it \
-    stops before then, it starts over at episode 0 (its seed writes the same rows again).\n";
-
-fn remove_if_present(p: &Path) -> Result<()> {
-    match std::fs::remove_file(p) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e).with_context(|| format!("cannot delete {}", p.display())),
+/// Prepares `rd` for a start at episode 0 (ours and SB3's runs): `logs` left by an earlier start
+/// are refused unless `restart`, or the run never checkpointed (then they are regenerated);
+/// `checkpoint.none` marks the folder until the first checkpoint; the logs and the TensorBoard
+/// file are removed. `redo` ends the sentences that say what a start over does.
+pub(super) fn clear_for_fresh_start(
+    rd: &RunDir,
+    logs: &[PathBuf],
+    restart: bool,
+    redo: &str,
+) -> Result<()> {
+    let never_checkpointed = present(&rd.no_checkpoint_yet())?;
+    let mut found = Vec::new();
+    for p in logs {
+        if present(p)? {
+            found.push(
+                p.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned(),
+            );
+        }
     }
+    if !found.is_empty() && !restart && !never_checkpointed {
+        bail!(
+            "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
+             restore the checkpoint, or pass --restart to delete them and start at episode 0",
+            rd.root.display(),
+            found.join(", ")
+        );
+    }
+    if !found.is_empty() && never_checkpointed {
+        eprintln!(
+            "note: {} stopped before its first checkpoint: starting over at episode 0{redo}",
+            rd.root.display()
+        );
+    }
+    // Before any log row: from here until the first checkpoint, logs may be regenerated.
+    if !never_checkpointed {
+        let text = format!(
+            "This run has not written its first checkpoint yet. If it stops before then, it \
+             starts over at episode 0{redo}.\n"
+        );
+        write_atomic(&rd.no_checkpoint_yet(), text.as_bytes())
+            .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
+    }
+    for p in logs.iter().chain([&rd.events()]) {
+        remove_if_present(p)?;
+    }
+    Ok(())
 }
 
 impl Run {

@@ -79,6 +79,15 @@ pub fn present(path: &Path) -> Result<bool> {
     }
 }
 
+/// Deletes `path`; an absent file is not an error.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("cannot delete {}", path.display())),
+    }
+}
+
 /// Appends `bytes` at the end of `file` (opened for append), whose length should be
 /// `expected`; on failure (a full disk) cuts it back to `expected`, so no torn record stays.
 pub fn append_whole(

@@ -3,12 +3,14 @@
 use super::{keys, python, require_python, INSTALL, PROTOCOL};
 use crate::env::mjcf::{describe_mjcf_change, mjcf_hashes};
 use crate::experiment::monitor::{Monitor, TrainScalars};
-use crate::experiment::run::{collapse_note, Outcome, TrainOptions};
+use crate::experiment::run::{clear_for_fresh_start, collapse_note, Outcome, TrainOptions};
 use crate::experiment::spec::RunSpec;
 use crate::store::checkpoint::Checkpoint;
 use crate::store::csv::{fmt_num, CsvLog, EVAL_COLUMNS, TRAIN_COLUMNS};
 use crate::store::fault;
-use crate::store::files::{cut_back, present, rename_into_place, write_atomic, write_temp};
+use crate::store::files::{
+    cut_back, present, remove_if_present, rename_into_place, write_atomic, write_temp,
+};
 use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{write_status, Progress, RunDir, RunState, Session, Status};
 use anyhow::{anyhow, bail, Context, Result};
@@ -134,17 +136,6 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     result
 }
 
-fn remove_if_present(p: &Path) -> Result<()> {
-    match std::fs::remove_file(p) {
-        Ok(()) => Ok(()),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
-        Err(e) => Err(e).with_context(|| format!("cannot delete {}", p.display())),
-    }
-}
-
-const NO_CHECKPOINT_YET: &str = "This run has not written its first checkpoint yet. If it \
-    stops before then, it starts over at episode 0.\n";
-
 /// Opens the folder as `run::open` does; returns the run and, when resuming, a file with the
 /// Python side's state.
 fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run, Option<PathBuf>)> {
@@ -185,40 +176,7 @@ fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run,
         remove_if_present(&rd.no_checkpoint_yet())?;
         state
     } else {
-        let never_checkpointed = present(&rd.no_checkpoint_yet())?;
-        let logs = [rd.train_csv(), rd.eval_csv()];
-        let mut found = Vec::new();
-        for p in &logs {
-            if present(p)? {
-                found.push(
-                    p.file_name()
-                        .unwrap_or_default()
-                        .to_string_lossy()
-                        .into_owned(),
-                );
-            }
-        }
-        if !found.is_empty() && !restart && !never_checkpointed {
-            bail!(
-                "{} has no checkpoint.bin but holds {}: refusing to start over and lose them; \
-                 restore the checkpoint, or pass --restart to delete them and start at episode 0",
-                rd.root.display(),
-                found.join(", ")
-            );
-        }
-        if !found.is_empty() && never_checkpointed {
-            eprintln!(
-                "note: {} stopped before its first checkpoint: starting over at episode 0",
-                rd.root.display()
-            );
-        }
-        if !never_checkpointed {
-            write_atomic(&rd.no_checkpoint_yet(), NO_CHECKPOINT_YET.as_bytes())
-                .with_context(|| format!("cannot write {}", rd.no_checkpoint_yet().display()))?;
-        }
-        for p in logs.iter().chain([&rd.events()]) {
-            remove_if_present(p)?;
-        }
+        clear_for_fresh_start(&rd, &[rd.train_csv(), rd.eval_csv()], restart, "")?;
         LoopState {
             episode: 0,
             env_steps: 0,
