@@ -34,9 +34,10 @@ if ((slurm)); then
   packages+=(slurmctld slurmd slurm-client munge)
 fi
 # SB3 2.4.1 accepts torch >= 1.13 and gymnasium 1.0. PyPI's torch wheels pull in CUDA (GBs), so
-# PyTorch and numpy come from Debian; the venv .venv-sb3 sees them.
+# PyTorch and numpy come from Debian; the venv .venv-sb3 sees them. `import stable_baselines3`
+# also imports matplotlib and pandas (its logger), which python3-torch does not pull in.
 if ((sb3)); then
-  packages+=(python3-torch python3-numpy python3-typing-extensions)
+  packages+=(python3-torch python3-numpy python3-typing-extensions python3-matplotlib python3-pandas)
 fi
 
 missing=()

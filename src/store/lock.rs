@@ -149,10 +149,15 @@ fn boot_id() -> String {
 }
 
 /// Field 22 of `/proc/<pid>/stat`: start time in clock ticks since boot; None if not running.
+/// A zombie (state Z or X: killed, not yet reaped) does not run: a killed run's orphan stays
+/// one until the container's init reaps it, which some inits never do.
 fn start_ticks(pid: u32) -> Option<u64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let after = stat.rsplit_once(')')?.1;
-    after.split_whitespace().nth(19)?.parse().ok()
+    let mut fields = stat.rsplit_once(')')?.1.split_whitespace();
+    if matches!(fields.next()?, "Z" | "X" | "x") {
+        return None;
+    }
+    fields.nth(18)?.parse().ok()
 }
 
 fn env_var(k: &str) -> Option<String> {

@@ -236,12 +236,29 @@ fn a_lock_from_a_dead_or_silent_owner_is_broken_a_live_one_is_not() {
     let mut dead = std::process::Command::new("true").spawn().unwrap();
     let dead_pid = dead.id();
     dead.wait().unwrap();
+    // Killed and not reaped, as a killed sweep's runs stay until init reaps them.
+    let mut zombie = std::process::Command::new("sleep")
+        .arg("1000")
+        .spawn()
+        .unwrap();
+    let zombie_pid = zombie.id();
+    zombie.kill().unwrap();
+    let state = || {
+        let stat = std::fs::read_to_string(format!("/proc/{zombie_pid}/stat")).unwrap();
+        stat.rsplit_once(") ").unwrap().1[..1].to_string()
+    };
+    wait_for(10, "the killed sleep to become a zombie", || state() == "Z");
     let host = hostname();
     for (label, lock, broken_because) in [
         (
             "dead pid here",
             lock_json(&host, boot, dead_pid, now()),
             Some(format!("pid {dead_pid} no longer runs on {host}")),
+        ),
+        (
+            "zombie pid here",
+            lock_json(&host, boot, zombie_pid, now()),
+            Some(format!("pid {zombie_pid} no longer runs on {host}")),
         ),
         (
             "stale heartbeat elsewhere",
@@ -286,6 +303,8 @@ fn a_lock_from_a_dead_or_silent_owner_is_broken_a_live_one_is_not() {
             }
         }
     }
+    assert_eq!(state(), "Z", "the zombie was reaped before the test ended");
+    zombie.wait().unwrap();
 }
 
 fn signal(pid: u32, sig: &str) {
