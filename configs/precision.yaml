@@ -1,7 +1,8 @@
 # Issue 15 goal 4: does bf16 change what a study concludes? RBF-DQN+HER with the quick start's
 # settings (configs/quickstart.yaml: Reach Target, eps 0.05, 50-step episodes, 400 episodes)
 # and on Push Button (100-step episodes, 1000 episodes, as configs/cpu_study.yaml), layer
-# products in f32 and in bf16 (`precision`), 3 seeds each. Compare the final success and
+# products in f32 and in bf16 (`precision`), 5 seeds each (issue 35 asks for 3; raised before the
+# first run, results/precision/PLAN.md). Compare the final success and
 # episodes-to-threshold intervals in the report.
 #   runner sweep configs/precision.yaml
 # Not run yet (README, "Performance notes"): on a CPU without AMX or AVX512-BF16 bf16 is
@@ -13,7 +14,7 @@ tasks: [reach_target, push_button]
 task_settings:
   reach_target: {eps: 0.05, max_steps: 50, episodes: 400}
   push_button: {max_steps: 100, episodes: 1000}
-seeds: 3
+seeds: 5
 episodes: 400
 max_steps: 50
 eval: {every: 10, episodes: 10}

@@ -430,10 +430,8 @@ fn write_bf16_goal(
 ) -> Result<()> {
     writeln!(
         out,
-        "  [goal 3] bf16 gradient step {:.1} ms CPU = {:.2}x the f32 step (goal <= 40 ms): \
-         {}{}",
+        "  [goal 3] bf16 gradient step {:.1} ms CPU (goal <= 40 ms): {}{}",
         1e3 * step.best(),
-        step.best() / f32_step,
         verdict(step.best() <= 0.040),
         if bench.hardware.starts_with("none") {
             "; this CPU has neither AMX nor AVX512-BF16: bf16 is emulated"
@@ -441,6 +439,25 @@ fn write_bf16_goal(
             ""
         }
     )?;
+    // Issue 35: the bf16 step against the f32 step, by the CPU's bf16 hardware.
+    let ratio = step.best() / f32_step;
+    let goal = match bench.hardware {
+        "AMX-BF16" => Some(0.4),
+        "AVX512-BF16" => Some(0.7),
+        _ => None,
+    };
+    match goal {
+        Some(g) => writeln!(
+            out,
+            "  [goal 3] bf16 step {ratio:.2}x the f32 step (goal on {} <= {g}x): {}",
+            bench.hardware,
+            verdict(ratio <= g)
+        )?,
+        None => writeln!(
+            out,
+            "  [goal 3] bf16 step {ratio:.2}x the f32 step (no goal without bf16 hardware)"
+        )?,
+    }
     Ok(())
 }
 

@@ -42,6 +42,7 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
         "[goal 2] f32 gradient step".into(),
         "greedy action (B 1, f32):".into(),
         "[goal 3] bf16 gradient step".into(),
+        "x the f32 step (".into(),
         "[goal 4] Q after 20 updates from the same start".into(),
         "gradient step at the CPU study's sizes (cpu_study.yaml rbf_dqn_her: N 100, value \
          [256, 256], location [256], B 128, double-Q as the study):"
@@ -68,11 +69,17 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
             "{line}"
         );
     }
-    // Every goal line carries its verdict.
+    // Every goal line carries its verdict, but goal 4 (a drift) and the bf16 ratio on a CPU
+    // without bf16 hardware, which has no goal.
     let goals: Vec<&str> = text.lines().filter(|l| l.contains("[goal ")).collect();
-    assert_eq!(goals.len(), 6, "{text}");
-    for line in &goals[..5] {
-        assert!(line.contains(": PASS") || line.contains(": FAIL"), "{line}");
+    assert_eq!(goals.len(), 7, "{text}");
+    for line in &goals[..6] {
+        let judged = line.contains(": PASS") || line.contains(": FAIL");
+        assert_eq!(
+            judged,
+            !line.contains("(no goal without bf16 hardware)"),
+            "{line}"
+        );
     }
 }
 
