@@ -5,9 +5,9 @@
 # first run, results/precision/PLAN.md). Compare the final success and
 # episodes-to-threshold intervals in the report.
 #   runner sweep configs/precision.yaml
-# Not run yet (README, "Performance notes"): on a CPU without AMX or AVX512-BF16 bf16 is
-# emulated and much slower than f32, so run it where `runner bench agent rbf_dqn` shows bf16
-# hardware.
+# Run it where `runner bench agent rbf_dqn` shows bf16 hardware: on a CPU without AMX or
+# AVX512-BF16 bf16 is emulated and much slower than f32. Ran 2026-12-24 on an AVX512-BF16 CPU:
+# results/precision/ (its sweep.yaml is this file as it ran, before this paragraph changed).
 name: precision
 out: runs/precision
 tasks: [reach_target, push_button]

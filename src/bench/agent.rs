@@ -471,7 +471,12 @@ fn study_step(
     rate: f64,
     out: &mut dyn Write,
 ) -> Result<()> {
-    for double_q in [true, false] {
+    let mut study_f32_step = None;
+    for (double_q, precision) in [
+        (true, Precision::F32),
+        (false, Precision::F32),
+        (true, Precision::Bf16),
+    ] {
         let cfg = RbfDqnConfig {
             num_centroids: 100,
             beta: 1.0,
@@ -479,6 +484,7 @@ fn study_step(
             location_hidden: vec![256],
             batch_size: 128,
             double_q,
+            precision,
             ..RbfDqnConfig::default()
         };
         let b = cfg.batch_size;
@@ -487,6 +493,20 @@ fn study_step(
             .map(|_| random_batch(rng, b, obs, goal, act))
             .collect();
         let step = time_updates(secs, &batches, |batch| learner.update(batch))?;
+        if precision == Precision::Bf16 {
+            let f32_step: f64 = study_f32_step.expect("the f32 step is timed first");
+            writeln!(
+                out,
+                "gradient step at the CPU study's sizes in bf16 (double-Q): {}; {:.2}x the f32 \
+                 step",
+                step.show_ms(),
+                step.best() / f32_step
+            )?;
+            continue;
+        }
+        if double_q {
+            study_f32_step = Some(step.best());
+        }
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         writeln!(
             out,

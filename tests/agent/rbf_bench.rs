@@ -48,6 +48,7 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
          [256, 256], location [256], B 128, double-Q as the study):"
             .into(),
         "B 128, without double-Q):".into(),
+        "gradient step at the CPU study's sizes in bf16 (double-Q):".into(),
         "ms CPU per update, layer matmuls at".into(),
     ] {
         assert!(text.contains(&needle), "no '{needle}' in\n{text}");
