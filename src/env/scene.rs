@@ -15,7 +15,23 @@ use std::fmt;
 
 /// Loads a scene from the MJCF directory.
 pub(crate) fn load_scene(file: &str) -> Result<Model, EnvError> {
-    Ok(Model::from_xml_file(mjcf_dir().join(file))?)
+    let dir = mjcf_dir();
+    if !dir.is_dir() {
+        // A binary copied away from its checkout, or whose checkout was removed.
+        let whose = if std::env::var_os("PANDA_RL_MJCF_DIR").is_some() {
+            "PANDA_RL_MJCF_DIR names it"
+        } else {
+            "without PANDA_RL_MJCF_DIR the binary reads the mjcf/ of the checkout it was \
+             built in"
+        };
+        return Err(EnvError::Invalid(format!(
+            "cannot load MJCF {}: the MJCF directory {} does not exist ({whose}); set \
+             PANDA_RL_MJCF_DIR to the mjcf/ of a checkout of the binary's commit",
+            dir.join(file).display(),
+            dir.display()
+        )));
+    }
+    Ok(Model::from_xml_file(dir.join(file))?)
 }
 
 /// The camera every Panda scene defines to frame its task.

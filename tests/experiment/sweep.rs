@@ -234,6 +234,32 @@ fn changed_sweep_is_refused_for_existing_runs() {
 }
 
 #[test]
+fn a_missing_mjcf_directory_is_refused_before_any_run_naming_the_fix() {
+    let d = scratch("sweep_no_mjcf_dir");
+    let f = sweep_file(
+        &d,
+        "name: nomjcf\nout: OUT\ntasks: [reach_target]\nvariants:\n  random: {algorithm: random}\nseeds: [0]\nepisodes: 1\nmax_steps: 5\n",
+    );
+    let missing = d.join("no-such-checkout/mjcf");
+    let out = runner()
+        .args(["sweep", "--quiet"])
+        .arg(&f)
+        .env("PANDA_RL_MJCF_DIR", &missing)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains(&format!(
+            "the MJCF directory {} does not exist (PANDA_RL_MJCF_DIR names it)",
+            missing.display()
+        )) && err.contains("set PANDA_RL_MJCF_DIR to the mjcf/ of a checkout"),
+        "{err}"
+    );
+    assert!(!d.join("out").exists(), "a run folder was written");
+}
+
+#[test]
 fn killed_sweep_resumes_to_the_same_results() {
     let text = "name: kill\nout: OUT\ntasks: [point_reach]\nvariants:\n  random: {algorithm: random}\nseeds: [0, 1]\nepisodes: 4000\nmax_steps: 25\neval: {every: 50, episodes: 2}\ncheckpoint_every: 20\nsave_episodes: {train_every: 500}\n";
     let full = scratch("kill_sweep_full");
