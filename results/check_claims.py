@@ -634,6 +634,12 @@ def quickstart(st):
     wall_hours(st)
 
 
+def precision(st):
+    print("== precision ==")
+    summary_table(st)
+    wall_hours(st)
+
+
 def compare_sb3(st):
     print("== compare_sb3 (ours) ==")
     summary_table(st)
@@ -642,13 +648,14 @@ def compare_sb3(st):
 def main(results):
     st = {name: Study(os.path.join(results, name)) for name in
           ("cpu_study", "cpu_ablation", "sensitivity", "sensitivity_long", "sensitivity_long_lr",
-           "quickstart")}
+           "quickstart", "precision")}
     cpu_study(st["cpu_study"])
     cpu_ablation(st["cpu_ablation"])
     sensitivity(st["sensitivity"], st["sensitivity_long"], st["sensitivity_long_lr"])
     long_tau(st["sensitivity_long"])
     long_lr(st["sensitivity_long_lr"])
     quickstart(st["quickstart"])
+    precision(st["precision"])
     ours = Study.__new__(Study)
     ours.__init__(os.path.join(results, "compare_sb3"))
     ours.runs = {}
