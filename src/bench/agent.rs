@@ -342,7 +342,7 @@ fn bench_gradient_steps(
 ) -> Result<()> {
     let (obs_dim, goal_dim, a) = (bench.obs_dim, bench.goal_dim, bench.action_dim);
     let b = bench.base.batch_size;
-    let mut f32_step = f64::NAN;
+    let mut bf16_step = None;
     for (precision, double_q) in [
         (Precision::F32, false),
         (Precision::Bf16, false),
@@ -382,7 +382,6 @@ fn bench_gradient_steps(
         )?;
         match (precision, double_q) {
             (Precision::F32, false) => {
-                f32_step = step.best();
                 let outside_kernel = flops / (step.best() - kernel.best()).max(1e-9);
                 write_f32_goals(bench, &step, outside_kernel, out)?;
                 let input = random_vec(rng, obs_dim + goal_dim, 1.0);
@@ -391,12 +390,42 @@ fn bench_gradient_steps(
                 });
                 writeln!(out, "greedy action (B 1, f32): {}", act.show_ms())?;
             }
-            (Precision::Bf16, _) => write_bf16_goal(bench, &step, f32_step, out)?,
+            (Precision::Bf16, _) => bf16_step = Some(step),
             (Precision::F32, true) => {}
         }
     }
-    Ok(())
+    let rounds = interleaved_bf16_ratios(bench, rng)?;
+    write_bf16_goal(bench, &bf16_step.expect("timed"), &rounds, out)
 }
+
+/// The bf16 step over the f32 step in rounds that time the two learners in turn, so that the
+/// machine's drift (other tenants of a VM) hits both alike.
+fn interleaved_bf16_ratios(bench: &RbfBench, rng: &mut Rng) -> Result<Vec<f64>> {
+    let (obs_dim, goal_dim, a) = (bench.obs_dim, bench.goal_dim, bench.action_dim);
+    let b = bench.base.batch_size;
+    let learner = |precision| {
+        let cfg = RbfDqnConfig {
+            precision,
+            ..bench.base.clone()
+        };
+        RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)
+    };
+    let (mut f, mut h) = (learner(Precision::F32)?, learner(Precision::Bf16)?);
+    let batches: Vec<Batch> = (0..4)
+        .map(|_| random_batch(rng, b, obs_dim, goal_dim, a))
+        .collect();
+    let per_round = bench.secs / INTERLEAVED_ROUNDS as f64;
+    let mut ratios = Vec::new();
+    for _ in 0..INTERLEAVED_ROUNDS {
+        let tf = time_updates(per_round, &batches, |batch| f.update(batch))?;
+        let th = time_updates(per_round, &batches, |batch| h.update(batch))?;
+        ratios.push(th.best() / tf.best());
+    }
+    Ok(ratios)
+}
+
+/// Rounds of [`interleaved_bf16_ratios`].
+const INTERLEAVED_ROUNDS: usize = 5;
 
 fn write_f32_goals(
     bench: &RbfBench,
@@ -425,7 +454,7 @@ fn write_f32_goals(
 fn write_bf16_goal(
     bench: &RbfBench,
     step: &Timing,
-    f32_step: f64,
+    rounds: &[f64],
     out: &mut dyn Write,
 ) -> Result<()> {
     writeln!(
@@ -440,7 +469,15 @@ fn write_bf16_goal(
         }
     )?;
     // Issue 35: the bf16 step against the f32 step, by the CPU's bf16 hardware.
-    let ratio = step.best() / f32_step;
+    let mut sorted = rounds.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let ratio = sorted[sorted.len() / 2];
+    let shown: Vec<String> = rounds.iter().map(|r| format!("{r:.2}")).collect();
+    let how = format!(
+        "median of {} interleaved rounds: {}",
+        rounds.len(),
+        shown.join(", ")
+    );
     let goal = match bench.hardware {
         "AMX-BF16" => Some(0.4),
         "AVX512-BF16" => Some(0.7),
@@ -449,13 +486,14 @@ fn write_bf16_goal(
     match goal {
         Some(g) => writeln!(
             out,
-            "  [goal 3] bf16 step {ratio:.2}x the f32 step (goal on {} <= {g}x): {}",
+            "  [goal 3] bf16 step {ratio:.2}x the f32 step ({how}; goal on {} <= {g}x): {}",
             bench.hardware,
             verdict(ratio <= g)
         )?,
         None => writeln!(
             out,
-            "  [goal 3] bf16 step {ratio:.2}x the f32 step (no goal without bf16 hardware)"
+            "  [goal 3] bf16 step {ratio:.2}x the f32 step ({how}; no goal without bf16 \
+             hardware)"
         )?,
     }
     Ok(())

@@ -78,7 +78,7 @@ fn bench_agent_rbf_dqn_small_prints_every_figure() {
         let judged = line.contains(": PASS") || line.contains(": FAIL");
         assert_eq!(
             judged,
-            !line.contains("(no goal without bf16 hardware)"),
+            !line.contains("no goal without bf16 hardware"),
             "{line}"
         );
     }
