@@ -155,6 +155,27 @@ struct RbfBench {
     hardware: &'static str,
 }
 
+impl RbfBench {
+    /// A learner at the bench's settings in `precision`.
+    fn learner(&self, precision: Precision, double_q: bool) -> Result<RbfDqn> {
+        let cfg = RbfDqnConfig {
+            double_q,
+            precision,
+            ..self.base.clone()
+        };
+        let (o, g, a) = (self.obs_dim, self.goal_dim, self.action_dim);
+        Ok(RbfDqn::new(cfg, o, g, a, 0)?)
+    }
+
+    /// The 4 random batches a step is timed on, in turn.
+    fn batches(&self, rng: &mut Rng) -> Vec<Batch> {
+        let (o, g, a) = (self.obs_dim, self.goal_dim, self.action_dim);
+        (0..4)
+            .map(|_| random_batch(rng, self.base.batch_size, o, g, a))
+            .collect()
+    }
+}
+
 fn bench_rbf_dqn(opts: &AgentBenchOptions, out: &mut dyn Write) -> Result<()> {
     crate::system::configure_torch_threads(None);
     let base = if opts.small {
@@ -340,7 +361,7 @@ fn bench_gradient_steps(
     rng: &mut Rng,
     out: &mut dyn Write,
 ) -> Result<()> {
-    let (obs_dim, goal_dim, a) = (bench.obs_dim, bench.goal_dim, bench.action_dim);
+    let (obs_dim, goal_dim) = (bench.obs_dim, bench.goal_dim);
     let b = bench.base.batch_size;
     let mut bf16_step = None;
     for (precision, double_q) in [
@@ -348,15 +369,8 @@ fn bench_gradient_steps(
         (Precision::Bf16, false),
         (Precision::F32, true),
     ] {
-        let cfg = RbfDqnConfig {
-            double_q,
-            precision,
-            ..bench.base.clone()
-        };
-        let mut learner = RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)?;
-        let batches: Vec<Batch> = (0..4)
-            .map(|_| random_batch(rng, b, obs_dim, goal_dim, a))
-            .collect();
+        let mut learner = bench.learner(precision, double_q)?;
+        let batches = bench.batches(rng);
         let step = time_updates(bench.secs, &batches, |batch| learner.update(batch))?;
         let flops = 2.0 * learner.update_matmul_macs(b) as f64;
         let achieved = flops / step.best();
@@ -401,19 +415,9 @@ fn bench_gradient_steps(
 /// The bf16 step over the f32 step in rounds that time the two learners in turn, so that the
 /// machine's drift (other tenants of a VM) hits both alike.
 fn interleaved_bf16_ratios(bench: &RbfBench, rng: &mut Rng) -> Result<Vec<f64>> {
-    let (obs_dim, goal_dim, a) = (bench.obs_dim, bench.goal_dim, bench.action_dim);
-    let b = bench.base.batch_size;
-    let learner = |precision| {
-        let cfg = RbfDqnConfig {
-            precision,
-            ..bench.base.clone()
-        };
-        RbfDqn::new(cfg, obs_dim, goal_dim, a, 0)
-    };
-    let (mut f, mut h) = (learner(Precision::F32)?, learner(Precision::Bf16)?);
-    let batches: Vec<Batch> = (0..4)
-        .map(|_| random_batch(rng, b, obs_dim, goal_dim, a))
-        .collect();
+    let mut f = bench.learner(Precision::F32, false)?;
+    let mut h = bench.learner(Precision::Bf16, false)?;
+    let batches = bench.batches(rng);
     let per_round = bench.secs / INTERLEAVED_ROUNDS as f64;
     let mut ratios = Vec::new();
     for _ in 0..INTERLEAVED_ROUNDS {
@@ -469,9 +473,7 @@ fn write_bf16_goal(
         }
     )?;
     // Issue 35: the bf16 step against the f32 step, by the CPU's bf16 hardware.
-    let mut sorted = rounds.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    let ratio = sorted[sorted.len() / 2];
+    let ratio = crate::experiment::rliable::median_of(rounds);
     let shown: Vec<String> = rounds.iter().map(|r| format!("{r:.2}")).collect();
     let how = format!(
         "median of {} interleaved rounds: {}",
@@ -483,19 +485,18 @@ fn write_bf16_goal(
         "AVX512-BF16" => Some(0.7),
         _ => None,
     };
-    match goal {
-        Some(g) => writeln!(
-            out,
-            "  [goal 3] bf16 step {ratio:.2}x the f32 step ({how}; goal on {} <= {g}x): {}",
+    let judged = match goal {
+        Some(g) => format!(
+            "goal on {} <= {g}x): {}",
             bench.hardware,
             verdict(ratio <= g)
-        )?,
-        None => writeln!(
-            out,
-            "  [goal 3] bf16 step {ratio:.2}x the f32 step ({how}; no goal without bf16 \
-             hardware)"
-        )?,
-    }
+        ),
+        None => "no goal without bf16 hardware)".to_string(),
+    };
+    writeln!(
+        out,
+        "  [goal 3] bf16 step {ratio:.2}x the f32 step ({how}; {judged}"
+    )?;
     Ok(())
 }
 
