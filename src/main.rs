@@ -36,8 +36,13 @@ enum Command {
 fn main() -> ExitCode {
     use clap::{CommandFactory, FromArgMatches};
     system::pin_blas_threads();
-    // Leaked once: clap keeps the text for the life of the process.
-    let long_version: &'static str = Box::leak(cli::versions::long_version().into_boxed_str());
+    // Leaked once: clap keeps the text for the life of the process. It costs two `dpkg-query`
+    // calls, so only `--version` builds it; everything else gets the crate version.
+    let long_version: &'static str = if cli::versions::asked_for(std::env::args()) {
+        Box::leak(cli::versions::long_version().into_boxed_str())
+    } else {
+        system::CRATE_VERSION
+    };
     let matches = Cli::command().version(long_version).get_matches();
     let args = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     if let Err(e) = mujoco::init() {
@@ -48,7 +53,7 @@ fn main() -> ExitCode {
         eprintln!("warning: {w}");
     }
     let result = match args.command {
-        Command::Versions => cli::versions::versions(long_version),
+        Command::Versions => cli::versions::versions(),
         Command::Tasks => cli::tasks::tasks(),
         Command::Train(c) => c.run(),
         Command::Sweep(c) => c.run(),

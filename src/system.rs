@@ -20,9 +20,20 @@ fn mapped_libraries(prefix: &str) -> Vec<String> {
 
 /// The LibTorch library that is loaded: its own version (from the file name) and, when dpkg
 /// owns the file, the Debian package's, e.g. "1.13.0 (Debian libtorch1.13 1.13.1+dfsg-4)".
+/// Looked up once per process: every start needs it (`--version`'s text, the BLAS check) and
+/// each lookup runs `dpkg-query` twice.
 pub fn libtorch_version() -> String {
-    // Makes sure libtorch is loaded and initialised.
+    static VERSION: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    VERSION.get_or_init(look_up_libtorch_version).clone()
+}
+
+/// Makes sure LibTorch is loaded and initialised.
+fn touch_libtorch() {
     let _ = tch::Tensor::zeros(&[1], (tch::Kind::Float, tch::Device::Cpu));
+}
+
+fn look_up_libtorch_version() -> String {
+    touch_libtorch();
     let Some(path) = mapped_libraries("libtorch_cpu.so").into_iter().next() else {
         return "unknown".into();
     };
@@ -56,7 +67,7 @@ fn debian_package_of(path: &str) -> Option<(String, String)> {
 
 /// The BLAS library LibTorch resolved to (Debian's alternatives pick it).
 pub fn blas_library() -> String {
-    let _ = libtorch_version();
+    touch_libtorch();
     mapped_libraries("libblas.so")
         .into_iter()
         .chain(mapped_libraries("libopenblas"))
