@@ -14,9 +14,13 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// `runner`, started as a sweep starts its runs: with single-threaded OpenBLAS already in the
+/// environment, so it does not restart itself to pin it (each start loads LibTorch's 290
+/// libraries; the restart doubles that). `tests/agent/rbf_learning.rs` starts it without.
 pub fn runner() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_runner"));
-    c.stdin(Stdio::null());
+    c.stdin(Stdio::null())
+        .env(panda_rl::system::BLAS_THREADS_VAR, "1");
     c
 }
 
