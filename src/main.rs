@@ -36,14 +36,19 @@ enum Command {
 fn main() -> ExitCode {
     use clap::{CommandFactory, FromArgMatches};
     system::pin_blas_threads();
-    // Leaked once: clap keeps the text for the life of the process. It costs two `dpkg-query`
-    // calls, so only `--version` builds it; everything else gets the crate version.
-    let long_version: &'static str = if cli::versions::asked_for(std::env::args()) {
-        Box::leak(cli::versions::long_version().into_boxed_str())
-    } else {
-        system::CRATE_VERSION
+    // The long version text costs two `dpkg-query` calls: clap gets it only when it is about to
+    // print it (`-V`, `--version`, in any spelling clap accepts), and parses again with it.
+    let matches = match Cli::command()
+        .version(system::CRATE_VERSION)
+        .try_get_matches()
+    {
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayVersion => {
+            // Leaked once: clap keeps the text for the life of the process.
+            let long: &'static str = Box::leak(cli::versions::long_version().into_boxed_str());
+            Cli::command().version(long).get_matches()
+        }
+        parsed => parsed.unwrap_or_else(|e| e.exit()),
     };
-    let matches = Cli::command().version(long_version).get_matches();
     let args = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     if let Err(e) = mujoco::init() {
         eprintln!("error: {e}");

@@ -20,8 +20,8 @@ fn mapped_libraries(prefix: &str) -> Vec<String> {
 
 /// The LibTorch library that is loaded: its own version (from the file name) and, when dpkg
 /// owns the file, the Debian package's, e.g. "1.13.0 (Debian libtorch1.13 1.13.1+dfsg-4)".
-/// Looked up once per process: every start needs it (`--version`'s text, the BLAS check) and
-/// each lookup runs `dpkg-query` twice.
+/// Looked up once per process (two `dpkg-query` calls): a run records it, `--version` and
+/// `versions` print it.
 pub fn libtorch_version() -> String {
     static VERSION: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     VERSION.get_or_init(look_up_libtorch_version).clone()

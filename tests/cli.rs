@@ -108,6 +108,10 @@ fn versions_and_dash_dash_version_print_what_a_run_records() {
     let v = ok(&runner().arg("versions").output().unwrap());
     let dash = ok(&runner().arg("--version").output().unwrap());
     assert_eq!(v, dash);
+    // clap's short flag, alone and grouped, prints the same long text.
+    for flag in ["-V", "-Vh"] {
+        assert_eq!(ok(&runner().arg(flag).output().unwrap()), v, "{flag}");
+    }
     let lines: Vec<&str> = v.lines().collect();
     assert_eq!(lines.len(), 5, "{v}");
     assert!(
