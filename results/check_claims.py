@@ -640,6 +640,12 @@ def precision(st):
     wall_hours(st)
 
 
+def long_her(st):
+    print("== long_her (partial: the finished runs committed so far) ==")
+    summary_table(st)
+    wall_hours(st)
+
+
 def compare_sb3(st):
     print("== compare_sb3 (ours) ==")
     summary_table(st)
@@ -648,7 +654,7 @@ def compare_sb3(st):
 def main(results):
     st = {name: Study(os.path.join(results, name)) for name in
           ("cpu_study", "cpu_ablation", "sensitivity", "sensitivity_long", "sensitivity_long_lr",
-           "quickstart", "precision")}
+           "quickstart", "precision", "long_her")}
     cpu_study(st["cpu_study"])
     cpu_ablation(st["cpu_ablation"])
     sensitivity(st["sensitivity"], st["sensitivity_long"], st["sensitivity_long_lr"])
@@ -656,6 +662,7 @@ def main(results):
     long_lr(st["sensitivity_long_lr"])
     quickstart(st["quickstart"])
     precision(st["precision"])
+    long_her(st["long_her"])
     ours = Study.__new__(Study)
     ours.__init__(os.path.join(results, "compare_sb3"))
     ours.runs = {}
