@@ -46,7 +46,12 @@ def cell(row, base, planned):
         return "-"
     ratio = num(row["restricted_mean_ratio_to_baseline"], 2)
     low, high = num(row["restricted_mean_ratio_ci_low"], 2), num(row["restricted_mean_ratio_ci_high"], 2)
-    return f"{ratio} [{low}, {high}] ({row['seeds_reached']}/{row['seeds']} reached)"
+    text = f"{ratio} [{low}, {high}] ({row['seeds_reached']}/{row['seeds']} reached)"
+    # long_her's PLAN.md: with under half of either learner's seeds at 0.8 the restricted mean
+    # is mostly the budget, and the ratio is given labelled so.
+    if any(2 * int(r["seeds_reached"]) < int(r["seeds"]) for r in (row, base)):
+        text += ", not measured: under half the seeds of one of the two reached 0.8"
+    return text
 
 
 def main():
