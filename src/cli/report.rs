@@ -48,7 +48,7 @@ pub fn make_report(
             folder.display()
         );
     }
-    let mut sw = sweep::Sweep::load(&sweep_file, Some(folder))?;
+    let mut sw = sweep::Sweep::load_to_read(&sweep_file, Some(folder))?;
     if let Some(n) = resamples {
         if !(1..=sweep::MAX_RESAMPLES).contains(&n) {
             anyhow::bail!(

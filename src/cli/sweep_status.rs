@@ -20,7 +20,7 @@ impl SweepStatusCommand {
 }
 
 pub fn sweep_status(folder: &Path) -> anyhow::Result<ExitCode> {
-    let sweep = sweep::Sweep::load(&folder.join("sweep.yaml"), Some(folder))?;
+    let sweep = sweep::Sweep::load_to_read(&folder.join("sweep.yaml"), Some(folder))?;
     // Only a sweep submitted to Slurm has a submission ledger; without one squeue is not asked.
     let text = match slurm::sweep_queue(&sweep) {
         None => status::status_table(&sweep, None),

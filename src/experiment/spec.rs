@@ -225,7 +225,13 @@ impl RunSpec {
     }
 
     /// Checks every value and writes out every default; `path` names the source in errors.
-    pub fn resolve(mut self, path: &str) -> Result<RunSpec, SpecError> {
+    pub fn resolve(self, path: &str) -> Result<RunSpec, SpecError> {
+        self.resolve_with(path, Scenes::Load)
+    }
+
+    /// [`RunSpec::resolve`], where `Scenes::Skip` leaves out building the task's env (which
+    /// reads its MJCF files): for commands that only read finished run folders.
+    pub fn resolve_with(mut self, path: &str, scenes: Scenes) -> Result<RunSpec, SpecError> {
         let invalid = |key: &str, message: String| SpecError::Invalid {
             path: path.to_string(),
             key: Some(key.to_string()),
@@ -302,10 +308,12 @@ impl RunSpec {
             }
         }
         // The task checks its own settings (eps ranges, its scene files) before any work.
-        crate::env::Env::new(&self.env_config()).map_err(|e| match e {
-            crate::env::EnvError::Invalid(m) if m.contains("eps") => invalid("eps", m),
-            e => invalid("task", format!("{} cannot be built: {e}", self.task)),
-        })?;
+        if scenes == Scenes::Load {
+            crate::env::Env::new(&self.env_config()).map_err(|e| match e {
+                crate::env::EnvError::Invalid(m) if m.contains("eps") => invalid("eps", m),
+                e => invalid("task", format!("{} cannot be built: {e}", self.task)),
+            })?;
+        }
         let run = crate::agent::RunLength {
             episodes: self.episodes,
             max_steps: self.max_steps,
@@ -323,6 +331,13 @@ impl RunSpec {
         .map_err(|e| invalid(&e.key, e.message))?;
         Ok(self)
     }
+}
+
+/// Whether resolving a run spec builds the task's env, which loads its MJCF files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scenes {
+    Load,
+    Skip,
 }
 
 /// Names that are safe as a single path component.

@@ -1,7 +1,7 @@
 //! Sweeps: a grid of (task x variant x seed) expanded from one YAML file into run folders
 //! `<out>/<task>/<variant>/seed<k>/`, run by a local process pool (or Slurm, see `slurm.rs`).
 
-use super::spec::{default_checkpoint_every, EvalSpec, RunSpec, SaveEpisodesSpec};
+use super::spec::{default_checkpoint_every, EvalSpec, RunSpec, SaveEpisodesSpec, Scenes};
 use crate::env::default_max_steps;
 use crate::store::run_folder::{RunDir, RunState, Status};
 use anyhow::{bail, Context, Result};
@@ -190,10 +190,20 @@ fn err(path: &str, key: &str, message: impl std::fmt::Display) -> anyhow::Error 
 impl Sweep {
     /// Reads, validates and expands a sweep file. Nothing is written.
     pub fn load(path: &Path, out_override: Option<&Path>) -> Result<Sweep> {
+        Sweep::load_with(path, out_override, Scenes::Load)
+    }
+
+    /// [`Sweep::load`] without building the tasks' envs, so without their MJCF files: for
+    /// commands that only read the run folders (`sweep status`, `report`).
+    pub fn load_to_read(path: &Path, out_override: Option<&Path>) -> Result<Sweep> {
+        Sweep::load_with(path, out_override, Scenes::Skip)
+    }
+
+    fn load_with(path: &Path, out_override: Option<&Path>, scenes: Scenes) -> Result<Sweep> {
         let shown = path.display().to_string();
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read sweep file {shown}"))?;
-        Sweep::parse(&text, &shown, path, out_override)
+        Sweep::parse_with(&text, &shown, path, out_override, scenes)
     }
 
     pub fn parse(
@@ -201,6 +211,16 @@ impl Sweep {
         shown: &str,
         source: &Path,
         out_override: Option<&Path>,
+    ) -> Result<Sweep> {
+        Sweep::parse_with(text, shown, source, out_override, Scenes::Load)
+    }
+
+    fn parse_with(
+        text: &str,
+        shown: &str,
+        source: &Path,
+        out_override: Option<&Path>,
+        scenes: Scenes,
     ) -> Result<Sweep> {
         let spec: SweepSpec = merge::read(text, shown)?;
         check_name_and_tasks(&spec, shown)?;
@@ -214,7 +234,7 @@ impl Sweep {
         if out.as_os_str().is_empty() {
             return Err(err(shown, "out", "must name a folder"));
         }
-        let runs = grid_runs(&spec, &variants, &origins, &seeds, &out, shown)?;
+        let runs = grid_runs(&spec, &variants, &origins, &seeds, &out, shown, scenes)?;
         Ok(Sweep {
             spec,
             source: source.to_path_buf(),

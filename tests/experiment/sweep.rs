@@ -257,6 +257,25 @@ fn a_missing_mjcf_directory_is_refused_before_any_run_naming_the_fix() {
         "{err}"
     );
     assert!(!d.join("out").exists(), "a run folder was written");
+    // `sweep status` and `report` only read the run folders: they need no MJCF files.
+    common::succeeds(runner().args(["sweep", "--quiet"]).arg(&f));
+    let summary = d.join("out/report/summary.md");
+    let written = std::fs::read(&summary).unwrap();
+    std::fs::remove_file(&summary).unwrap();
+    for command in [&["sweep", "status"][..], &["report"][..]] {
+        let out = runner()
+            .args(command)
+            .arg(d.join("out"))
+            .env("PANDA_RL_MJCF_DIR", &missing)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{command:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    assert_eq!(std::fs::read(&summary).unwrap(), written);
 }
 
 #[test]

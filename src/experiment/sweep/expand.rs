@@ -2,7 +2,7 @@
 //! expanding it into variants (grids expanded) and runs.
 
 use super::{err, GridOrigin, GridRun, ReportSpec, Seeds, SweepSpec, VariantSpec, MAX_RESAMPLES};
-use crate::experiment::spec::{is_safe_name, RunSpec, SpecError};
+use crate::experiment::spec::{is_safe_name, RunSpec, Scenes, SpecError};
 use anyhow::Result;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -209,6 +209,7 @@ pub(super) fn grid_runs(
     seeds: &[u64],
     out: &Path,
     shown: &str,
+    scenes: Scenes,
 ) -> Result<Vec<GridRun>> {
     let mut runs = Vec::new();
     for task in &spec.tasks {
@@ -216,7 +217,7 @@ pub(super) fn grid_runs(
         for (vname, v) in variants {
             for &seed in seeds {
                 let rs = run_spec(spec, task, &ts, vname, v, seed);
-                let rs = rs.resolve(shown).map_err(|e| {
+                let rs = rs.resolve_with(shown, scenes).map_err(|e| {
                     let from = Origin {
                         task,
                         settings: &ts,
