@@ -646,6 +646,12 @@ def long_her(st):
     wall_hours(st)
 
 
+def parity(st):
+    print("== parity (ours against SB3's own learners, issue 30) ==")
+    summary_table(st)
+    wall_hours(st)
+
+
 def compare_sb3(st):
     print("== compare_sb3 (ours) ==")
     summary_table(st)
@@ -654,7 +660,7 @@ def compare_sb3(st):
 def main(results):
     st = {name: Study(os.path.join(results, name)) for name in
           ("cpu_study", "cpu_ablation", "sensitivity", "sensitivity_long", "sensitivity_long_lr",
-           "quickstart", "precision", "long_her")}
+           "quickstart", "precision", "long_her", "parity")}
     cpu_study(st["cpu_study"])
     cpu_ablation(st["cpu_ablation"])
     sensitivity(st["sensitivity"], st["sensitivity_long"], st["sensitivity_long_lr"])
@@ -663,6 +669,7 @@ def main(results):
     quickstart(st["quickstart"])
     precision(st["precision"])
     long_her(st["long_her"])
+    parity(st["parity"])
     ours = Study.__new__(Study)
     ours.__init__(os.path.join(results, "compare_sb3"))
     ours.runs = {}
