@@ -263,16 +263,11 @@ fn a_missing_mjcf_directory_is_refused_before_any_run_naming_the_fix() {
     let written = std::fs::read(&summary).unwrap();
     std::fs::remove_file(&summary).unwrap();
     for command in [&["sweep", "status"][..], &["report"][..]] {
-        let out = runner()
-            .args(command)
-            .arg(d.join("out"))
-            .env("PANDA_RL_MJCF_DIR", &missing)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{command:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
+        common::succeeds(
+            runner()
+                .args(command)
+                .arg(d.join("out"))
+                .env("PANDA_RL_MJCF_DIR", &missing),
         );
     }
     assert_eq!(std::fs::read(&summary).unwrap(), written);
