@@ -1,7 +1,8 @@
 //! Learners on one small trait; the run loop drives them.
 //!
 //! Rooms, each importing only from the ones listed before it:
-//! - `simd`: explicit vector loops (the RBF kernel's pair loop, the fused optimizer steps, tanh),
+//! - `simd`: explicit vector loops (the RBF kernel's pair loop, the fused optimizer steps, tanh,
+//!   LayerNorm with its activation),
 //!   the only `unsafe` outside `src/mujoco/`;
 //! - [`nn`]: networks and their numerics (layers, MLPs, optimizers, normalizers, Gaussians,
 //!   the RBF kernel);

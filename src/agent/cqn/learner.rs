@@ -3,6 +3,7 @@
 
 use super::config::{Aggregation, CqnConfig, Exploration, Loss};
 use super::network::{Bins, C2fNet};
+use super::passes::{self, Workspace};
 use crate::agent::batch::{row, BatchError, BatchTensors};
 use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
 use crate::agent::nn::gaussian::standard_normal;
@@ -36,8 +37,20 @@ pub struct Cqn {
     online: C2fNet,
     target: C2fNet,
     opt: AdamW,
+    /// The online net's gradients (one optimizer group).
+    grads: Vec<Vec<Tensor>>,
+    work: Work,
     explore_rng: Rng,
     updates: u64,
+}
+
+/// The update's passes' buffers: the greedy descent at s', the target net's values, and the
+/// online net's recorded pass.
+#[derive(Debug, Default)]
+struct Work {
+    descend: Workspace,
+    target: Workspace,
+    online: Workspace,
 }
 
 /// What one greedy descent over the levels found for a batch.
@@ -86,9 +99,11 @@ impl Cqn {
             obs_dim,
             goal_dim,
             action_dim,
+            grads: vec![passes::gradient_buffers(&online)],
             online,
             target,
             opt,
+            work: Work::default(),
             explore_rng: stream(seed, "cqn/explore", 0),
             updates: 0,
             cfg,
@@ -122,13 +137,8 @@ impl Cqn {
         Tensor::cat(&[x, prev, &onehot], 1)
     }
 
-    /// Q-values [B, D, bins] of `net` at `level` given the interval centres `prev` [B, D].
-    fn level_q(&self, net: &C2fNet, x: &Tensor, prev: &Tensor, level: usize) -> Tensor {
-        net.forward(&self.level_input(x, prev, level))
-    }
-
-    /// Level by level, the best bin of every dimension under `net` (no gradients).
-    fn descend(&self, net: &C2fNet, x: &Tensor) -> Descent {
+    /// Level by level, the best bin of every dimension under `net`, its passes through `ws`.
+    fn descend(&self, net: &C2fNet, x: &Tensor, ws: &mut Workspace) -> Descent {
         tch::no_grad(|| {
             let (n, d) = (x.size()[0], self.action_dim as i64);
             let mut low = Tensor::full(&[n, d], -1.0, tch::kind::FLOAT_CPU);
@@ -136,7 +146,7 @@ impl Cqn {
             let (mut idxs, mut prevs, mut qs) = (Vec::new(), Vec::new(), Vec::new());
             for level in 0..self.cfg.levels {
                 let prev = (&low + &high) / 2.0;
-                let q = self.level_q(net, x, &prev, level);
+                let q = passes::forward(net, &self.level_input(x, &prev, level), ws, false);
                 let (qmax, idx) = q.max_dim(-1, false);
                 let slice = (&high - &low) / self.cfg.bins as f64;
                 let start = &low + &slice * idx.to_kind(Kind::Float);
@@ -154,17 +164,32 @@ impl Cqn {
         })
     }
 
-    /// Q-values [L, B, D] of `net` for the bins `idx` [L, B, D] reached through `prevs`.
-    fn chosen_q(&self, net: &C2fNet, x: &Tensor, prevs: &[Tensor], idx: &Tensor) -> Tensor {
+    /// The rows of every level for inputs `x` at the interval centres `prevs`, level-major.
+    fn level_rows(&self, x: &Tensor, prevs: &[Tensor]) -> Tensor {
         let rows: Vec<Tensor> = prevs
             .iter()
             .enumerate()
             .map(|(l, p)| self.level_input(x, p, l))
             .collect();
+        Tensor::cat(&rows, 0)
+    }
+
+    /// Q-values [L, B, D] of `net` for the bins `idx` [L, B, D] reached through `prevs`.
+    fn chosen_q(
+        &self,
+        net: &C2fNet,
+        x: &Tensor,
+        prevs: &[Tensor],
+        idx: &Tensor,
+        ws: &mut Workspace,
+    ) -> Tensor {
         let (l, n, d) = (self.cfg.levels as i64, x.size()[0], self.action_dim as i64);
-        let q = net
-            .forward(&Tensor::cat(&rows, 0))
-            .reshape(&[l, n, d, self.cfg.bins as i64]);
+        let q = passes::forward(net, &self.level_rows(x, prevs), ws, false).reshape(&[
+            l,
+            n,
+            d,
+            self.cfg.bins as i64,
+        ]);
         q.gather(-1, &idx.unsqueeze(-1), false).squeeze_dim(-1)
     }
 
@@ -177,7 +202,7 @@ impl Cqn {
         );
         let idx = to_vec(
             &self
-                .descend(&self.online, &row(input))
+                .descend(&self.online, &row(input), &mut Workspace::default())
                 .idx
                 .to_kind(Kind::Float),
         );
@@ -240,11 +265,10 @@ impl Cqn {
         let mut prev = vec![0f32; l * n * d];
         for i in 0..n {
             for j in 0..d {
-                let bins = self.bins.encode(actions[i * d + j]);
-                for (k, c) in self.bins.prevs(&bins).into_iter().enumerate() {
-                    idx[(k * n + i) * d + j] = bins[k] as i64;
-                    prev[(k * n + i) * d + j] = c;
-                }
+                self.bins.visit(actions[i * d + j], |k, bin, centre| {
+                    idx[(k * n + i) * d + j] = bin as i64;
+                    prev[(k * n + i) * d + j] = centre;
+                });
             }
         }
         let shape = [l as i64, n as i64, d as i64];
@@ -277,38 +301,52 @@ impl Cqn {
             None => Tensor::full(&[bt.size as i64], self.cfg.gamma, tch::kind::FLOAT_CPU),
         };
         let mean_d = Some(&[-1i64][..]);
-        let y = tch::no_grad(|| {
-            let q_next = if self.cfg.double_q {
-                let a = self.descend(&self.online, &bt.x_next);
-                self.chosen_q(&self.target, &bt.x_next, &a.prevs, &a.idx)
-            } else {
-                self.descend(&self.target, &bt.x_next).q
-            };
-            let q_next = match self.cfg.aggregation {
-                Aggregation::Cqn => q_next,
-                Aggregation::Mean => q_next.mean_dim(mean_d, false, Kind::Float),
-            };
-            // Broadcast R and gamma^m (1 - done) over levels (and dimensions).
-            let keep: Tensor = (1.0 - &bt.done) * &disc;
-            let (r, keep) = match self.cfg.aggregation {
-                Aggregation::Cqn => (bt.reward.reshape(&[1, -1, 1]), keep.reshape(&[1, -1, 1])),
-                Aggregation::Mean => (bt.reward.reshape(&[1, -1]), keep.reshape(&[1, -1])),
-            };
-            r + keep * q_next
-        });
+        let mut work = std::mem::take(&mut self.work);
+        let _guard = tch::no_grad_guard();
+        let q_next = if self.cfg.double_q {
+            let a = self.descend(&self.online, &bt.x_next, &mut work.descend);
+            self.chosen_q(&self.target, &bt.x_next, &a.prevs, &a.idx, &mut work.target)
+        } else {
+            self.descend(&self.target, &bt.x_next, &mut work.target).q
+        };
+        let q_next = match self.cfg.aggregation {
+            Aggregation::Cqn => q_next,
+            Aggregation::Mean => q_next.mean_dim(mean_d, false, Kind::Float),
+        };
+        // Broadcast R and gamma^m (1 - done) over levels (and dimensions).
+        let rows_of = |t: Tensor| match self.cfg.aggregation {
+            Aggregation::Cqn => t.reshape(&[1, -1, 1]),
+            Aggregation::Mean => t.reshape(&[1, -1]),
+        };
+        let keep: Tensor = (1.0 - &bt.done) * &disc;
+        let y = rows_of(bt.reward.shallow_clone()) + rows_of(keep) * q_next;
         let (idx, prevs) = self.encode_actions(&batch.action, bt.size);
-        let q = self.chosen_q(&self.online, &bt.x, &prevs, &idx);
+        let (l, n, d, k) = (
+            self.cfg.levels as i64,
+            bt.size as i64,
+            self.action_dim as i64,
+            self.cfg.bins as i64,
+        );
+        let rows = self.level_rows(&bt.x, &prevs);
+        let q_all = passes::forward(&self.online, &rows, &mut work.online, true);
+        let picked = idx.unsqueeze(-1);
+        let q = q_all
+            .reshape(&[l, n, d, k])
+            .gather(-1, &picked, false)
+            .squeeze_dim(-1);
         let q = match self.cfg.aggregation {
             Aggregation::Cqn => q,
             Aggregation::Mean => q.mean_dim(mean_d, false, Kind::Float),
         };
         let err = &q - &y;
-        let elementwise = match self.cfg.loss {
-            Loss::Mse => err.square(),
+        let (elementwise, slope) = match self.cfg.loss {
+            Loss::Mse => (err.square(), &err * 2.0),
             Loss::Huber => {
+                let delta = self.cfg.huber_delta;
                 let a = err.abs();
-                let small = a.clamp_max(self.cfg.huber_delta);
-                &small * &small * 0.5 + (a - &small) * self.cfg.huber_delta
+                let small = a.clamp_max(delta);
+                let value = &small * &small * 0.5 + (a - &small) * delta;
+                (value, err.clamp(-delta, delta))
             }
         };
         // Per transition: the mean over levels (and dimensions).
@@ -321,9 +359,34 @@ impl Cqn {
             Some(w) => (per_transition * w).mean(Kind::Float),
             None => per_transition.mean(Kind::Float),
         };
-        self.opt.zero_grad();
-        loss.backward();
-        self.opt.step();
+        // d loss / d err = w_i slope / (B terms per row), then through the mean over D.
+        let terms = match self.cfg.aggregation {
+            Aggregation::Cqn => l * d,
+            Aggregation::Mean => l,
+        } * n;
+        let scale = match &bt.weights {
+            Some(w) => w / terms as f64,
+            None => Tensor::full(&[n], 1.0 / terms as f64, tch::kind::FLOAT_CPU),
+        };
+        let d_err = slope * rows_of(scale);
+        let d_q = match self.cfg.aggregation {
+            Aggregation::Cqn => d_err,
+            Aggregation::Mean => (d_err / d as f64).unsqueeze(-1).expand(&[l, n, d], false),
+        };
+        let d_all = Tensor::zeros(&[l, n, d, k], tch::kind::FLOAT_CPU).scatter(
+            -1,
+            &picked,
+            &d_q.unsqueeze(-1).contiguous(),
+        );
+        passes::backward(
+            &self.online,
+            &rows,
+            &mut work.online,
+            &d_all.reshape(&[l * n, d, k]),
+            &self.grads[0],
+        );
+        self.opt.step_with(&self.grads);
+        self.work = work;
         self.updates += 1;
         if self
             .updates

@@ -12,6 +12,9 @@
 //! the centre of the level's interval, with LayerNorm and SiLU after each hidden layer, outputs
 //! Q_{l,d}(s, b) for every dimension d and bin b (orthogonal init, zero head, as the reference
 //! `younggyoseo/CQN-AS` `dmc_src/cqn_state.py`). Dueling: Q = V_d + A_{d,b} - mean_b A_{d,b}.
+//! The passes are hand-written (`passes.rs`: products into reused buffers, LayerNorm and the
+//! activation in one `simd` pass each way), and the update computes the loss's gradient in
+//! closed form; no autograd graph is built.
 //! The greedy action takes, level by level, the best bin of every dimension.
 //!
 //! Targets (a' the greedy action at s' of the online net when `double_q`, else of the target
@@ -32,6 +35,7 @@
 mod config;
 mod learner;
 mod network;
+mod passes;
 
 pub use config::{
     Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY,

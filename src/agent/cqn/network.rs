@@ -3,7 +3,7 @@
 use super::config::{Activation, BinValues, CqnConfig};
 use crate::agent::nn::nets::{Init, Linear};
 use crate::rng::Rng;
-use tch::{Kind, Tensor};
+use tch::Tensor;
 
 /// The bin arithmetic of one dimension, in f32 (the same operations as the batched tensors).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,33 +21,32 @@ impl Bins {
         (start.max(-1.0), (start + slice).min(1.0))
     }
 
-    /// Bin indices, one per level, of the value `a` in [-1, 1].
-    pub fn encode(&self, a: f32) -> Vec<usize> {
+    /// Calls `f(level, bin, centre of the interval picked from)` for each level of the value
+    /// `a` in [-1, 1], coarsest first.
+    pub fn visit(&self, a: f32, mut f: impl FnMut(usize, usize, f32)) {
         let top = (self.bins - 1) as f32;
         if self.values == BinValues::Grid {
-            return vec![((a + 1.0) * top / 2.0).round().clamp(0.0, top) as usize];
+            f(
+                0,
+                ((a + 1.0) * top / 2.0).round().clamp(0.0, top) as usize,
+                0.0,
+            );
+            return;
         }
         let (mut low, mut high) = (-1.0f32, 1.0f32);
-        (0..self.levels)
-            .map(|_| {
-                let slice = (high - low) / self.bins as f32;
-                let idx = ((a - low) / slice).floor().clamp(0.0, top) as usize;
-                (low, high) = self.zoom(low, high, idx);
-                idx
-            })
-            .collect()
+        for level in 0..self.levels {
+            let slice = (high - low) / self.bins as f32;
+            let idx = ((a - low) / slice).floor().clamp(0.0, top) as usize;
+            f(level, idx, (low + high) / 2.0);
+            (low, high) = self.zoom(low, high, idx);
+        }
     }
 
-    /// The centre of each level's interval before its pick (the network's `prev` input).
-    pub fn prevs(&self, idx: &[usize]) -> Vec<f32> {
-        let (mut low, mut high) = (-1.0f32, 1.0f32);
-        idx.iter()
-            .map(|&i| {
-                let c = (low + high) / 2.0;
-                (low, high) = self.zoom(low, high, i);
-                c
-            })
-            .collect()
+    /// Bin indices, one per level, of the value `a` in [-1, 1].
+    pub fn encode(&self, a: f32) -> Vec<usize> {
+        let mut idx = Vec::with_capacity(self.levels);
+        self.visit(a, |_, i, _| idx.push(i));
+        idx
     }
 
     /// The action value of bin indices `idx` (one per level).
@@ -72,14 +71,14 @@ impl Bins {
 /// dueling, a value head of D.
 #[derive(Debug)]
 pub(super) struct C2fNet {
-    hidden: Vec<Linear>,
+    pub(super) hidden: Vec<Linear>,
     /// (weight, bias) of the LayerNorm after each hidden layer, when used.
-    norms: Vec<(Tensor, Tensor)>,
-    head: Linear,
-    value: Option<Linear>,
-    activation: Activation,
-    action_dim: usize,
-    bins: usize,
+    pub(super) norms: Vec<(Tensor, Tensor)>,
+    pub(super) head: Linear,
+    pub(super) value: Option<Linear>,
+    pub(super) activation: Activation,
+    pub(super) action_dim: usize,
+    pub(super) bins: usize,
 }
 
 impl C2fNet {
@@ -111,31 +110,6 @@ impl C2fNet {
             activation: cfg.activation,
             action_dim,
             bins: cfg.bins,
-        }
-    }
-
-    /// Q-values [N, D, bins] of input rows [N, in].
-    pub(super) fn forward(&self, x: &Tensor) -> Tensor {
-        let mut h = x.shallow_clone();
-        for (l, layer) in self.hidden.iter().enumerate() {
-            h = layer.forward(&h);
-            if let Some((w, b)) = self.norms.get(l) {
-                let width = w.size()[0];
-                h = h.layer_norm(&[width], Some(w), Some(b), 1e-5, false);
-            }
-            h = match self.activation {
-                Activation::Silu => h.silu(),
-                Activation::Relu => h.relu(),
-            };
-        }
-        let (d, k) = (self.action_dim as i64, self.bins as i64);
-        let adv = self.head.forward(&h).reshape(&[-1, d, k]);
-        match &self.value {
-            None => adv,
-            Some(v) => {
-                let v = v.forward(&h).reshape(&[-1, d, 1]);
-                v + &adv - adv.mean_dim(Some(&[-1i64][..]), true, Kind::Float)
-            }
         }
     }
 

@@ -595,6 +595,11 @@ impl AdamW {
         self.adam.step_decayed(&grads, self.weight_decay);
     }
 
+    /// One update from `grads[group][param]` (shaped as the parameters; undefined = skip).
+    pub fn step_with(&mut self, grads: &[Vec<Tensor>]) {
+        self.adam.step_decayed(grads, self.weight_decay);
+    }
+
     pub fn steps(&self) -> u64 {
         self.adam.steps()
     }

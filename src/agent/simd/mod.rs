@@ -12,13 +12,19 @@
 //! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused` and the flat
 //! Adam pass of TD3 and SAC (`optim::Adam::over_flat`), the one place that reads and writes
 //! tensor memory as Rust slices (checked shapes, disjoint ranges); in submodule `tanh`, tanh
-//! over a slice (RBF-DQN's centroids).
+//! over a slice (RBF-DQN's centroids); in submodule `norm`, LayerNorm and SiLU/ReLU over a
+//! hidden layer's rows and their backward pass (the CQN network's).
 #![allow(unsafe_code)]
 
 use std::sync::OnceLock;
 
+mod norm;
 mod step;
 mod tanh;
+pub use norm::{
+    norm_act_backward, norm_act_backward_on, norm_act_forward, norm_act_forward_on, Activation,
+    Norm, NormGrads, NormTape, NormTensors,
+};
 pub(crate) use step::{
     adam_flat, adam_tensor, is_plain_f32, rmsprop_polyak, AdamScalars, AdamTensorScalars,
     RmsPropScalars,
@@ -161,6 +167,19 @@ pub(super) fn pairs(path: KernelPath, r: &Rows, range: ExpRange, num: &mut [f32]
         #[cfg(not(target_arch = "x86_64"))]
         _ => unreachable!("no such path on this architecture"),
     }
+}
+
+/// 2^-y for y in [0, 126]: -y = n + f with n = round(-y), the polynomial C in g = -f times 2^n
+/// (the RBF kernel's exponential, scalar; shared by `tanh` and `norm`).
+#[inline(always)]
+fn exp2_neg(y: f32) -> f32 {
+    let t = ROUNDER - y;
+    let g = y + (t - ROUNDER);
+    let g2 = g * g;
+    let g4 = g2 * g2;
+    let p01 = g2.mul_add(C3.mul_add(g, C2), C1.mul_add(g, 1.0));
+    g4.mul_add(C6.mul_add(g2, C5.mul_add(g, C4)), p01)
+        * f32::from_bits(t.to_bits().wrapping_sub(EXP_BIAS_OFFSET) << 23)
 }
 
 /// MASKS[k][l]: all-ones if l >= k, else zero (k = 0..=CHUNK); or the reverse with `BELOW`.

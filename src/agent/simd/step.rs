@@ -86,7 +86,7 @@ fn rmsprop_polyak_loop(
 }
 
 /// The bytes of a contiguous f32 CPU tensor, checked: (address, length in elements).
-fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
+pub(super) fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
     assert!(t.defined(), "fused step: {what} is undefined");
     assert_eq!(t.kind(), tch::Kind::Float, "fused step: {what} must be f32");
     assert_eq!(

@@ -7,7 +7,7 @@
 //! 2^-(2 |x| log2 e) from the degree-6 polynomial of the RBF kernel's exponential, the exponent
 //! capped at 40 (tanh is 1 in f32 from |x| = 9.01). The sign is copied back; NaN stays NaN.
 
-use super::{KernelPath, C1, C2, C3, C4, C5, C6, EXP_BIAS_OFFSET, ROUNDER};
+use super::{exp2_neg, KernelPath};
 
 /// P's coefficients, lowest degree first.
 const ODD: [f32; 7] = [
@@ -34,14 +34,7 @@ fn tanh_one(x: f32) -> f32 {
     let near = (ax * s).mul_add(p, ax);
     let y = ax * TWO_LOG2_E;
     let y = if y > MAX_EXPONENT { MAX_EXPONENT } else { y };
-    // 2^-y: -y = n + f with n = round(-y), the polynomial in g = -f (as `rbf_kernel`).
-    let t = ROUNDER - y;
-    let g = y + (t - ROUNDER);
-    let g2 = g * g;
-    let g4 = g2 * g2;
-    let p01 = g2.mul_add(C3.mul_add(g, C2), C1.mul_add(g, 1.0));
-    let e = g4.mul_add(C6.mul_add(g2, C5.mul_add(g, C4)), p01)
-        * f32::from_bits(t.to_bits().wrapping_sub(EXP_BIAS_OFFSET) << 23);
+    let e = exp2_neg(y);
     let far = (1.0 - e) / (1.0 + e);
     let r = if ax < 1.0 { near } else { far };
     r.copysign(x)
