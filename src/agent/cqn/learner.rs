@@ -277,6 +277,64 @@ impl Cqn {
         (Tensor::of_slice(&idx).reshape(&shape), prevs)
     }
 
+    /// `t` [B] shaped to broadcast over levels (and dimensions).
+    fn per_transition_shape(&self, t: Tensor) -> Tensor {
+        match self.cfg.aggregation {
+            Aggregation::Cqn => t.reshape(&[1, -1, 1]),
+            Aggregation::Mean => t.reshape(&[1, -1]),
+        }
+    }
+
+    /// The targets y ([L, B, D] or, mean, [L, B]) of a batch under discounts `disc` [B].
+    fn targets(&self, bt: &BatchTensors, disc: &Tensor, work: &mut Work) -> Tensor {
+        let q_next = if self.cfg.double_q {
+            let a = self.descend(&self.online, &bt.x_next, &mut work.descend);
+            self.chosen_q(&self.target, &bt.x_next, &a.prevs, &a.idx, &mut work.target)
+        } else {
+            self.descend(&self.target, &bt.x_next, &mut work.target).q
+        };
+        let q_next = match self.cfg.aggregation {
+            Aggregation::Cqn => q_next,
+            Aggregation::Mean => q_next.mean_dim(Some(&[-1i64][..]), false, Kind::Float),
+        };
+        let keep: Tensor = (1.0 - &bt.done) * disc;
+        self.per_transition_shape(bt.reward.shallow_clone())
+            + self.per_transition_shape(keep) * q_next
+    }
+
+    /// The loss of each TD error and its derivative.
+    fn loss_and_slope(&self, err: &Tensor) -> (Tensor, Tensor) {
+        match self.cfg.loss {
+            Loss::Mse => (err.square(), err * 2.0),
+            Loss::Huber => {
+                let delta = self.cfg.huber_delta;
+                let a = err.abs();
+                let small = a.clamp_max(delta);
+                let value = &small * &small * 0.5 + (a - &small) * delta;
+                (value, err.clamp(-delta, delta))
+            }
+        }
+    }
+
+    /// The target net moves by tau towards the online net (tau 1: a copy).
+    fn move_target(&self) {
+        let tau = self.cfg.tau;
+        tch::no_grad(|| {
+            for (mut t, s) in self
+                .target
+                .parameters()
+                .into_iter()
+                .zip(self.online.parameters())
+            {
+                if tau == 1.0 {
+                    t.copy_(&s);
+                } else {
+                    let _ = t.lerp_(&s, tau);
+                }
+            }
+        });
+    }
+
     /// One gradient step on a one-step batch (bootstrap discount gamma).
     pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
         self.update_with(batch, None)
@@ -303,23 +361,7 @@ impl Cqn {
         let mean_d = Some(&[-1i64][..]);
         let mut work = std::mem::take(&mut self.work);
         let _guard = tch::no_grad_guard();
-        let q_next = if self.cfg.double_q {
-            let a = self.descend(&self.online, &bt.x_next, &mut work.descend);
-            self.chosen_q(&self.target, &bt.x_next, &a.prevs, &a.idx, &mut work.target)
-        } else {
-            self.descend(&self.target, &bt.x_next, &mut work.target).q
-        };
-        let q_next = match self.cfg.aggregation {
-            Aggregation::Cqn => q_next,
-            Aggregation::Mean => q_next.mean_dim(mean_d, false, Kind::Float),
-        };
-        // Broadcast R and gamma^m (1 - done) over levels (and dimensions).
-        let rows_of = |t: Tensor| match self.cfg.aggregation {
-            Aggregation::Cqn => t.reshape(&[1, -1, 1]),
-            Aggregation::Mean => t.reshape(&[1, -1]),
-        };
-        let keep: Tensor = (1.0 - &bt.done) * &disc;
-        let y = rows_of(bt.reward.shallow_clone()) + rows_of(keep) * q_next;
+        let y = self.targets(&bt, &disc, &mut work);
         let (idx, prevs) = self.encode_actions(&batch.action, bt.size);
         let (l, n, d, k) = (
             self.cfg.levels as i64,
@@ -339,18 +381,10 @@ impl Cqn {
             Aggregation::Mean => q.mean_dim(mean_d, false, Kind::Float),
         };
         let err = &q - &y;
-        let (elementwise, slope) = match self.cfg.loss {
-            Loss::Mse => (err.square(), &err * 2.0),
-            Loss::Huber => {
-                let delta = self.cfg.huber_delta;
-                let a = err.abs();
-                let small = a.clamp_max(delta);
-                let value = &small * &small * 0.5 + (a - &small) * delta;
-                (value, err.clamp(-delta, delta))
-            }
-        };
+        let (elementwise, slope) = self.loss_and_slope(&err);
         // Per transition: the mean over levels (and dimensions).
-        let per_row = |t: &Tensor| match self.cfg.aggregation {
+        let aggregation = self.cfg.aggregation;
+        let per_row = |t: &Tensor| match aggregation {
             Aggregation::Cqn => t.mean_dim(Some(&[0i64, 2][..]), false, Kind::Float),
             Aggregation::Mean => t.mean_dim(Some(&[0i64][..]), false, Kind::Float),
         };
@@ -368,7 +402,7 @@ impl Cqn {
             Some(w) => w / terms as f64,
             None => Tensor::full(&[n], 1.0 / terms as f64, tch::kind::FLOAT_CPU),
         };
-        let d_err = slope * rows_of(scale);
+        let d_err = slope * self.per_transition_shape(scale);
         let d_q = match self.cfg.aggregation {
             Aggregation::Cqn => d_err,
             Aggregation::Mean => (d_err / d as f64).unsqueeze(-1).expand(&[l, n, d], false),
@@ -392,21 +426,7 @@ impl Cqn {
             .updates
             .is_multiple_of(self.cfg.target_update_every as u64)
         {
-            let tau = self.cfg.tau;
-            tch::no_grad(|| {
-                for (mut t, s) in self
-                    .target
-                    .parameters()
-                    .into_iter()
-                    .zip(self.online.parameters())
-                {
-                    if tau == 1.0 {
-                        t.copy_(&s);
-                    } else {
-                        let _ = t.lerp_(&s, tau);
-                    }
-                }
-            });
+            self.move_target();
         }
         Ok(LearnerUpdate {
             loss: loss.double_value(&[]),
