@@ -3,6 +3,60 @@
 pub use crate::store::run_folder::Versions;
 
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Clock ticks per second of `/proc/<pid>/stat`'s times (USER_HZ, 100 on Linux).
+const USER_HZ: f64 = 100.0;
+
+/// The CPU time (user + system, all threads) process `pid` has used so far, from
+/// `/proc/<pid>/stat`, in 1/100 s steps; None where that cannot be read.
+pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces), from field 3 (state) on:
+    // utime and stime are fields 14 and 15.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let mut fields = rest.split_whitespace().skip(11);
+    let user: f64 = fields.next()?.parse().ok()?;
+    let system: f64 = fields.next()?.parse().ok()?;
+    Some((user + system) / USER_HZ)
+}
+
+/// A run's CPU time, charged lap by lap: the CPU a process used since the last lap.
+#[derive(Debug)]
+pub struct CpuMeter {
+    pid: u32,
+    mark: Option<f64>,
+}
+
+impl CpuMeter {
+    /// Counts from now.
+    pub fn start(pid: u32) -> CpuMeter {
+        CpuMeter {
+            pid,
+            mark: process_cpu_seconds(pid),
+        }
+    }
+
+    /// Counts from the process's start (a child just spawned).
+    pub fn from_process_start(pid: u32) -> CpuMeter {
+        CpuMeter {
+            pid,
+            mark: Some(0.0),
+        }
+    }
+
+    /// Adds the CPU seconds since the last lap to `total`; an unreadable clock (or an unknown
+    /// total, from a checkpoint older than the field) leaves the total unknown.
+    pub fn charge(&mut self, total: &mut Option<f64>) {
+        let now = process_cpu_seconds(self.pid);
+        *total = match (*total, now, self.mark) {
+            (Some(t), Some(n), Some(m)) => Some(t + (n - m).max(0.0)),
+            _ => None,
+        };
+        if now.is_some() {
+            self.mark = now;
+        }
+    }
+}
 pub const GIT_COMMIT: &str = env!("PANDA_RL_GIT_COMMIT");
 
 /// Shared libraries mapped into this process whose file name starts with `prefix`.
@@ -212,5 +266,33 @@ mod tests {
         if std::path::Path::new("/var/lib/dpkg/status").exists() {
             assert!(torch.contains("(Debian libtorch1.13 1.13.1"), "{torch}");
         }
+    }
+}
+
+#[cfg(test)]
+mod cpu_tests {
+    use super::*;
+
+    #[test]
+    fn cpu_time_grows_with_work_and_the_meter_charges_it() {
+        let pid = std::process::id();
+        let before = process_cpu_seconds(pid).expect("/proc/self/stat is readable");
+        let mut meter = CpuMeter::start(pid);
+        // About 0.1 s or more of arithmetic, until the clock has moved by at least 0.05 s.
+        let mut x = 1.0f64;
+        while process_cpu_seconds(pid).unwrap() < before + 0.05 {
+            for i in 0..100_000 {
+                x = (x * 1.000_001 + f64::from(i)).sqrt();
+            }
+        }
+        assert!(x.is_finite());
+        let mut total = Some(1.0);
+        meter.charge(&mut total);
+        let charged = total.unwrap() - 1.0;
+        assert!((0.05..60.0).contains(&charged), "charged {charged}");
+        let mut unknown = None;
+        meter.charge(&mut unknown);
+        assert_eq!(unknown, None, "an unknown total stays unknown");
+        assert_eq!(process_cpu_seconds(u32::MAX), None);
     }
 }

@@ -19,6 +19,7 @@ use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{
     write_status, Progress, RunDir, RunState, Session, Status, Versions,
 };
+use crate::system::CpuMeter;
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::{Deserialize, Serialize};
@@ -56,6 +57,9 @@ struct LoopState {
     /// Length of `tb/`'s event file (0: none, or a checkpoint from before it existed).
     #[serde(default)]
     events_len: u64,
+    /// CPU seconds so far (None: a checkpoint from before it was recorded).
+    #[serde(default)]
+    cpu_seconds: Option<f64>,
 }
 
 /// What the row of a training episode needs from its acting phase.
@@ -140,6 +144,7 @@ struct Run {
     lock: Option<RunLock>,
     /// `checkpoint.none` is in the folder: the first checkpoint removes it.
     first_checkpoint_pending: bool,
+    cpu: CpuMeter,
 }
 
 /// Trains the run in `dir` (prepared by [`prepare`]), resuming from its checkpoint if any.
@@ -227,6 +232,7 @@ fn open(spec: RunSpec, rd: RunDir, restart: bool) -> Result<Run> {
         monitor,
         lock: None,
         first_checkpoint_pending,
+        cpu: CpuMeter::start(std::process::id()),
     })
 }
 
@@ -312,6 +318,7 @@ fn fresh_state(rd: &RunDir, restart: bool, spec_yaml: String) -> Result<LoopStat
         env_steps: 0,
         gradient_steps: 0,
         wall_seconds: 0.0,
+        cpu_seconds: Some(0.0),
         recent: VecDeque::new(),
         train_csv_len: 0,
         eval_csv_len: 0,
@@ -395,6 +402,7 @@ impl Run {
             recent: &s.recent,
         };
         Status {
+            cpu_seconds: s.cpu_seconds,
             reset_retries: s.reset_retries,
             loss_ratio: self.monitor.watch.ratio,
             collapse_warning: self.monitor.watch.warning,
@@ -516,6 +524,7 @@ impl Run {
             st.recent.pop_front();
         }
         st.wall_seconds += seconds;
+        self.cpu.charge(&mut st.cpu_seconds);
         self.train_log.append(&[
             episode.to_string(),
             st.env_steps.to_string(),
@@ -545,6 +554,7 @@ impl Run {
             let t = Instant::now();
             self.evaluate()?;
             self.state.wall_seconds += t.elapsed().as_secs_f64();
+            self.cpu.charge(&mut self.state.cpu_seconds);
         }
         if episode.is_multiple_of(self.spec.checkpoint_every) || episode == self.spec.episodes {
             self.checkpoint()?;

@@ -76,6 +76,21 @@ fn summary(m: &BTreeMap<String, usize>) -> String {
         .join(", ")
 }
 
+/// "; CPU 1.25 h (3 runs)": the CPU time the runs' status files record, summed (empty if
+/// none records it).
+fn cpu_total(sweep: &Sweep) -> String {
+    let recorded: Vec<f64> = sweep
+        .runs
+        .iter()
+        .filter_map(|r| Sweep::run_state(r).and_then(|s| s.cpu_seconds))
+        .collect();
+    if recorded.is_empty() {
+        return String::new();
+    }
+    let hours = recorded.iter().sum::<f64>() / 3600.0;
+    format!("; CPU {hours:.2} h ({} runs)", recorded.len())
+}
+
 /// Per-run state from the run folders only.
 fn folder_table(sweep: &Sweep) -> String {
     let mut out = format!(
@@ -108,9 +123,10 @@ fn folder_table(sweep: &Sweep) -> String {
         ));
     }
     out.push_str(&format!(
-        "{} runs: {}\n",
+        "{} runs: {}{}\n",
         sweep.runs.len(),
-        summary(&counts)
+        summary(&counts),
+        cpu_total(sweep)
     ));
     out + &run_notes(sweep)
 }
@@ -178,9 +194,10 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
         ]));
     }
     out.push_str(&format!(
-        "{} runs: {}\n",
+        "{} runs: {}{}\n",
         sweep.runs.len(),
-        summary(&folder_counts)
+        summary(&folder_counts),
+        cpu_total(sweep)
     ));
     match &queue.unreachable {
         None => out.push_str(&format!(

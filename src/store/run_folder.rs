@@ -101,6 +101,10 @@ pub struct Status {
     pub steps_per_second: f64,
     pub eta_seconds: f64,
     pub wall_seconds: f64,
+    /// CPU time (user + system) of the run's training and evaluation, summed over its
+    /// sessions as checkpointed; absent when unknown (a run begun before this was recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_seconds: Option<f64>,
     #[serde(default)]
     pub reason: Option<String>,
     pub pid: u32,
@@ -162,6 +166,7 @@ impl Status {
             steps_per_second,
             eta_seconds: per_episode * p.episodes.saturating_sub(p.episode) as f64,
             wall_seconds: p.wall_seconds,
+            cpu_seconds: None,
             reason,
             pid: std::process::id(),
             reset_retries: 0,

@@ -128,6 +128,10 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
     let run = d.join("out/point_reach/r/seed0");
     let mut s = run_status(&run).unwrap();
     assert_eq!((s.loss_ratio, s.collapse_warning), (None, None));
+    let other = run_status(&d.join("out/point_reach/r/seed1")).unwrap();
+    let cpu = other.cpu_seconds.expect("a new run records its CPU time");
+    assert!((0.0..60.0).contains(&cpu), "{cpu}");
+    s.cpu_seconds = Some(5400.0);
     s.loss_ratio = Some(2.44);
     s.collapse_warning = Some(CollapseWarning {
         episode: 650,
@@ -143,6 +147,8 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
     );
     assert!(lines[1].ends_with("0%     x2.4!              0"), "{text}");
     assert!(lines[2].ends_with("0%         -              0"), "{text}");
+    // 5400 s and the other run's few: 1.50 h.
+    assert_eq!(lines[3], "2 runs: 2 done; CPU 1.50 h (2 runs)", "{text}");
     assert!(
         lines.contains(
             &"#0 point_reach r seed 0: collapse warning: the training loss of episodes 601-650 \

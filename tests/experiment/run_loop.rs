@@ -61,12 +61,15 @@ fn until_then_resume_equals_uninterrupted() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(
-        Status::read(&part.join("status.json")).unwrap().state,
-        RunState::Stopped
-    );
+    let stopped = Status::read(&part.join("status.json")).unwrap();
+    assert_eq!(stopped.state, RunState::Stopped);
     train(&part);
     same_logs(&full, &part);
+    // CPU time carries over the stop: the resumed total is at least the stopped one.
+    let cpu = |d: &std::path::Path| Status::read(&d.join("status.json")).unwrap().cpu_seconds;
+    let (before, after) = (stopped.cpu_seconds.unwrap(), cpu(&part).unwrap());
+    assert!(after >= before && after > 0.0, "{before} then {after}");
+    assert!(cpu(&full).unwrap() > 0.0);
 }
 
 #[test]

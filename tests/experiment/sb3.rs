@@ -317,6 +317,9 @@ fn an_sb3_sweep_trains_reports_and_keeps_the_run_folder_contract() {
     let status = succeeds(runner().args(["sweep", "status"]).arg(&out));
     let text = String::from_utf8_lossy(&status.stdout);
     assert!(text.contains("sb3_ppo"), "{text}");
+    // The Python trainer's CPU time, its start (importing torch) included.
+    let ppo = common::run_status(&out.join("point_reach/sb3_ppo/seed0")).unwrap();
+    assert!(ppo.cpu_seconds.unwrap() > 0.5, "{:?}", ppo.cpu_seconds);
     // publish-study.sh copies the SB3 runs as any other, and the copy reports by itself.
     let published = d.join("published");
     succeeds(

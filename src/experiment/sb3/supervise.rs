@@ -13,6 +13,7 @@ use crate::store::files::{
 };
 use crate::store::lock::{LockLost, RunLock};
 use crate::store::run_folder::{write_status, Progress, RunDir, RunState, Session, Status};
+use crate::system::CpuMeter;
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, VecDeque};
@@ -47,6 +48,10 @@ struct LoopState {
     /// had TensorBoard files).
     #[serde(default)]
     events_len: u64,
+    /// The trainer processes' CPU seconds so far (None: a checkpoint from before it was
+    /// recorded).
+    #[serde(default)]
+    cpu_seconds: Option<f64>,
 }
 
 /// One line from the Python side.
@@ -182,6 +187,7 @@ fn open(spec: RunSpec, rd: RunDir, lock: RunLock, restart: bool) -> Result<(Run,
             env_steps: 0,
             gradient_steps: 0,
             wall_seconds: 0.0,
+            cpu_seconds: Some(0.0),
             recent: VecDeque::new(),
             train_csv_len: 0,
             eval_csv_len: 0,
@@ -261,6 +267,8 @@ fn check_version(versions: &BTreeMap<String, String>, py: &Path) -> Result<()> {
 /// The child and the lines it writes (read on a thread so that stop requests are seen).
 struct Child_ {
     child: Child,
+    /// Its CPU time, from its start.
+    cpu: CpuMeter,
     stdin: ChildStdin,
     lines: mpsc::Receiver<std::io::Result<String>>,
 }
@@ -285,6 +293,7 @@ fn spawn(py: &Path) -> Result<Child_> {
         }
     });
     Ok(Child_ {
+        cpu: CpuMeter::from_process_start(child.id()),
         child,
         stdin,
         lines,
@@ -310,6 +319,7 @@ impl Run {
             recent: &s.recent,
         };
         Status {
+            cpu_seconds: s.cpu_seconds,
             loss_ratio: self.monitor.watch.ratio,
             collapse_warning: self.monitor.watch.warning,
             ..Status::of(state, progress, steps_per_second, reason)
@@ -386,8 +396,14 @@ impl Run {
                     ready = true;
                     self.record_session(versions)?;
                 }
-                train @ Message::Train { .. } => self.on_train(train)?,
-                eval @ Message::Eval { .. } => self.on_eval(eval)?,
+                train @ Message::Train { .. } => {
+                    child.cpu.charge(&mut self.state.cpu_seconds);
+                    self.on_train(train)?
+                }
+                eval @ Message::Eval { .. } => {
+                    child.cpu.charge(&mut self.state.cpu_seconds);
+                    self.on_eval(eval)?
+                }
                 Message::Checkpoint { episode } => self.on_checkpoint(episode, &mut child)?,
                 Message::End { state } => return self.on_end(&state, &mut child),
                 Message::Error { message } => bail!("{message}"),
