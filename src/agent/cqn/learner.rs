@@ -393,7 +393,7 @@ impl Cqn {
             Some(w) => (per_transition * w).mean(Kind::Float),
             None => per_transition.mean(Kind::Float),
         };
-        // d loss / d err = w_i slope / (B terms per row), then through the mean over D.
+        // d loss / d err = w_i slope / (N L D) (cqn) or / (N L) (mean, then / D to each Q).
         let terms = match self.cfg.aggregation {
             Aggregation::Cqn => l * d,
             Aggregation::Mean => l,

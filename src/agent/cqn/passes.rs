@@ -24,9 +24,12 @@ pub(super) struct Workspace {
     /// The head's product [rows, D bins] and, dueling, the value head's [rows, D].
     head: Tensor,
     value: Tensor,
-    /// Backward: d activation and d product per hidden layer.
+    /// Backward: d activation and d product per hidden layer (allocated by the first
+    /// recording pass).
     da: Vec<Tensor>,
     dz: Vec<Tensor>,
+    /// The last pass recorded what [`backward`] needs.
+    recorded: bool,
 }
 
 fn zeros(shape: &[i64]) -> Tensor {
@@ -34,31 +37,31 @@ fn zeros(shape: &[i64]) -> Tensor {
 }
 
 impl Workspace {
-    /// Buffers for `rows` rows of `net` (reallocated only when the row count changes).
-    fn fit(&mut self, net: &C2fNet, rows: i64) {
-        if self.rows == rows && self.z.len() == net.hidden.len() {
-            return;
-        }
+    /// Buffers for `rows` rows of `net`, and with `record` those of the backward pass
+    /// (reallocated only when the row count changes).
+    fn fit(&mut self, net: &C2fNet, rows: i64, record: bool) {
         let widths: Vec<i64> = net.hidden.iter().map(|l| l.weight.size()[0]).collect();
         let per_layer = |w: &[i64]| w.iter().map(|&h| zeros(&[rows, h])).collect::<Vec<_>>();
-        self.rows = rows;
-        self.z = per_layer(&widths);
-        self.a = per_layer(&widths);
-        self.da = per_layer(&widths);
-        self.dz = per_layer(&widths);
-        (self.xhat, self.rstd) = if net.norms.is_empty() {
-            (Vec::new(), Vec::new())
-        } else {
-            (
-                per_layer(&widths),
-                widths.iter().map(|_| zeros(&[rows])).collect(),
-            )
-        };
-        self.head = zeros(&[rows, net.head.weight.size()[0]]);
-        self.value = match &net.value {
-            Some(v) => zeros(&[rows, v.weight.size()[0]]),
-            None => Tensor::new(),
-        };
+        if self.rows != rows || self.z.len() != net.hidden.len() {
+            self.rows = rows;
+            self.z = per_layer(&widths);
+            self.a = per_layer(&widths);
+            self.head = zeros(&[rows, net.head.weight.size()[0]]);
+            self.value = match &net.value {
+                Some(v) => zeros(&[rows, v.weight.size()[0]]),
+                None => Tensor::new(),
+            };
+            (self.da, self.dz, self.xhat, self.rstd) = Default::default();
+        }
+        if record && self.da.is_empty() {
+            self.da = per_layer(&widths);
+            self.dz = per_layer(&widths);
+            if !net.norms.is_empty() {
+                self.xhat = per_layer(&widths);
+                self.rstd = widths.iter().map(|_| zeros(&[rows])).collect();
+            }
+        }
+        self.recorded = record;
     }
 }
 
@@ -81,7 +84,7 @@ fn norm_of(net: &C2fNet, l: usize) -> Option<NormTensors<'_>> {
 /// what [`backward`] needs. Builds no autograd graph.
 pub(super) fn forward(net: &C2fNet, x: &Tensor, ws: &mut Workspace, record: bool) -> Tensor {
     tch::no_grad(|| {
-        ws.fit(net, x.size()[0]);
+        ws.fit(net, x.size()[0], record);
         let act = kernel_activation(net.activation);
         let mut h = x.shallow_clone();
         for (l, layer) in net.hidden.iter().enumerate() {
@@ -127,11 +130,18 @@ pub(super) fn backward(
         per_hidden * net.hidden.len() + heads,
         "cqn passes: one gradient per parameter"
     );
+    assert!(
+        ws.recorded,
+        "cqn passes: backward needs a recording forward pass through this workspace"
+    );
     assert_eq!(
         dq.size()[0],
         ws.rows,
         "cqn passes: dq has the forward pass's rows"
     );
+    for (g, p) in grads.iter().zip(net.parameters()) {
+        assert_eq!(g.size(), p.size(), "cqn passes: a gradient's shape");
+    }
     tch::no_grad(|| {
         let act = kernel_activation(net.activation);
         let last = net.hidden.len() - 1;
@@ -186,7 +196,8 @@ mod tests {
     use crate::agent::nn::nets::to_vec;
     use crate::rng::stream;
 
-    /// A dueling ReLU net without LayerNorm and a SiLU net with it, heads perturbed from zero.
+    /// A SiLU net with LayerNorm and a dueling ReLU net without, every parameter perturbed
+    /// (the heads start at zero).
     fn nets() -> Vec<C2fNet> {
         let plain = CqnConfig {
             hidden: vec![7, 5],
@@ -236,6 +247,9 @@ mod tests {
                 let reused = pass(&net, rows, &mut ws);
                 assert!(fresh.1.iter().flatten().any(|&g| g != 0.0));
                 assert_eq!(fresh, reused);
+                // A pass that records nothing leaves nothing for a backward pass.
+                let _ = forward(&net, rows, &mut ws, false);
+                assert!(!ws.recorded);
             }
         }
     }

@@ -1,7 +1,8 @@
 //! LayerNorm (optional) and an activation (SiLU or ReLU) over the rows of a hidden layer, with
 //! the backward pass: one loop compiled for AVX-512F, for AVX2+FMA and for the baseline, chosen
-//! at run time. Row sums run over CHUNK lanes added in a fixed tree and every multiply-add is
-//! fused (`f32::mul_add`) on every path, so all paths give the same bits.
+//! at run time. Row sums run over CHUNK lanes added in a fixed tree, the multiply-adds written
+//! as `f32::mul_add` are fused on every path and Rust fuses no others, so all paths give the
+//! same bits.
 //!
 //! Forward, row by row: mean and biased variance (two passes), rstd = 1 / sqrt(var + eps),
 //! xhat = (z - mean) rstd, y = gamma xhat + beta, a = act(y). Without LayerNorm y = z.
@@ -57,8 +58,9 @@ fn sigmoid(y: f32) -> f32 {
 fn activate(act: Activation, y: f32) -> f32 {
     match act {
         Activation::Silu => y * sigmoid(y),
+        // NaN stays NaN, as LibTorch's relu.
         Activation::Relu => {
-            if y > 0.0 {
+            if y > 0.0 || y.is_nan() {
                 y
             } else {
                 0.0
@@ -344,18 +346,26 @@ fn with_slices<R>(
             "norm: an output shares memory with another tensor"
         );
     }
-    // SAFETY: each range is the elements of a live, contiguous f32 CPU tensor (checked) that
-    // the borrowed handles keep allocated for this call; written ranges overlap nothing else
+    // Each range below is the elements of a live, contiguous f32 CPU tensor (checked) that the
+    // borrowed handles keep allocated for this call; written ranges overlap nothing else
     // (checked); nothing else touches them while the slices exist (LibTorch's CPU ops are
-    // synchronous and the caller is single-threaded).
+    // synchronous and the caller is single-threaded). An empty tensor's data pointer may be
+    // null: its slice is the empty one.
     let shared: Vec<&[f32]> = r
         .iter()
-        .map(|&(a, n)| unsafe { std::slice::from_raw_parts(a as *const f32, n) })
+        .map(|&(a, n)| match n {
+            0 => &[][..],
+            // SAFETY: as said above, for a non-empty tensor.
+            _ => unsafe { std::slice::from_raw_parts(a as *const f32, n) },
+        })
         .collect();
-    // SAFETY: as above.
     let mut exclusive: Vec<&mut [f32]> = w
         .iter()
-        .map(|&(a, n)| unsafe { std::slice::from_raw_parts_mut(a as *mut f32, n) })
+        .map(|&(a, n)| match n {
+            0 => &mut [][..],
+            // SAFETY: as said above, for a non-empty tensor.
+            _ => unsafe { std::slice::from_raw_parts_mut(a as *mut f32, n) },
+        })
         .collect();
     f(&shared, &mut exclusive)
 }
@@ -589,6 +599,9 @@ mod tests {
         assert_eq!(sigmoid(200.0), 1.0);
         assert!(sigmoid(-200.0) >= 0.0 && sigmoid(-200.0) < 1e-37);
         assert!(sigmoid(f32::NAN).is_nan());
+        assert!(activate(Activation::Silu, f32::NAN).is_nan());
+        assert!(activate(Activation::Relu, f32::NAN).is_nan());
+        assert_eq!(activate(Activation::Relu, -0.5), 0.0);
         // The relative error grows with |y|: y log2(e) is rounded to f32 before 2^x.
         for y in [-30.0f32, -3.0, -0.1, 0.1, 3.0, 30.0] {
             let want = 1.0 / (1.0 + (-f64::from(y)).exp());

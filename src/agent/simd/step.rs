@@ -87,19 +87,19 @@ fn rmsprop_polyak_loop(
 
 /// The bytes of a contiguous f32 CPU tensor, checked: (address, length in elements).
 pub(super) fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
-    assert!(t.defined(), "fused step: {what} is undefined");
-    assert_eq!(t.kind(), tch::Kind::Float, "fused step: {what} must be f32");
+    assert!(t.defined(), "simd: {what} is undefined");
+    assert_eq!(t.kind(), tch::Kind::Float, "simd: {what} must be f32");
     assert_eq!(
         t.device(),
         tch::Device::Cpu,
-        "fused step: {what} must be on the CPU"
+        "simd: {what} must be on the CPU"
     );
     let (size, stride) = (t.size(), t.stride());
     let mut expected = 1i64;
     for (&n, &s) in size.iter().zip(&stride).rev() {
         assert!(
             n == 1 || s == expected,
-            "fused step: {what} must be contiguous"
+            "simd: {what} must be contiguous"
         );
         expected *= n;
     }
