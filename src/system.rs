@@ -44,17 +44,18 @@ impl CpuMeter {
         }
     }
 
-    /// Adds the CPU seconds since the last lap to `total`; an unreadable clock (or an unknown
-    /// total, from a checkpoint older than the field) leaves the total unknown.
+    /// Adds the CPU seconds since the last lap to `total`. A clock that cannot be read now
+    /// leaves the lap to the next charge; one never read makes the total unknown, and an
+    /// unknown total (from a checkpoint older than the field) stays unknown.
     pub fn charge(&mut self, total: &mut Option<f64>) {
-        let now = process_cpu_seconds(self.pid);
-        *total = match (*total, now, self.mark) {
-            (Some(t), Some(n), Some(m)) => Some(t + (n - m).max(0.0)),
+        let Some(now) = process_cpu_seconds(self.pid) else {
+            return;
+        };
+        *total = match (*total, self.mark) {
+            (Some(t), Some(m)) => Some(t + (now - m).max(0.0)),
             _ => None,
         };
-        if now.is_some() {
-            self.mark = now;
-        }
+        self.mark = Some(now);
     }
 }
 pub const GIT_COMMIT: &str = env!("PANDA_RL_GIT_COMMIT");
@@ -294,5 +295,10 @@ mod cpu_tests {
         meter.charge(&mut unknown);
         assert_eq!(unknown, None, "an unknown total stays unknown");
         assert_eq!(process_cpu_seconds(u32::MAX), None);
+        // No such process: nothing to charge, the total as it was.
+        let mut gone = CpuMeter::from_process_start(u32::MAX);
+        let mut kept = Some(2.0);
+        gone.charge(&mut kept);
+        assert_eq!(kept, Some(2.0));
     }
 }

@@ -151,6 +151,8 @@ struct Run {
 /// Holds the folder's lock while it trains: a second process gets
 /// [`RunBusy`](crate::store::lock::RunBusy).
 pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
+    // The run's CPU time counts its opening (envs, learner, checkpoint) too.
+    let cpu = CpuMeter::start(std::process::id());
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
     let lock = RunLock::acquire(&rd.root, &rd.lock())?;
@@ -158,6 +160,7 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     // was, status.json included: the error goes to stderr (train.log under a sweep).
     let mut run = open(spec, rd, opts.restart)?;
     run.lock = Some(lock);
+    run.cpu = cpu;
     let result = run.train_loop(opts);
     if let Err(e) = &result {
         // A process that lost the lock leaves status.json to the new holder.
@@ -417,6 +420,7 @@ impl Run {
 
     fn checkpoint(&mut self) -> Result<()> {
         self.guard()?;
+        self.cpu.charge(&mut self.state.cpu_seconds);
         self.train_log.check_untouched()?;
         self.eval_log.check_untouched()?;
         self.episode_log.check_untouched()?;
@@ -601,6 +605,7 @@ impl Run {
         }
         let stopped = |run: &mut Run| -> Result<Outcome> {
             run.checkpoint()?;
+            run.cpu.charge(&mut run.state.cpu_seconds);
             run.record_status(&run.status(RunState::Stopped, 0.0, None))?;
             bar.abandon_with_message("stopped (checkpointed)");
             Ok(Outcome::Stopped {
@@ -653,6 +658,7 @@ impl Run {
             }
             self.finish_episode(acted, stats, 0.0, &bar)?;
         }
+        self.cpu.charge(&mut self.state.cpu_seconds);
         self.record_status(&self.status(RunState::Done, 0.0, None))?;
         bar.finish_with_message("done");
         Ok(Outcome::Done)

@@ -130,7 +130,8 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
     assert_eq!((s.loss_ratio, s.collapse_warning), (None, None));
     let other = run_status(&d.join("out/point_reach/r/seed1")).unwrap();
     let cpu = other.cpu_seconds.expect("a new run records its CPU time");
-    assert!((0.0..60.0).contains(&cpu), "{cpu}");
+    // Under 18 s, for the 1.50 h below.
+    assert!((0.0..18.0).contains(&cpu), "{cpu}");
     s.cpu_seconds = Some(5400.0);
     s.loss_ratio = Some(2.44);
     s.collapse_warning = Some(CollapseWarning {

@@ -3,6 +3,7 @@
 use crate::common;
 
 use common::*;
+use panda_rl::store::checkpoint::Checkpoint;
 use panda_rl::store::episodes::read_episodes;
 use panda_rl::store::run_folder::{RunState, Status};
 use std::path::Path;
@@ -63,12 +64,23 @@ fn until_then_resume_equals_uninterrupted() {
     );
     let stopped = Status::read(&part.join("status.json")).unwrap();
     assert_eq!(stopped.state, RunState::Stopped);
+    // CPU time carries over the stop from the checkpoint: set there to 1000 s, the resumed
+    // run's total starts from it.
+    let ck_path = part.join("checkpoint.bin");
+    let mut ck = Checkpoint::read(&ck_path).unwrap();
+    let mut state: serde_json::Value = ck.get_json("run").unwrap();
+    let saved = state["cpu_seconds"]
+        .as_f64()
+        .expect("the checkpoint holds the CPU time");
+    assert!(saved <= stopped.cpu_seconds.unwrap(), "{saved} {stopped:?}");
+    state["cpu_seconds"] = serde_json::json!(1000.0);
+    ck.put_json("run", &state);
+    std::fs::write(&ck_path, ck.to_bytes()).unwrap();
     train(&part);
     same_logs(&full, &part);
-    // CPU time carries over the stop: the resumed total is at least the stopped one.
     let cpu = |d: &std::path::Path| Status::read(&d.join("status.json")).unwrap().cpu_seconds;
-    let (before, after) = (stopped.cpu_seconds.unwrap(), cpu(&part).unwrap());
-    assert!(after >= before && after > 0.0, "{before} then {after}");
+    let after = cpu(&part).unwrap();
+    assert!((1000.0..1060.0).contains(&after), "{after}");
     assert!(cpu(&full).unwrap() > 0.0);
 }
 

@@ -543,6 +543,7 @@ impl Run {
                 self.state.episode
             );
         }
+        child.cpu.charge(&mut self.state.cpu_seconds);
         self.checkpoint()?;
         child
             .stdin
@@ -554,6 +555,8 @@ impl Run {
 
     /// The Python side ended the run (done or stopped): the final status.
     fn on_end(&mut self, state: &str, child: &mut Child_) -> Result<Outcome> {
+        // Before the wait: a reaped child has no /proc entry.
+        child.cpu.charge(&mut self.state.cpu_seconds);
         let exit = child.child.wait()?;
         if !exit.success() {
             bail!("the SB3 trainer exited with {exit} after it ended the run");
