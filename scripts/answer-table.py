@@ -7,6 +7,9 @@ condition and task, RBF-DQN's restricted mean episodes to 0.8 and, per comparato
 of its restricted mean to RBF-DQN's with the report's bootstrap interval. The paper's claim
 is a ratio of about 3. A study not yet published, or a task with unfinished runs, says so.
     scripts/answer-table.py [RESULTS_FOLDER]    (default: results/)
+    scripts/answer-table.py --write README.md [RESULTS_FOLDER]
+With --write, the table replaces the one in that file that starts with the same header line
+(and nothing is printed); the file must have it.
 """
 import csv
 import re
@@ -54,15 +57,49 @@ def cell(row, base, planned):
     return text
 
 
-def main():
-    results = Path(sys.argv[1] if len(sys.argv) > 1 else "results")
-    print("| condition | task | RBF-DQN: restricted mean episodes to 0.8 [95%] (reached) | "
+HEADER = ("| condition | task | RBF-DQN: restricted mean episodes to 0.8 [95%] (reached) | "
           "others' restricted mean over RBF-DQN's [95%] (paper: about 3) |")
-    print("|---|---|---|---|")
+
+
+def write_into(path, table):
+    """Replaces the table in `path` that starts with HEADER by `table` (a list of lines)."""
+    lines = Path(path).read_text().split("\n")
+    if HEADER not in lines:
+        sys.exit(f"answer-table: {path} has no answer table (its header line) to replace")
+    start = lines.index(HEADER)
+    end = start
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    lines[start:end] = table
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text("\n".join(lines))
+    tmp.replace(path)
+
+
+def main():
+    args = sys.argv[1:]
+    target = None
+    if args[:1] == ["--write"]:
+        if len(args) < 2:
+            sys.exit("answer-table: --write needs the file whose table it replaces")
+        target, args = args[1], args[2:]
+    results = Path(args[0] if args else "results")
+    table = []
+    table_rows(results, table.append)
+    if target:
+        write_into(target, table)
+    else:
+        for line in table:
+            sys.stdout.write(line + "\n")
+
+
+def table_rows(results, out):
+    out(HEADER)
+    out("|---|---|---|---|")
     for label, study, base_variant, others in CONDITIONS:
         summary = results / study / "report" / "summary.csv"
         if not summary.exists():
-            print(f"| {label} | - | not run yet | - |")
+            out(f"| {label} | - | not run yet | - |")
             continue
         sweep = (results / study / "sweep.yaml").read_text()
         named = re.search(r"^report:.*\bbaseline: *([A-Za-z0-9_.-]+)", sweep, re.M)
@@ -80,7 +117,7 @@ def main():
         for task in tasks:
             base = rows.get((task, base_variant))
             if base is None or int(base["seeds"]) == 0:
-                print(f"| {label} | {task} | no finished run | - |")
+                out(f"| {label} | {task} | no finished run | - |")
                 continue
             tau = num(base["restricted_mean_tau"])
             text = (f"{num(base['restricted_mean_to_threshold'])} "
@@ -89,7 +126,7 @@ def main():
             if int(base["seeds"]) < planned:
                 text += f", partial ({base['seeds']} of {planned} seeds finished)"
             ratios = "; ".join(f"{v} {cell(rows.get((task, v)), base, planned)}" for v in others)
-            print(f"| {label} | {task} | {text} | {ratios} |")
+            out(f"| {label} | {task} | {text} | {ratios} |")
 
 
 if __name__ == "__main__":
