@@ -51,12 +51,18 @@ variants:
   ppo:
     algorithm: ppo
     hyperparameters: {pi_net: [16], vf_net: [16], n_steps: 40, batch_size: 20, n_epochs: 2}
+  # With HER: relabelled goals give rewards, so the loss and its gradients are not all zero
+  # (without, a zero head and zero targets leave CQN's numerics out of the check).
   cqn:
     algorithm: cqn
-    hyperparameters: {preset: cqn, hidden: [16, 16], batch_size: 16, learning_starts: 32}
+    hyperparameters:
+      {preset: cqn, hidden: [16, 16], batch_size: 16, learning_starts: 32,
+       buffer: {her: {strategy: future, k: 4}}}
   decqn:
     algorithm: cqn
-    hyperparameters: {preset: decqn, hidden: [16, 16], batch_size: 16, learning_starts: 32}
+    hyperparameters:
+      {preset: decqn, hidden: [16, 16], batch_size: 16, learning_starts: 32,
+       buffer: {her: {strategy: future, k: 4}}}
   random:
     algorithm: random
 report: {threshold: 0.5, baseline: rbf_dqn_her_per, window: 2, resamples: 200}
