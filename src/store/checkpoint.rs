@@ -161,6 +161,32 @@ impl Checkpoint {
 mod tests {
     use super::*;
 
+    /// A JSON section gives back every f64 bit for bit (a loss sum saved mid-episode must
+    /// continue exactly; serde_json's default float parsing is only close).
+    #[test]
+    fn json_sections_keep_every_f64_bit() {
+        use rand::Rng as _;
+        let mut rng = crate::rng::stream(9, "checkpoint-json-test", 0);
+        let values: Vec<f64> = (0..20_000)
+            .map(|i| {
+                let x: f64 = rng.gen_range(0.0..1.0);
+                x * 10f64.powi(i % 40 - 20)
+            })
+            .collect();
+        let mut c = Checkpoint::new();
+        c.put_json("floats", &values);
+        let back: Vec<f64> = Checkpoint::from_bytes(&c.to_bytes(), "test")
+            .unwrap()
+            .get_json("floats")
+            .unwrap();
+        let differ = values
+            .iter()
+            .zip(&back)
+            .filter(|(a, b)| a.to_bits() != b.to_bits())
+            .count();
+        assert_eq!(differ, 0, "{differ} of {} values changed", values.len());
+    }
+
     #[test]
     fn round_trip_and_corruption_detected() {
         let mut c = Checkpoint::new();
