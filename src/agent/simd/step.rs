@@ -97,10 +97,7 @@ pub(super) fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
     let (size, stride) = (t.size(), t.stride());
     let mut expected = 1i64;
     for (&n, &s) in size.iter().zip(&stride).rev() {
-        assert!(
-            n == 1 || s == expected,
-            "simd: {what} must be contiguous"
-        );
+        assert!(n == 1 || s == expected, "simd: {what} must be contiguous");
         expected *= n;
     }
     let len = t.numel();
