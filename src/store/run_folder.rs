@@ -101,8 +101,9 @@ pub struct Status {
     pub steps_per_second: f64,
     pub eta_seconds: f64,
     pub wall_seconds: f64,
-    /// CPU time (user + system) of the run's training and evaluation, summed over its
-    /// sessions as checkpointed; absent when unknown (a run begun before this was recorded).
+    /// CPU time (user + system) of the run from its opening, summed over its sessions; a
+    /// resume starts from the checkpoint's total (work a kill threw away drops out then).
+    /// Absent when unknown: a run begun before this was recorded, or no `/proc`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cpu_seconds: Option<f64>,
     #[serde(default)]
