@@ -6,7 +6,7 @@
 //! `/proc/thread-self/schedstat`); ratios use CPU time when available, so that other processes
 //! on a shared machine distort them less.
 
-use super::{matmul_rate, measure, try_measure, Timing};
+use super::{matmul_rate, measure, try_measure, Timing, PAPER_MATMUL};
 use crate::agent::nn::layers::Precision;
 use crate::agent::nn::rbf_kernel::{
     centroid_q_values, centroid_q_values_on, centroid_q_values_tensor, KernelPath,
@@ -67,10 +67,9 @@ fn bf16_matmul_rate((m, k, n): (usize, usize, usize), seconds: f64) -> (f64, Tim
     (2.0 * (m * k * n) as f64 / t.best(), t)
 }
 
-/// The f32 product the learner benches compare against (256x512 @ 512x4000, the paper's
-/// location-head shape), measured and printed; returns FLOP/s.
+/// [`PAPER_MATMUL`], the learner benches' reference, measured and printed; returns FLOP/s.
 pub(super) fn paper_matmul_rate(secs: f64, out: &mut dyn Write) -> Result<f64> {
-    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), (256, 512, 4000), secs, 3);
+    let (rate, mm) = matmul_rate(&mut stream(0, "bench/matmul", 0), PAPER_MATMUL, secs, 3);
     writeln!(
         out,
         "matmul 256x512 @ 512x4000: {}, {:.1} GFLOP/s",

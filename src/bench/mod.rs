@@ -116,6 +116,10 @@ pub fn uniform_vec(rng: &mut Rng, n: usize) -> Vec<f32> {
     (0..n).map(|_| rng.gen_range(-1.0f32..1.0)).collect()
 }
 
+/// The f32 product the learner benches compare against: 256x512 @ 512x4000, the paper's
+/// location-head shape.
+pub const PAPER_MATMUL: (usize, usize, usize) = (256, 512, 4000);
+
 /// f32 FLOP/s of an (m x k) @ (k x n) product on uniform inputs, and its timing.
 pub fn matmul_rate(
     rng: &mut Rng,

@@ -7,7 +7,7 @@
 
 use super::agent::{paper_matmul_rate, time_updates, verdict};
 use super::baselines::random_batch;
-use super::{measure, uniform_vec, Timing};
+use super::{matmul_rate, measure, uniform_vec, Timing, PAPER_MATMUL};
 use crate::agent::cqn::{Cqn, CqnConfig};
 use crate::agent::off_policy::parse_off_policy;
 use crate::agent::rbf_dqn::{RbfDqn, RbfDqnConfig};
@@ -27,6 +27,9 @@ pub const STUDY_LEARNERS: &[&str] = &["rbf_dqn", "td3", "sac", "cqn", "decqn"];
 
 /// Issue 35's goal: the layer products at >= 75% of the f32 matmul rate.
 pub const GOAL: f64 = 0.75;
+
+/// Rounds of the interleaved share: the reference product, then the step, in turn.
+const ROUNDS: usize = 5;
 
 const TASK: &str = "push_button";
 const MAX_STEPS: usize = 100;
@@ -378,6 +381,29 @@ fn study_update(
         100.0 * 2.0 * floor.macs() / alone.best() / rate,
         step.best() / alone.best(),
         1e3 * (step.best() - alone.best())
+    )?;
+    // The reference product and the step in turn, so that the host's drift hits both alike.
+    let mut mm_rng = stream(0, "bench/matmul", 0);
+    let slice = secs / ROUNDS as f64;
+    let mut shares = Vec::with_capacity(ROUNDS);
+    for _ in 0..ROUNDS {
+        let (reference, _) = matmul_rate(&mut mm_rng, PAPER_MATMUL, slice, 3);
+        let s = time_updates(slice, &batches, |batch| l.update(batch))?;
+        shares.push(flops / s.best() / reference);
+    }
+    let median = crate::experiment::rliable::median_of(&shares);
+    writeln!(
+        out,
+        "  interleaved with the matmul, {ROUNDS} rounds: {:.0}% of its rate (median; rounds {}) \
+         (goal >= {:.0}%): {}",
+        100.0 * median,
+        shares
+            .iter()
+            .map(|s| format!("{:.0}%", 100.0 * s))
+            .collect::<Vec<_>>()
+            .join(", "),
+        100.0 * GOAL,
+        verdict(median >= GOAL)
     )?;
     Ok(share)
 }

@@ -1,6 +1,7 @@
 //! `runner bench agent all --study-sizes` runs end to end and prints, for every off-policy
 //! learner at the CPU studies' sizes, the gradient step with its share of the matmul rate and
-//! the 75% goal's verdict, its products alone, and a training episode split into env, acting,
+//! the 75% goal's verdict, its products alone, the share again from rounds interleaved with the
+//! reference product, and a training episode split into env, acting,
 //! sampling and updates (timings are not checked); unknown learners and other flags are refused.
 
 use crate::common;
@@ -27,17 +28,30 @@ fn study_sizes_prints_every_learners_figures() {
         let at = text
             .find(&format!("{learner} ({source}): gradient step "))
             .unwrap_or_else(|| panic!("{learner}: {text}"));
-        let lines: Vec<&str> = text[at..].lines().take(3).collect();
+        let lines: Vec<&str> = text[at..].lines().take(4).collect();
         assert!(lines[0].contains("% of the f32 matmul rate (goal >= 75%): "));
         assert!(lines[0].ends_with("PASS") || lines[0].ends_with("FAIL"));
         assert!(lines[1].contains("layer products alone"), "{}", lines[1]);
+        // Five rounds of the reference product and the step in turn, their median judged.
+        let rounds = lines[2]
+            .split("rounds ")
+            .nth(1)
+            .and_then(|r| r.split(')').next())
+            .unwrap_or_else(|| panic!("{learner}: {}", lines[2]));
         assert!(
-            lines[2].contains("gradient steps per episode"),
-            "{}",
+            lines[2].starts_with("  interleaved with the matmul, 5 rounds: ")
+                && rounds.split(", ").count() == 5
+                && (lines[2].ends_with("PASS") || lines[2].ends_with("FAIL")),
+            "{learner}: {}",
             lines[2]
         );
+        assert!(
+            lines[3].contains("gradient steps per episode"),
+            "{}",
+            lines[3]
+        );
         for part in ["env ", "acting ", "sampling ", "updates "] {
-            assert!(lines[2].contains(part), "{learner}: {}", lines[2]);
+            assert!(lines[3].contains(part), "{learner}: {}", lines[3]);
         }
     }
 }
