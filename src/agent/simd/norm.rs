@@ -9,7 +9,7 @@
 //! SiLU is y s with s = 1 / (1 + e^-y), e^-|y| from the RBF kernel's polynomial 2^x (exponent
 //! capped at 126: s is then 1 or e / (1 + e), never overflowing).
 
-use super::step::f32_extent;
+use super::step::{f32_extent, with_extents};
 use super::{exp2_neg, tree_sum, KernelPath, CHUNK};
 use tch::Tensor;
 
@@ -339,35 +339,12 @@ fn with_slices<R>(
 ) -> R {
     let r: Vec<(usize, usize)> = reads.iter().map(|t| f32_extent(t, "input")).collect();
     let w: Vec<(usize, usize)> = writes.iter().map(|t| f32_extent(t, "output")).collect();
-    let apart = |(a, n): (usize, usize), (b, m): (usize, usize)| a + 4 * n <= b || b + 4 * m <= a;
-    for (i, &x) in w.iter().enumerate() {
-        assert!(
-            w[i + 1..].iter().chain(&r).all(|&y| apart(x, y)),
-            "norm: an output shares memory with another tensor"
-        );
-    }
-    // Each range below is the elements of a live, contiguous f32 CPU tensor (checked) that the
-    // borrowed handles keep allocated for this call; written ranges overlap nothing else
-    // (checked); nothing else touches them while the slices exist (LibTorch's CPU ops are
-    // synchronous and the caller is single-threaded). An empty tensor's data pointer may be
-    // null: its slice is the empty one.
-    let shared: Vec<&[f32]> = r
-        .iter()
-        .map(|&(a, n)| match n {
-            0 => &[][..],
-            // SAFETY: as said above, for a non-empty tensor.
-            _ => unsafe { std::slice::from_raw_parts(a as *const f32, n) },
-        })
-        .collect();
-    let mut exclusive: Vec<&mut [f32]> = w
-        .iter()
-        .map(|&(a, n)| match n {
-            0 => &mut [][..],
-            // SAFETY: as said above, for a non-empty tensor.
-            _ => unsafe { std::slice::from_raw_parts_mut(a as *mut f32, n) },
-        })
-        .collect();
-    f(&shared, &mut exclusive)
+    with_extents(
+        &r,
+        &w,
+        "norm: an output shares memory with another tensor",
+        f,
+    )
 }
 
 /// LayerNorm's tensors for [`norm_act_forward`]: gamma, beta and epsilon.

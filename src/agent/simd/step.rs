@@ -104,6 +104,45 @@ pub(super) fn f32_extent(t: &tch::Tensor, what: &str) -> (usize, usize) {
     (t.data_ptr() as usize, len)
 }
 
+/// `f` on slices over the ranges of contiguous f32 CPU tensors ([`f32_extent`]s): `reads`
+/// shared, `writes` exclusive. A written range that overlaps any other panics with `overlap`.
+pub(super) fn with_extents<R>(
+    reads: &[(usize, usize)],
+    writes: &[(usize, usize)],
+    overlap: &str,
+    f: impl FnOnce(&[&[f32]], &mut [&mut [f32]]) -> R,
+) -> R {
+    let apart = |(a, n): (usize, usize), (b, m): (usize, usize)| a + 4 * n <= b || b + 4 * m <= a;
+    for (i, &x) in writes.iter().enumerate() {
+        assert!(
+            writes[i + 1..].iter().chain(reads).all(|&y| apart(x, y)),
+            "{overlap}"
+        );
+    }
+    // Each range below is the elements of a live, contiguous f32 CPU tensor (the caller's
+    // `f32_extent`) that its borrowed handle keeps allocated for this call; written ranges
+    // overlap nothing else (checked); nothing else touches them while the slices exist
+    // (LibTorch's CPU ops are synchronous and the callers are single-threaded). An empty
+    // tensor's data pointer may be null: its slice is the empty one.
+    let shared: Vec<&[f32]> = reads
+        .iter()
+        .map(|&(a, n)| match n {
+            0 => &[][..],
+            // SAFETY: as said above, for a non-empty tensor.
+            _ => unsafe { std::slice::from_raw_parts(a as *const f32, n) },
+        })
+        .collect();
+    let mut exclusive: Vec<&mut [f32]> = writes
+        .iter()
+        .map(|&(a, n)| match n {
+            0 => &mut [][..],
+            // SAFETY: as said above, for a non-empty tensor.
+            _ => unsafe { std::slice::from_raw_parts_mut(a as *mut f32, n) },
+        })
+        .collect();
+    f(&shared, &mut exclusive)
+}
+
 /// [`rmsprop_polyak_slices`] on tensors: parameter `p`, gradient `g`, RMSprop state `v` and
 /// the Polyak target `t`, each a contiguous f32 CPU tensor of the same length, no two
 /// sharing memory (all checked; panics otherwise).
@@ -115,47 +154,26 @@ pub(crate) fn rmsprop_polyak(
     t: Option<&tch::Tensor>,
     c: RmsPropScalars,
 ) {
-    let mut extents = vec![
-        f32_extent(p, "parameter"),
-        f32_extent(g, "gradient"),
-        f32_extent(v, "state"),
-    ];
+    let parameter = f32_extent(p, "parameter");
+    let gradient = f32_extent(g, "gradient");
+    let mut writes = vec![parameter, f32_extent(v, "state")];
     if let Some(t) = t {
-        extents.push(f32_extent(t, "target"));
+        writes.push(f32_extent(t, "target"));
     }
-    let len = extents[0].1;
+    let len = gradient.1;
     assert!(
-        extents.iter().all(|&(_, n)| n == len),
+        writes.iter().all(|&(_, n)| n == len),
         "fused step: parameter, gradient, state and target lengths differ"
     );
     if len == 0 {
         return;
     }
-    for (i, &(a, _)) in extents.iter().enumerate() {
-        for &(b, _) in &extents[i + 1..] {
-            let bytes = 4 * len;
-            assert!(
-                a + bytes <= b || b + bytes <= a,
-                "fused step: two of its tensors share memory"
-            );
-        }
-    }
-    let at = |i: usize| extents[i].0 as *mut f32;
-    // SAFETY: each pointer is the first element of a live, contiguous f32 CPU tensor of `len`
-    // elements (checked above) that the borrowed handles keep allocated for this call; the
-    // four ranges are disjoint (checked), so the slices do not alias one another; no other
-    // code runs while they exist (the loop is plain arithmetic, LibTorch ops on CPU are
-    // synchronous and nothing else touches the learner's tensors during its update).
-    let (ps, gs, vs) = unsafe {
-        (
-            std::slice::from_raw_parts_mut(at(0), len),
-            std::slice::from_raw_parts(at(1) as *const f32, len),
-            std::slice::from_raw_parts_mut(at(2), len),
-        )
-    };
-    // SAFETY: as above, for the fourth range.
-    let ts = t.map(|_| unsafe { std::slice::from_raw_parts_mut(at(3), len) });
-    rmsprop_polyak_slices(path, ps, gs, vs, ts, c);
+    let overlap = "fused step: two of its tensors share memory";
+    with_extents(&[gradient], &writes, overlap, |r, w| match w {
+        [ps, vs, ts] => rmsprop_polyak_slices(path, ps, r[0], vs, Some(ts), c),
+        [ps, vs] => rmsprop_polyak_slices(path, ps, r[0], vs, None, c),
+        _ => unreachable!("two or three written tensors"),
+    });
 }
 
 /// The scalars of one Adam step over flat parameters (`optim::Adam::over_flat`), each rounded
@@ -323,48 +341,34 @@ pub(crate) fn adam_tensor(
     v: &tch::Tensor,
     c: AdamTensorScalars,
 ) {
-    let extents = [
-        f32_extent(p, "parameter"),
-        f32_extent(g, "gradient"),
+    let parameter = f32_extent(p, "parameter");
+    let gradient = f32_extent(g, "gradient");
+    let writes = [
+        parameter,
         f32_extent(m, "first moment"),
         f32_extent(v, "second moment"),
     ];
-    let len = extents[0].1;
+    let len = gradient.1;
     assert!(
-        extents.iter().all(|&(_, n)| n == len),
+        writes.iter().all(|&(_, n)| n == len),
         "adam: parameter, gradient and moment lengths differ"
     );
     if len == 0 {
         return;
     }
-    for (i, &(a, _)) in extents.iter().enumerate() {
-        for &(b, _) in &extents[i + 1..] {
-            assert!(
-                a + 4 * len <= b || b + 4 * len <= a,
-                "adam: two of its tensors share memory"
-            );
+    let overlap = "adam: two of its tensors share memory";
+    with_extents(&[gradient], &writes, overlap, |r, w| {
+        let [ps, ms, vs] = w else {
+            unreachable!("three written tensors")
+        };
+        #[cfg(target_arch = "x86_64")]
+        if KernelPath::Avx2Fma.is_available() {
+            // SAFETY: the CPU has AVX2 and FMA (checked), the function's only requirement.
+            unsafe { adam_tensor_fma(ps, r[0], ms, vs, c) };
+            return;
         }
-    }
-    let at = |i: usize| extents[i].0 as *mut f32;
-    // SAFETY: each pointer is the first element of a live, contiguous f32 CPU tensor of `len`
-    // elements (checked) that the borrowed handles keep allocated for this call; the four
-    // ranges are disjoint (checked); nothing else touches them while the slices exist
-    // (LibTorch ops on CPU are synchronous and the update is single-threaded).
-    let (ps, gs, ms, vs) = unsafe {
-        (
-            std::slice::from_raw_parts_mut(at(0), len),
-            std::slice::from_raw_parts(at(1) as *const f32, len),
-            std::slice::from_raw_parts_mut(at(2), len),
-            std::slice::from_raw_parts_mut(at(3), len),
-        )
-    };
-    #[cfg(target_arch = "x86_64")]
-    if KernelPath::Avx2Fma.is_available() {
-        // SAFETY: the CPU has AVX2 and FMA (checked), the function's only requirement.
-        unsafe { adam_tensor_fma(ps, gs, ms, vs, c) };
-        return;
-    }
-    adam_tensor_loop(ps, gs, ms, vs, c)
+        adam_tensor_loop(ps, r[0], ms, vs, c)
+    })
 }
 
 #[cfg(test)]
