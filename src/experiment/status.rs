@@ -76,14 +76,9 @@ fn summary(m: &BTreeMap<String, usize>) -> String {
         .join(", ")
 }
 
-/// "; CPU 1.25 h (3 runs)": the CPU time the runs' status files record, summed (empty if
+/// "; CPU 1.25 h (3 runs)": the CPU seconds the runs' status files record, summed (empty if
 /// none records it).
-fn cpu_total(sweep: &Sweep) -> String {
-    let recorded: Vec<f64> = sweep
-        .runs
-        .iter()
-        .filter_map(|r| Sweep::run_state(r).and_then(|s| s.cpu_seconds))
-        .collect();
+fn cpu_total(recorded: &[f64]) -> String {
     if recorded.is_empty() {
         return String::new();
     }
@@ -98,8 +93,10 @@ fn folder_table(sweep: &Sweep) -> String {
         "#", "task", "variant", "seed", "state", "episode", "success", "loss/low", "reset retries"
     );
     let mut counts = BTreeMap::new();
+    let mut cpu = Vec::new();
     for r in &sweep.runs {
         let s = Sweep::run_state(r);
+        cpu.extend(s.as_ref().and_then(|s| s.cpu_seconds));
         let state = state_name(&s);
         *counts.entry(state.clone()).or_insert(0usize) += 1;
         out.push_str(&format!(
@@ -126,7 +123,7 @@ fn folder_table(sweep: &Sweep) -> String {
         "{} runs: {}{}\n",
         sweep.runs.len(),
         summary(&counts),
-        cpu_total(sweep)
+        cpu_total(&cpu)
     ));
     out + &run_notes(sweep)
 }
@@ -155,8 +152,10 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
     let mut scheduler_counts: BTreeMap<String, usize> = BTreeMap::new();
     let mut orphans = Vec::new();
     let mut notes = Vec::new();
+    let mut cpu = Vec::new();
     for r in &sweep.runs {
         let s = Sweep::run_state(r);
+        cpu.extend(s.as_ref().and_then(|s| s.cpu_seconds));
         let finished = Sweep::is_finished(r);
         let state = state_name(&s);
         *folder_counts.entry(state.clone()).or_insert(0) += 1;
@@ -197,7 +196,7 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
         "{} runs: {}{}\n",
         sweep.runs.len(),
         summary(&folder_counts),
-        cpu_total(sweep)
+        cpu_total(&cpu)
     ));
     match &queue.unreachable {
         None => out.push_str(&format!(
