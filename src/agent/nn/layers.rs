@@ -221,6 +221,15 @@ pub fn backward(
     });
 }
 
+/// The f32 CPU tensor of `shape` kept in `slot` (zero-filled when it is made, reallocated only
+/// when the shape changes), as a handle: a buffer reused from step to step.
+pub fn reused(slot: &mut Option<Tensor>, shape: &[i64]) -> Tensor {
+    if slot.as_ref().is_none_or(|t| t.size() != shape) {
+        *slot = Some(Tensor::zeros(shape, (Kind::Float, tch::Device::Cpu)));
+    }
+    slot.as_ref().expect("just filled").shallow_clone()
+}
+
 /// Zero-filled f32 buffers of the shapes of `mlp`'s parameters, for [`backward`].
 pub fn gradient_buffers(mlp: &Mlp) -> Vec<Tensor> {
     mlp.parameters()

@@ -4,6 +4,7 @@
 //! Weights are stored as PyTorch does (out x in), so fan-in and the init schemes read the same.
 //! Values are drawn layer by layer, weight (row-major) then bias.
 
+use crate::agent::simd;
 use crate::rng::Rng;
 use rand::Rng as _;
 use tch::{Kind, Tensor};
@@ -247,11 +248,20 @@ pub fn flatten_parameters(mlps: &mut [&mut Mlp]) -> Tensor {
 }
 
 /// Polyak averaging of flat parameter tensors ([`flatten_parameters`]): the same elementwise
-/// `lerp_` as [`polyak_update`], in one pass.
+/// update as [`polyak_update`], in one pass over all of them.
 pub fn polyak_update_flat(target: &Tensor, source: &Tensor, tau: f64) {
-    tch::no_grad(|| {
-        let _ = target.shallow_clone().lerp_(source, tau);
-    });
+    polyak_tensor(target, source, tau);
+}
+
+/// target <- target + tau (source - target) in one pass: `lerp_`'s bits, through the SIMD
+/// pass where it has them ([`simd::polyak`]).
+fn polyak_tensor(target: &Tensor, source: &Tensor, tau: f64) {
+    let plain = simd::is_plain_f32(target) && simd::is_plain_f32(source);
+    if !(plain && simd::polyak(target, source, tau as f32)) {
+        tch::no_grad(|| {
+            let _ = target.shallow_clone().lerp_(source, tau);
+        });
+    }
 }
 
 /// Copies every parameter of `source` into `target` (same architecture).
@@ -263,14 +273,12 @@ pub fn hard_update(target: &Mlp, source: &Mlp) {
     });
 }
 
-/// Polyak averaging, target <- target + tau (source - target), elementwise in f32: one
-/// in-place `lerp_` pass per tensor (three passes and a temporary before).
+/// Polyak averaging, target <- target + tau (source - target), elementwise in f32 with
+/// `lerp_`'s bits: one in-place pass per tensor.
 pub fn polyak_update(target: &Mlp, source: &Mlp, tau: f64) {
-    tch::no_grad(|| {
-        for (mut t, s) in target.parameters().into_iter().zip(source.parameters()) {
-            let _ = t.lerp_(&s, tau);
-        }
-    });
+    for (t, s) in target.parameters().iter().zip(source.parameters()) {
+        polyak_tensor(t, &s, tau);
+    }
 }
 
 /// A `rows x cols` matrix (row-major) with orthonormal rows or columns (whichever are fewer),

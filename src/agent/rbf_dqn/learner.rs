@@ -13,9 +13,9 @@ use crate::agent::nn::optim::clip_grad_norm_of;
 use crate::agent::nn::rbf_kernel::{self, q_at_actions};
 use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
 use crate::agent::saved::{load_learner, save_learner, Arch};
-use crate::agent::simd::tanh_in_place;
+use crate::agent::simd::{self, tanh_in_place};
 use crate::buffer::Batch;
-use crate::rng::{stream, Rng};
+use crate::rng::{bernoulli_fill, stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
@@ -76,8 +76,11 @@ struct Work {
     picked: Vec<f32>,
     q_next: Vec<f32>,
     error: Vec<f32>,
-    d_value_out: Vec<f32>,
-    d_location_out: Vec<f32>,
+    /// The loss's gradients with respect to the value and location outputs, and the location
+    /// head's dropout masks, reused tensors.
+    d_value_out: Option<Tensor>,
+    d_location_out: Option<Tensor>,
+    masks: Vec<Option<Tensor>>,
     rows: RowScratch,
 }
 
@@ -338,27 +341,28 @@ impl RbfDqn {
     }
 
     /// Inverted-dropout masks (0 or 1/(1-p)) for the location head's hidden layers.
-    fn dropout_masks(&mut self, batch: usize) -> Vec<Option<Tensor>> {
+    /// Drawn into the reused tensors of `slots`.
+    fn dropout_masks(
+        &mut self,
+        batch: usize,
+        slots: &mut Vec<Option<Tensor>>,
+    ) -> Vec<Option<Tensor>> {
         let p = self.cfg.dropout;
         if p == 0.0 {
             return Vec::new();
         }
         let keep = (1.0 / (1.0 - p)) as f32;
-        self.online
-            .location
-            .hidden_sizes()
+        let sizes = self.online.location.hidden_sizes();
+        slots.resize_with(sizes.len(), || None);
+        sizes
             .into_iter()
-            .map(|h| {
-                let m: Vec<f32> = (0..batch * h)
-                    .map(|_| {
-                        if self.dropout_rng.gen::<f64>() < p {
-                            0.0
-                        } else {
-                            keep
-                        }
-                    })
-                    .collect();
-                Some(Tensor::of_slice(&m).reshape(&[batch as i64, h as i64]))
+            .zip(slots.iter_mut())
+            .map(|(h, slot)| {
+                let mask = layers::reused(slot, &[batch as i64, h as i64]);
+                simd::with_f32_mut(&[&mask], |m| {
+                    bernoulli_fill(&mut self.dropout_rng, p, 0.0, keep, &mut m[0][..]);
+                });
+                Some(mask)
             })
             .collect()
     }
@@ -412,7 +416,7 @@ impl RbfDqn {
             .map(|i| batch.reward[i] + gamma * (1.0 - batch.done[i]) * work.q_next[i])
             .collect();
 
-        let masks = self.dropout_masks(bsz);
+        let masks = self.dropout_masks(bsz, &mut work.masks);
         // Forward and backward by hand, no autograd: the layers in `layers`, the rest in
         // `head::loss_and_grads`.
         let precision = self.cfg.precision;
@@ -432,14 +436,19 @@ impl RbfDqn {
         tanh_in_place(&mut work.unit);
         // Batch weights are 1 without PER or with `buffer.per.apply_is_weights: false`.
         let weighted = !batch.weights.is_empty() && batch.weights.iter().any(|&w| w != 1.0);
-        let loss = self.head_pass(
-            &mut work,
-            &batch.action,
-            &y,
-            weighted.then_some(&batch.weights[..]),
-        );
-        let d_value_out = Tensor::of_slice(&work.d_value_out).reshape(&out_v.size());
-        let d_location_out = Tensor::of_slice(&work.d_location_out).reshape(&out_l.size());
+        let d_value_out = layers::reused(&mut work.d_value_out, &out_v.size());
+        let d_location_out = layers::reused(&mut work.d_location_out, &out_l.size());
+        let loss = simd::with_f32_mut(&[&d_value_out, &d_location_out], |d| {
+            let [dv, dl] = d else {
+                unreachable!("two tensors")
+            };
+            self.head_pass(
+                &mut work,
+                (&batch.action, &y),
+                weighted.then_some(&batch.weights[..]),
+                (dv, dl),
+            )
+        });
         let (tape_v, tape_l) = (tape_v.expect("recorded"), tape_l.expect("recorded"));
         let (wv, wl) = (&mut work.online.0, &mut work.online.1);
         layers::backward(
@@ -489,15 +498,15 @@ impl RbfDqn {
         })
     }
 
-    /// The loss of the online heads' outputs in `work` (`value_out`, `unit`) against `y`, and
-    /// its gradients with respect to them in `work.d_value_out` and `work.d_location_out`
-    /// (see [`head::loss_and_grads`]).
+    /// The loss of the online heads' outputs in `work` (`value_out`, `unit`) at the batch's
+    /// actions against `y`, and its gradients with respect to them in `d` (value, location;
+    /// see [`head::loss_and_grads`]).
     fn head_pass(
         &self,
         work: &mut Work,
-        actions: &[f32],
-        y: &[f32],
+        (actions, y): (&[f32], &[f32]),
         weights: Option<&[f32]>,
+        d: (&mut [f32], &mut [f32]),
     ) -> f64 {
         let loss = match self.cfg.loss {
             TdLoss::Squared => HeadLoss::Squared,
@@ -506,8 +515,6 @@ impl RbfDqn {
             },
         };
         work.error.resize(y.len(), 0.0);
-        work.d_value_out.resize(work.value_out.len(), 0.0);
-        work.d_location_out.resize(work.unit.len(), 0.0);
         let batch = HeadBatch {
             value_out: &work.value_out,
             unit: &work.unit,
@@ -517,8 +524,8 @@ impl RbfDqn {
         };
         let mut grads = HeadGrads {
             error: &mut work.error,
-            d_value_out: &mut work.d_value_out,
-            d_location_out: &mut work.d_location_out,
+            d_value_out: d.0,
+            d_location_out: d.1,
         };
         head::loss_and_grads(&self.head_shape(), loss, &batch, &mut work.rows, &mut grads)
     }

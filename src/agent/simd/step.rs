@@ -316,6 +316,17 @@ fn adam_tensor_fma(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], c: Ad
     adam_tensor_loop(p, g, m, v, c)
 }
 
+/// `f` on the elements of each of `tensors`, contiguous f32 CPU tensors that share no memory
+/// (checked; panics otherwise), as mutable slices: to fill reused tensors without temporaries.
+/// Nothing else may touch the tensors while `f` runs.
+pub(crate) fn with_f32_mut<R>(
+    tensors: &[&tch::Tensor],
+    f: impl FnOnce(&mut [&mut [f32]]) -> R,
+) -> R {
+    let extents: Vec<(usize, usize)> = tensors.iter().map(|t| f32_extent(t, "tensor")).collect();
+    with_extents(&[], &extents, "simd: two tensors share memory", |_, w| f(w))
+}
+
 /// Whether `t` is a contiguous f32 CPU tensor (what [`adam_tensor`] takes).
 pub(crate) fn is_plain_f32(t: &tch::Tensor) -> bool {
     if !(t.defined() && t.kind() == tch::Kind::Float && t.device() == tch::Device::Cpu) {
@@ -371,6 +382,49 @@ pub(crate) fn adam_tensor(
     })
 }
 
+/// The Polyak update t <- fma(tau, s - t, t) over slices: the bits of LibTorch's
+/// `target.lerp_(source, tau)` for tau < 1/2 on CPUs with AVX2+FMA (see `rbf_dqn::fused`).
+#[inline(always)]
+fn polyak_loop(t: &mut [f32], s: &[f32], tau: f32) {
+    for (t, &s) in t.iter_mut().zip(s) {
+        *t = tau.mul_add(s - *t, *t);
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn polyak_fma(t: &mut [f32], s: &[f32], tau: f32) {
+    polyak_loop(t, s, tau)
+}
+
+/// [`polyak_loop`] on contiguous f32 CPU tensors of one length that share no memory (checked;
+/// panics otherwise). Returns false, changing nothing, where the CPU lacks AVX2+FMA (LibTorch
+/// does not fuse there) or tau >= 1/2 (`lerp_` takes another formula): the caller runs `lerp_`.
+pub(crate) fn polyak(target: &tch::Tensor, source: &tch::Tensor, tau: f32) -> bool {
+    if !(tau < 0.5 && KernelPath::Avx2Fma.is_available()) {
+        return false;
+    }
+    let written = f32_extent(target, "target");
+    let read = f32_extent(source, "source");
+    assert_eq!(
+        written.1, read.1,
+        "polyak: target and source lengths differ"
+    );
+    if written.1 > 0 {
+        let overlap = "polyak: target and source share memory";
+        with_extents(&[read], &[written], overlap, |r, w| {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2 and FMA (checked above), the function's only requirement.
+            unsafe {
+                polyak_fma(w[0], r[0], tau)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            polyak_loop(w[0], r[0], tau);
+        });
+    }
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -417,5 +471,31 @@ mod tests {
         assert_eq!(bits(&got), bits(&p));
         assert_eq!(bits(&tm), bits(&m));
         assert_eq!(bits(&tv), bits(&v));
+    }
+
+    /// The Polyak pass has `lerp_`'s bits, on a length that leaves a vector remainder.
+    #[test]
+    fn polyak_has_the_bits_of_lerp() {
+        let mut rng = crate::rng::stream(4, "polyak-test", 0);
+        let n = 1003;
+        let (t0, s) = (draw(&mut rng, n, -1.0, 1.0), draw(&mut rng, n, -1.0, 1.0));
+        let source = tch::Tensor::of_slice(&s);
+        let (ours, theirs) = (tch::Tensor::of_slice(&t0), tch::Tensor::of_slice(&t0));
+        if !polyak(&ours, &source, 0.005) {
+            eprintln!("skipped: no AVX2+FMA, the update is lerp_ itself");
+            return;
+        }
+        let _ = theirs.shallow_clone().lerp_(&source, 0.005);
+        let bits = |t: &tch::Tensor| {
+            let mut v = vec![0f32; n];
+            t.copy_data(&mut v, n);
+            v.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        assert_ne!(
+            bits(&ours),
+            t0.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+        assert_eq!(bits(&ours), bits(&theirs));
+        assert!(!polyak(&ours, &source, 0.5), "tau >= 1/2 is left to lerp_");
     }
 }

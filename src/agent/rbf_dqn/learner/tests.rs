@@ -46,7 +46,16 @@ fn head_gradients_match_autograd() {
             ..Work::default()
         };
         let w = weights.as_ref().map(to_vec);
-        let got_loss = l.head_pass(&mut work, &to_vec(&actions), &to_vec(&y), w.as_deref());
+        let (mut dv, mut dl) = (
+            vec![0f32; (b * nv) as usize],
+            vec![0f32; (b * n * a) as usize],
+        );
+        let got_loss = l.head_pass(
+            &mut work,
+            (&to_vec(&actions), &to_vec(&y)),
+            w.as_deref(),
+            (&mut dv, &mut dl),
+        );
 
         let values = if dueling {
             let adv = ov.narrow(1, 1, n);
@@ -75,8 +84,8 @@ fn head_gradients_match_autograd() {
         };
         let rel = (got_loss - loss.double_value(&[])).abs();
         assert!(rel <= 1e-6 * loss.double_value(&[]), "loss");
-        let d_value_out = Tensor::of_slice(&work.d_value_out);
-        let d_location_out = Tensor::of_slice(&work.d_location_out);
+        let d_value_out = Tensor::of_slice(&dv);
+        let d_location_out = Tensor::of_slice(&dl);
         close("value output", &d_value_out, &ov.grad().reshape(&[-1]));
         close(
             "location output",
