@@ -4,8 +4,11 @@
 use super::config::{AutoOr, SacConfig};
 use crate::agent::batch::{row, BatchError, BatchTensors};
 use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
-use crate::agent::nn::gaussian::{normal_tensor, squashed_sample, squashed_sample_with};
-use crate::agent::nn::layers::{gradient_buffers, Workspace};
+use crate::agent::nn::gaussian::{
+    normal_tensor, normal_vec, squashed_objective_gradient, squashed_sample, squashed_sample_with,
+    SquashedDraws,
+};
+use crate::agent::nn::layers::{self, gradient_buffers, Precision, Workspace};
 use crate::agent::nn::nets::{
     flatten_parameters, named_values, polyak_update_flat, to_vec, Init, Mlp,
 };
@@ -65,6 +68,12 @@ pub struct Sac {
     /// Reused layer buffers of the critics' and the target critics' passes.
     critic_work: Vec<Workspace>,
     target_work: Vec<Workspace>,
+    /// The actor's gradient buffers (written by the hand-written backward), its layer buffers
+    /// on s and on s', and the gradient with respect to its outputs.
+    actor_grads: Vec<Tensor>,
+    actor_work: Workspace,
+    actor_next_work: Workspace,
+    actor_d_out: Vec<f32>,
     explore_rng: Rng,
     update_rng: Rng,
     updates: u64,
@@ -148,6 +157,10 @@ impl Sac {
             critic_grads,
             critic_work: workspaces(cfg.n_critics),
             target_work: workspaces(cfg.n_critics),
+            actor_grads: gradient_buffers(&actor),
+            actor_work: Workspace::default(),
+            actor_next_work: Workspace::default(),
+            actor_d_out: Vec::new(),
             obs_dim,
             goal_dim,
             action_dim,
@@ -196,13 +209,16 @@ impl Sac {
 
     /// (mean, clamped log_std), each B x A, for rows `x`.
     pub fn policy(&self, x: &Tensor) -> (Tensor, Tensor) {
-        let out = self.actor.forward(x);
+        self.heads(&self.actor.forward(x))
+    }
+
+    /// (mean, clamped log_std) from the actor's output.
+    fn heads(&self, out: &Tensor) -> (Tensor, Tensor) {
         let a = self.action_dim as i64;
-        let mean = out.narrow(1, 0, a);
         let log_std = out
             .narrow(1, a, a)
             .clamp(self.cfg.log_std_min, self.cfg.log_std_max);
-        (mean, log_std)
+        (out.narrow(1, 0, a), log_std)
     }
 
     /// tanh(mean) for one input; draws no random numbers.
@@ -239,11 +255,22 @@ impl Sac {
         let (b, a) = (bt.size, self.action_dim);
         self.updates += 1;
 
-        // (1) actions of the current policy with their log-densities.
-        let noise_pi = normal_tensor(&mut self.update_rng, b, a);
-        let (mean, log_std) = self.policy(&bt.x);
+        // (1) actions of the current policy with their log-densities; the actor's pass keeps
+        // what its backward in (4) needs.
+        let noise_pi = normal_vec(&mut self.update_rng, b * a);
+        let noise_t = Tensor::of_slice(&noise_pi).reshape(&[b as i64, a as i64]);
+        let (out_pi, tape) = layers::forward(
+            &self.actor,
+            &bt.x,
+            &[],
+            Precision::F32,
+            true,
+            Some(&mut self.actor_work),
+        );
+        let (mean, log_std) = self.heads(&out_pi);
         let correction = self.cfg.squash_correction;
-        let (a_pi, log_pi) = squashed_sample_with(&mean, &log_std, &noise_pi, correction);
+        let (a_pi, log_pi) =
+            tch::no_grad(|| squashed_sample_with(&mean, &log_std, &noise_t, correction));
 
         // (2) the entropy coefficient.
         let alpha = self.ent_coef();
@@ -257,7 +284,15 @@ impl Sac {
         // (3) critics.
         let noise_next = normal_tensor(&mut self.update_rng, b, a);
         let y = tch::no_grad(|| {
-            let (m, s) = self.policy(&bt.x_next);
+            let (out_next, _) = layers::forward(
+                &self.actor,
+                &bt.x_next,
+                &[],
+                Precision::F32,
+                false,
+                Some(&mut self.actor_next_work),
+            );
+            let (m, s) = self.heads(&out_next);
             let (a_next, log_next) = squashed_sample_with(&m, &s, &noise_next, correction);
             let q_next = min_q_with(
                 &self.critic_targets,
@@ -283,16 +318,35 @@ impl Sac {
             .map(Tensor::shallow_clone)
             .collect()]);
 
-        // (4) actor, through the updated critics.
-        // The critics' term by hand (input gradients only; SB3 also computes the critics'
-        // weight gradients and drops them), then autograd through the actor and the squashed
-        // Gaussian from mean(alpha log pi) + sum(a_pi * d(-mean min Q)/da_pi).
+        // (4) actor, through the updated critics, without autograd: the critics' term gives
+        // d(-mean min Q)/da_pi (input gradients only; SB3 also computes the critics' weight
+        // gradients and drops them), the squashed Gaussian's gradient is in closed form, and
+        // the actor's layers run backward by hand.
         let (neg_q, d_a) = neg_mean_min_q_and_action_gradient(&self.critics, &bt.x, &a_pi);
-        let entropy_term = (&log_pi * alpha).mean(Kind::Float);
-        let surrogate = &entropy_term + (&a_pi * &d_a).sum(Kind::Float);
-        let actor_loss = entropy_term.detach() + neg_q;
-        let grads = Tensor::run_backward(&[&surrogate], &self.actor.parameters(), false, false);
-        self.actor_opt.step_with(&[grads]);
+        let actor_loss = (&log_pi * alpha).mean(Kind::Float) + neg_q;
+        let raw_log_std = to_vec(&out_pi.narrow(1, a as i64, a as i64));
+        let draws = SquashedDraws {
+            action_dim: a,
+            raw_log_std: &raw_log_std,
+            log_std_bounds: (self.cfg.log_std_min, self.cfg.log_std_max),
+            noise: &noise_pi,
+            action: &to_vec(&a_pi),
+            correction,
+        };
+        self.actor_d_out.resize(2 * b * a, 0.0);
+        let w = (alpha / b as f64) as f32;
+        squashed_objective_gradient(&draws, &to_vec(&d_a), w, &mut self.actor_d_out);
+        let d_out = Tensor::of_slice(&self.actor_d_out).reshape(&[b as i64, 2 * a as i64]);
+        let tape = tape.expect("recorded");
+        layers::backward(
+            &self.actor,
+            tape,
+            &d_out,
+            &self.actor_grads,
+            Some(&mut self.actor_work),
+        );
+        self.actor_opt
+            .step_with(&[self.actor_grads.iter().map(Tensor::shallow_clone).collect()]);
 
         // (5) targets.
         if self
