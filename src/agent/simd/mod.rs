@@ -5,9 +5,11 @@
 //!
 //! Every path runs the same sequence of IEEE operations on the same 16 lanes (lane l of a
 //! chunk holds centroid 16c + l): the AVX-512 path as one register, AVX2 as two, the baseline as
-//! an array the compiler vectorises as it likes. Multiply-adds are fused on every path (the
-//! baseline through `f32::mul_add`, in software where the CPU has no FMA: slow but exact), so
-//! all paths give the same bits.
+//! an array the compiler vectorises as it likes. The paths take rows in groups of different
+//! sizes (4 on AVX-512, 2 on AVX2, 1 on the baseline) for independent chains of operations, but
+//! every sum gets its terms in the order of one row at a time. Multiply-adds are fused on every
+//! path (the baseline through `f32::mul_add`, in software where the CPU has no FMA: slow but
+//! exact), so all paths give the same bits.
 //!
 //! Also, in submodule `step`, the fused RMSprop + Polyak pass of `rbf_dqn::fused` and the flat
 //! Adam pass of TD3 and SAC (`optim::Adam::over_flat`), the one place that reads and writes
@@ -243,8 +245,11 @@ pub(super) const SMALL_EXP2: [f32; 5] = [
 /// `store`, `add`, `sub`, `mul`, `fma`, `sqrt`, `gt_select`, `and_bits`, `exp2_scale`), in functions
 /// carrying the module's `#[target_feature]` so that those operations inline.
 macro_rules! pair_loop {
-    ($($feat:meta)?) => {
+    ($rows:literal $(, $feat:meta)?) => {
         use super::*;
+
+        /// Rows per group in the pair loop.
+        const ROWS: usize = $rows;
 
         /// 2^-x per lane, exactly as `rbf_kernel::exp2_neg_kernel::<FLUSH>`, or with `SMALL`
         /// (the caller guarantees 0 <= x <= 1/2) as `rbf_kernel::exp2_neg_small`.
@@ -277,10 +282,35 @@ macro_rules! pair_loop {
             }
         }
 
-        /// See [`super::pairs`]; `A` is the action dimension, or 0 for `r.a` at run time.
+        /// See [`super::pairs`]; `A` is the action dimension, or 0 for `r.a` at run time. Rows
+        /// go in groups of `ROWS` (the path's choice; one at the end), whose chains of operations
+        /// are independent: the group's rows in order on each chunk give every sum the order of
+        /// one row at a time, so the bits do not depend on `ROWS`.
         $(#[$feat])?
         pub(super) fn pairs<const A: usize, const SMALL: bool, const FLUSH: bool>(
             r: &Rows,
+            num: &mut [f32],
+            den: &mut [f32],
+        ) {
+            const { assert!(ROWS == 1 || ROWS == 2 || ROWS == 4) };
+            let mut i = 0;
+            while i + ROWS <= r.n {
+                row_group::<A, SMALL, FLUSH, ROWS>(r, i, num, den);
+                i += ROWS;
+            }
+            while i < r.n {
+                row_group::<A, SMALL, FLUSH, 1>(r, i, num, den);
+                i += 1;
+            }
+        }
+
+        /// Rows i0..i0 + R (all in one chunk: R divides CHUNK and i0): each row's sums over
+        /// j >= i added to num[i], den[i], and its terms to the columns j > i.
+        #[inline]
+        $(#[$feat])?
+        fn row_group<const A: usize, const SMALL: bool, const FLUSH: bool, const R: usize>(
+            r: &Rows,
+            i0: usize,
             num: &mut [f32],
             den: &mut [f32],
         ) {
@@ -291,44 +321,60 @@ macro_rules! pair_loop {
             // The last chunk's lanes past N hold padding: out of row sums (their columns
             // are never read).
             let tail = &LANES_BELOW[n - (chunks - 1) * CHUNK];
-            for i in 0..n {
-                let vi = splat(r.values[i]);
-                let ci = &r.scaled[i * a..][..a];
-                let mut acc_num = splat(0.0);
-                let mut acc_den = splat(0.0);
-                let first = i / CHUNK;
-                let lane = i % CHUNK;
-                let blocks = r.coords[first * a * CHUNK..]
-                    .chunks_exact(a * CHUNK)
-                    .zip(r.values[first * CHUNK..].chunks_exact(CHUNK))
-                    .zip(num[first * CHUNK..].chunks_exact_mut(CHUNK))
-                    .zip(den[first * CHUNK..].chunks_exact_mut(CHUNK));
-                for (c, (((block, v), t), d)) in (first..).zip(blocks) {
-                    let mut d2 = eps;
-                    for k in 0..a {
-                        let dx = sub(load(&block[k * CHUNK..][..CHUNK]), splat(ci[k]));
-                        d2 = fma(dx, dx, d2);
-                    }
-                    let mut e = exp2_neg::<SMALL, FLUSH>(sqrt(d2));
-                    let mut e_col = e;
-                    if c == first {
-                        // Row i counts j >= i (the diagonal once), columns j > i.
-                        e_col = and_bits(e, &LANES_FROM[lane + 1]);
-                        e = and_bits(e, &LANES_FROM[lane]);
-                    }
-                    if c + 1 == chunks {
-                        e = and_bits(e, tail);
-                    }
-                    store(t, fma(e_col, vi, load(t)));
-                    store(d, add(load(d), e_col));
-                    acc_num = fma(e, load(v), acc_num);
-                    acc_den = add(acc_den, e);
+            let first = i0 / CHUNK;
+            let vi: [V; R] = std::array::from_fn(|k| splat(r.values[i0 + k]));
+            let mut acc_num = [splat(0.0); R];
+            let mut acc_den = [splat(0.0); R];
+            for c in first..chunks {
+                let block = &r.coords[c * a * CHUNK..][..a * CHUNK];
+                let v = load(&r.values[c * CHUNK..]);
+                let mut t = load(&num[c * CHUNK..]);
+                let mut d = load(&den[c * CHUNK..]);
+                // One row's terms; written out per row (not a loop) so that the accumulators
+                // stay in registers.
+                macro_rules! row {
+                    ($k:expr) => {{
+                        let i = i0 + $k;
+                        let ci = &r.scaled[i * a..][..a];
+                        let mut d2 = eps;
+                        for q in 0..a {
+                            let dx = sub(load(&block[q * CHUNK..]), splat(ci[q]));
+                            d2 = fma(dx, dx, d2);
+                        }
+                        let mut e = exp2_neg::<SMALL, FLUSH>(sqrt(d2));
+                        let mut e_col = e;
+                        if c == first {
+                            // Row i counts j >= i (the diagonal once), columns j > i.
+                            let lane = i % CHUNK;
+                            e_col = and_bits(e, &LANES_FROM[lane + 1]);
+                            e = and_bits(e, &LANES_FROM[lane]);
+                        }
+                        if c + 1 == chunks {
+                            e = and_bits(e, tail);
+                        }
+                        t = fma(e_col, vi[$k], t);
+                        d = add(d, e_col);
+                        acc_num[$k] = fma(e, v, acc_num[$k]);
+                        acc_den[$k] = add(acc_den[$k], e);
+                    }};
                 }
-                let mut lanes = [0f32; CHUNK];
-                store(&mut lanes, acc_num);
-                num[i] += tree_sum(lanes);
-                store(&mut lanes, acc_den);
-                den[i] += tree_sum(lanes);
+                row!(0);
+                if R >= 2 {
+                    row!(1 % R);
+                }
+                if R >= 4 {
+                    row!(2 % R);
+                    row!(3 % R);
+                }
+                store(&mut num[c * CHUNK..], t);
+                store(&mut den[c * CHUNK..], d);
+            }
+            let mut lanes = [0f32; CHUNK];
+            for k in 0..R {
+                store(&mut lanes, acc_num[k]);
+                num[i0 + k] += tree_sum(lanes);
+                store(&mut lanes, acc_den[k]);
+                den[i0 + k] += tree_sum(lanes);
             }
         }
     };
@@ -396,7 +442,7 @@ mod baseline {
         })
     }
 
-    pair_loop!();
+    pair_loop!(1);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -492,7 +538,7 @@ mod avx2 {
         })
     }
 
-    pair_loop!(target_feature(enable = "avx2,fma"));
+    pair_loop!(2, target_feature(enable = "avx2,fma"));
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -567,5 +613,5 @@ mod avx512 {
         _mm512_castsi512_ps(_mm512_slli_epi32::<23>(bits))
     }
 
-    pair_loop!(target_feature(enable = "avx512f"));
+    pair_loop!(4, target_feature(enable = "avx512f"));
 }
