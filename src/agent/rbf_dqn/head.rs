@@ -115,7 +115,9 @@ pub fn scale_centroids(shape: &HeadShape, unit: &mut [f32]) {
 }
 
 /// Distances d_i from `action` to the centroids `bound * unit` of one row and the softmax of
-/// -beta d (max subtracted); returns Q = sum_i p_i v_i.
+/// -beta d (max subtracted); returns Q = sum_i p_i v_i. Each loop runs over the centroids, so
+/// that the element-wise ones vectorise; every sum keeps its order (a centroid's squared
+/// distance in dimension order, the softmax's total and Q in centroid order).
 fn row_q(
     shape: &HeadShape,
     unit: &[f32],
@@ -124,29 +126,45 @@ fn row_q(
     dist: &mut [f32],
     p: &mut [f32],
 ) -> f32 {
-    let (a, bound, beta) = (shape.action_dim, shape.action_bound, shape.beta);
+    match shape.action_dim {
+        1 => squared_distances::<1>(shape.action_bound, unit, action, dist),
+        2 => squared_distances::<2>(shape.action_bound, unit, action, dist),
+        3 => squared_distances::<3>(shape.action_bound, unit, action, dist),
+        4 => squared_distances::<4>(shape.action_bound, unit, action, dist),
+        6 => squared_distances::<6>(shape.action_bound, unit, action, dist),
+        7 => squared_distances::<7>(shape.action_bound, unit, action, dist),
+        8 => squared_distances::<8>(shape.action_bound, unit, action, dist),
+        _ => squared_distances::<0>(shape.action_bound, unit, action, dist),
+    }
+    let beta = shape.beta;
     let mut top = f32::NEG_INFINITY;
-    for ((c, d), z) in unit.chunks_exact(a).zip(dist.iter_mut()).zip(p.iter_mut()) {
-        let mut sq = 0f32;
-        for (&u, &x) in c.iter().zip(action) {
-            let diff = bound * u - x;
-            sq += diff * diff;
-        }
-        *d = (sq + DIST_EPS).sqrt();
+    for (d, z) in dist.iter_mut().zip(p.iter_mut()) {
+        *d = (*d + DIST_EPS).sqrt();
         *z = -beta * *d;
         top = top.max(*z);
     }
-    let mut total = 0f32;
     for z in p.iter_mut() {
         *z = (*z - top).exp();
-        total += *z;
     }
-    let mut q = 0f32;
-    for (z, &v) in p.iter_mut().zip(values) {
+    let total = p.iter().fold(0f32, |t, &z| t + z);
+    for z in p.iter_mut() {
         *z /= total;
-        q += *z * v;
     }
-    q
+    p.iter().zip(values).fold(0f32, |q, (&z, &v)| q + z * v)
+}
+
+/// sq_i = sum_k (bound u_ik - x_k)^2 per centroid i (A columns of `unit`; `A` 0: the action's
+/// length at run time), summed in k order, written to `sq`.
+#[inline(always)]
+fn squared_distances<const A: usize>(bound: f32, unit: &[f32], action: &[f32], sq: &mut [f32]) {
+    let a = if A > 0 { A } else { action.len() };
+    sq.fill(0.0);
+    for (k, &x) in action[..a].iter().enumerate() {
+        for (s, c) in sq.iter_mut().zip(unit.chunks_exact(a)) {
+            let diff = bound * c[k] - x;
+            *s += diff * diff;
+        }
+    }
 }
 
 /// Q(s_b, a_b) for every row: `values` B x N, `unit` B x N.A (centroids / bound), `actions`
