@@ -131,6 +131,7 @@ fn row_q(
         2 => squared_distances::<2>(shape.action_bound, unit, action, dist),
         3 => squared_distances::<3>(shape.action_bound, unit, action, dist),
         4 => squared_distances::<4>(shape.action_bound, unit, action, dist),
+        5 => squared_distances::<5>(shape.action_bound, unit, action, dist),
         6 => squared_distances::<6>(shape.action_bound, unit, action, dist),
         7 => squared_distances::<7>(shape.action_bound, unit, action, dist),
         8 => squared_distances::<8>(shape.action_bound, unit, action, dist),

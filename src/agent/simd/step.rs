@@ -399,9 +399,11 @@ fn polyak_fma(t: &mut [f32], s: &[f32], tau: f32) {
 
 /// [`polyak_loop`] on contiguous f32 CPU tensors of one length that share no memory (checked;
 /// panics otherwise). Returns false, changing nothing, where the CPU lacks AVX2+FMA (LibTorch
-/// does not fuse there) or tau >= 1/2 (`lerp_` takes another formula): the caller runs `lerp_`.
+/// does not fuse there) or |tau| >= 1/2 (`lerp_` takes another formula): the caller runs
+/// `lerp_`. (The bits are those of LibTorch's AVX2 and AVX-512 kernels, which it picks on such
+/// CPUs unless `ATEN_CPU_CAPABILITY` forces its default ones.)
 pub(crate) fn polyak(target: &tch::Tensor, source: &tch::Tensor, tau: f32) -> bool {
-    if !(tau < 0.5 && KernelPath::Avx2Fma.is_available()) {
+    if !(tau.abs() < 0.5 && KernelPath::Avx2Fma.is_available()) {
         return false;
     }
     let written = f32_extent(target, "target");
@@ -497,5 +499,9 @@ mod tests {
         );
         assert_eq!(bits(&ours), bits(&theirs));
         assert!(!polyak(&ours, &source, 0.5), "tau >= 1/2 is left to lerp_");
+        assert!(!polyak(&ours, &source, -0.5), "tau <= -1/2 is left to lerp_");
+        assert!(polyak(&ours, &source, -0.25));
+        let _ = theirs.shallow_clone().lerp_(&source, -0.25);
+        assert_eq!(bits(&ours), bits(&theirs), "a negative tau below 1/2 in size");
     }
 }
