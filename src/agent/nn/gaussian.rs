@@ -174,7 +174,6 @@ pub fn squashed_objective_gradient(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::agent::nn::nets::to_vec;
     use crate::rng::stream;
 
     #[test]
@@ -223,8 +222,8 @@ mod tests {
             let d_a = Tensor::of_slice(&d_action).reshape(&shape);
             let objective = log_p.sum(Kind::Float) * f64::from(w) + (&act * &d_a).sum(Kind::Float);
             objective.backward();
-            let want = to_vec(&Tensor::cat(&[m.grad(), r.grad()], 1));
-            let action = to_vec(&act.detach());
+            let want = Vec::<f32>::from(&Tensor::cat(&[m.grad(), r.grad()], 1));
+            let action = Vec::<f32>::from(&act.detach());
             let mut got = vec![0f32; 2 * b * a];
             let draws = SquashedDraws {
                 action_dim: a,

@@ -80,6 +80,16 @@ pub struct Sac {
     last: Option<SacUpdateInfo>,
 }
 
+/// What the actor's step takes from the policy's draws on s: the actor's raw output and its
+/// tape, the standard normal noise, the squashed action and its log-density.
+struct ActorDraws<'a> {
+    out: &'a Tensor,
+    tape: layers::Tape,
+    noise: &'a [f32],
+    action: &'a Tensor,
+    log_prob: &'a Tensor,
+}
+
 impl Sac {
     /// Networks from the run seed (stream `sac/init`: 0 actor, 1.. critics), targets = copies.
     pub fn new(
@@ -247,6 +257,65 @@ impl Sac {
         })
     }
 
+    /// The critics' targets r + gamma (1 - done) (min Q'(s', a') - alpha log pi(a'|s')), with
+    /// a' drawn from the current policy at s'.
+    fn critic_targets_y(&mut self, bt: &BatchTensors, alpha: f64) -> Tensor {
+        let noise_next = normal_tensor(&mut self.update_rng, bt.size, self.action_dim);
+        let correction = self.cfg.squash_correction;
+        tch::no_grad(|| {
+            let (out_next, _) = layers::forward(
+                &self.actor,
+                &bt.x_next,
+                &[],
+                Precision::F32,
+                false,
+                Some(&mut self.actor_next_work),
+            );
+            let (m, s) = self.heads(&out_next);
+            let (a_next, log_next) = squashed_sample_with(&m, &s, &noise_next, correction);
+            let q_next = min_q_with(
+                &self.critic_targets,
+                &bt.x_next,
+                &a_next,
+                &mut self.target_work,
+            ) - log_next * alpha;
+            &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
+        })
+    }
+
+    /// The actor's step through the updated critics, without autograd: the critics' term gives
+    /// d(-mean min Q)/da_pi (input gradients only; SB3 also computes the critics' weight
+    /// gradients and drops them), the squashed Gaussian's gradient is in closed form, and the
+    /// actor's layers run backward by hand. Returns the actor's loss.
+    fn actor_step(&mut self, x: &Tensor, draws: ActorDraws<'_>, alpha: f64) -> Tensor {
+        let (b, a) = (x.size()[0] as usize, self.action_dim);
+        let (neg_q, d_a) = neg_mean_min_q_and_action_gradient(&self.critics, x, draws.action);
+        let actor_loss = (draws.log_prob * alpha).mean(Kind::Float) + neg_q;
+        let raw_log_std = to_vec(&draws.out.narrow(1, a as i64, a as i64));
+        let squashed = SquashedDraws {
+            action_dim: a,
+            raw_log_std: &raw_log_std,
+            log_std_bounds: (self.cfg.log_std_min, self.cfg.log_std_max),
+            noise: draws.noise,
+            action: &to_vec(draws.action),
+            correction: self.cfg.squash_correction,
+        };
+        self.actor_d_out.resize(2 * b * a, 0.0);
+        let w = (alpha / b as f64) as f32;
+        squashed_objective_gradient(&squashed, &to_vec(&d_a), w, &mut self.actor_d_out);
+        let d_out = Tensor::of_slice(&self.actor_d_out).reshape(&[b as i64, 2 * a as i64]);
+        layers::backward(
+            &self.actor,
+            draws.tape,
+            &d_out,
+            &self.actor_grads,
+            Some(&mut self.actor_work),
+        );
+        self.actor_opt
+            .step_with(&[self.actor_grads.iter().map(Tensor::shallow_clone).collect()]);
+        actor_loss
+    }
+
     /// One update of entropy coefficient, critics and actor on `batch` (SB3's order), then
     /// the target update when due. The loss is the critics'.
     pub fn update(&mut self, batch: &Batch) -> Result<LearnerUpdate, BatchError> {
@@ -282,26 +351,7 @@ impl Sac {
         }
 
         // (3) critics.
-        let noise_next = normal_tensor(&mut self.update_rng, b, a);
-        let y = tch::no_grad(|| {
-            let (out_next, _) = layers::forward(
-                &self.actor,
-                &bt.x_next,
-                &[],
-                Precision::F32,
-                false,
-                Some(&mut self.actor_next_work),
-            );
-            let (m, s) = self.heads(&out_next);
-            let (a_next, log_next) = squashed_sample_with(&m, &s, &noise_next, correction);
-            let q_next = min_q_with(
-                &self.critic_targets,
-                &bt.x_next,
-                &a_next,
-                &mut self.target_work,
-            ) - log_next * alpha;
-            &bt.reward + (1.0 - &bt.done) * q_next * self.cfg.gamma
-        });
+        let y = self.critic_targets_y(&bt, alpha);
         let xa = Tensor::cat(&[&bt.x, &bt.action], 1);
         let (critic_loss, q1) = critic_loss_and_gradients(
             &self.critics,
@@ -318,35 +368,15 @@ impl Sac {
             .map(Tensor::shallow_clone)
             .collect()]);
 
-        // (4) actor, through the updated critics, without autograd: the critics' term gives
-        // d(-mean min Q)/da_pi (input gradients only; SB3 also computes the critics' weight
-        // gradients and drops them), the squashed Gaussian's gradient is in closed form, and
-        // the actor's layers run backward by hand.
-        let (neg_q, d_a) = neg_mean_min_q_and_action_gradient(&self.critics, &bt.x, &a_pi);
-        let actor_loss = (&log_pi * alpha).mean(Kind::Float) + neg_q;
-        let raw_log_std = to_vec(&out_pi.narrow(1, a as i64, a as i64));
-        let draws = SquashedDraws {
-            action_dim: a,
-            raw_log_std: &raw_log_std,
-            log_std_bounds: (self.cfg.log_std_min, self.cfg.log_std_max),
+        // (4) actor, through the updated critics.
+        let draws = ActorDraws {
+            out: &out_pi,
+            tape: tape.expect("recorded"),
             noise: &noise_pi,
-            action: &to_vec(&a_pi),
-            correction,
+            action: &a_pi,
+            log_prob: &log_pi,
         };
-        self.actor_d_out.resize(2 * b * a, 0.0);
-        let w = (alpha / b as f64) as f32;
-        squashed_objective_gradient(&draws, &to_vec(&d_a), w, &mut self.actor_d_out);
-        let d_out = Tensor::of_slice(&self.actor_d_out).reshape(&[b as i64, 2 * a as i64]);
-        let tape = tape.expect("recorded");
-        layers::backward(
-            &self.actor,
-            tape,
-            &d_out,
-            &self.actor_grads,
-            Some(&mut self.actor_work),
-        );
-        self.actor_opt
-            .step_with(&[self.actor_grads.iter().map(Tensor::shallow_clone).collect()]);
+        let actor_loss = self.actor_step(&bt.x, draws, alpha);
 
         // (5) targets.
         if self

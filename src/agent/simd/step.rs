@@ -499,9 +499,16 @@ mod tests {
         );
         assert_eq!(bits(&ours), bits(&theirs));
         assert!(!polyak(&ours, &source, 0.5), "tau >= 1/2 is left to lerp_");
-        assert!(!polyak(&ours, &source, -0.5), "tau <= -1/2 is left to lerp_");
+        assert!(
+            !polyak(&ours, &source, -0.5),
+            "tau <= -1/2 is left to lerp_"
+        );
         assert!(polyak(&ours, &source, -0.25));
         let _ = theirs.shallow_clone().lerp_(&source, -0.25);
-        assert_eq!(bits(&ours), bits(&theirs), "a negative tau below 1/2 in size");
+        assert_eq!(
+            bits(&ours),
+            bits(&theirs),
+            "a negative tau below 1/2 in size"
+        );
     }
 }
