@@ -2,6 +2,7 @@
 //! the levels and its update.
 
 use super::config::{Aggregation, CqnConfig, Exploration, Loss};
+use super::descent::Levels;
 use super::network::{Bins, C2fNet};
 use super::passes::{self, Workspace};
 use crate::agent::batch::{row, BatchError, BatchTensors};
@@ -11,6 +12,7 @@ use crate::agent::nn::nets::{named_values, to_vec};
 use crate::agent::nn::optim::{AdamW, ParamGroup};
 use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
 use crate::agent::saved::{load_learner, save_learner, Arch};
+use crate::agent::simd;
 use crate::buffer::Batch;
 use crate::rng::{stream, Rng};
 use crate::store::checkpoint::{Checkpoint, CheckpointError};
@@ -44,23 +46,17 @@ pub struct Cqn {
     updates: u64,
 }
 
-/// The update's passes' buffers: the greedy descent at s', the target net's values, and the
-/// online net's recorded pass.
+/// The update's passes' buffers and their input rows: the greedy descent at s', the target
+/// net's values, and the online net's recorded pass; and the loss's gradient by bin.
 #[derive(Debug, Default)]
 struct Work {
     descend: Workspace,
     target: Workspace,
     online: Workspace,
-}
-
-/// What one greedy descent over the levels found for a batch.
-struct Descent {
-    /// [L, B, D] chosen bins.
-    idx: Tensor,
-    /// Per level, [B, D] centres of the intervals the level picked from.
-    prevs: Vec<Tensor>,
-    /// [L, B, D] Q-values of the chosen bins.
-    q: Tensor,
+    descend_rows: Option<Tensor>,
+    target_rows: Option<Tensor>,
+    online_rows: Option<Tensor>,
+    d_q: Option<Tensor>,
 }
 
 impl Cqn {
@@ -126,71 +122,13 @@ impl Cqn {
         self.updates
     }
 
-    /// The network's input rows for `level`: x ++ prev ++ onehot(level).
-    fn level_input(&self, x: &Tensor, prev: &Tensor, level: usize) -> Tensor {
-        let n = x.size()[0];
-        let levels = self.cfg.levels as i64;
-        let onehot = Tensor::eye(levels, tch::kind::FLOAT_CPU)
-            .get(level as i64)
-            .unsqueeze(0)
-            .expand(&[n, levels], false);
-        Tensor::cat(&[x, prev, &onehot], 1)
-    }
-
-    /// Level by level, the best bin of every dimension under `net`, its passes through `ws`.
-    fn descend(&self, net: &C2fNet, x: &Tensor, ws: &mut Workspace) -> Descent {
-        tch::no_grad(|| {
-            let (n, d) = (x.size()[0], self.action_dim as i64);
-            let mut low = Tensor::full(&[n, d], -1.0, tch::kind::FLOAT_CPU);
-            let mut high = Tensor::full(&[n, d], 1.0, tch::kind::FLOAT_CPU);
-            let (mut idxs, mut prevs, mut qs) = (Vec::new(), Vec::new(), Vec::new());
-            for level in 0..self.cfg.levels {
-                let prev = (&low + &high) / 2.0;
-                let q = passes::forward(net, &self.level_input(x, &prev, level), ws, false);
-                let (qmax, idx) = q.max_dim(-1, false);
-                let slice = (&high - &low) / self.cfg.bins as f64;
-                let start = &low + &slice * idx.to_kind(Kind::Float);
-                low = start.clamp_min(-1.0);
-                high = (start + slice).clamp_max(1.0);
-                idxs.push(idx);
-                prevs.push(prev);
-                qs.push(qmax);
-            }
-            Descent {
-                idx: Tensor::stack(&idxs, 0),
-                prevs,
-                q: Tensor::stack(&qs, 0),
-            }
-        })
-    }
-
-    /// The rows of every level for inputs `x` at the interval centres `prevs`, level-major.
-    fn level_rows(&self, x: &Tensor, prevs: &[Tensor]) -> Tensor {
-        let rows: Vec<Tensor> = prevs
-            .iter()
-            .enumerate()
-            .map(|(l, p)| self.level_input(x, p, l))
-            .collect();
-        Tensor::cat(&rows, 0)
-    }
-
-    /// Q-values [L, B, D] of `net` for the bins `idx` [L, B, D] reached through `prevs`.
-    fn chosen_q(
-        &self,
-        net: &C2fNet,
-        x: &Tensor,
-        prevs: &[Tensor],
-        idx: &Tensor,
-        ws: &mut Workspace,
-    ) -> Tensor {
-        let (l, n, d) = (self.cfg.levels as i64, x.size()[0], self.action_dim as i64);
-        let q = passes::forward(net, &self.level_rows(x, prevs), ws, false).reshape(&[
-            l,
-            n,
-            d,
-            self.cfg.bins as i64,
-        ]);
-        q.gather(-1, &idx.unsqueeze(-1), false).squeeze_dim(-1)
+    /// The level rows' layout.
+    fn levels(&self) -> Levels {
+        Levels {
+            levels: self.cfg.levels,
+            bins: self.cfg.bins,
+            action_dim: self.action_dim,
+        }
     }
 
     /// The greedy action for one input (observation ++ desired goal); draws nothing.
@@ -200,16 +138,15 @@ impl Cqn {
             self.input_dim(),
             "cqn: input must be observation ++ desired goal"
         );
-        let idx = to_vec(
-            &self
-                .descend(&self.online, &row(input), &mut Workspace::default())
-                .idx
-                .to_kind(Kind::Float),
-        );
+        let ws = &mut Workspace::default();
+        let idx = self
+            .levels()
+            .descend(&self.online, &row(input), &mut None, ws)
+            .idx;
         let (l, d) = (self.cfg.levels, self.action_dim);
         (0..d)
             .map(|j| {
-                let per_level: Vec<usize> = (0..l).map(|k| idx[k * d + j] as usize).collect();
+                let per_level: Vec<usize> = (0..l).map(|k| idx[k * d + j]).collect();
                 self.bins.decode(&per_level)
             })
             .collect()
@@ -258,23 +195,20 @@ impl Cqn {
         }
     }
 
-    /// Bins [L, B, D] and interval centres (per level [B, D]) of the batch's actions.
-    fn encode_actions(&self, actions: &[f32], n: usize) -> (Tensor, Vec<Tensor>) {
+    /// Bins and interval centres [L, B, D] of the batch's actions.
+    fn encode_actions(&self, actions: &[f32], n: usize) -> (Vec<usize>, Vec<f32>) {
         let (l, d) = (self.cfg.levels, self.action_dim);
-        let mut idx = vec![0i64; l * n * d];
-        let mut prev = vec![0f32; l * n * d];
+        let mut idx = vec![0; l * n * d];
+        let mut centres = vec![0f32; l * n * d];
         for i in 0..n {
             for j in 0..d {
                 self.bins.visit(actions[i * d + j], |k, bin, centre| {
-                    idx[(k * n + i) * d + j] = bin as i64;
-                    prev[(k * n + i) * d + j] = centre;
+                    idx[(k * n + i) * d + j] = bin;
+                    centres[(k * n + i) * d + j] = centre;
                 });
             }
         }
-        let shape = [l as i64, n as i64, d as i64];
-        let prev = Tensor::of_slice(&prev).reshape(&shape);
-        let prevs = (0..l as i64).map(|k| prev.get(k)).collect();
-        (Tensor::of_slice(&idx).reshape(&shape), prevs)
+        (idx, centres)
     }
 
     /// `t` [B] shaped to broadcast over levels (and dimensions).
@@ -287,12 +221,22 @@ impl Cqn {
 
     /// The targets y ([L, B, D] or, mean, [L, B]) of a batch under discounts `disc` [B].
     fn targets(&self, bt: &BatchTensors, disc: &Tensor, work: &mut Work) -> Tensor {
+        let lv = self.levels();
+        let x = &bt.x_next;
         let q_next = if self.cfg.double_q {
-            let a = self.descend(&self.online, &bt.x_next, &mut work.descend);
-            self.chosen_q(&self.target, &bt.x_next, &a.prevs, &a.idx, &mut work.target)
+            let a = lv.descend(&self.online, x, &mut work.descend_rows, &mut work.descend);
+            let at = (&a.centres[..], &a.idx[..]);
+            lv.chosen_q(&self.target, x, at, &mut work.target_rows, &mut work.target)
         } else {
-            self.descend(&self.target, &bt.x_next, &mut work.target).q
+            lv.descend(&self.target, x, &mut work.target_rows, &mut work.target)
+                .q
         };
+        let shape = [
+            self.cfg.levels as i64,
+            bt.size as i64,
+            self.action_dim as i64,
+        ];
+        let q_next = Tensor::of_slice(&q_next).reshape(&shape);
         let q_next = match self.cfg.aggregation {
             Aggregation::Cqn => q_next,
             Aggregation::Mean => q_next.mean_dim(Some(&[-1i64][..]), false, Kind::Float),
@@ -328,7 +272,7 @@ impl Cqn {
             {
                 if tau == 1.0 {
                     t.copy_(&s);
-                } else {
+                } else if !simd::polyak(&t, &s, tau as f32) {
                     let _ = t.lerp_(&s, tau);
                 }
             }
@@ -362,20 +306,16 @@ impl Cqn {
         let mut work = std::mem::take(&mut self.work);
         let _guard = tch::no_grad_guard();
         let y = self.targets(&bt, &disc, &mut work);
-        let (idx, prevs) = self.encode_actions(&batch.action, bt.size);
-        let (l, n, d, k) = (
+        let (idx, centres) = self.encode_actions(&batch.action, bt.size);
+        let (l, n, d) = (
             self.cfg.levels as i64,
             bt.size as i64,
             self.action_dim as i64,
-            self.cfg.bins as i64,
         );
-        let rows = self.level_rows(&bt.x, &prevs);
+        let lv = self.levels();
+        let rows = lv.rows(&bt.x, &centres, 0, &mut work.online_rows);
         let q_all = passes::forward(&self.online, &rows, &mut work.online, true);
-        let picked = idx.unsqueeze(-1);
-        let q = q_all
-            .reshape(&[l, n, d, k])
-            .gather(-1, &picked, false)
-            .squeeze_dim(-1);
+        let q = Tensor::of_slice(&lv.pick(&q_all, &idx)).reshape(&[l, n, d]);
         let q = match self.cfg.aggregation {
             Aggregation::Cqn => q,
             Aggregation::Mean => q.mean_dim(mean_d, false, Kind::Float),
@@ -407,16 +347,12 @@ impl Cqn {
             Aggregation::Cqn => d_err,
             Aggregation::Mean => (d_err / d as f64).unsqueeze(-1).expand(&[l, n, d], false),
         };
-        let d_all = Tensor::zeros(&[l, n, d, k], tch::kind::FLOAT_CPU).scatter(
-            -1,
-            &picked,
-            &d_q.unsqueeze(-1).contiguous(),
-        );
+        let d_all = lv.scatter(&d_q.contiguous(), &idx, &mut work.d_q);
         passes::backward(
             &self.online,
             &rows,
             &mut work.online,
-            &d_all.reshape(&[l * n, d, k]),
+            &d_all,
             &self.grads[0],
         );
         self.opt.step_with(&self.grads);

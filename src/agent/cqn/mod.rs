@@ -33,6 +33,7 @@
 //! back to the bins that produced them.
 
 mod config;
+mod descent;
 mod learner;
 mod network;
 mod passes;

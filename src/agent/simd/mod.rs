@@ -28,8 +28,8 @@ pub use norm::{
     Norm, NormGrads, NormTape, NormTensors,
 };
 pub(crate) use step::{
-    adam_flat, adam_tensor, is_plain_f32, polyak, rmsprop_polyak, with_f32_mut, AdamScalars,
-    AdamTensorScalars, RmsPropScalars,
+    adam_flat, adam_tensor, is_plain_f32, polyak, rmsprop_polyak, with_f32, with_f32_mut,
+    AdamScalars, AdamTensorScalars, RmsPropScalars,
 };
 pub use tanh::{tanh_in_place, tanh_in_place_on};
 

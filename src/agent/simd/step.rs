@@ -327,6 +327,24 @@ pub(crate) fn with_f32_mut<R>(
     with_extents(&[], &extents, "simd: two tensors share memory", |_, w| f(w))
 }
 
+/// `f` on the elements of `reads` as shared slices and of `writes` as mutable ones, each a
+/// contiguous f32 CPU tensor (checked); a written tensor that shares memory with any other
+/// panics. Nothing else may touch the tensors while `f` runs.
+pub(crate) fn with_f32<R>(
+    reads: &[&tch::Tensor],
+    writes: &[&tch::Tensor],
+    f: impl FnOnce(&[&[f32]], &mut [&mut [f32]]) -> R,
+) -> R {
+    let shared: Vec<(usize, usize)> = reads.iter().map(|t| f32_extent(t, "input")).collect();
+    let exclusive: Vec<(usize, usize)> = writes.iter().map(|t| f32_extent(t, "output")).collect();
+    with_extents(
+        &shared,
+        &exclusive,
+        "simd: a written tensor shares memory",
+        f,
+    )
+}
+
 /// Whether `t` is a contiguous f32 CPU tensor (what [`adam_tensor`] takes).
 pub(crate) fn is_plain_f32(t: &tch::Tensor) -> bool {
     if !(t.defined() && t.kind() == tch::Kind::Float && t.device() == tch::Device::Cpu) {
