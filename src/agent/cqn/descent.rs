@@ -148,14 +148,13 @@ impl Levels {
     }
 
     /// `values` [rows D] scattered into `slot` [rows, D, bins] at `idx`, zero elsewhere.
-    pub fn scatter(&self, values: &Tensor, idx: &[usize], slot: &mut Option<Tensor>) -> Tensor {
+    pub fn scatter(&self, values: &[f32], idx: &[usize], slot: &mut Option<Tensor>) -> Tensor {
         let (k, d) = (self.bins, self.action_dim);
-        let rows = (idx.len() / d) as i64;
-        let out = reused(slot, &[rows, d as i64, k as i64]);
-        simd::with_f32(&[values], &[&out], |r, w| {
-            assert_eq!(r[0].len(), idx.len(), "cqn scatter: one value per index");
+        assert_eq!(values.len(), idx.len(), "cqn scatter: one value per index");
+        let out = reused(slot, &[(idx.len() / d) as i64, d as i64, k as i64]);
+        simd::with_f32_mut(&[&out], |w| {
             w[0].fill(0.0);
-            for (at, (&i, &v)) in idx.iter().zip(r[0]).enumerate() {
+            for (at, (&i, &v)) in idx.iter().zip(values).enumerate() {
                 w[0][at * k + i] = v;
             }
         });
@@ -315,17 +314,17 @@ mod tests {
             action_dim: 2,
         };
         let idx = [2, 0, 1, 1];
-        let values = Tensor::of_slice(&[1.5f32, -2.0, 0.25, 4.0]);
+        let values = [1.5f32, -2.0, 0.25, 4.0];
         let mut slot = None;
         let first = lv.scatter(&values, &idx, &mut slot);
         let want = Tensor::zeros(&[2, 2, 3], tch::kind::FLOAT_CPU).scatter(
             -1,
             &Tensor::of_slice(&[2i64, 0, 1, 1]).reshape(&[2, 2, 1]),
-            &values.reshape(&[2, 2, 1]),
+            &Tensor::of_slice(&values).reshape(&[2, 2, 1]),
         );
         assert_eq!(to_vec(&first), to_vec(&want));
         // A second scatter into the reused buffer leaves nothing of the first.
-        let again = lv.scatter(&Tensor::of_slice(&[9.0f32; 4]), &[0, 1, 2, 0], &mut slot);
+        let again = lv.scatter(&[9.0f32; 4], &[0, 1, 2, 0], &mut slot);
         assert_eq!(
             to_vec(&again),
             vec![9.0, 0.0, 0.0, 0.0, 9.0, 0.0, 0.0, 0.0, 9.0, 9.0, 0.0, 0.0]

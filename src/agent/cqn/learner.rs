@@ -1,10 +1,11 @@
 //! The CQN learner: online and target coarse-to-fine Q-networks, AdamW, the greedy descent over
 //! the levels and its update.
 
-use super::config::{Aggregation, CqnConfig, Exploration, Loss};
+use super::config::{Aggregation, CqnConfig, Exploration};
 use super::descent::Levels;
 use super::network::{Bins, C2fNet};
 use super::passes::{self, Workspace};
+use super::td;
 use crate::agent::batch::{row, BatchError, BatchTensors};
 use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
 use crate::agent::nn::gaussian::standard_normal;
@@ -211,16 +212,44 @@ impl Cqn {
         (idx, centres)
     }
 
-    /// `t` [B] shaped to broadcast over levels (and dimensions).
-    fn per_transition_shape(&self, t: Tensor) -> Tensor {
+    /// Entries a transition and level has in the loss: D (cqn) or 1 (mean).
+    fn per_level(&self) -> usize {
         match self.cfg.aggregation {
-            Aggregation::Cqn => t.reshape(&[1, -1, 1]),
-            Aggregation::Mean => t.reshape(&[1, -1]),
+            Aggregation::Cqn => self.action_dim,
+            Aggregation::Mean => 1,
         }
     }
 
-    /// The targets y ([L, B, D] or, mean, [L, B]) of a batch under discounts `disc` [B].
-    fn targets(&self, bt: &BatchTensors, disc: &Tensor, work: &mut Work) -> Tensor {
+    /// `q` [L, B, D] as the loss takes it: itself (cqn) or its mean over D (LibTorch's).
+    fn aggregate(&self, q: Vec<f32>, n: usize) -> Vec<f32> {
+        match self.cfg.aggregation {
+            Aggregation::Cqn => q,
+            Aggregation::Mean => {
+                let shape = [self.cfg.levels as i64, n as i64, self.action_dim as i64];
+                let t = Tensor::of_slice(&q).reshape(&shape);
+                to_vec(&t.mean_dim(Some(&[-1i64][..]), false, Kind::Float))
+            }
+        }
+    }
+
+    /// Per transition [B]: the mean of `v` [L, B, per] over levels (and dimensions).
+    fn per_row(&self, v: &[f32], n: usize) -> Tensor {
+        let (l, t) = (self.cfg.levels as i64, Tensor::of_slice(v));
+        match self.cfg.aggregation {
+            Aggregation::Cqn => t.reshape(&[l, n as i64, self.action_dim as i64]).mean_dim(
+                Some(&[0i64, 2][..]),
+                false,
+                Kind::Float,
+            ),
+            Aggregation::Mean => {
+                t.reshape(&[l, n as i64])
+                    .mean_dim(Some(&[0i64][..]), false, Kind::Float)
+            }
+        }
+    }
+
+    /// The targets y [L, B, per] of a batch under discounts `disc` [B].
+    fn targets(&self, batch: &Batch, bt: &BatchTensors, disc: &[f32], work: &mut Work) -> Vec<f32> {
         let lv = self.levels();
         let x = &bt.x_next;
         let q_next = if self.cfg.double_q {
@@ -231,33 +260,12 @@ impl Cqn {
             lv.descend(&self.target, x, &mut work.target_rows, &mut work.target)
                 .q
         };
-        let shape = [
-            self.cfg.levels as i64,
-            bt.size as i64,
-            self.action_dim as i64,
-        ];
-        let q_next = Tensor::of_slice(&q_next).reshape(&shape);
-        let q_next = match self.cfg.aggregation {
-            Aggregation::Cqn => q_next,
-            Aggregation::Mean => q_next.mean_dim(Some(&[-1i64][..]), false, Kind::Float),
-        };
-        let keep: Tensor = (1.0 - &bt.done) * disc;
-        self.per_transition_shape(bt.reward.shallow_clone())
-            + self.per_transition_shape(keep) * q_next
-    }
-
-    /// The loss of each TD error and its derivative.
-    fn loss_and_slope(&self, err: &Tensor) -> (Tensor, Tensor) {
-        match self.cfg.loss {
-            Loss::Mse => (err.square(), err * 2.0),
-            Loss::Huber => {
-                let delta = self.cfg.huber_delta;
-                let a = err.abs();
-                let small = a.clamp_max(delta);
-                let value = &small * &small * 0.5 + (a - &small) * delta;
-                (value, err.clamp(-delta, delta))
-            }
-        }
+        let q_next = self.aggregate(q_next, bt.size);
+        td::targets(
+            (&batch.reward, &batch.done, disc),
+            &q_next,
+            self.per_level(),
+        )
     }
 
     /// The target net moves by tau towards the online net (tau 1: a copy).
@@ -299,55 +307,32 @@ impl Cqn {
                     reason: format!("{} discounts for {} transitions", d.len(), bt.size),
                 })
             }
-            Some(d) => Tensor::of_slice(d),
-            None => Tensor::full(&[bt.size as i64], self.cfg.gamma, tch::kind::FLOAT_CPU),
+            Some(d) => d.to_vec(),
+            None => vec![self.cfg.gamma as f32; bt.size],
         };
-        let mean_d = Some(&[-1i64][..]);
         let mut work = std::mem::take(&mut self.work);
         let _guard = tch::no_grad_guard();
-        let y = self.targets(&bt, &disc, &mut work);
-        let (idx, centres) = self.encode_actions(&batch.action, bt.size);
-        let (l, n, d) = (
-            self.cfg.levels as i64,
-            bt.size as i64,
-            self.action_dim as i64,
-        );
+        let n = bt.size;
+        let y = self.targets(batch, &bt, &disc, &mut work);
+        let (idx, centres) = self.encode_actions(&batch.action, n);
         let lv = self.levels();
         let rows = lv.rows(&bt.x, &centres, 0, &mut work.online_rows);
         let q_all = passes::forward(&self.online, &rows, &mut work.online, true);
-        let q = Tensor::of_slice(&lv.pick(&q_all, &idx)).reshape(&[l, n, d]);
-        let q = match self.cfg.aggregation {
-            Aggregation::Cqn => q,
-            Aggregation::Mean => q.mean_dim(mean_d, false, Kind::Float),
-        };
-        let err = &q - &y;
-        let (elementwise, slope) = self.loss_and_slope(&err);
-        // Per transition: the mean over levels (and dimensions).
-        let aggregation = self.cfg.aggregation;
-        let per_row = |t: &Tensor| match aggregation {
-            Aggregation::Cqn => t.mean_dim(Some(&[0i64, 2][..]), false, Kind::Float),
-            Aggregation::Mean => t.mean_dim(Some(&[0i64][..]), false, Kind::Float),
-        };
-        let per_transition = per_row(&elementwise);
+        let q = self.aggregate(lv.pick(&q_all, &idx), n);
+        let err: Vec<f32> = q.iter().zip(&y).map(|(&q, &y)| q - y).collect();
+        let delta = self.cfg.huber_delta as f32;
+        let (elementwise, slope) = td::loss_and_slope(self.cfg.loss, delta, &err);
+        let per_transition = self.per_row(&elementwise, n);
         let loss = match &bt.weights {
             Some(w) => (per_transition * w).mean(Kind::Float),
             None => per_transition.mean(Kind::Float),
         };
         // d loss / d err = w_i slope / (N L D) (cqn) or / (N L) (mean, then / D to each Q).
-        let terms = match self.cfg.aggregation {
-            Aggregation::Cqn => l * d,
-            Aggregation::Mean => l,
-        } * n;
-        let scale = match &bt.weights {
-            Some(w) => w / terms as f64,
-            None => Tensor::full(&[n], 1.0 / terms as f64, tch::kind::FLOAT_CPU),
-        };
-        let d_err = slope * self.per_transition_shape(scale);
-        let d_q = match self.cfg.aggregation {
-            Aggregation::Cqn => d_err,
-            Aggregation::Mean => (d_err / d as f64).unsqueeze(-1).expand(&[l, n, d], false),
-        };
-        let d_all = lv.scatter(&d_q.contiguous(), &idx, &mut work.d_q);
+        let per = self.per_level();
+        let terms = self.cfg.levels * per * n;
+        let weights = bt.weights.is_some().then_some(&batch.weights[..]);
+        let d_q = td::gradient(&slope, (weights, terms), (n, per, self.action_dim));
+        let d_all = lv.scatter(&d_q, &idx, &mut work.d_q);
         passes::backward(
             &self.online,
             &rows,
@@ -366,7 +351,7 @@ impl Cqn {
         }
         Ok(LearnerUpdate {
             loss: loss.double_value(&[]),
-            td_errors: to_vec(&per_row(&err.detach().abs())),
+            td_errors: to_vec(&self.per_row(&err.iter().map(|e| e.abs()).collect::<Vec<_>>(), n)),
             diagnostics: Vec::new(),
         })
     }

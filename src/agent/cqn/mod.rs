@@ -37,6 +37,7 @@ mod descent;
 mod learner;
 mod network;
 mod passes;
+mod td;
 
 pub use config::{
     Activation, Aggregation, BinValues, CqnConfig, Exploration, Loss, Preset, DEFAULT_CAPACITY,
