@@ -100,6 +100,11 @@ impl Levels {
             let rows = self.rows(x, &out.centres[start..], level, slot);
             let q = passes::forward(net, &rows, ws, false);
             simd::with_f32(&[&q], &[], |r, _| {
+                assert_eq!(
+                    r[0].len(),
+                    b * d * k,
+                    "cqn descend: Q per row, dimension and bin"
+                );
                 for (at, values) in r[0].chunks_exact(k).enumerate() {
                     let (bin, best) = first_max(values);
                     out.idx.push(bin);
@@ -142,7 +147,10 @@ impl Levels {
             );
             idx.iter()
                 .enumerate()
-                .map(|(at, &i)| q[at * k + i])
+                .map(|(at, &i)| {
+                    assert!(i < k, "cqn pick: bin {i} of {k}");
+                    q[at * k + i]
+                })
                 .collect()
         })
     }
@@ -155,6 +163,7 @@ impl Levels {
         simd::with_f32_mut(&[&out], |w| {
             w[0].fill(0.0);
             for (at, (&i, &v)) in idx.iter().zip(values).enumerate() {
+                assert!(i < k, "cqn scatter: bin {i} of {k}");
                 w[0][at * k + i] = v;
             }
         });
@@ -163,7 +172,7 @@ impl Levels {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
     use crate::agent::cqn::config::{CqnConfig, Preset};
     use crate::agent::nn::nets::to_vec;
@@ -172,7 +181,12 @@ mod tests {
     use tch::Kind;
 
     /// The LibTorch operations this module replaced: x ++ prev ++ onehot(level).
-    fn reference_input(levels: usize, x: &Tensor, prev: &Tensor, level: usize) -> Tensor {
+    pub(in crate::agent::cqn) fn reference_input(
+        levels: usize,
+        x: &Tensor,
+        prev: &Tensor,
+        level: usize,
+    ) -> Tensor {
         let n = x.size()[0];
         let onehot = Tensor::eye(levels as i64, tch::kind::FLOAT_CPU)
             .get(level as i64)
@@ -182,7 +196,11 @@ mod tests {
     }
 
     /// The replaced descent: (idx [L, B, D] as f32, centres, q).
-    fn reference_descend(lv: Levels, net: &C2fNet, x: &Tensor) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    pub(in crate::agent::cqn) fn reference_descend(
+        lv: Levels,
+        net: &C2fNet,
+        x: &Tensor,
+    ) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
         let _guard = tch::no_grad_guard();
         let (n, d) = (x.size()[0], lv.action_dim as i64);
         let mut low = Tensor::full(&[n, d], -1.0, tch::kind::FLOAT_CPU);
@@ -246,8 +264,9 @@ mod tests {
             (Preset::Decqn, 1, 2, 0),
             (Preset::Cqn, 4, 2, 4),
         ];
-        for (preset, levels, bins, seed) in cases {
-            let (xw, d, b) = (7, 3, 9);
+        for (case, (preset, levels, bins, seed)) in cases.into_iter().enumerate() {
+            // One row, as greedy_action has, in one case.
+            let (xw, d, b) = (7, 3, if case == 2 { 1 } else { 9 });
             let lv = Levels {
                 levels,
                 bins,
@@ -297,6 +316,30 @@ mod tests {
     }
 
     #[test]
+    fn first_max_is_max_dim_on_rows_with_nan_infinities_and_signed_zeros() {
+        let mut rng = stream(0, "test/first_max", 0);
+        let specials = [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0, 1.0];
+        for k in [2, 3, 5, 16, 33] {
+            let rows = 200;
+            let v: Vec<f32> = (0..rows * k)
+                .map(|_| match rng.gen_range(0..4) {
+                    0 => specials[rng.gen_range(0..specials.len())],
+                    _ => rng.gen_range(-2i32..3) as f32,
+                })
+                .collect();
+            let (best, idx) = Tensor::of_slice(&v)
+                .reshape(&[rows as i64, k as i64])
+                .max_dim(-1, false);
+            let (best, idx) = (to_vec(&best), Vec::<i64>::from(&idx));
+            for (r, values) in v.chunks_exact(k).enumerate() {
+                let (at, got) = first_max(values);
+                assert_eq!(at as i64, idx[r], "k {k}, row {values:?}");
+                assert_eq!(got.to_bits(), best[r].to_bits(), "k {k}, row {values:?}");
+            }
+        }
+    }
+
+    #[test]
     fn a_nan_wins_where_it_first_appears_and_ties_go_first() {
         assert_eq!(first_max(&[1.0, 3.0, 3.0, 2.0]), (1, 3.0));
         let (at, v) = first_max(&[1.0, f32::NAN, 5.0, f32::NAN]);
@@ -322,7 +365,8 @@ mod tests {
             &Tensor::of_slice(&[2i64, 0, 1, 1]).reshape(&[2, 2, 1]),
             &Tensor::of_slice(&values).reshape(&[2, 2, 1]),
         );
-        assert_eq!(to_vec(&first), to_vec(&want));
+        let bits = |t: &Tensor| to_vec(t).iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&first), bits(&want));
         // A second scatter into the reused buffer leaves nothing of the first.
         let again = lv.scatter(&[9.0f32; 4], &[0, 1, 2, 0], &mut slot);
         assert_eq!(

@@ -145,6 +145,7 @@ mod tests {
             (1, 11, 5, true, Loss::Huber, false),
             (1, 11, 5, true, Loss::Mse, true),
             (2, 7, 3, true, Loss::Huber, true),
+            (1, 6, 1, true, Loss::Huber, true),
         ]
         .into_iter()
         .enumerate()
