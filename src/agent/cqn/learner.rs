@@ -9,7 +9,7 @@ use super::td;
 use crate::agent::batch::{row, BatchError, BatchTensors};
 use crate::agent::hyperparameters::{bad, check_at_least, HyperError, Hyperparameters};
 use crate::agent::nn::gaussian::standard_normal;
-use crate::agent::nn::nets::{named_values, polyak_update_flat, to_vec};
+use crate::agent::nn::nets::{named_values, polyak_tensor, to_vec};
 use crate::agent::nn::optim::{AdamW, ParamGroup};
 use crate::agent::off_policy::{LearnerUpdate, OffPolicyLearner};
 use crate::agent::saved::{load_learner, save_learner, Arch};
@@ -280,7 +280,7 @@ impl Cqn {
                 if tau == 1.0 {
                     t.copy_(&s);
                 } else {
-                    polyak_update_flat(&t, &s, tau);
+                    polyak_tensor(&t, &s, tau);
                 }
             }
         });

@@ -255,7 +255,7 @@ pub fn polyak_update_flat(target: &Tensor, source: &Tensor, tau: f64) {
 
 /// target <- target + tau (source - target) in one pass: `lerp_`'s bits, through the SIMD
 /// pass where it has them ([`simd::polyak`]).
-fn polyak_tensor(target: &Tensor, source: &Tensor, tau: f64) {
+pub fn polyak_tensor(target: &Tensor, source: &Tensor, tau: f64) {
     let plain = simd::is_plain_f32(target) && simd::is_plain_f32(source);
     if !(plain && simd::polyak(target, source, tau as f32)) {
         tch::no_grad(|| {

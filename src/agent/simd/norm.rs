@@ -9,7 +9,7 @@
 //! SiLU is y s with s = 1 / (1 + e^-y), e^-|y| from the RBF kernel's polynomial 2^x (exponent
 //! capped at 126: s is then 1 or e / (1 + e), never overflowing).
 
-use super::step::{f32_extent, with_extents};
+use super::step::with_f32;
 use super::{exp2_neg, tree_sum, KernelPath, CHUNK};
 use tch::Tensor;
 
@@ -330,23 +330,6 @@ pub fn norm_act_backward_on(
     );
 }
 
-/// `f` on slices over contiguous f32 CPU tensors: `reads` shared, `writes` exclusive, no
-/// written range overlapping any other (all checked; panics otherwise).
-fn with_slices<R>(
-    reads: &[&Tensor],
-    writes: &[&Tensor],
-    f: impl FnOnce(&[&[f32]], &mut [&mut [f32]]) -> R,
-) -> R {
-    let r: Vec<(usize, usize)> = reads.iter().map(|t| f32_extent(t, "input")).collect();
-    let w: Vec<(usize, usize)> = writes.iter().map(|t| f32_extent(t, "output")).collect();
-    with_extents(
-        &r,
-        &w,
-        "norm: an output shares memory with another tensor",
-        f,
-    )
-}
-
 /// LayerNorm's tensors for [`norm_act_forward`]: gamma, beta and epsilon.
 pub struct NormTensors<'a> {
     pub gamma: &'a Tensor,
@@ -372,7 +355,7 @@ pub fn norm_act_forward(
     if let Some((xhat, rstd)) = tape {
         writes.extend([xhat, rstd]);
     }
-    with_slices(&reads, &writes, |r, w| {
+    with_f32(&reads, &writes, |r, w| {
         let n = norm.map(|n| Norm {
             gamma: r[1],
             beta: r[2],
@@ -403,7 +386,7 @@ pub fn norm_act_backward(
         reads.extend([n.gamma, n.beta, xhat, rstd]);
         writes.extend([dg, db]);
     }
-    with_slices(&reads, &writes, |r, w| {
+    with_f32(&reads, &writes, |r, w| {
         let (dz, rest) = w.split_first_mut().expect("one output");
         match (norm, rest) {
             (Some((n, _)), [d_gamma, d_beta]) => {

@@ -323,8 +323,7 @@ pub(crate) fn with_f32_mut<R>(
     tensors: &[&tch::Tensor],
     f: impl FnOnce(&mut [&mut [f32]]) -> R,
 ) -> R {
-    let extents: Vec<(usize, usize)> = tensors.iter().map(|t| f32_extent(t, "tensor")).collect();
-    with_extents(&[], &extents, "simd: two tensors share memory", |_, w| f(w))
+    with_f32(&[], tensors, |_, w| f(w))
 }
 
 /// `f` on the elements of `reads` as shared slices and of `writes` as mutable ones, each a
@@ -340,7 +339,7 @@ pub(crate) fn with_f32<R>(
     with_extents(
         &shared,
         &exclusive,
-        "simd: a written tensor shares memory",
+        "simd: a written tensor shares memory with another",
         f,
     )
 }
