@@ -115,9 +115,10 @@ pub fn scale_centroids(shape: &HeadShape, unit: &mut [f32]) {
 }
 
 /// Distances d_i from `action` to the centroids `bound * unit` of one row and the softmax of
-/// -beta d (max subtracted); returns Q = sum_i p_i v_i. Each loop runs over the centroids, so
-/// that the element-wise ones vectorise; every sum keeps its order (a centroid's squared
-/// distance in dimension order, the softmax's total and Q in centroid order).
+/// -beta d (max subtracted); returns Q = sum_i p_i v_i. The element-wise loops vectorise and
+/// the maximum runs in lanes (a maximum ignoring NaN does not depend on the order); every sum
+/// keeps its order (a centroid's squared distance in dimension order, the softmax's total and
+/// Q in centroid order).
 fn row_q(
     shape: &HeadShape,
     unit: &[f32],
@@ -126,45 +127,64 @@ fn row_q(
     dist: &mut [f32],
     p: &mut [f32],
 ) -> f32 {
+    let bound = shape.action_bound;
     match shape.action_dim {
-        1 => squared_distances::<1>(shape.action_bound, unit, action, dist),
-        2 => squared_distances::<2>(shape.action_bound, unit, action, dist),
-        3 => squared_distances::<3>(shape.action_bound, unit, action, dist),
-        4 => squared_distances::<4>(shape.action_bound, unit, action, dist),
-        5 => squared_distances::<5>(shape.action_bound, unit, action, dist),
-        6 => squared_distances::<6>(shape.action_bound, unit, action, dist),
-        7 => squared_distances::<7>(shape.action_bound, unit, action, dist),
-        8 => squared_distances::<8>(shape.action_bound, unit, action, dist),
-        _ => squared_distances::<0>(shape.action_bound, unit, action, dist),
+        1 => squared_distances::<1>(bound, unit, action, dist),
+        2 => squared_distances::<2>(bound, unit, action, dist),
+        3 => squared_distances::<3>(bound, unit, action, dist),
+        4 => squared_distances::<4>(bound, unit, action, dist),
+        5 => squared_distances::<5>(bound, unit, action, dist),
+        6 => squared_distances::<6>(bound, unit, action, dist),
+        7 => squared_distances::<7>(bound, unit, action, dist),
+        8 => squared_distances::<8>(bound, unit, action, dist),
+        _ => squared_distances::<0>(bound, unit, action, dist),
     }
     let beta = shape.beta;
-    let mut top = f32::NEG_INFINITY;
     for (d, z) in dist.iter_mut().zip(p.iter_mut()) {
         *d = (*d + DIST_EPS).sqrt();
         *z = -beta * *d;
-        top = top.max(*z);
     }
+    let top = max_ignoring_nan(p);
+    // The total's additions wait on nothing but the exponentials, which are independent.
+    let mut total = 0f32;
     for z in p.iter_mut() {
         *z = (*z - top).exp();
+        total += *z;
     }
-    let total = p.iter().fold(0f32, |t, &z| t + z);
     for z in p.iter_mut() {
         *z /= total;
     }
     p.iter().zip(values).fold(0f32, |q, (&z, &v)| q + z * v)
 }
 
+/// The largest entry (NaN entries ignored; -inf for none), as `f32::max` folded from -inf gives
+/// it, in 8 lanes.
+fn max_ignoring_nan(x: &[f32]) -> f32 {
+    let mut lanes = [f32::NEG_INFINITY; 8];
+    let chunks = x.chunks_exact(8);
+    let tail = chunks.remainder();
+    for c in chunks {
+        for (l, &v) in lanes.iter_mut().zip(c) {
+            *l = l.max(v);
+        }
+    }
+    let top = tail.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+    lanes.iter().fold(top, |m, &v| m.max(v))
+}
+
 /// sq_i = sum_k (bound u_ik - x_k)^2 per centroid i (A columns of `unit`; `A` 0: the action's
-/// length at run time), summed in k order, written to `sq`.
+/// length at run time), summed in k order from 0, written to `sq`.
 #[inline(always)]
 fn squared_distances<const A: usize>(bound: f32, unit: &[f32], action: &[f32], sq: &mut [f32]) {
     let a = if A > 0 { A } else { action.len() };
-    sq.fill(0.0);
-    for (k, &x) in action[..a].iter().enumerate() {
-        for (s, c) in sq.iter_mut().zip(unit.chunks_exact(a)) {
-            let diff = bound * c[k] - x;
-            *s += diff * diff;
+    let x = &action[..a];
+    for (s, c) in sq.iter_mut().zip(unit.chunks_exact(a)) {
+        let mut sum = 0f32;
+        for (&u, &xk) in c.iter().zip(x) {
+            let diff = bound * u - xk;
+            sum += diff * diff;
         }
+        *s = sum;
     }
 }
 
@@ -274,4 +294,106 @@ pub fn loss_and_grads(
         }
     }
     total / rows as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::stream;
+    use rand::Rng as _;
+
+    /// The row pass as it was before its loops were laid out to vectorise (d471a23): one
+    /// running maximum beside the roots, distances one dimension at a time for all centroids.
+    fn reference_row_q(
+        shape: &HeadShape,
+        unit: &[f32],
+        action: &[f32],
+        values: &[f32],
+        dist: &mut [f32],
+        p: &mut [f32],
+    ) -> f32 {
+        let a = action.len();
+        dist.fill(0.0);
+        for (k, &x) in action.iter().enumerate() {
+            for (s, c) in dist.iter_mut().zip(unit.chunks_exact(a)) {
+                let diff = shape.action_bound * c[k] - x;
+                *s += diff * diff;
+            }
+        }
+        let mut top = f32::NEG_INFINITY;
+        for (d, z) in dist.iter_mut().zip(p.iter_mut()) {
+            *d = (*d + DIST_EPS).sqrt();
+            *z = -shape.beta * *d;
+            top = top.max(*z);
+        }
+        for z in p.iter_mut() {
+            *z = (*z - top).exp();
+        }
+        let total = p.iter().fold(0f32, |t, &z| t + z);
+        for z in p.iter_mut() {
+            *z /= total;
+        }
+        p.iter().zip(values).fold(0f32, |q, (&z, &v)| q + z * v)
+    }
+
+    fn bits(x: &[f32]) -> Vec<u32> {
+        x.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// Q, the distances and the softmax weights, bit for bit, over action sizes 1-9 (9: the
+    /// size known only at run time), 1-100 centroids, both bounds, and rows holding NaN and
+    /// infinite coordinates.
+    #[test]
+    fn row_pass_has_the_bits_of_the_reference_loops() {
+        let mut rng = stream(5, "rbf-head-bits", 0);
+        let mut checked = 0;
+        for a in 1..=9usize {
+            for n in [1usize, 3, 8, 9, 17, 100] {
+                for case in 0..6 {
+                    let shape = HeadShape {
+                        num_centroids: n,
+                        action_dim: a,
+                        beta: [1.0, 0.3, 7.5][case % 3],
+                        action_bound: if case % 2 == 0 { 1.0 } else { 0.7 },
+                        dueling: false,
+                    };
+                    let mut unit: Vec<f32> = (0..n * a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                    let action: Vec<f32> = (0..a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                    let values: Vec<f32> = (0..n).map(|_| rng.gen_range(-3.0..3.0)).collect();
+                    if case == 4 {
+                        unit[rng.gen_range(0..n * a)] = f32::NAN;
+                    }
+                    if case == 5 {
+                        unit[rng.gen_range(0..n * a)] = f32::INFINITY;
+                    }
+                    let (mut d0, mut p0) = (vec![0f32; n], vec![0f32; n]);
+                    let (mut d1, mut p1) = (vec![7f32; n], vec![7f32; n]);
+                    let want = reference_row_q(&shape, &unit, &action, &values, &mut d0, &mut p0);
+                    let got = row_q(&shape, &unit, &action, &values, &mut d1, &mut p1);
+                    let label = format!("A {a}, N {n}, case {case}");
+                    assert_eq!(got.to_bits(), want.to_bits(), "{label}: Q");
+                    assert_eq!(bits(&d1), bits(&d0), "{label}: distances");
+                    assert_eq!(bits(&p1), bits(&p0), "{label}: weights");
+                    checked += usize::from(want.is_finite());
+                }
+            }
+        }
+        assert!(checked > 200, "finite rows checked: {checked}");
+    }
+
+    #[test]
+    fn lane_maximum_is_the_folded_maximum() {
+        let mut rng = stream(6, "rbf-head-max", 0);
+        for len in 0..40usize {
+            let mut x: Vec<f32> = (0..len).map(|_| rng.gen_range(-5.0..5.0)).collect();
+            for v in x.iter_mut().step_by(3) {
+                if rng.gen_bool(0.3) {
+                    *v = f32::NAN;
+                }
+            }
+            let want = x.iter().fold(f32::NEG_INFINITY, |m, &v| m.max(v));
+            assert_eq!(max_ignoring_nan(&x).to_bits(), want.to_bits(), "len {len}");
+        }
+        assert_eq!(max_ignoring_nan(&[f32::NAN; 9]), f32::NEG_INFINITY);
+    }
 }
