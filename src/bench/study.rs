@@ -374,13 +374,13 @@ fn study_update(
     writeln!(
         out,
         "  its {} layer products alone ({:.1} MFLOP): {:.3} ms CPU = {:.0}% of the f32 matmul \
-         rate; the step is {:.2}x its products, {:.3} ms outside them",
+         rate; the step is {:.2}x its products, {}",
         floor.products.len() as f64 / floor.per,
         2.0 * floor.macs() * 1e-6,
         1e3 * alone.best(),
         100.0 * 2.0 * floor.macs() / alone.best() / rate,
         step.best() / alone.best(),
-        1e3 * (step.best() - alone.best())
+        outside_products(step.best(), alone.best())
     )?;
     // The reference product and the step in turn, so that the host's drift hits both alike.
     let mut mm_rng = stream(0, "bench/matmul", 0);
@@ -406,6 +406,20 @@ fn study_update(
         verdict(median >= GOAL)
     )?;
     Ok(share)
+}
+
+/// The step's time outside its products, each timed separately: when the products alone took
+/// longer (the host's speed drifted between the two timings), that is said, not a negative time.
+fn outside_products(step: f64, alone: f64) -> String {
+    if step > alone {
+        format!("{:.3} ms outside them", 1e3 * (step - alone))
+    } else {
+        format!(
+            "none measurable outside them (the products alone took {:.3} ms longer than the \
+             step: the host's speed moved between the two timings)",
+            1e3 * (alone - step)
+        )
+    }
 }
 
 /// Wall seconds of training episodes, by part.
@@ -586,4 +600,20 @@ pub fn run(learner: &str, secs: f64, out: &mut dyn Write) -> Result<()> {
     }
     writeln!(out, "load average at the end {}", load_average())?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::outside_products;
+
+    #[test]
+    fn time_outside_the_products_is_never_negative() {
+        assert_eq!(outside_products(5.38e-3, 4.6e-3), "0.780 ms outside them");
+        let drift = outside_products(4.5e-3, 4.6e-3);
+        assert!(
+            drift.starts_with("none measurable outside them (the products alone took 0.100 ms"),
+            "{drift}"
+        );
+        assert!(outside_products(4.6e-3, 4.6e-3).starts_with("none measurable"));
+    }
 }
