@@ -159,6 +159,37 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
     );
 }
 
+/// The remaining-time line: an unfinished run's episodes left at the wall seconds per episode
+/// of the finished run of its task and variant.
+#[test]
+fn sweep_status_estimates_the_remaining_wall_time() {
+    use panda_rl::store::run_folder::{write_status, RunState};
+    let d = scratch("monitor_remaining");
+    let file = sweep_file(
+        &d,
+        "name: s\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {algorithm: random}\n\
+         seeds: 2\nepisodes: 4\nmax_steps: 5\neval: {every: 1, episodes: 1}\n",
+    );
+    succeeds(runner().args(["sweep", "--quiet"]).arg(&file));
+    let runs = [0, 1].map(|k| d.join(format!("out/point_reach/r/seed{k}")));
+    let mut done = run_status(&runs[0]).unwrap();
+    done.wall_seconds = 4.0 * 900.0;
+    write_status(&RunDir::new(&runs[0]), &done).unwrap();
+    let mut stopped = run_status(&runs[1]).unwrap();
+    (stopped.state, stopped.episode) = (RunState::Stopped, 2);
+    write_status(&RunDir::new(&runs[1]), &stopped).unwrap();
+    let out = succeeds(runner().args(["sweep", "status"]).arg(d.join("out")));
+    let text = String::from_utf8_lossy(&out.stdout);
+    // 2 episodes left at 900 s: 0.5 run-hours.
+    assert!(
+        text.contains(
+            "\nremaining: about 0.5 run-hours of wall time for 1 run(s) (1 by finished runs of \
+             their task and variant); divide by the runs at a time for hours\n"
+        ),
+        "{text}"
+    );
+}
+
 #[test]
 fn a_checkpoint_from_before_event_files_resumes_with_a_new_one() {
     use panda_rl::store::checkpoint::Checkpoint;
