@@ -464,6 +464,7 @@ impl<'a> Local<'a> {
             ended(&self.reports),
             self.sweep.runs.len()
         );
+        line.push_str(&super::status::remaining(self.sweep).log_suffix(self.opts.jobs));
         for a in &self.active {
             let s = Status::read(&RunDir::new(&a.run.dir).status());
             line.push_str(&format!(

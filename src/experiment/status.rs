@@ -126,12 +126,58 @@ fn seconds_per_episode(runs: &[RunProgress], keep: impl Fn(&RunProgress) -> bool
     (!rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
 }
 
+/// The unfinished runs' estimated remaining wall time (see [`remaining`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Remaining {
+    /// Wall seconds, summed over the estimated runs.
+    pub run_seconds: f64,
+    /// Runs estimated from finished runs of their task and variant, from their variant's
+    /// finished runs on other tasks, and from their own episodes so far.
+    pub by: [usize; 3],
+    /// Unfinished runs without an estimate (nothing of their variant has trained).
+    pub unknown: usize,
+}
+
+impl Remaining {
+    pub fn estimated(&self) -> usize {
+        self.by.iter().sum()
+    }
+
+    /// Wall hours at `jobs` runs at a time (the estimated runs shared among at most `jobs`).
+    pub fn hours_at(&self, jobs: usize) -> f64 {
+        self.run_seconds / 3600.0 / jobs.clamp(1, self.estimated().max(1)) as f64
+    }
+
+    /// For the detached sweep's progress line: the hours left at `jobs` runs at a time (empty
+    /// when no unfinished run has an estimate).
+    pub fn log_suffix(&self, jobs: usize) -> String {
+        if self.estimated() == 0 {
+            return String::new();
+        }
+        let jobs = jobs.max(1);
+        format!(
+            "; about {:.1} h left at {jobs} at a time ({:.1} run-hours for {} runs, from \
+             finished runs' time per episode; `runner sweep status` says how)",
+            self.hours_at(jobs),
+            self.run_seconds / 3600.0,
+            self.estimated()
+        )
+    }
+}
+
 /// The unfinished runs' remaining episodes timed at the wall seconds per episode of finished
 /// runs of the same task and variant, else of the variant on other tasks, else of the run's own
-/// episodes so far: one line for under the table (empty when every run has finished).
-fn remaining_line(runs: &[RunProgress]) -> String {
-    let (mut seconds, mut by) = (0.0, [0usize; 3]);
-    let mut unknown = 0;
+/// episodes so far.
+pub fn remaining(sweep: &Sweep) -> Remaining {
+    remaining_of(&progress_of(sweep))
+}
+
+fn remaining_of(runs: &[RunProgress]) -> Remaining {
+    let mut out = Remaining {
+        run_seconds: 0.0,
+        by: [0; 3],
+        unknown: 0,
+    };
     for r in runs.iter().filter(|r| !r.finished) {
         let same = |o: &RunProgress| o.task == r.task && o.variant == r.variant;
         let rates = [
@@ -141,14 +187,21 @@ fn remaining_line(runs: &[RunProgress]) -> String {
         ];
         match rates.iter().position(Option::is_some) {
             Some(i) => {
-                by[i] += 1;
-                seconds += rates[i].unwrap_or(0.0) * r.episodes.saturating_sub(r.episode) as f64;
+                out.by[i] += 1;
+                let left = r.episodes.saturating_sub(r.episode) as f64;
+                out.run_seconds += rates[i].unwrap_or(0.0) * left;
             }
-            None => unknown += 1,
+            None => out.unknown += 1,
         }
     }
-    let timed = by.iter().sum::<usize>();
-    if timed + unknown == 0 {
+    out
+}
+
+/// [`remaining`] as a line for under the table (empty when every run has finished).
+fn remaining_line(runs: &[RunProgress]) -> String {
+    let r = remaining_of(runs);
+    let timed = r.estimated();
+    if timed + r.unknown == 0 {
         return String::new();
     }
     let sources: Vec<String> = [
@@ -157,7 +210,7 @@ fn remaining_line(runs: &[RunProgress]) -> String {
         "their own episodes so far",
     ]
     .iter()
-    .zip(by)
+    .zip(r.by)
     .filter(|(_, n)| *n > 0)
     .map(|(what, n)| format!("{n} by {what}"))
     .collect();
@@ -165,15 +218,16 @@ fn remaining_line(runs: &[RunProgress]) -> String {
         format!(
             "remaining: about {:.1} run-hours of wall time for {timed} run(s) ({}); divide by the \
              runs at a time for hours",
-            seconds / 3600.0,
+            r.run_seconds / 3600.0,
             sources.join(", ")
         )
     } else {
         "remaining: no estimate yet".to_string()
     };
-    if unknown > 0 {
+    if r.unknown > 0 {
         line.push_str(&format!(
-            "; {unknown} run(s) not estimated (nothing of their variant has trained yet)"
+            "; {} run(s) not estimated (nothing of their variant has trained yet)",
+            r.unknown
         ));
     }
     line + "\n"
@@ -420,6 +474,31 @@ mod tests {
             )
         );
         assert!((want - 0.2731).abs() < 1e-4, "{want}");
+    }
+
+    #[test]
+    fn hours_share_the_estimated_runs_among_the_jobs() {
+        let r = Remaining {
+            run_seconds: 6.0 * 3600.0,
+            by: [2, 1, 0],
+            unknown: 4,
+        };
+        assert_eq!(
+            (r.hours_at(2), r.hours_at(3), r.hours_at(8)),
+            (3.0, 2.0, 2.0)
+        );
+        assert_eq!(r.hours_at(0), 6.0);
+        assert_eq!(
+            r.log_suffix(2),
+            "; about 3.0 h left at 2 at a time (6.0 run-hours for 3 runs, from finished runs' \
+             time per episode; `runner sweep status` says how)"
+        );
+        let none = Remaining {
+            run_seconds: 0.0,
+            by: [0; 3],
+            unknown: 2,
+        };
+        assert_eq!(none.log_suffix(2), "");
     }
 
     #[test]
