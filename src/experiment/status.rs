@@ -346,7 +346,6 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
         summary(&folder_counts),
         cpu_total(&cpu)
     ));
-    out.push_str(&remaining_line(&progress_of(sweep)));
     match &queue.unreachable {
         None => out.push_str(&format!(
             "scheduler: {}\n",
@@ -369,6 +368,7 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
             queue.resubmit
         ));
     }
+    out.push_str(&remaining_line(&progress_of(sweep)));
     for n in notes {
         out.push_str(&n);
         out.push('\n');

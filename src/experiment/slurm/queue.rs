@@ -138,6 +138,12 @@ mod tests {
             "{}",
             rows[6]
         );
+        // Nothing has trained: no estimate of the time left.
+        assert_eq!(
+            rows[7],
+            "remaining: no estimate yet; 3 run(s) not estimated (nothing of their variant has \
+             trained yet)"
+        );
 
         let table = status_table(
             &sweep,
