@@ -411,12 +411,12 @@ fn study_update(
 /// The step's time outside its products, each timed separately: when the products alone took
 /// longer (the host's speed drifted between the two timings), that is said, not a negative time.
 fn outside_products(step: f64, alone: f64) -> String {
-    if step > alone {
+    if step >= alone {
         format!("{:.3} ms outside them", 1e3 * (step - alone))
     } else {
         format!(
             "none measurable outside them (the products alone took {:.3} ms longer than the \
-             step: the host's speed moved between the two timings)",
+             step: drift or noise between the two timings)",
             1e3 * (alone - step)
         )
     }
@@ -614,6 +614,6 @@ mod tests {
             drift.starts_with("none measurable outside them (the products alone took 0.100 ms"),
             "{drift}"
         );
-        assert!(outside_products(4.6e-3, 4.6e-3).starts_with("none measurable"));
+        assert_eq!(outside_products(4.6e-3, 4.6e-3), "0.000 ms outside them");
     }
 }

@@ -5,6 +5,7 @@ pub mod collapse;
 pub mod grid;
 pub mod monitor;
 pub mod pool;
+pub mod remaining;
 pub mod replay;
 pub mod report;
 pub mod rliable;

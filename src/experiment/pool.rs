@@ -464,7 +464,12 @@ impl<'a> Local<'a> {
             ended(&self.reports),
             self.sweep.runs.len()
         );
-        line.push_str(&super::status::remaining(self.sweep).log_suffix(self.opts.jobs));
+        // A run this sweep has ended (failed, say) is not run again by it.
+        let runs = super::remaining::progress_of(self.sweep);
+        let left = super::remaining::remaining_of(&runs, |i| {
+            self.reports.get(i).is_some_and(Option::is_some)
+        });
+        line.push_str(&left.log_suffix(self.opts.jobs));
         for a in &self.active {
             let s = Status::read(&RunDir::new(&a.run.dir).status());
             line.push_str(&format!(

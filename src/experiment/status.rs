@@ -2,6 +2,7 @@
 //! queues runs with a scheduler (Slurm) hands in a [`Queue`], its word on each run's latest
 //! task, and the table gains its task id and scheduler columns.
 
+use super::remaining::remaining;
 use super::sweep::{GridRun, Sweep};
 use crate::store::lock::{self, LockInfo};
 use crate::store::run_folder::{RunDir, RunState, Status};
@@ -86,153 +87,6 @@ fn cpu_total(recorded: &[f64]) -> String {
     format!("; CPU {hours:.2} h ({} runs)", recorded.len())
 }
 
-/// One run as the remaining-time estimate sees it.
-#[derive(Debug, Clone, PartialEq)]
-struct RunProgress {
-    task: String,
-    variant: String,
-    episodes: u64,
-    finished: bool,
-    /// Episodes trained and the wall seconds they took (0 and 0 for a new run).
-    episode: u64,
-    wall_seconds: f64,
-}
-
-fn progress_of(sweep: &Sweep) -> Vec<RunProgress> {
-    sweep
-        .runs
-        .iter()
-        .map(|r| {
-            let s = Sweep::run_state(r);
-            RunProgress {
-                task: r.spec.task.clone(),
-                variant: r.spec.variant.clone(),
-                episodes: r.spec.episodes,
-                finished: Sweep::is_finished(r),
-                episode: s.as_ref().map_or(0, |s| s.episode),
-                wall_seconds: s.as_ref().map_or(0.0, |s| s.wall_seconds),
-            }
-        })
-        .collect()
-}
-
-/// Mean wall seconds per episode of the finished runs that `keep` selects.
-fn seconds_per_episode(runs: &[RunProgress], keep: impl Fn(&RunProgress) -> bool) -> Option<f64> {
-    let rates: Vec<f64> = runs
-        .iter()
-        .filter(|r| r.finished && r.episode > 0 && keep(r))
-        .map(|r| r.wall_seconds / r.episode as f64)
-        .collect();
-    (!rates.is_empty()).then(|| rates.iter().sum::<f64>() / rates.len() as f64)
-}
-
-/// The unfinished runs' estimated remaining wall time (see [`remaining`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Remaining {
-    /// Wall seconds, summed over the estimated runs.
-    pub run_seconds: f64,
-    /// Runs estimated from finished runs of their task and variant, from their variant's
-    /// finished runs on other tasks, and from their own episodes so far.
-    pub by: [usize; 3],
-    /// Unfinished runs without an estimate (nothing of their variant has trained).
-    pub unknown: usize,
-}
-
-impl Remaining {
-    pub fn estimated(&self) -> usize {
-        self.by.iter().sum()
-    }
-
-    /// Wall hours at `jobs` runs at a time (the estimated runs shared among at most `jobs`).
-    pub fn hours_at(&self, jobs: usize) -> f64 {
-        self.run_seconds / 3600.0 / jobs.clamp(1, self.estimated().max(1)) as f64
-    }
-
-    /// For the detached sweep's progress line: the hours left at `jobs` runs at a time (empty
-    /// when no unfinished run has an estimate).
-    pub fn log_suffix(&self, jobs: usize) -> String {
-        if self.estimated() == 0 {
-            return String::new();
-        }
-        let jobs = jobs.max(1);
-        format!(
-            "; about {:.1} h left at {jobs} at a time ({:.1} run-hours for {} runs, from \
-             finished runs' time per episode; `runner sweep status` says how)",
-            self.hours_at(jobs),
-            self.run_seconds / 3600.0,
-            self.estimated()
-        )
-    }
-}
-
-/// The unfinished runs' remaining episodes timed at the wall seconds per episode of finished
-/// runs of the same task and variant, else of the variant on other tasks, else of the run's own
-/// episodes so far.
-pub fn remaining(sweep: &Sweep) -> Remaining {
-    remaining_of(&progress_of(sweep))
-}
-
-fn remaining_of(runs: &[RunProgress]) -> Remaining {
-    let mut out = Remaining {
-        run_seconds: 0.0,
-        by: [0; 3],
-        unknown: 0,
-    };
-    for r in runs.iter().filter(|r| !r.finished) {
-        let same = |o: &RunProgress| o.task == r.task && o.variant == r.variant;
-        let rates = [
-            seconds_per_episode(runs, same),
-            seconds_per_episode(runs, |o| o.variant == r.variant),
-            (r.episode > 0).then(|| r.wall_seconds / r.episode as f64),
-        ];
-        match rates.iter().position(Option::is_some) {
-            Some(i) => {
-                out.by[i] += 1;
-                let left = r.episodes.saturating_sub(r.episode) as f64;
-                out.run_seconds += rates[i].unwrap_or(0.0) * left;
-            }
-            None => out.unknown += 1,
-        }
-    }
-    out
-}
-
-/// [`remaining`] as a line for under the table (empty when every run has finished).
-fn remaining_line(runs: &[RunProgress]) -> String {
-    let r = remaining_of(runs);
-    let timed = r.estimated();
-    if timed + r.unknown == 0 {
-        return String::new();
-    }
-    let sources: Vec<String> = [
-        "finished runs of their task and variant",
-        "their variant's finished runs on other tasks",
-        "their own episodes so far",
-    ]
-    .iter()
-    .zip(r.by)
-    .filter(|(_, n)| *n > 0)
-    .map(|(what, n)| format!("{n} by {what}"))
-    .collect();
-    let mut line = if timed > 0 {
-        format!(
-            "remaining: about {:.1} run-hours of wall time for {timed} run(s) ({}); divide by the \
-             runs at a time for hours",
-            r.run_seconds / 3600.0,
-            sources.join(", ")
-        )
-    } else {
-        "remaining: no estimate yet".to_string()
-    };
-    if r.unknown > 0 {
-        line.push_str(&format!(
-            "; {} run(s) not estimated (nothing of their variant has trained yet)",
-            r.unknown
-        ));
-    }
-    line + "\n"
-}
-
 /// Per-run state from the run folders only.
 fn folder_table(sweep: &Sweep) -> String {
     let mut out = format!(
@@ -272,7 +126,7 @@ fn folder_table(sweep: &Sweep) -> String {
         summary(&counts),
         cpu_total(&cpu)
     ));
-    out.push_str(&remaining_line(&progress_of(sweep)));
+    out.push_str(&remaining(sweep).status_line());
     out + &run_notes(sweep)
 }
 
@@ -368,7 +222,7 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
             queue.resubmit
         ));
     }
-    out.push_str(&remaining_line(&progress_of(sweep)));
+    out.push_str(&remaining(sweep).status_line());
     for n in notes {
         out.push_str(&n);
         out.push('\n');
@@ -431,83 +285,4 @@ pub fn run_notes(sweep: &Sweep) -> String {
         }
     }
     out
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn run(task: &str, variant: &str, finished: bool, episode: u64, wall: f64) -> RunProgress {
-        RunProgress {
-            task: task.into(),
-            variant: variant.into(),
-            episodes: 100,
-            finished,
-            episode,
-            wall_seconds: wall,
-        }
-    }
-
-    #[test]
-    fn remaining_time_comes_from_the_closest_finished_runs() {
-        let runs = vec![
-            // Finished: a/x at 2 and 4 s an episode (mean 3), b/x at 10, a/y at 1.
-            run("a", "x", true, 100, 200.0),
-            run("a", "x", true, 100, 400.0),
-            run("b", "x", true, 100, 1000.0),
-            run("a", "y", true, 100, 100.0),
-            // Unfinished: a/x half done (50 x 3 s), c/x new (by x's mean over tasks:
-            // (2 + 4 + 10) / 3 s, 100 episodes), b/z by its own rate (5 s, 60 left), d/w new.
-            run("a", "x", false, 50, 99.0),
-            run("c", "x", false, 0, 0.0),
-            run("b", "z", false, 40, 200.0),
-            run("d", "w", false, 0, 0.0),
-        ];
-        let want: f64 = (50.0 * 3.0 + 100.0 * 16.0 / 3.0 + 60.0 * 5.0) / 3600.0;
-        assert_eq!(
-            remaining_line(&runs),
-            format!(
-                "remaining: about {want:.1} run-hours of wall time for 3 run(s) (1 by finished \
-                 runs of their task and variant, 1 by their variant's finished runs on other \
-                 tasks, 1 by their own episodes so far); divide by the runs at a time for hours; \
-                 1 run(s) not estimated (nothing of their variant has trained yet)\n"
-            )
-        );
-        assert!((want - 0.2731).abs() < 1e-4, "{want}");
-    }
-
-    #[test]
-    fn hours_share_the_estimated_runs_among_the_jobs() {
-        let r = Remaining {
-            run_seconds: 6.0 * 3600.0,
-            by: [2, 1, 0],
-            unknown: 4,
-        };
-        assert_eq!(
-            (r.hours_at(2), r.hours_at(3), r.hours_at(8)),
-            (3.0, 2.0, 2.0)
-        );
-        assert_eq!(r.hours_at(0), 6.0);
-        assert_eq!(
-            r.log_suffix(2),
-            "; about 3.0 h left at 2 at a time (6.0 run-hours for 3 runs, from finished runs' \
-             time per episode; `runner sweep status` says how)"
-        );
-        let none = Remaining {
-            run_seconds: 0.0,
-            by: [0; 3],
-            unknown: 2,
-        };
-        assert_eq!(none.log_suffix(2), "");
-    }
-
-    #[test]
-    fn no_line_once_every_run_has_finished_and_no_estimate_before_any_trains() {
-        assert_eq!(remaining_line(&[run("a", "x", true, 100, 5.0)]), "");
-        assert_eq!(
-            remaining_line(&[run("a", "x", false, 0, 0.0)]),
-            "remaining: no estimate yet; 1 run(s) not estimated (nothing of their variant has \
-             trained yet)\n"
-        );
-    }
 }

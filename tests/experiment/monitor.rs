@@ -184,7 +184,8 @@ fn sweep_status_estimates_the_remaining_wall_time() {
     assert!(
         text.contains(
             "\nremaining: about 0.5 run-hours of wall time for 1 run(s) (1 by finished runs of \
-             their task and variant); divide by the runs at a time for hours\n"
+             their task and variant); divide by the runs at a time for hours, at least the \
+             longest run's 0.5 h\n"
         ),
         "{text}"
     );

@@ -157,8 +157,9 @@ fn row_q(
     p.iter().zip(values).fold(0f32, |q, (&z, &v)| q + z * v)
 }
 
-/// The largest entry (NaN entries ignored; -inf for none), as `f32::max` folded from -inf gives
-/// it, in 8 lanes.
+/// The largest entry (NaN entries ignored; -inf for none), in 8 lanes: what `f32::max` folded
+/// from -inf gives, unless +0 and -0 are both present (never here: every -beta d has the sign
+/// of -beta).
 fn max_ignoring_nan(x: &[f32]) -> f32 {
     let mut lanes = [f32::NEG_INFINITY; 8];
     let chunks = x.chunks_exact(8);
@@ -177,6 +178,10 @@ fn max_ignoring_nan(x: &[f32]) -> f32 {
 #[inline(always)]
 fn squared_distances<const A: usize>(bound: f32, unit: &[f32], action: &[f32], sq: &mut [f32]) {
     let a = if A > 0 { A } else { action.len() };
+    if a == 0 {
+        sq.fill(0.0);
+        return;
+    }
     let x = &action[..a];
     for (s, c) in sq.iter_mut().zip(unit.chunks_exact(a)) {
         let mut sum = 0f32;
@@ -341,24 +346,27 @@ mod tests {
     }
 
     /// Q, the distances and the softmax weights, bit for bit, over action sizes 1-9 (9: the
-    /// size known only at run time), 1-100 centroids, both bounds, and rows holding NaN and
-    /// infinite coordinates.
+    /// size known only at run time), 1-100 centroids, both bounds, beta positive, 0 and
+    /// negative, and rows holding NaN and infinite coordinates or a NaN action.
     #[test]
     fn row_pass_has_the_bits_of_the_reference_loops() {
         let mut rng = stream(5, "rbf-head-bits", 0);
         let mut checked = 0;
         for a in 1..=9usize {
             for n in [1usize, 3, 8, 9, 17, 100] {
-                for case in 0..6 {
+                for case in 0..8 {
                     let shape = HeadShape {
                         num_centroids: n,
                         action_dim: a,
-                        beta: [1.0, 0.3, 7.5][case % 3],
+                        beta: [1.0, 0.3, 7.5, 0.0, -1.0, 2.0, 1.0, -1.0][case],
                         action_bound: if case % 2 == 0 { 1.0 } else { 0.7 },
                         dueling: false,
                     };
                     let mut unit: Vec<f32> = (0..n * a).map(|_| rng.gen_range(-1.0..1.0)).collect();
-                    let action: Vec<f32> = (0..a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                    let mut action: Vec<f32> = (0..a).map(|_| rng.gen_range(-1.0..1.0)).collect();
+                    if case == 6 {
+                        action[rng.gen_range(0..a)] = f32::NAN;
+                    }
                     let values: Vec<f32> = (0..n).map(|_| rng.gen_range(-3.0..3.0)).collect();
                     if case == 4 {
                         unit[rng.gen_range(0..n * a)] = f32::NAN;

@@ -141,8 +141,8 @@ mod tests {
         // Nothing has trained: no estimate of the time left.
         assert_eq!(
             rows[7],
-            "remaining: no estimate yet; 3 run(s) not estimated (nothing of their variant has \
-             trained yet)"
+            "remaining: no estimate yet; 3 run(s) not estimated (no finished run of their \
+             variant, no episode of their own yet)"
         );
 
         let table = status_table(
