@@ -29,6 +29,7 @@ packages=(
   fonts-dejavu-core            # text in report figures
   python3 python3-venv         # the panda_rl Python package (python/), in .venv
   sshfs openssh-sftp-server    # tests/experiment/lock_fs.rs: the run-folder lock on a FUSE filesystem
+  procps                       # pgrep: scripts/study-resume.sh finds a study's running sweep
 )
 if ((slurm)); then
   packages+=(slurmctld slurmd slurm-client munge)

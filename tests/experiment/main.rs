@@ -15,6 +15,7 @@ mod sb3;
 mod shipped_configs;
 mod slurm;
 mod slurm_cli;
+mod study_resume;
 mod sweep;
 mod sweep_grid;
 mod sweep_hangup;
