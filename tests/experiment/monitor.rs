@@ -115,16 +115,25 @@ fn status_and_events_carry_the_replayed_loss_ratio_after_a_kill_and_resume() {
     assert_eq!(ratio, b300 / b250.min(b300));
 }
 
+/// A finished sweep of two random-policy runs of `episodes` episodes in a fresh folder `name`
+/// (the sweep's folder is `out` in it).
+fn two_random_runs(name: &str, episodes: u64) -> std::path::PathBuf {
+    let d = scratch(name);
+    let file = sweep_file(
+        &d,
+        &format!(
+            "name: s\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {{algorithm: random}}\n\
+             seeds: 2\nepisodes: {episodes}\nmax_steps: 5\neval: {{every: 1, episodes: 1}}\n"
+        ),
+    );
+    succeeds(runner().args(["sweep", "--quiet"]).arg(&file));
+    d
+}
+
 #[test]
 fn sweep_status_shows_the_loss_ratio_and_each_warning() {
     use panda_rl::store::run_folder::{write_status, CollapseWarning};
-    let d = scratch("monitor_status");
-    let file = sweep_file(
-        &d,
-        "name: s\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {algorithm: random}\n\
-         seeds: 2\nepisodes: 2\nmax_steps: 5\neval: {every: 1, episodes: 1}\n",
-    );
-    succeeds(runner().args(["sweep", "--quiet"]).arg(&file));
+    let d = two_random_runs("monitor_status", 2);
     let run = d.join("out/point_reach/r/seed0");
     let mut s = run_status(&run).unwrap();
     assert_eq!((s.loss_ratio, s.collapse_warning), (None, None));
@@ -164,13 +173,7 @@ fn sweep_status_shows_the_loss_ratio_and_each_warning() {
 #[test]
 fn sweep_status_estimates_the_remaining_wall_time() {
     use panda_rl::store::run_folder::{write_status, RunState};
-    let d = scratch("monitor_remaining");
-    let file = sweep_file(
-        &d,
-        "name: s\nout: OUT\ntasks: [point_reach]\nvariants:\n  r: {algorithm: random}\n\
-         seeds: 2\nepisodes: 4\nmax_steps: 5\neval: {every: 1, episodes: 1}\n",
-    );
-    succeeds(runner().args(["sweep", "--quiet"]).arg(&file));
+    let d = two_random_runs("monitor_remaining", 4);
     let runs = [0, 1].map(|k| d.join(format!("out/point_reach/r/seed{k}")));
     let mut done = run_status(&runs[0]).unwrap();
     done.wall_seconds = 4.0 * 900.0;
