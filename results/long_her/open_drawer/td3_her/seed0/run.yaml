@@ -1,0 +1,41 @@
+task: open_drawer
+variant: td3_her
+algorithm: td3
+seed: 0
+episodes: 1500
+max_steps: 100
+eps: null
+gripper: continuous
+eval:
+  every: 20
+  episodes: 10
+checkpoint_every: 50
+save_episodes:
+  train_every: 100
+  eval: true
+hyperparameters:
+  lr: 0.001
+  gamma: 0.95
+  tau: 0.05
+  batch_size: 128
+  learning_starts: 1000
+  train_freq: 5
+  gradient_steps: 3
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  exploration_noise: 0.1
+  net_arch:
+  - 256
+  - 256
+  n_critics: 2
+  adam_eps: 1e-8
+  buffer:
+    capacity: 200000
+    per: null
+    her:
+      strategy: future
+      k: 4
+  normalize:
+    enabled: true
+    clip: 10.0
