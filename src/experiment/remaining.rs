@@ -4,8 +4,8 @@
 //! episodes so far (once it has [`OWN_RATE_AFTER`]), its variant's finished runs on other
 //! tasks, its own episodes however few. The figures carry whatever contention those runs had.
 
-use super::sweep::Sweep;
-use crate::store::run_folder::RunState;
+use super::sweep::{GridRun, Sweep};
+use crate::store::run_folder::Status;
 use std::collections::HashMap;
 
 /// Episodes of its own after which a run's rate is preferred to other tasks' runs.
@@ -19,11 +19,26 @@ pub struct RunProgress {
     pub task: String,
     pub variant: String,
     pub episodes: u64,
-    /// Done with every episode (as `Sweep::is_finished`).
+    /// Done with every episode ([`Sweep::finished_by`]).
     pub finished: bool,
     /// Episodes trained and the wall seconds they took (0 and 0 for a new run).
     pub episode: u64,
     pub wall_seconds: f64,
+}
+
+impl RunProgress {
+    /// Run `r` as its status file `status` (already read) has it.
+    pub fn of(r: &GridRun, status: Option<&Status>) -> RunProgress {
+        RunProgress {
+            index: r.index,
+            task: r.spec.task.clone(),
+            variant: r.spec.variant.clone(),
+            episodes: r.spec.episodes,
+            finished: Sweep::finished_by(r, status),
+            episode: status.map_or(0, |s| s.episode),
+            wall_seconds: status.map_or(0.0, |s| s.wall_seconds),
+        }
+    }
 }
 
 /// Every run of `sweep`, its status file read once.
@@ -31,20 +46,7 @@ pub fn progress_of(sweep: &Sweep) -> Vec<RunProgress> {
     sweep
         .runs
         .iter()
-        .map(|r| {
-            let s = Sweep::run_state(r);
-            let episode = s.as_ref().map_or(0, |s| s.episode);
-            RunProgress {
-                index: r.index,
-                task: r.spec.task.clone(),
-                variant: r.spec.variant.clone(),
-                episodes: r.spec.episodes,
-                finished: s.as_ref().is_some_and(|s| s.state == RunState::Done)
-                    && episode >= r.spec.episodes,
-                episode,
-                wall_seconds: s.as_ref().map_or(0.0, |s| s.wall_seconds),
-            }
-        })
+        .map(|r| RunProgress::of(r, Sweep::run_state(r).as_ref()))
         .collect()
 }
 
@@ -114,11 +116,6 @@ pub fn remaining_of(runs: &[RunProgress], skip: impl Fn(usize) -> bool) -> Remai
         }
     }
     out
-}
-
-/// [`remaining_of`] every unfinished run of `sweep`.
-pub fn remaining(sweep: &Sweep) -> Remaining {
-    remaining_of(&progress_of(sweep), |_| false)
 }
 
 impl Remaining {

@@ -2,7 +2,7 @@
 //! queues runs with a scheduler (Slurm) hands in a [`Queue`], its word on each run's latest
 //! task, and the table gains its task id and scheduler columns.
 
-use super::remaining::remaining;
+use super::remaining::{remaining_of, RunProgress};
 use super::sweep::{GridRun, Sweep};
 use crate::store::lock::{self, LockInfo};
 use crate::store::run_folder::{RunDir, RunState, Status};
@@ -95,9 +95,11 @@ fn folder_table(sweep: &Sweep) -> String {
     );
     let mut counts = BTreeMap::new();
     let mut cpu = Vec::new();
+    let mut progress = Vec::new();
     for r in &sweep.runs {
         let s = Sweep::run_state(r);
         cpu.extend(s.as_ref().and_then(|s| s.cpu_seconds));
+        progress.push(RunProgress::of(r, s.as_ref()));
         let state = state_name(&s);
         *counts.entry(state.clone()).or_insert(0usize) += 1;
         out.push_str(&format!(
@@ -126,7 +128,7 @@ fn folder_table(sweep: &Sweep) -> String {
         summary(&counts),
         cpu_total(&cpu)
     ));
-    out.push_str(&remaining(sweep).status_line());
+    out.push_str(&remaining_of(&progress, |_| false).status_line());
     out + &run_notes(sweep)
 }
 
@@ -155,10 +157,12 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
     let mut orphans = Vec::new();
     let mut notes = Vec::new();
     let mut cpu = Vec::new();
+    let mut progress = Vec::new();
     for r in &sweep.runs {
         let s = Sweep::run_state(r);
         cpu.extend(s.as_ref().and_then(|s| s.cpu_seconds));
-        let finished = Sweep::is_finished(r);
+        let finished = Sweep::finished_by(r, s.as_ref());
+        progress.push(RunProgress::of(r, s.as_ref()));
         let state = state_name(&s);
         *folder_counts.entry(state.clone()).or_insert(0) += 1;
         let task = queue.tasks.get(&r.index);
@@ -222,7 +226,7 @@ fn queue_table(sweep: &Sweep, queue: &Queue) -> String {
             queue.resubmit
         ));
     }
-    out.push_str(&remaining(sweep).status_line());
+    out.push_str(&remaining_of(&progress, |_| false).status_line());
     for n in notes {
         out.push_str(&n);
         out.push('\n');

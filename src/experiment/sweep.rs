@@ -292,8 +292,13 @@ impl Sweep {
     }
 
     pub fn is_finished(r: &GridRun) -> bool {
-        Sweep::run_state(r)
-            .is_some_and(|s| s.state == RunState::Done && s.episode >= r.spec.episodes)
+        Sweep::finished_by(r, Sweep::run_state(r).as_ref())
+    }
+
+    /// Whether `status` (the run's status file, already read) says `r` is done with every
+    /// episode.
+    pub fn finished_by(r: &GridRun, status: Option<&Status>) -> bool {
+        status.is_some_and(|s| s.state == RunState::Done && s.episode >= r.spec.episodes)
     }
 }
 
