@@ -17,7 +17,7 @@ from stable_baselines3.common.buffers import DictRolloutBuffer
 from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper, VecNormalize
 
-from panda_rl import _core
+from panda_rl import _core, sb3_replay
 from panda_rl.env import TRAIN_STREAM, PandaGoalEnv
 
 ACTIVATIONS = {
@@ -204,7 +204,7 @@ class Trainer:
             buf.keep_once = buf.pos > 0
             self.ppo_steps = state["ppo_steps"]
         else:
-            model.replay_buffer = pickle.loads(state["replay"])
+            model.replay_buffer = sb3_replay.unpack(state["replay"])
             if isinstance(model.replay_buffer, HerReplayBuffer):
                 model.replay_buffer.set_env(model.get_env())
         if self.vecnorm is not None:
@@ -239,7 +239,7 @@ class Trainer:
         if self.algo == "ppo":
             state["rollout"] = {k: getattr(m.rollout_buffer, k) for k in ROLLOUT_FIELDS}
         else:
-            state["replay"] = pickle.dumps(m.replay_buffer)
+            state["replay"] = sb3_replay.pack(m.replay_buffer)
         out = self.start["state_out"]
         with open(out + ".part", "wb") as f:
             pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)

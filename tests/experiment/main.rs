@@ -12,6 +12,7 @@ mod report_stats;
 mod run_folder;
 mod run_loop;
 mod sb3;
+mod sb3_resume;
 mod shipped_configs;
 mod slurm;
 mod slurm_cli;

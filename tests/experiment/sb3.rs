@@ -212,17 +212,17 @@ fn the_key_table_is_the_installed_sb3s() {
     }
 }
 
-fn episodes_of(csv: &Path) -> Vec<u64> {
+pub(crate) fn episodes_of(csv: &Path) -> Vec<u64> {
     let (_, rows) = panda_rl::store::csv::read_csv(csv).unwrap();
     rows.iter().map(|r| r[0].parse().unwrap()).collect()
 }
 
-fn sessions(run: &Path) -> Vec<Session> {
+pub(crate) fn sessions(run: &Path) -> Vec<Session> {
     serde_json::from_slice(&std::fs::read(run.join("versions.json")).unwrap()).unwrap()
 }
 
 /// The folder holds a finished run of `episodes` episodes, every row once.
-fn assert_finished(run: &Path, episodes: u64, every: u64) {
+pub(crate) fn assert_finished(run: &Path, episodes: u64, every: u64) {
     let s = Status::read(&run.join("status.json")).unwrap();
     assert_eq!(
         (s.state, s.episode),
