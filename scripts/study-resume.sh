@@ -35,7 +35,7 @@ study=$1
 case "$study" in
   long_her) commit=663a941 ;;
   update_ratio) commit=663a941 ;;
-  upper_row) commit=75684e0 ;;
+  upper_row) commit=3eaa3c1 ;;
   *) echo "study-resume: unknown study '$study' (known: long_her, upper_row, update_ratio)" >&2; exit 2 ;;
 esac
 if ! grep -qs "$commit" "$repo/results/$study/PLAN.md" "$repo/results/$study/README.md"; then
