@@ -641,7 +641,7 @@ def precision(st):
 
 
 def long_her(st):
-    print("== long_her (partial: the finished runs committed so far) ==")
+    print("== long_her (issue 34, study 1) ==")
     summary_table(st)
     wall_hours(st)
 
