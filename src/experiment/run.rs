@@ -156,6 +156,7 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     let rd = RunDir::new(dir);
     let spec = RunSpec::load(&rd.spec())?;
     let lock = RunLock::acquire(&rd.root, &rd.lock())?;
+    crate::store::run_folder::clean_up_after_kills(&rd);
     // A run that cannot open (corrupt checkpoint, changed MJCF, ...) leaves every file as it
     // was, status.json included: the error goes to stderr (train.log under a sweep).
     let mut run = open(spec, rd, opts.restart)?;

@@ -467,3 +467,40 @@ fn an_old_format_lock_is_judged_by_its_age() {
         }
     }
 }
+
+#[test]
+fn a_resume_removes_what_killed_checkpoint_writes_left_and_a_busy_run_does_not() {
+    let d = scratch("stale_temps");
+    write(&d.join("run.yaml"), &spec(10));
+    until(&d, 5);
+    let leftovers = [
+        "checkpoint.bin.other-node.4242.tmp",
+        "checkpoint.none.vm.17.tmp",
+        "checkpoint.sb3.tmp.part",
+        "checkpoint.sb3.resume.tmp",
+    ];
+    for name in leftovers {
+        write(&d.join(name), "partial bytes");
+    }
+    write(&d.join("notes.tmp"), "a researcher's file");
+    // Held by a live process elsewhere: the run is busy, and nothing is removed.
+    let boot = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").unwrap();
+    write(
+        &d.join("train.lock"),
+        &lock_json("other-node", boot.trim(), 1234, now()),
+    );
+    let (code, err) = train_err(&d);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(leftovers.iter().all(|n| d.join(n).exists()));
+    std::fs::remove_file(d.join("train.lock")).unwrap();
+    // The next trainer takes the lock and removes them, and nothing else: it resumes from
+    // the checkpoint of episode 5.
+    until(&d, 6);
+    for name in leftovers {
+        assert!(!d.join(name).exists(), "{name} left behind");
+    }
+    assert!(d.join("notes.tmp").exists());
+    let sessions: Vec<Session> =
+        serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
+    assert_eq!(sessions.last().unwrap().from_episode, 5);
+}

@@ -124,6 +124,7 @@ pub fn train(dir: &Path, opts: &TrainOptions) -> Result<Outcome> {
     // `ready` line tells its versions, and a trainer that cannot start names the fix.
     require_python()?;
     let lock = RunLock::acquire(&rd.root, &rd.lock())?;
+    crate::store::run_folder::clean_up_after_kills(&rd);
     let (mut run, resume) = open(spec, rd, lock, opts.restart)?;
     let result = run.supervise(resume.as_deref(), opts);
     if let Some(p) = resume {
