@@ -65,24 +65,19 @@ impl RunDir {
     /// Removes what killed writes left behind: `checkpoint.*.tmp` and `checkpoint.*.part`
     /// (`checkpoint.bin.<host>.<pid>.tmp`, the SB3 trainer's state files), never
     /// `checkpoint.bin` or `checkpoint.none`. Only the lock's holder writes these, so call it
-    /// holding the lock. Returns the names it removed.
-    pub fn remove_stale_temps(&self) -> std::io::Result<Vec<String>> {
-        let mut removed = Vec::new();
-        for entry in std::fs::read_dir(&self.root)? {
-            let name = entry?.file_name().to_string_lossy().into_owned();
+    /// holding the lock.
+    pub fn remove_stale_temps(&self) -> Result<()> {
+        let listing = || format!("cannot list {}", self.root.display());
+        for entry in std::fs::read_dir(&self.root).with_context(listing)? {
+            let entry = entry.with_context(listing)?;
+            let name = entry.file_name().to_string_lossy().into_owned();
             let temp = name.starts_with("checkpoint.")
                 && (name.ends_with(".tmp") || name.ends_with(".part"));
-            if !temp {
-                continue;
-            }
-            match std::fs::remove_file(self.root.join(&name)) {
-                Ok(()) => removed.push(name),
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(e) => return Err(e),
+            if temp {
+                super::files::remove_if_present(&entry.path())?;
             }
         }
-        removed.sort();
-        Ok(removed)
+        Ok(())
     }
 }
 
@@ -91,7 +86,7 @@ impl RunDir {
 pub fn clean_up_after_kills(rd: &RunDir) {
     if let Err(e) = rd.remove_stale_temps() {
         eprintln!(
-            "warning: cannot remove leftover temporary files in {}: {e}",
+            "warning: cannot remove leftover temporary files in {}: {e:#}",
             rd.root.display()
         );
     }
