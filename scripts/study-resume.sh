@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Starts or resumes one of issue 34's long studies on this machine with the binary its plan
-# fixes, in the background (niced, OPENBLAS_CORETYPE=Haswell, --detach), so that a new session
+# fixes, in the background (niced, with the study's OpenBLAS core, --detach), so that a new session
 # or a new machine picks a study up with one command:
 #   scripts/study-resume.sh [--dry-run] [--jobs N] long_her|upper_row|update_ratio
 # - The binary: <root>/study-bin/runner-<commit> with <root>/study-bin/mjcf-<commit> if both
@@ -42,6 +42,19 @@ if ! grep -qs "$commit" "$repo/results/$study/PLAN.md" "$repo/results/$study/REA
   echo "study-resume: results/$study/ does not name commit $commit: this script and the plan disagree" >&2
   exit 1
 fi
+# Each study's OpenBLAS core, as its PLAN.md states it. long_her and update_ratio: Haswell on
+# every machine (their free checks compare bytes with Haswell runs). upper_row, from its dated
+# change of 2026-12-25: SkylakeX where the CPU has AVX-512 (1.5-1.8x the products of Haswell's
+# kernels on the Zen 5), Haswell on the AVX2-only machines; each session's core is in the run's
+# versions.json.
+avx512() {
+  local f
+  for f in avx512f avx512cd avx512bw avx512dq avx512vl; do
+    grep -m1 '^flags' /proc/cpuinfo | grep -qw "$f" || return 1
+  done
+}
+core=Haswell
+if [[ "$study" == upper_row ]] && avx512; then core=SkylakeX; fi
 config="configs/$study.yaml"
 out="$root/runs/$study"
 say() { echo "study-resume: $*"; }
@@ -87,5 +100,5 @@ if [[ ! -d "$out" ]]; then
     run mkdir -p "$out"
   fi
 fi
-say "starting $study: $config into $out, $jobs at a time"
-run env OPENBLAS_CORETYPE=Haswell "${mjcf_env[@]}" nice -n 19 "$bin" sweep "$config" --out "$out" --jobs "$jobs" --detach
+say "starting $study: $config into $out, $jobs at a time, OPENBLAS_CORETYPE=$core"
+run env OPENBLAS_CORETYPE="$core" "${mjcf_env[@]}" nice -n 19 "$bin" sweep "$config" --out "$out" --jobs "$jobs" --detach

@@ -35,6 +35,11 @@ enum Command {
 
 fn main() -> ExitCode {
     use clap::{CommandFactory, FromArgMatches};
+    // Before anything loads a product: a core this CPU cannot run stops there with SIGILL.
+    if let Err(e) = system::check_blas_core() {
+        eprintln!("error: {e}");
+        return ExitCode::from(2);
+    }
     system::pin_blas_threads();
     // The long version text costs two `dpkg-query` calls: clap gets it only when it is about to
     // print it (`-V`, `--version`, in any spelling clap accepts), and parses again with it.

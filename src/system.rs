@@ -176,20 +176,113 @@ pub const BLAS_CORE_VAR: &str = "OPENBLAS_CORETYPE";
 
 /// "blas core NAME" as this process's environment forced it ("auto" when OpenBLAS picks).
 pub fn blas_core() -> String {
-    std::env::var(BLAS_CORE_VAR).unwrap_or_else(|_| "auto".into())
+    match std::env::var(BLAS_CORE_VAR) {
+        Ok(v) if !v.is_empty() => v,
+        _ => "auto".into(),
+    }
+}
+
+/// The x86-64 cores Debian 12's OpenBLAS 0.3.21 can be forced to (`OPENBLAS_CORETYPE`, any
+/// case), each with the CPU flags its kernels use beyond SSE3, as `/proc/cpuinfo` names them.
+/// OpenBLAS switches to a forced core without checking the CPU, and on a name it does not
+/// know (Cooperlake and SapphireRapids among them) it picks a core itself.
+pub const BLAS_CORES: &[(&str, &[&str])] = &[
+    ("Katmai", &[]),
+    ("Coppermine", &[]),
+    ("Northwood", &[]),
+    ("Prescott", &[]),
+    ("Banias", &[]),
+    ("Atom", &["ssse3"]),
+    ("Core2", &["ssse3"]),
+    ("Penryn", &["sse4_1"]),
+    ("Dunnington", &["sse4_1"]),
+    ("Nehalem", &["sse4_2"]),
+    ("Athlon", &[]),
+    ("Opteron", &[]),
+    ("Opteron_SSE3", &[]),
+    ("Barcelona", &["sse4a"]),
+    ("Nano", &["ssse3"]),
+    ("Sandybridge", &["avx"]),
+    ("Bobcat", &["ssse3", "sse4a"]),
+    ("Bulldozer", &["avx", "fma4"]),
+    ("Piledriver", &["avx", "fma4", "fma"]),
+    ("Steamroller", &["avx", "fma4", "fma"]),
+    ("Excavator", &["avx2", "fma4", "fma"]),
+    ("Haswell", &["avx2", "fma"]),
+    ("Zen", &["avx2", "fma"]),
+    (
+        "SkylakeX",
+        &[
+            "avx2", "fma", "avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl",
+        ],
+    ),
+];
+
+/// Whether OpenBLAS can run `core` (a value of `OPENBLAS_CORETYPE`) on a CPU with `flags`:
+/// an error names what is wrong. Empty means unset.
+pub fn check_blas_core_on(core: &str, flags: &[&str]) -> Result<(), String> {
+    if core.is_empty() {
+        return Ok(());
+    }
+    let Some((name, needs)) = BLAS_CORES
+        .iter()
+        .find(|(name, _)| name.eq_ignore_ascii_case(core))
+    else {
+        let known: Vec<&str> = BLAS_CORES.iter().map(|(n, _)| *n).collect();
+        return Err(format!(
+            "{BLAS_CORE_VAR}={core} is not a core OpenBLAS 0.3.21 can be forced to: it would pick \
+             one itself while the run recorded '{core}'. Known: {}; or unset it to let OpenBLAS \
+             pick",
+            known.join(", ")
+        ));
+    };
+    let missing: Vec<&str> = needs
+        .iter()
+        .copied()
+        .filter(|f| !flags.contains(f))
+        .collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    Err(format!(
+        "{BLAS_CORE_VAR}={core}: OpenBLAS's {name} kernels need the CPU features {}, which this \
+         CPU lacks (no {} in /proc/cpuinfo): they would stop at the first matrix product with \
+         an illegal instruction. Force a core this CPU has (Haswell needs avx2 and fma) or unset \
+         {BLAS_CORE_VAR}",
+        needs.join(", "),
+        missing.join(", ")
+    ))
+}
+
+/// [`check_blas_core_on`] for this process's `OPENBLAS_CORETYPE` and this CPU (x86-64 only).
+pub fn check_blas_core() -> Result<(), String> {
+    let Ok(core) = std::env::var(BLAS_CORE_VAR) else {
+        return Ok(());
+    };
+    if !cfg!(target_arch = "x86_64") {
+        return Ok(());
+    }
+    let flags = cpu_flags();
+    check_blas_core_on(&core, &flags.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// The first CPU's flags from `/proc/cpuinfo` (empty where it cannot be read).
+pub fn cpu_flags() -> Vec<String> {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    cpuinfo
+        .lines()
+        .find(|l| l.starts_with("flags"))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, f)| f.split_whitespace().map(str::to_string).collect())
+        .unwrap_or_default()
 }
 
 /// The CPU's bf16 matrix support LibTorch's oneDNN can use: "AMX-BF16", "AVX512-BF16" or
 /// "none (emulated)".
 pub fn bf16_hardware() -> &'static str {
-    #[cfg(target_arch = "x86_64")]
-    {
-        let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-        let flags = cpuinfo
-            .lines()
-            .find(|l| l.starts_with("flags"))
-            .unwrap_or_default();
-        let has = |f: &str| flags.split_whitespace().any(|x| x == f);
+    if cfg!(target_arch = "x86_64") {
+        let flags = cpu_flags();
+        let has = |f: &str| flags.iter().any(|x| x == f);
         if has("amx_bf16") {
             return "AMX-BF16";
         }
@@ -266,6 +359,64 @@ mod tests {
         assert!(torch.starts_with("1.13."), "{torch}");
         if std::path::Path::new("/var/lib/dpkg/status").exists() {
             assert!(torch.contains("(Debian libtorch1.13 1.13.1"), "{torch}");
+        }
+    }
+}
+
+#[cfg(test)]
+mod blas_core_tests {
+    use super::*;
+
+    const ZEN5: &[&str] = &[
+        "sse4_2", "avx", "avx2", "fma", "avx512f", "avx512cd", "avx512bw", "avx512dq", "avx512vl",
+    ];
+    const EPYC_AVX2: &[&str] = &["sse4_2", "avx", "avx2", "fma"];
+
+    #[test]
+    fn a_forced_core_must_be_one_openblas_knows_and_this_cpu_runs() {
+        for ok in [
+            "",
+            "Haswell",
+            "haswell",
+            "ZEN",
+            "SkylakeX",
+            "skylakex",
+            "Sandybridge",
+        ] {
+            assert_eq!(check_blas_core_on(ok, ZEN5), Ok(()), "{ok}");
+        }
+        assert_eq!(check_blas_core_on("Haswell", EPYC_AVX2), Ok(()));
+        let e = check_blas_core_on("SkylakeX", EPYC_AVX2).unwrap_err();
+        assert!(e.starts_with("OPENBLAS_CORETYPE=SkylakeX: "), "{e}");
+        assert!(
+            e.contains("(no avx512f, avx512cd, avx512bw, avx512dq, avx512vl in /proc/cpuinfo)"),
+            "{e}"
+        );
+        assert!(e.contains("illegal instruction"), "{e}");
+        // One missing flag is enough, and it is the one named.
+        let no_vl: Vec<&str> = ZEN5.iter().copied().filter(|f| *f != "avx512vl").collect();
+        let e = check_blas_core_on("SkylakeX", &no_vl).unwrap_err();
+        assert!(e.contains("(no avx512vl in"), "{e}");
+        assert!(check_blas_core_on("Piledriver", ZEN5)
+            .unwrap_err()
+            .contains("(no fma4 in"));
+        for unknown in ["Cooperlake", "SapphireRapids", "Skylake", "Haswell "] {
+            let e = check_blas_core_on(unknown, ZEN5).unwrap_err();
+            assert!(
+                e.starts_with(&format!("OPENBLAS_CORETYPE={unknown} is not a core")),
+                "{e}"
+            );
+            assert!(e.contains("Known: Katmai, "), "{e}");
+            assert!(e.contains(", Haswell, Zen, SkylakeX;"), "{e}");
+        }
+    }
+
+    #[test]
+    fn this_cpu_flags_are_read() {
+        let flags = cpu_flags();
+        if cfg!(target_arch = "x86_64") && std::path::Path::new("/proc/cpuinfo").exists() {
+            assert!(flags.iter().any(|f| f == "sse2"), "{flags:?}");
+            assert!(!flags.iter().any(|f| f.contains(':')), "{flags:?}");
         }
     }
 }

@@ -2,6 +2,7 @@
 
 pub mod agent;
 pub mod baselines;
+pub mod blas;
 pub mod buffer;
 pub mod env;
 pub mod study;

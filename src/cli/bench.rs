@@ -1,4 +1,4 @@
-//! `runner bench agent|env|buffer`: speed measurements, reported as ratios measured in one run.
+//! `runner bench agent|blas|env|buffer`: speed measurements, reported as ratios measured in one run.
 
 use crate::{bench, env};
 use std::process::ExitCode;
@@ -40,6 +40,15 @@ enum BenchTarget {
         /// episode's time split into env, acting, sampling and updates.
         #[arg(long)]
         study_sizes: bool,
+    },
+    /// The OpenBLAS core this process runs on (forced by OPENBLAS_CORETYPE or picked by
+    /// OpenBLAS), its f32 matmul rate, and its products at the learners' shapes checked against
+    /// an f64 reference (fails outside the bound of a correct f32 product).
+    /// scripts/bench-blas-cores.sh compares the cores this CPU can run.
+    Blas {
+        /// Minimum seconds for the rate.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
     },
     /// Env steps/s against the raw mj_step substeps/s of the same episode (the env's overhead).
     Env {
@@ -93,6 +102,9 @@ impl BenchCommand {
                 sb3_steps_per_second,
                 study_sizes,
             ),
+            BenchTarget::Blas { seconds } => {
+                bench::blas::run(seconds, &mut std::io::stdout()).map(|()| ExitCode::SUCCESS)
+            }
             BenchTarget::Env {
                 resets: Some(n),
                 tasks,

@@ -11,6 +11,7 @@ mod proofs_support;
 
 mod baselines_bench;
 mod baselines_math;
+mod blas_bench;
 mod cqn;
 mod cqn_bench;
 mod cqn_config;
