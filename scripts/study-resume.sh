@@ -11,7 +11,8 @@
 # - The runs: <root>/runs/<study>; if missing, seeded from results/<study> (the published runs),
 #   so that finished runs are skipped and unfinished ones start over, as the resume rule says.
 # - Nothing starts when a sweep on that folder is already running.
-# <root> is $STUDY_ROOT, default /work. --dry-run prints what it would do and does nothing.
+# <root> is $STUDY_ROOT, default /work; $STUDY_CPUINFO (default /proc/cpuinfo) is read for the
+# CPU's flags. --dry-run prints what it would do and does nothing.
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$repo"
@@ -50,7 +51,7 @@ fi
 avx512() {
   local f
   for f in avx512f avx512cd avx512bw avx512dq avx512vl; do
-    grep -m1 '^flags' /proc/cpuinfo | grep -qw "$f" || return 1
+    grep -m1 '^flags' "${STUDY_CPUINFO:-/proc/cpuinfo}" | grep -qw "$f" || return 1
   done
 }
 core=Haswell

@@ -12,9 +12,14 @@ const REPO: &str = env!("CARGO_MANIFEST_DIR");
 /// A stand-in `runner-663a941` under `root/study-bin` that says `git <version>` and writes its
 /// arguments and two environment variables to `root/called`.
 fn stand_in(root: &Path, version: &str) {
+    stand_in_for(root, "663a941", version);
+}
+
+/// [`stand_in`] named for `commit`.
+fn stand_in_for(root: &Path, commit: &str, version: &str) {
     let bin = root.join("study-bin");
-    std::fs::create_dir_all(bin.join("mjcf-663a941")).unwrap();
-    let path = bin.join("runner-663a941");
+    std::fs::create_dir_all(bin.join(format!("mjcf-{commit}"))).unwrap();
+    let path = bin.join(format!("runner-{commit}"));
     std::fs::write(
         &path,
         format!(
@@ -77,4 +82,44 @@ fn a_binary_of_another_commit_and_unknown_studies_are_refused() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2));
     assert!(err.contains("unknown study 'cpu_study' (known: long_her, upper_row, update_ratio)"));
+}
+
+/// upper_row runs on OpenBLAS's SkylakeX kernels where the CPU has all five AVX-512 flags they
+/// need, on Haswell's elsewhere; long_her stays on Haswell on either CPU.
+#[test]
+fn upper_row_takes_skylakex_only_where_the_cpu_has_avx512() {
+    let avx2 = "flags\t\t: fpu sse2 avx avx2 fma\n";
+    let avx512 = "flags\t\t: fpu sse2 avx avx2 fma avx512f avx512dq avx512cd avx512bw avx512vl\n";
+    let no_vl = "flags\t\t: fpu sse2 avx avx2 fma avx512f avx512dq avx512cd avx512bw\n";
+    for (name, flags, study, core) in [
+        ("avx512", avx512, "upper_row", "SkylakeX"),
+        ("avx2", avx2, "upper_row", "Haswell"),
+        ("no_vl", no_vl, "upper_row", "Haswell"),
+        ("avx512_long_her", avx512, "long_her", "Haswell"),
+    ] {
+        let root = scratch(&format!("study_resume_core_{name}"));
+        stand_in_for(&root, "3eaa3c1", "3eaa3c131762");
+        stand_in_for(&root, "663a941", "663a94118917");
+        let cpuinfo = root.join("cpuinfo");
+        std::fs::write(&cpuinfo, format!("processor\t: 0\n{flags}")).unwrap();
+        let out = Command::new(Path::new(REPO).join("scripts/study-resume.sh"))
+            .arg(study)
+            .env("STUDY_ROOT", &root)
+            .env("STUDY_CPUINFO", &cpuinfo)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{name}: {out:?}");
+        let called = std::fs::read_to_string(root.join("called")).unwrap();
+        let fields: Vec<&str> = called.trim().split(" | ").collect();
+        assert!(
+            fields[0].starts_with(&format!("sweep configs/{study}.yaml --out ")),
+            "{name}: {called}"
+        );
+        assert_eq!(fields[1], core, "{name}: {called}");
+        let said = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            said.contains(&format!(", OPENBLAS_CORETYPE={core}\n")),
+            "{name}: {said}"
+        );
+    }
 }
