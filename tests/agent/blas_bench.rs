@@ -42,22 +42,24 @@ fn an_unknown_forced_blas_core_stops_before_any_work() {
     }
 }
 
-/// `bench blas` names the core it runs on and finds this machine's products within the bound
-/// of a correct f32 product.
+/// `bench blas` names the core it runs on (the environment's: tests force none) and finds
+/// this machine's products within the bound of a correct f32 product.
 #[test]
 fn bench_blas_checks_the_products_of_the_core_in_use() {
     let o = runner()
         .args(["bench", "blas", "--seconds", "0"])
-        .env("OPENBLAS_CORETYPE", "Haswell")
         .output()
         .unwrap();
     assert!(o.status.success(), "{o:?}");
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     let lines: Vec<&str> = out.lines().collect();
-    assert!(
-        lines[0].starts_with("blas core Haswell (forced by OPENBLAS_CORETYPE); blas threads 1; "),
-        "{out}"
-    );
+    let first = match std::env::var("OPENBLAS_CORETYPE") {
+        Ok(core) if !core.is_empty() => {
+            format!("blas core {core} (forced by OPENBLAS_CORETYPE); blas threads 1; ")
+        }
+        _ => "blas core auto (OpenBLAS picked it; ".to_string(),
+    };
+    assert!(lines[0].starts_with(&first), "{out}");
     assert!(lines[1].starts_with("matmul 256x512 @ 512x4000: "), "{out}");
     assert!(lines[2].starts_with("accuracy: 972 f32 products"), "{out}");
     assert!(lines[2].ends_with(": PASS"), "{out}");
