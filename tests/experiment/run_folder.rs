@@ -504,3 +504,50 @@ fn a_resume_removes_what_killed_checkpoint_writes_left_and_a_busy_run_does_not()
         serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
     assert_eq!(sessions.last().unwrap().from_episode, 5);
 }
+
+/// A run resumed under another OpenBLAS core than its last session's (a machine of another
+/// kind) warns, naming the change, and versions.json records both sessions' cores. Haswell
+/// and Zen run the same kernels: only the recorded name differs.
+#[test]
+fn a_resume_under_another_blas_core_warns_and_records_both() {
+    let d = scratch("resume_other_blas_core");
+    write(&d.join("run.yaml"), &spec(10));
+    let train = |core: &str, args: &[&str]| {
+        let out = runner()
+            .args(["train", "--quiet"])
+            .args(args)
+            .arg(&d)
+            .env("OPENBLAS_CORETYPE", core)
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let (code, err) = train("Haswell", &["--until", "5"]);
+    assert_eq!(code, Some(3), "{err}");
+    assert!(!err.contains("warning: resuming"), "{err}");
+    let (code, err) = train("Zen", &[]);
+    assert_eq!(code, Some(0), "{err}");
+    let warning = err
+        .lines()
+        .find(|l| l.starts_with("warning: resuming "))
+        .unwrap_or_else(|| panic!("no warning: {err}"));
+    assert!(
+        warning.contains("blas core Haswell' -> '") && warning.contains("blas core Zen'"),
+        "{warning}"
+    );
+    assert!(
+        !warning.contains("git '"),
+        "only the core changed: {warning}"
+    );
+    let sessions: Vec<Session> =
+        serde_json::from_slice(&std::fs::read(d.join("versions.json")).unwrap()).unwrap();
+    let cores: Vec<(u64, bool)> = sessions
+        .iter()
+        .map(|s| (s.from_episode, s.versions.cpu.ends_with("blas core Zen")))
+        .collect();
+    assert_eq!(cores, [(0, false), (5, true)]);
+    assert!(sessions[0].versions.cpu.ends_with("blas core Haswell"));
+}
