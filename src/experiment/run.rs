@@ -275,31 +275,10 @@ fn check_same_build(
              rest of the run follows the new ones, so its bytes are not those of a run that \
              never stopped; versions.json records both",
             rd.root.display(),
-            describe_versions_change(&last.versions, versions)
+            versions.changes_from(&last.versions)
         );
     }
     Ok(())
-}
-
-/// "git a -> b; cpu 'x' -> 'y'": each field of `new` that differs from `old`.
-pub fn describe_versions_change(old: &Versions, new: &Versions) -> String {
-    let fields = [
-        ("panda_rl", &old.panda_rl, &new.panda_rl),
-        ("git", &old.git_commit, &new.git_commit),
-        ("MuJoCo", &old.mujoco, &new.mujoco),
-        ("LibTorch", &old.libtorch, &new.libtorch),
-        ("BLAS", &old.blas, &new.blas),
-        ("cpu", &old.cpu, &new.cpu),
-    ];
-    let mut changes: Vec<String> = fields
-        .iter()
-        .filter(|(_, a, b)| a != b)
-        .map(|(name, a, b)| format!("{name} '{a}' -> '{b}'"))
-        .collect();
-    if old.python != new.python {
-        changes.push("the Python side's versions".into());
-    }
-    changes.join("; ")
 }
 
 /// The loop state and learner of the checkpoint; the logs cut back to it.

@@ -265,3 +265,26 @@ pub struct Versions {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub python: Option<std::collections::BTreeMap<String, String>>,
 }
+
+impl Versions {
+    /// "git 'a' -> 'b'; cpu 'x' -> 'y'": each field that differs from `old`'s.
+    pub fn changes_from(&self, old: &Versions) -> String {
+        let fields = [
+            ("panda_rl", &old.panda_rl, &self.panda_rl),
+            ("git", &old.git_commit, &self.git_commit),
+            ("MuJoCo", &old.mujoco, &self.mujoco),
+            ("LibTorch", &old.libtorch, &self.libtorch),
+            ("BLAS", &old.blas, &self.blas),
+            ("cpu", &old.cpu, &self.cpu),
+        ];
+        let mut changes: Vec<String> = fields
+            .iter()
+            .filter(|(_, a, b)| a != b)
+            .map(|(name, a, b)| format!("{name} '{a}' -> '{b}'"))
+            .collect();
+        if old.python != self.python {
+            changes.push("the Python side's versions".into());
+        }
+        changes.join("; ")
+    }
+}
