@@ -10,6 +10,8 @@
 # The cores round differently, so a study's bytes depend on its core: a study pins one
 # (scripts/study-resume.sh, versions.json records it).
 set -euo pipefail
+# A failing bench inside $(figures ...) must stop the script, not leave a figure out.
+shopt -s inherit_errexit
 cd "$(dirname "$0")/.."
 rounds=${1:-3}
 [[ "$rounds" =~ ^[1-9][0-9]*$ ]] || { echo "bench-blas-cores: ROUNDS must be a positive count" >&2; exit 2; }
@@ -33,19 +35,24 @@ figures() {
   local core=$1 round=$2 tag="$out/${core}_$round"
   OPENBLAS_CORETYPE=$core "$runner" bench blas --seconds 2 >"$tag.blas.txt"
   OPENBLAS_CORETYPE=$core "$runner" bench agent all --study-sizes --seconds 1 >"$tag.agent.txt"
+  grep -q ': PASS$' "$tag.blas.txt" || { echo "bench-blas-cores: $core's products failed the accuracy check: $tag.blas.txt" >&2; exit 1; }
   local rate
   rate=$(sed -n 's/^matmul .*, \([0-9.]*\) GFLOP\/s$/\1/p' "$tag.blas.txt")
-  printf 'matmul_GFLOP/s %s' "$rate"
-  # "<learner> (...): gradient step ..." then "  training episode ...: 0.229 s = ...".
-  awk '/^[a-z_0-9]+ \(.*\): gradient step/ {l=$1} /training episode/ {for (i=1;i<=NF;i++) if ($i ~ /^s$/ && $(i-1) ~ /^[0-9.]+$/ && $(i-2) ~ /:$/) {printf " %s_episode_s %s", l, $(i-1); break}}' "$tag.agent.txt"
+  [[ -n "$rate" ]] || { echo "bench-blas-cores: no matmul rate in $tag.blas.txt" >&2; exit 1; }
+  local episodes
+  episodes=$(awk '/^[a-z_0-9]+ \(.*\): gradient step/ {l=$1} /training episode/ {for (i=1;i<=NF;i++) if ($i ~ /^s$/ && $(i-1) ~ /^[0-9.]+$/ && $(i-2) ~ /:$/) {printf " %s_episode_s %s", l, $(i-1); n++; break}} END {if (n != 5) exit 1}' "$tag.agent.txt") ||
+    { echo "bench-blas-cores: not 5 learners' training episodes in $tag.agent.txt" >&2; exit 1; }
+  printf 'matmul_GFLOP/s %s%s' "$rate" "$episodes"
   if [[ -n "$sb3" ]]; then
-    local l
+    local l v
     for l in td3 sac; do
+      rm -f "$tag.sb3_$l.json"
       OPENBLAS_CORETYPE=$core "$sb3" scripts/bench_sb3.py "$l" --seconds 2 --json "$tag.sb3_$l.json" >/dev/null
-      printf ' sb3_%s_steps/s %s' "$l" "$("$sb3" -c 'import json,sys; print(round(json.load(open(sys.argv[1]))["results"][0]["steps_per_second"], 1))' "$tag.sb3_$l.json")"
+      v=$("$sb3" -c 'import json,sys; print(round(json.load(open(sys.argv[1]))["results"][0]["steps_per_second"], 1))' "$tag.sb3_$l.json")
+      [[ -n "$v" ]] || { echo "bench-blas-cores: no SB3 $l figure in $tag.sb3_$l.json" >&2; exit 1; }
+      printf ' sb3_%s_steps/s %s' "$l" "$v"
     done
   fi
-  grep -q ': PASS$' "$tag.blas.txt" || { echo; echo "bench-blas-cores: $core's products failed the accuracy check: $tag.blas.txt" >&2; exit 1; }
   echo
 }
 

@@ -174,30 +174,31 @@ pub fn cpu_paths() -> String {
 /// this CPU has; they round differently, so it changes a run's bytes.
 pub const BLAS_CORE_VAR: &str = "OPENBLAS_CORETYPE";
 
-/// "blas core NAME" as this process's environment forced it ("auto" when OpenBLAS picks).
+/// "blas core NAME" as this process's environment forced it ("auto" when OpenBLAS picks), in
+/// [`BLAS_CORES`]' spelling whatever the case it was given in.
 pub fn blas_core() -> String {
     match std::env::var(BLAS_CORE_VAR) {
-        Ok(v) if !v.is_empty() => v,
+        Ok(v) if !v.is_empty() => BLAS_CORES
+            .iter()
+            .find(|(name, _)| name.eq_ignore_ascii_case(&v))
+            .map_or(v, |(name, _)| (*name).to_string()),
         _ => "auto".into(),
     }
 }
 
-/// The x86-64 cores Debian 12's OpenBLAS 0.3.21 can be forced to (`OPENBLAS_CORETYPE`, any
-/// case), each with the CPU flags its kernels use beyond SSE3, as `/proc/cpuinfo` names them.
-/// OpenBLAS switches to a forced core without checking the CPU, and on a name it does not
-/// know (Cooperlake and SapphireRapids among them) it picks a core itself.
+/// The x86-64 cores Debian 12's OpenBLAS 0.3.21 runs when forced to them by name
+/// (`OPENBLAS_CORETYPE`, any case), each with the CPU flags its kernels use beyond SSE3, as
+/// `/proc/cpuinfo` names them. OpenBLAS switches to a forced core without checking the CPU;
+/// on a name it does not know (Cooperlake and SapphireRapids among them) it picks a core
+/// itself, and the 32-bit names Katmai, Coppermine, Northwood, Banias and Athlon run Prescott's
+/// kernels, so those are left out: the run would record a core it did not run.
 pub const BLAS_CORES: &[(&str, &[&str])] = &[
-    ("Katmai", &[]),
-    ("Coppermine", &[]),
-    ("Northwood", &[]),
     ("Prescott", &[]),
-    ("Banias", &[]),
     ("Atom", &["ssse3"]),
     ("Core2", &["ssse3"]),
     ("Penryn", &["sse4_1"]),
     ("Dunnington", &["sse4_1"]),
     ("Nehalem", &["sse4_2"]),
-    ("Athlon", &[]),
     ("Opteron", &[]),
     ("Opteron_SSE3", &[]),
     ("Barcelona", &["sse4a"]),
@@ -230,12 +231,16 @@ pub fn check_blas_core_on(core: &str, flags: &[&str]) -> Result<(), String> {
     else {
         let known: Vec<&str> = BLAS_CORES.iter().map(|(n, _)| *n).collect();
         return Err(format!(
-            "{BLAS_CORE_VAR}={core} is not a core OpenBLAS 0.3.21 can be forced to: it would pick \
-             one itself while the run recorded '{core}'. Known: {}; or unset it to let OpenBLAS \
+            "{BLAS_CORE_VAR}={core} is not a core OpenBLAS 0.3.21 runs under that name: it would \
+             run another while the run recorded '{core}'. Known: {}; or unset it to let OpenBLAS \
              pick",
             known.join(", ")
         ));
     };
+    if flags.is_empty() {
+        // No flags line to judge by (an unreadable /proc/cpuinfo): OpenBLAS decides.
+        return Ok(());
+    }
     let missing: Vec<&str> = needs
         .iter()
         .copied()
@@ -400,15 +405,25 @@ mod blas_core_tests {
         assert!(check_blas_core_on("Piledriver", ZEN5)
             .unwrap_err()
             .contains("(no fma4 in"));
-        for unknown in ["Cooperlake", "SapphireRapids", "Skylake", "Haswell "] {
+        for unknown in [
+            "Cooperlake",
+            "SapphireRapids",
+            "Skylake",
+            "Haswell ",
+            "Katmai",
+            "athlon",
+        ] {
             let e = check_blas_core_on(unknown, ZEN5).unwrap_err();
             assert!(
                 e.starts_with(&format!("OPENBLAS_CORETYPE={unknown} is not a core")),
                 "{e}"
             );
-            assert!(e.contains("Known: Katmai, "), "{e}");
+            assert!(e.contains("Known: Prescott, Atom, "), "{e}");
             assert!(e.contains(", Haswell, Zen, SkylakeX;"), "{e}");
         }
+        // Without a flags line nothing is refused for features, only for its name.
+        assert_eq!(check_blas_core_on("SkylakeX", &[]), Ok(()));
+        assert!(check_blas_core_on("Bogus", &[]).is_err());
     }
 
     #[test]

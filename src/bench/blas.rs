@@ -23,7 +23,7 @@ pub enum Layout {
     Forward,
     /// d W (the gradient into a layer's input).
     InputGradient,
-    /// d^T h (a weight's gradient).
+    /// d^T h (a weight's gradient: the batch is the inner dimension).
     WeightGradient,
 }
 
@@ -141,7 +141,7 @@ pub fn check_product(
             product_error(&a, &b, None, &out(c), (m, k, n))
         }
         Layout::WeightGradient => {
-            // d is k x m (batch rows first) and the product d^T h.
+            // d is k x m (the batch's k rows first) and the product d^T h.
             let d = transpose(&a, m, k);
             let c = tensor(&d, k, m).tr().mm(&tensor(&b, k, n));
             product_error(&a, &b, None, &out(c), (m, k, n))
@@ -161,9 +161,18 @@ pub fn check_all(rng: &mut Rng) -> (ProductError, Layout, (usize, usize, usize),
     );
     let mut count = 0;
     for &layout in &LAYOUTS {
-        for &m in BATCHES {
-            for &k in WIDTHS {
-                for &n in WIDTHS {
+        for &batch in BATCHES {
+            if layout == Layout::WeightGradient && batch < 8 {
+                // Acting (batch 1 or 2) computes no gradients.
+                continue;
+            }
+            for &w1 in WIDTHS {
+                for &w2 in WIDTHS {
+                    // A weight's gradient sums over the batch: (out x B) @ (B x in).
+                    let (m, k, n) = match layout {
+                        Layout::WeightGradient => (w1, batch, w2),
+                        _ => (batch, w1, w2),
+                    };
                     let e = check_product(rng, layout, (m, k, n));
                     count += 1;
                     // product_error gives no NaN (a NaN entry is infinitely far off).
@@ -205,8 +214,8 @@ pub fn run(seconds: f64, out: &mut impl Write) -> anyhow::Result<()> {
     let verdict = if e.of_bound <= 1.0 { "PASS" } else { "FAIL" };
     writeln!(
         out,
-        "accuracy: {count} f32 products (bias + x W^T, d W, d^T h; batch {BATCHES:?}, widths \
-         {WIDTHS:?}) against an f64 reference: worst error {:.2} u (u = 2^-24) of the entries' \
+        "accuracy: {count} f32 products (bias + x W^T, d W over batch rows, d^T h summed over \
+         the batch; batch {BATCHES:?}, widths {WIDTHS:?}) against an f64 reference: worst error {:.2} u (u = 2^-24) of the entries' \
          |a||b|, {:.4} of the bound k u, at {layout:?} {m}x{k} @ {k}x{n}: {verdict}",
         e.ulps, e.of_bound
     )?;
@@ -262,7 +271,7 @@ mod tests {
     fn this_blas_is_within_the_bound_in_every_layout() {
         let mut rng = stream(1, "bench/blas/test", 0);
         for layout in LAYOUTS {
-            for shape in [(1, 27, 256), (7, 100, 8), (128, 256, 300)] {
+            for shape in [(1, 27, 256), (7, 100, 8), (128, 256, 300), (300, 128, 27)] {
                 let e = check_product(&mut rng, layout, shape);
                 assert!(e.of_bound <= 1.0, "{layout:?} {shape:?}: {e:?}");
             }

@@ -12,7 +12,7 @@ fn an_unknown_forced_blas_core_stops_before_any_work() {
         &d.join("run.yaml"),
         "task: reach_target\nalgorithm: random\nseed: 1\nepisodes: 2\nmax_steps: 3\n",
     );
-    for core in ["Cooperlake", "Skylake"] {
+    for core in ["Cooperlake", "Skylake", "Katmai"] {
         let o = runner()
             .args(["train", "--quiet"])
             .arg(&d)
@@ -28,7 +28,7 @@ fn an_unknown_forced_blas_core_stops_before_any_work() {
         let err = String::from_utf8_lossy(&o.stderr).into_owned();
         assert!(
             err.starts_with(&format!(
-                "error: OPENBLAS_CORETYPE={core} is not a core OpenBLAS 0.3.21 can be forced to"
+                "error: OPENBLAS_CORETYPE={core} is not a core OpenBLAS 0.3.21 runs under that name"
             )),
             "{err}"
         );
@@ -61,6 +61,21 @@ fn bench_blas_checks_the_products_of_the_core_in_use() {
     };
     assert!(lines[0].starts_with(&first), "{out}");
     assert!(lines[1].starts_with("matmul 256x512 @ 512x4000: "), "{out}");
-    assert!(lines[2].starts_with("accuracy: 972 f32 products"), "{out}");
+    assert!(lines[2].starts_with("accuracy: 810 f32 products"), "{out}");
     assert!(lines[2].ends_with(": PASS"), "{out}");
+}
+
+/// A forced core is recorded in OpenBLAS's spelling whatever its case, so that a resume under
+/// another spelling of the same core is not a change.
+#[test]
+fn a_forced_core_is_recorded_in_one_spelling() {
+    let o = runner()
+        .arg("versions")
+        .env("OPENBLAS_CORETYPE", "haswell")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{o:?}");
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let cpu = out.lines().nth(4).unwrap();
+    assert!(cpu.ends_with("; blas core Haswell"), "{cpu}");
 }
