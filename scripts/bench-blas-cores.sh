@@ -21,11 +21,8 @@ runner=${RUNNER:-target/release/runner}
 mkdir -p "$out"
 export OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
 cores=(Haswell)
-avx512=1
-for f in avx512f avx512cd avx512bw avx512dq avx512vl; do
-  grep -m1 '^flags' /proc/cpuinfo | grep -qw "$f" || avx512=0
-done
-[[ $avx512 -eq 1 ]] && cores+=(SkylakeX)
+# The runner refuses a core this CPU cannot run (exit 2): its check decides.
+OPENBLAS_CORETYPE=SkylakeX "$runner" versions >/dev/null 2>&1 && cores+=(SkylakeX)
 sb3=.venv-sb3/bin/python
 [[ -x "$sb3" ]] || sb3=""
 echo "bench-blas-cores: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), cores ${cores[*]}, $rounds rounds; load average $(cut -d' ' -f1-3 /proc/loadavg)"

@@ -178,10 +178,7 @@ pub const BLAS_CORE_VAR: &str = "OPENBLAS_CORETYPE";
 /// [`BLAS_CORES`]' spelling whatever the case it was given in.
 pub fn blas_core() -> String {
     match std::env::var(BLAS_CORE_VAR) {
-        Ok(v) if !v.is_empty() => BLAS_CORES
-            .iter()
-            .find(|(name, _)| name.eq_ignore_ascii_case(&v))
-            .map_or(v, |(name, _)| (*name).to_string()),
+        Ok(v) if !v.is_empty() => known_blas_core(&v).map_or(v, |(name, _)| (*name).to_string()),
         _ => "auto".into(),
     }
 }
@@ -219,16 +216,20 @@ pub const BLAS_CORES: &[(&str, &[&str])] = &[
     ),
 ];
 
+/// The [`BLAS_CORES`] entry OpenBLAS matches `core` to (its comparison ignores case).
+fn known_blas_core(core: &str) -> Option<&'static (&'static str, &'static [&'static str])> {
+    BLAS_CORES
+        .iter()
+        .find(|(name, _)| name.eq_ignore_ascii_case(core))
+}
+
 /// Whether OpenBLAS can run `core` (a value of `OPENBLAS_CORETYPE`) on a CPU with `flags`:
 /// an error names what is wrong. Empty means unset.
 pub fn check_blas_core_on(core: &str, flags: &[&str]) -> Result<(), String> {
     if core.is_empty() {
         return Ok(());
     }
-    let Some((name, needs)) = BLAS_CORES
-        .iter()
-        .find(|(name, _)| name.eq_ignore_ascii_case(core))
-    else {
+    let Some((name, needs)) = known_blas_core(core) else {
         let known: Vec<&str> = BLAS_CORES.iter().map(|(n, _)| *n).collect();
         return Err(format!(
             "{BLAS_CORE_VAR}={core} is not a core OpenBLAS 0.3.21 runs under that name: it would \

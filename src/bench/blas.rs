@@ -127,38 +127,31 @@ pub fn check_product(
 ) -> ProductError {
     let a = uniform_vec(rng, m * k);
     let b = uniform_vec(rng, k * n);
-    let out = |t: Tensor| to_vec(&t);
     match layout {
         Layout::Forward => {
             // W is n x k and the product x W^T.
             let w = transpose(&b, k, n);
             let bias = uniform_vec(rng, n);
             let c = Tensor::of_slice(&bias).addmm(&tensor(&a, m, k), &tensor(&w, n, k).tr());
-            product_error(&a, &b, Some(&bias), &out(c), (m, k, n))
+            product_error(&a, &b, Some(&bias), &to_vec(&c), (m, k, n))
         }
         Layout::InputGradient => {
             let c = tensor(&a, m, k).mm(&tensor(&b, k, n));
-            product_error(&a, &b, None, &out(c), (m, k, n))
+            product_error(&a, &b, None, &to_vec(&c), (m, k, n))
         }
         Layout::WeightGradient => {
             // d is k x m (the batch's k rows first) and the product d^T h.
             let d = transpose(&a, m, k);
             let c = tensor(&d, k, m).tr().mm(&tensor(&b, k, n));
-            product_error(&a, &b, None, &out(c), (m, k, n))
+            product_error(&a, &b, None, &to_vec(&c), (m, k, n))
         }
     }
 }
 
-/// The worst product over every layout, batch and pair of widths: its error, layout and shape.
+/// The worst product over every layout, batch and pair of widths: its error, layout and shape,
+/// and how many products were checked.
 pub fn check_all(rng: &mut Rng) -> (ProductError, Layout, (usize, usize, usize), usize) {
-    let mut worst = (
-        ProductError {
-            ulps: 0.0,
-            of_bound: 0.0,
-        },
-        Layout::Forward,
-        (0, 0, 0),
-    );
+    let mut worst: Option<(ProductError, Layout, (usize, usize, usize))> = None;
     let mut count = 0;
     for &layout in &LAYOUTS {
         for &batch in BATCHES {
@@ -169,21 +162,22 @@ pub fn check_all(rng: &mut Rng) -> (ProductError, Layout, (usize, usize, usize),
             for &w1 in WIDTHS {
                 for &w2 in WIDTHS {
                     // A weight's gradient sums over the batch: (out x B) @ (B x in).
-                    let (m, k, n) = match layout {
+                    let shape = match layout {
                         Layout::WeightGradient => (w1, batch, w2),
                         _ => (batch, w1, w2),
                     };
-                    let e = check_product(rng, layout, (m, k, n));
+                    let e = check_product(rng, layout, shape);
                     count += 1;
                     // product_error gives no NaN (a NaN entry is infinitely far off).
-                    if count == 1 || e.of_bound > worst.0.of_bound {
-                        worst = (e, layout, (m, k, n));
+                    if worst.is_none_or(|(w, _, _)| e.of_bound > w.of_bound) {
+                        worst = Some((e, layout, shape));
                     }
                 }
             }
         }
     }
-    (worst.0, worst.1, worst.2, count)
+    let (e, layout, shape) = worst.expect("at least one product");
+    (e, layout, shape, count)
 }
 
 /// Prints the core, the reference product's rate and the accuracy check; fails when a
